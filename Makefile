@@ -1,0 +1,33 @@
+# biofish_pin: two commands do everything on a fresh machine.
+#   make reproduce   the paper reproduction (Table III, Figs 2-6) into results/
+#   make test        ruff (lint + format check) and the whole pytest suite
+VENV   ?= .venv
+PYTHON ?= python3
+PY     := $(VENV)/bin/python
+PYTEST_ARGS ?= -n 2
+
+.PHONY: install test lint reproduce bench clean
+
+install: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $@
+
+lint: install
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+test: lint
+	$(VENV)/bin/pytest $(PYTEST_ARGS)
+
+reproduce: install
+	$(VENV)/bin/biofish reproduce --out results
+
+bench: install
+	$(VENV)/bin/biofish bench
+
+clean:
+	rm -rf $(VENV) results .pytest_cache

@@ -1,0 +1,78 @@
+"""Exception hierarchy of :mod:`biofish_pin`.
+
+Every error the package raises on purpose derives from :class:`BiofishError`,
+and the input-validation errors also derive from the matching builtin
+(``ValueError``), so ``except ValueError`` keeps working for callers that do not
+know this package.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class BiofishError(Exception):
+    """Base class of every error raised by biofish_pin."""
+
+
+class InvalidParameterError(BiofishError, ValueError):
+    """A parameter has a value outside its admissible set.
+
+    Attributes:
+        name: Name of the offending parameter.
+        value: The value that was given.
+        expected: Human-readable description of what was expected.
+    """
+
+    def __init__(self, name: str, value: Any, expected: str) -> None:
+        self.name = name
+        self.value = value
+        self.expected = expected
+        super().__init__(f"invalid {name}={value!r}: expected {expected}")
+
+
+class DimensionError(BiofishError, ValueError):
+    """An array has the wrong shape.
+
+    Attributes:
+        name: Name of the offending array.
+        shape: Shape that was given.
+        expected: Shape that was expected.
+    """
+
+    def __init__(self, name: str, shape: tuple[int, ...], expected: tuple[int, ...]) -> None:
+        self.name = name
+        self.shape = shape
+        self.expected = expected
+        super().__init__(f"wrong shape for {name}: expected {expected}, got {shape}")
+
+
+class ModelLoadError(BiofishError, ValueError):
+    """The robot description could not be found or parsed.
+
+    Attributes:
+        path: The path that was tried.
+    """
+
+    def __init__(self, path: Any, reason: str) -> None:
+        self.path = path
+        super().__init__(f"cannot load robot description {str(path)!r}: {reason}")
+
+
+class SimulationDiverged(BiofishError, RuntimeError):
+    """A simulation left its admissible state set (non-finite or out of bounds).
+
+    Attributes:
+        time: Simulation time at which divergence was detected [s].
+        step: Index of the control step at which divergence was detected.
+        reason: What was detected, e.g. ``"non-finite v"`` or ``"|q| > 1e3"``.
+        result: The :class:`~biofish_pin.simulation.SimulationResult` holding
+            every sample computed before divergence.
+    """
+
+    def __init__(self, time: float, step: int, reason: str, result: Any = None) -> None:
+        self.time = time
+        self.step = step
+        self.reason = reason
+        self.result = result
+        super().__init__(f"simulation diverged at t={time:.6g} s (control step {step}): {reason}")

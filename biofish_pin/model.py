@@ -1,0 +1,259 @@
+r"""Loading the fish URDF into Pinocchio: true and nominal models, both roots.
+
+The fish is ``urdf/biofish.urdf``: a head link (the floating base) and two
+revolute tail joints about the body's vertical axis.  Two roots are offered:
+
+``root="freeflyer"``
+    an SE(3) free-flyer head: ``nq = 9`` (position [m], unit quaternion
+    ``(x, y, z, w)``), ``nv = 8`` (head twist in the head frame, then the two
+    tail rates).
+``root="euler"``
+    the paper's coordinates: a composite root of prismatic joints PX, PY, PZ
+    then revolute joints RZ, RY, RX, so the head pose is the position
+    :math:`(x, y, z)` in the world frame and the ZYX Euler angles
+    :math:`R = R_z(\psi) R_y(\theta) R_x(\phi)`; ``nq = nv = 8`` and
+    ``v = dq/dt``.  The model orders the angles :math:`(\psi, \theta, \phi)`;
+    :data:`PAPER_ORDER` maps them to the paper's :math:`(\phi, \theta, \psi)`.
+
+World frame: z up, gravity :math:`-9.81\,e_z` [m/s²].  Link frames: x toward
+the nose, y to the left, z up.
+
+The plant is ours, built from the sourced parameter sheet
+``shared/PHYSICS.md``: the paper's own plant (its ref. [27]) is unknown.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from . import scaling
+from ._validation import check_positive
+from .exceptions import InvalidParameterError, ModelLoadError
+
+#: Directory holding the URDF, its meshes and the hydrodynamic sidecar.
+URDF_DIR = Path(__file__).resolve().parent.parent / "urdf"
+if not URDF_DIR.is_dir():  # installed as a wheel: data shipped inside the package
+    URDF_DIR = Path(__file__).resolve().parent / "urdf"
+
+#: Default URDF path.
+URDF_PATH = URDF_DIR / "biofish.urdf"
+
+#: Supported roots.
+ROOTS = ("freeflyer", "euler")
+
+#: Names of the hydrodynamic bodies (links) in kinematic order.
+LINK_NAMES = ("head", "peduncle", "caudal")
+
+#: Names of the tail joints.
+TAIL_JOINTS = ("tail_joint_1", "tail_joint_2")
+
+#: Frame at the caudal fin's trailing edge.
+TRAILING_EDGE = "trailing_edge"
+
+#: For ``root="euler"``: index into the model's head coordinates (x, y, z, ψ, θ, φ)
+#: of each paper coordinate (x, y, z, φ, θ, ψ): ``q_paper = q[PAPER_ORDER]``.
+PAPER_ORDER = np.array([0, 1, 2, 5, 4, 3])
+
+#: Names of the paper's six head coordinates, in the paper's order.
+PAPER_COORDINATES = ("x", "y", "z", "phi", "theta", "psi")
+
+
+def _euler_root() -> pin.JointModelComposite:
+    root = pin.JointModelComposite()
+    for joint in (
+        pin.JointModelPX(),
+        pin.JointModelPY(),
+        pin.JointModelPZ(),
+        pin.JointModelRZ(),
+        pin.JointModelRY(),
+        pin.JointModelRX(),
+    ):
+        root.addJoint(joint)
+    return root
+
+
+def _scale_vector_attr(elem: ET.Element, attr: str, f: float) -> None:
+    if elem is not None and elem.get(attr) is not None:
+        vals = [float(x) * f for x in elem.get(attr).split()]
+        elem.set(attr, " ".join(repr(v) for v in vals))
+
+
+def scaled_urdf_xml(length: float | None = None, urdf_path: str | Path | None = None) -> str:
+    """Return the URDF text of the fish geometrically scaled to ``length`` [m].
+
+    Lengths (joint and inertial origins, collision boxes, mesh scales) scale by
+    :math:`k`, masses by :math:`k^3`, rotational inertias by :math:`k^5`, joint
+    velocity limits by :math:`k^{-1/2}` and effort limits by :math:`k^4`
+    (:mod:`biofish_pin.scaling`).  ``length=None`` returns the file unchanged.
+
+    Raises:
+        ModelLoadError: the file is missing or is not valid XML.
+        InvalidParameterError: ``length`` is not a finite positive number.
+    """
+    path = Path(urdf_path) if urdf_path is not None else URDF_PATH
+    k = scaling.length_ratio(length)
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise ModelLoadError(path, f"file not readable ({err.strerror})") from err
+    try:
+        tree = ET.ElementTree(ET.fromstring(text))
+    except ET.ParseError as err:
+        raise ModelLoadError(path, f"malformed XML ({err})") from err
+    if length is None:
+        return text
+    root = tree.getroot()
+    f_m, f_i = scaling.factor("mass", k), scaling.factor("inertia", k)
+    for origin in root.iter("origin"):
+        _scale_vector_attr(origin, "xyz", k)
+    for box in root.iter("box"):
+        _scale_vector_attr(box, "size", k)
+    for tag, attr in (("cylinder", "radius"), ("cylinder", "length"), ("sphere", "radius")):
+        for e in root.iter(tag):
+            _scale_vector_attr(e, attr, k)
+    for mesh in root.iter("mesh"):
+        if mesh.get("scale") is None:
+            mesh.set("scale", "1 1 1")
+        _scale_vector_attr(mesh, "scale", k)
+    for mass in root.iter("mass"):
+        _scale_vector_attr(mass, "value", f_m)
+    for inertia in root.iter("inertia"):
+        for a in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+            _scale_vector_attr(inertia, a, f_i)
+    for limit in root.iter("limit"):
+        _scale_vector_attr(limit, "velocity", scaling.factor("frequency", k))
+        _scale_vector_attr(limit, "effort", scaling.factor("torque", k))
+    return ET.tostring(root, encoding="unicode")
+
+
+def load(
+    root: str = "freeflyer",
+    scale: float = 1.0,
+    *,
+    length: float | None = None,
+    urdf_path: str | Path | None = None,
+) -> pin.RobotWrapper:
+    """Load the fish as a :class:`pinocchio.RobotWrapper` (model, collision, visual).
+
+    Args:
+        root: ``"freeflyer"`` (SE(3) head, nq = 9, nv = 8) or ``"euler"`` (paper
+            coordinates x, y, z, ψ, θ, φ, nq = nv = 8).
+        scale: factor on every mass and rotational inertia (not on lengths):
+            ``scale=0.8`` is the paper's nominal model.
+        length: body length of a geometrically scaled vehicle [m]
+            (:func:`scaled_urdf_xml`); ``None`` keeps the 0.5 m fish.
+        urdf_path: another URDF to load instead of ``urdf/biofish.urdf``;
+            its meshes are resolved relative to its directory.
+
+    Returns:
+        The robot wrapper; ``robot.model.name`` is ``"biofish"``.
+
+    Raises:
+        InvalidParameterError: unknown ``root``, non-positive or non-finite ``scale``/``length``.
+        ModelLoadError: missing or malformed URDF.
+    """
+    if root not in ROOTS:
+        raise InvalidParameterError("root", root, f"one of {ROOTS}")
+    scale = check_positive("scale", scale)
+    path = Path(urdf_path) if urdf_path is not None else URDF_PATH
+    xml = scaled_urdf_xml(length, path)
+    root_joint = pin.JointModelFreeFlyer() if root == "freeflyer" else _euler_root()
+    try:
+        model = pin.buildModelFromXML(xml, root_joint, "root_joint")
+        package_dirs = [str(path.parent)]
+        # Meshes are referenced relative to the URDF's directory.
+        xml_abs = xml.replace('filename="meshes/', f'filename="{path.parent}/meshes/')
+        collision = pin.buildGeomFromUrdfString(model, xml_abs, pin.COLLISION, package_dirs=package_dirs)
+        visual = pin.buildGeomFromUrdfString(model, xml_abs, pin.VISUAL, package_dirs=package_dirs)
+    except (RuntimeError, ValueError) as err:
+        raise ModelLoadError(path, str(err)) from err
+    missing = [n for n in (*TAIL_JOINTS,) if not model.existJointName(n)]
+    if missing or not model.existFrame(TRAILING_EDGE):
+        raise ModelLoadError(path, f"not a biofish description (missing {missing or TRAILING_EDGE})")
+    if scale != 1.0:
+        for i in range(1, model.njoints):
+            inertia = model.inertias[i]
+            model.inertias[i] = pin.Inertia(
+                scale * inertia.mass, inertia.lever.copy(), scale * inertia.inertia
+            )
+    return pin.RobotWrapper(model, collision, visual)
+
+
+def link_joint_ids(model: pin.Model) -> list[int]:
+    """Return the joint index carrying each hydrodynamic link of :data:`LINK_NAMES`."""
+    return [model.frames[model.getFrameId(name, pin.BODY)].parentJoint for name in LINK_NAMES]
+
+
+def is_euler_root(model: pin.Model) -> bool:
+    """True when the model's head is the Euler composite root (nq == nv)."""
+    return model.nq == model.nv
+
+
+def head_pose(model: pin.Model, q: np.ndarray) -> np.ndarray:
+    """Return the head pose in the paper's order (x, y, z [m], φ, θ, ψ [rad]).
+
+    Works for both roots: for the free-flyer the ZYX Euler angles are extracted
+    from the quaternion with :func:`pinocchio.rpy.matrixToRpy`.
+    """
+    if is_euler_root(model):
+        return np.asarray(q[:6])[PAPER_ORDER].copy()
+    oMh = pin.XYZQUATToSE3(q[:7])
+    return np.concatenate([oMh.translation, pin.rpy.matrixToRpy(oMh.rotation)])
+
+
+def head_configuration(model: pin.Model, pose: np.ndarray, tail: np.ndarray | None = None) -> np.ndarray:
+    """Return ``q`` for a head pose in the paper's order and tail angles [rad].
+
+    Inverse of :func:`head_pose` (for either root).
+    """
+    pose = np.asarray(pose, dtype=float)
+    tail = np.zeros(2) if tail is None else np.asarray(tail, dtype=float)
+    if is_euler_root(model):
+        head = np.empty(6)
+        head[:3] = pose[:3]
+        head[PAPER_ORDER[3:]] = pose[3:]
+        return np.concatenate([head, tail])
+    quat = pin.Quaternion(pin.rpy.rpyToMatrix(*pose[3:])).coeffs()
+    return np.concatenate([pose[:3], quat, tail])
+
+
+def head_velocity(model: pin.Model, pose: np.ndarray, pose_dot: np.ndarray) -> np.ndarray:
+    """Map paper-coordinate rates (ẋ, ẏ, ż, φ̇, θ̇, ψ̇) to the model's head velocity.
+
+    For the Euler root this is a permutation; for the free-flyer it returns the
+    head twist in the head frame: linear :math:`R^T \\dot p` and angular
+    :math:`J_{rpy}(\\Theta)\\,\\dot\\Theta` (:func:`pinocchio.rpy.computeRpyJacobian`, LOCAL).
+    """
+    if is_euler_root(model):
+        out = np.empty(6)
+        out[:3] = pose_dot[:3]
+        out[PAPER_ORDER[3:]] = pose_dot[3:]
+        return out
+    R = pin.rpy.rpyToMatrix(*pose[3:])
+    J = pin.rpy.computeRpyJacobian(pose[3:], pin.LOCAL)
+    return np.concatenate([R.T @ pose_dot[:3], J @ pose_dot[3:]])
+
+
+def head_acceleration(
+    model: pin.Model, pose: np.ndarray, pose_dot: np.ndarray, pose_ddot: np.ndarray
+) -> np.ndarray:
+    """Time derivative of :func:`head_velocity` along a paper-coordinate trajectory."""
+    if is_euler_root(model):
+        return head_velocity(model, pose, pose_ddot)
+    rpy, rpy_d = pose[3:], pose_dot[3:]
+    R = pin.rpy.rpyToMatrix(*rpy)
+    J = pin.rpy.computeRpyJacobian(rpy, pin.LOCAL)
+    Jd = pin.rpy.computeRpyJacobianTimeDerivative(rpy, rpy_d, pin.LOCAL)
+    omega = J @ rpy_d
+    v_lin = R.T @ pose_dot[:3]
+    a_lin = R.T @ pose_ddot[:3] - np.cross(omega, v_lin)
+    return np.concatenate([a_lin, J @ pose_ddot[3:] + Jd @ rpy_d])
+
+
+def total_mass(model: pin.Model) -> float:
+    """Sum of the link masses [kg]."""
+    return float(sum(model.inertias[i].mass for i in range(1, model.njoints)))
