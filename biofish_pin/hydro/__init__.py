@@ -1,0 +1,74 @@
+"""Hydrodynamics as plug-in force models (see :mod:`biofish_pin.hydro.base`)."""
+
+from __future__ import annotations
+
+from .added_mass import AddedMass, spatial_cross_force
+from .base import ForceModel, ForceModelSum
+from .context import FluidContext
+from .current import Current, SinusoidalCurrent, TimeVaryingCurrent, UniformCurrent
+from .damping import Damping
+from .disturbance import PaperDisturbance
+from .lighthill import LighthillThrust
+from .params import (
+    FinParams,
+    GaitParams,
+    HydroParams,
+    LinkHydroParams,
+    check_added_mass,
+    load_hydro_params,
+)
+from .restoring import Buoyancy
+
+
+def default_water(
+    params: HydroParams,
+    *,
+    restoring: bool = True,
+    added_mass: bool = True,
+    damping: bool = True,
+    lighthill: bool = True,
+    disturbance: PaperDisturbance | None = None,
+) -> ForceModelSum:
+    """The standard set of water plug-ins for a vehicle, each switchable.
+
+    Args:
+        params: hydrodynamic parameters (:func:`load_hydro_params`).
+        restoring, added_mass, damping, lighthill: include that plug-in.
+        disturbance: an extra disturbance model (e.g. :class:`PaperDisturbance`).
+    """
+    models: list[ForceModel] = []
+    if restoring:
+        models.append(Buoyancy(params))
+    if added_mass:
+        models.append(AddedMass(params))
+    if damping:
+        models.append(Damping(params))
+    if lighthill:
+        models.append(LighthillThrust(params))
+    if disturbance is not None:
+        models.append(disturbance)
+    return ForceModelSum(models)
+
+
+__all__ = [
+    "AddedMass",
+    "Buoyancy",
+    "Current",
+    "Damping",
+    "FinParams",
+    "FluidContext",
+    "ForceModel",
+    "ForceModelSum",
+    "GaitParams",
+    "HydroParams",
+    "LighthillThrust",
+    "LinkHydroParams",
+    "PaperDisturbance",
+    "SinusoidalCurrent",
+    "TimeVaryingCurrent",
+    "UniformCurrent",
+    "check_added_mass",
+    "default_water",
+    "load_hydro_params",
+    "spatial_cross_force",
+]

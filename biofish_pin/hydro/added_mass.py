@@ -1,0 +1,75 @@
+r"""Added mass of each link, in the mass matrix (Fossen's form, spatial algebra).
+
+Each link :math:`k` has a constant symmetric PSD 6×6 added-mass matrix
+:math:`M_{A,k}` in its centre frame.  The water's wrench on it is
+
+.. math::  f_k = -\left[ M_{A,k}\,(\dot\nu_k - \dot\nu_{c,k})
+           + \nu_{r,k} \times^{*} (M_{A,k}\,\nu_{r,k}) \right],
+
+with :math:`\dot\nu_k = J_k a + \dot J_k v` and :math:`\nu_r` the twist relative
+to the water.  The spatial cross product :math:`\nu\times^{*}(M\nu)` is exactly
+Fossen's :math:`C_A(\nu)\nu` of ``m2c`` and does no work
+(:math:`\nu^T(\nu\times^{*}M\nu) = 0`).  The acceleration term goes into the
+mass matrix, :math:`M_f = \sum_k J_k^T M_{A,k} J_k`, never as a lagged force
+(feeding it back lagged is known to go unstable: gz-sim #1462, UUV Simulator #181).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import ForceModel
+from .context import FluidContext, _cross
+from .params import HydroParams
+
+
+def spatial_cross_force(v: np.ndarray, f: np.ndarray) -> np.ndarray:
+    r"""Dual cross product :math:`v \times^{*} f` of a twist and a wrench (6-vectors)."""
+    w, u = v[3:], v[:3]
+    out = np.empty(6)
+    out[:3] = _cross(w, f[:3])
+    out[3:] = _cross(w, f[3:]) + _cross(u, f[:3])
+    return out
+
+
+class AddedMass(ForceModel):
+    """Per-link 6×6 added mass with its Coriolis/centripetal term.
+
+    Args:
+        params: the vehicle's hydrodynamic parameters (``links[k].added_mass``).
+    """
+
+    def __init__(self, params: HydroParams) -> None:
+        self.params = params
+        self._MA = np.array([p.added_mass for p in params.links])
+        n = len(params.links)
+        self._block = np.zeros((6 * n, 6 * n))
+        for k in range(n):
+            self._block[6 * k : 6 * k + 6, 6 * k : 6 * k + 6] = self._MA[k]
+        self.enabled = True
+
+    def wrenches(self, ctx: FluidContext) -> np.ndarray:
+        """Per-link wrenches at zero generalized acceleration [N, N·m], ``(n_links, 6)``."""
+        w = np.empty((ctx.n_links, 6))
+        for k in range(ctx.n_links):
+            MA = self._MA[k]
+            vr = ctx.vr[k]
+            w[k] = -(MA @ (ctx.bias[k] - ctx.dnu_c[k]) + spatial_cross_force(vr, MA @ vr))
+        return w
+
+    def force(self, ctx: FluidContext, t: float) -> np.ndarray:  # noqa: D102
+        return ctx.generalized(self.wrenches(ctx))
+
+    def mass(self, ctx: FluidContext) -> np.ndarray:  # noqa: D102
+        J = ctx.J_flat
+        return J.T @ self._block @ J
+
+    def kinetic_energy(self, ctx: FluidContext) -> float:
+        r"""Fluid kinetic energy :math:`\tfrac12\sum_k \nu_{r,k}^T M_{A,k}\nu_{r,k}` [J]."""
+        return 0.5 * float(sum(ctx.vr[k] @ self._MA[k] @ ctx.vr[k] for k in range(ctx.n_links)))
+
+    def scaled(self, s: float) -> AddedMass:  # noqa: D102
+        return AddedMass(self.params.scaled(s))
+
+    def __repr__(self) -> str:
+        return f"AddedMass(diag head={np.diag(self._MA[0]).round(4).tolist()})"

@@ -1,0 +1,108 @@
+r"""The force-model interface every hydrodynamic plug-in implements.
+
+The water acts on the fish through a generalized force that may depend on the
+generalized acceleration :math:`a` (added mass):
+
+.. math::  Q(q, v, a, t) = Q_0(q, v, t) - M_f(q)\,a
+
+A :class:`ForceModel` returns :math:`Q_0` from :meth:`ForceModel.force` [N, N·m]
+and, when it has one, the symmetric positive-semidefinite
+:math:`M_f` from :meth:`ForceModel.mass` [kg, kg·m, kg·m²].  The plant then
+solves :math:`(M + \sum M_f)\,a = \tau - \mathrm{nle} + \sum Q_0`
+(:mod:`biofish_pin.plant`), so added mass is part of the mass matrix, never a
+lagged force.
+
+Both take a :class:`~biofish_pin.hydro.context.FluidContext` already updated at
+``(q, v, t)``: it carries the model, its data, ``q``, ``v``, ``t`` and the
+cached link kinematics.  Models compose with ``+``; ``scaled(s)`` returns the
+nominal variant with every coefficient times ``s``; ``enabled=False`` switches
+a model off without removing it.
+
+To write your own model, subclass :class:`ForceModel` and implement
+:meth:`~ForceModel.force` (and :meth:`~ForceModel.mass` if it has added mass),
+:meth:`~ForceModel.scaled`, and list the extra frames you read in ``frames``.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from .context import FluidContext
+
+
+class ForceModel(ABC):
+    """A generalized force of the water (or the environment) on the fish.
+
+    Attributes:
+        frames: names of model frames this model reads from the context.
+        enabled: when False the model contributes nothing.
+    """
+
+    frames: tuple[str, ...] = ()
+    enabled: bool = True
+
+    @abstractmethod
+    def force(self, ctx: FluidContext, t: float) -> np.ndarray:
+        """Generalized force at zero generalized acceleration :math:`Q_0` [N, N·m], ``(nv,)``."""
+
+    def mass(self, ctx: FluidContext) -> np.ndarray | None:
+        """Acceleration-proportional part :math:`M_f` [kg, kg·m, kg·m²], ``(nv, nv)``, or None."""
+        return None
+
+    @abstractmethod
+    def scaled(self, s: float) -> ForceModel:
+        """The same model with every coefficient times ``s`` (nominal variant)."""
+
+    def __add__(self, other: ForceModel) -> ForceModelSum:
+        return ForceModelSum([self, other])
+
+    def models(self) -> list[ForceModel]:
+        """The leaf models (a single model is its own list)."""
+        return [self]
+
+
+class ForceModelSum(ForceModel):
+    """A sum of force models is a force model."""
+
+    def __init__(self, models: list[ForceModel]) -> None:
+        leaves: list[ForceModel] = []
+        for m in models:
+            leaves.extend(m.models())
+        self._models = leaves
+        self.frames = tuple(dict.fromkeys(f for m in leaves for f in m.frames))
+
+    def models(self) -> list[ForceModel]:  # noqa: D102
+        return list(self._models)
+
+    def __getitem__(self, cls_or_index):
+        """The first leaf of a given class, or the leaf at an index."""
+        if isinstance(cls_or_index, int):
+            return self._models[cls_or_index]
+        for m in self._models:
+            if isinstance(m, cls_or_index):
+                return m
+        raise KeyError(cls_or_index)
+
+    def force(self, ctx: FluidContext, t: float) -> np.ndarray:  # noqa: D102
+        out = np.zeros(ctx.model.nv)
+        for m in self._models:
+            if m.enabled:
+                out += m.force(ctx, t)
+        return out
+
+    def mass(self, ctx: FluidContext) -> np.ndarray | None:  # noqa: D102
+        out = None
+        for m in self._models:
+            if m.enabled:
+                mf = m.mass(ctx)
+                if mf is not None:
+                    out = mf if out is None else out + mf
+        return out
+
+    def scaled(self, s: float) -> ForceModelSum:  # noqa: D102
+        return ForceModelSum([m.scaled(s) for m in self._models])
+
+    def __repr__(self) -> str:
+        return " + ".join(repr(m) for m in self._models)

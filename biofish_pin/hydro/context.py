@@ -1,0 +1,155 @@
+r"""Per-evaluation kinematic cache shared by all force models.
+
+One :class:`FluidContext` belongs to one :class:`~biofish_pin.plant.Plant`.
+``update(q, v, t)`` runs Pinocchio's kinematics once and stores, for each
+hydrodynamic link :math:`k` (its centre frame :math:`c_k`, see
+:mod:`biofish_pin.hydro.params`) and for each tracked frame (the trailing
+edge):
+
+* ``J[k]`` — the LOCAL Jacobian of the centre frame, shape ``(6, nv)``;
+* ``vel[k]`` — its twist in its own axes (linear [m/s], angular [rad/s]);
+* ``bias[k]`` — its spatial acceleration at zero joint acceleration,
+  :math:`\dot J v` [m/s², rad/s²], so the acceleration is ``J[k] @ a + bias[k]``;
+* ``R[k]`` — its orientation in the world;
+* ``vr[k]`` — the twist relative to the water, :math:`\nu_r = \nu - [R^T u_c; 0]`;
+* ``dnu_c[k]`` — the body-frame derivative of the current,
+  :math:`\dot\nu_c = -\omega\times R^T u_c + R^T\dot u_c` (linear part).
+
+Velocities and accelerations are Pinocchio's LOCAL *spatial* quantities, which
+are exactly Fossen's body-fixed :math:`\nu` and :math:`\dot\nu`.
+Wrenches on the fish expressed in a centre frame map to generalized forces
+with :meth:`FluidContext.generalized`, and to Pinocchio ``fext`` (one
+:class:`pinocchio.Force` per joint, in the joint frame) with
+:meth:`FluidContext.fext`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from ..exceptions import InvalidParameterError
+from ..model import LINK_NAMES, link_joint_ids
+from .current import Current, UniformCurrent
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """3-vector cross product without NumPy's dispatch overhead."""
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
+class FluidContext:
+    """Kinematics of the hydrodynamic links at one ``(q, v, t)``.
+
+    Args:
+        model: the fish model (either root, any size).
+        centers: centre of buoyancy of each link in its link frame [m],
+            shape ``(n_links, 3)``, in :data:`~biofish_pin.model.LINK_NAMES` order.
+        current: the water's velocity field; still water when omitted.
+        frames: names of extra frames to track (e.g. ``"trailing_edge"``).
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        centers: np.ndarray,
+        current: Current | None = None,
+        frames: tuple[str, ...] = (),
+    ) -> None:
+        self.model = model
+        self.data = model.createData()
+        self.current = current if current is not None else UniformCurrent()
+        self.joint_ids = link_joint_ids(model)
+        self.n_links = len(LINK_NAMES)
+        centers = np.asarray(centers, dtype=float)
+        # motion transform from joint frame to centre frame (same axes, offset by center)
+        self._X = np.empty((self.n_links, 6, 6))
+        self._jMc = []
+        for k in range(self.n_links):
+            body = model.frames[model.getFrameId(LINK_NAMES[k], pin.BODY)]
+            jMc = body.placement * pin.SE3(np.eye(3), centers[k])
+            self._jMc.append(jMc)
+            self._X[k] = jMc.inverse().toActionMatrix()
+        self.frame_ids = {}
+        for name in frames:
+            if not model.existFrame(name):
+                raise InvalidParameterError("frame", name, "a frame of the model")
+            self.frame_ids[name] = model.getFrameId(name)
+        nv = model.nv
+        self.J = np.zeros((self.n_links, 6, nv))
+        self.J_flat = self.J.reshape(6 * self.n_links, nv)
+        self.vel = np.zeros((self.n_links, 6))
+        self.bias = np.zeros((self.n_links, 6))
+        self.R = np.zeros((self.n_links, 3, 3))
+        self.vr = np.zeros((self.n_links, 6))
+        self.dnu_c = np.zeros((self.n_links, 6))
+        self.frame_J: dict[str, np.ndarray] = {}
+        self.frame_vel: dict[str, np.ndarray] = {}
+        self.frame_bias: dict[str, np.ndarray] = {}
+        self.frame_R: dict[str, np.ndarray] = {}
+        self.frame_vr: dict[str, np.ndarray] = {}
+        self.frame_dnu_c: dict[str, np.ndarray] = {}
+        self._zero_a = np.zeros(nv)
+        self.q = None
+        self.v = None
+        self.t = 0.0
+
+    def _relative(self, R: np.ndarray, vel: np.ndarray, uw: np.ndarray, duw: np.ndarray):
+        ub = R.T @ uw
+        vr = vel.copy()
+        vr[:3] -= ub
+        dnu = np.zeros(6)
+        dnu[:3] = R.T @ duw - _cross(vel[3:], ub)
+        return vr, dnu
+
+    def update(self, q: np.ndarray, v: np.ndarray, t: float) -> None:
+        """Recompute every cached quantity at ``(q [nq], v [nv], t [s])``."""
+        model, data = self.model, self.data
+        self.q, self.v, self.t = q, v, t
+        pin.forwardKinematics(model, data, q, v, self._zero_a)
+        pin.computeJointJacobians(model, data, q)
+        uw = self.current.velocity(t)
+        duw = self.current.acceleration(t)
+        still = not (uw.any() or duw.any())
+        for k, jid in enumerate(self.joint_ids):
+            X = self._X[k]
+            self.J[k] = X @ pin.getJointJacobian(model, data, jid, pin.LOCAL)
+            self.vel[k] = X @ data.v[jid].vector
+            self.bias[k] = X @ data.a[jid].vector
+            self.R[k] = data.oMi[jid].rotation
+            if still:
+                self.vr[k] = self.vel[k]
+                self.dnu_c[k] = 0.0
+            else:
+                self.vr[k], self.dnu_c[k] = self._relative(self.R[k], self.vel[k], uw, duw)
+        for name, fid in self.frame_ids.items():
+            pin.updateFramePlacement(model, data, fid)
+            self.frame_J[name] = pin.getFrameJacobian(model, data, fid, pin.LOCAL)
+            vel = pin.getFrameVelocity(model, data, fid, pin.LOCAL).vector
+            self.frame_vel[name] = vel
+            self.frame_bias[name] = pin.getFrameAcceleration(model, data, fid, pin.LOCAL).vector
+            R = data.oMf[fid].rotation
+            self.frame_R[name] = R
+            self.frame_vr[name], self.frame_dnu_c[name] = self._relative(R, vel, uw, duw)
+
+    def generalized(self, wrenches: np.ndarray) -> np.ndarray:
+        """Generalized force [N, N·m] of per-link wrenches, shape ``(n_links, 6)``.
+
+        Each wrench acts on the fish and is expressed in its link's centre frame
+        (force [N] at the centre, moment [N·m]); the result is
+        :math:`\\sum_k J_k^T f_k`, shape ``(nv,)``.
+        """
+        return self.J_flat.T @ wrenches.reshape(-1)
+
+    def fext(self, wrenches: np.ndarray) -> list[pin.Force]:
+        """Pinocchio ``fext``: the same wrenches as one :class:`pinocchio.Force` per joint.
+
+        Each force is expressed in its *joint* frame, as :func:`pinocchio.aba`
+        and :func:`pinocchio.rnea` expect.
+        """
+        out = [pin.Force.Zero() for _ in range(self.model.njoints)]
+        for k, jid in enumerate(self.joint_ids):
+            out[jid] += self._jMc[k].act(pin.Force(wrenches[k]))
+        return out

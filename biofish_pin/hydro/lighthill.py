@@ -1,0 +1,83 @@
+r"""Lighthill's large-amplitude elongated-body reactive force at the trailing edge.
+
+At the caudal fin's trailing edge, with :math:`\tau_f` the unit tangent toward
+the head (the caudal link's x axis), :math:`n_f` the lateral normal (its y axis),
+:math:`v_r` the trailing edge's velocity relative to the water,
+:math:`u = v_r\cdot\tau_f`, :math:`w = v_r\cdot n_f` and the virtual mass per
+unit length :math:`m = \frac{\pi}{4}\rho s^2\beta` (shared/PHYSICS.md §2.3):
+
+.. math::  F_{LH} = \tfrac12 m w^2 \tau_f - m u w\, n_f
+           - m L_f \frac{d}{dt}(w\, n_f),
+   \qquad \frac{d}{dt}(w n_f) = \dot w\, n_f + w\,\omega\times n_f
+
+(the exact derivative: the simplified :math:`\dot w n_f` biases the mean thrust
+by ≈ 60 %).  The force acts at the trailing edge; its moment about the head
+follows from the trailing-edge Jacobian.  Since :math:`\dot w` contains the
+generalized acceleration, the term :math:`m L_f \dot w n_f` is the fin's
+virtual (added) mass: it goes into the mass matrix as
+:math:`m L_f\, J_{y}^T J_{y}` (``J_y``: the lateral row of the trailing-edge
+LOCAL Jacobian), and only its velocity-dependent rest enters :math:`Q_0`.
+
+For small amplitudes the period mean tends to Lighthill's
+:math:`\bar T = \frac m2\left[\langle h_t^2\rangle - U^2\langle h_x^2\rangle\right]`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import ForceModel
+from .context import FluidContext
+from .params import HydroParams
+
+
+class LighthillThrust(ForceModel):
+    """Reactive thrust of the caudal fin (Lighthill 1971).
+
+    Args:
+        params: the vehicle's hydrodynamic parameters (``fin`` and ``density``).
+    """
+
+    def __init__(self, params: HydroParams) -> None:
+        self.params = params
+        self.fin = params.fin
+        self.frames = (params.fin.frame,)
+        self.m = params.fin.virtual_mass(params.density)  # [kg/m]
+        self.mL = self.m * params.fin.chord  # [kg]
+        self.enabled = True
+
+    def _local_force(self, ctx: FluidContext, a: np.ndarray | None) -> np.ndarray:
+        name = self.fin.frame
+        vr = ctx.frame_vr[name]
+        u, w = vr[0], vr[1]
+        omega = ctx.frame_vel[name][3:]
+        wdot = ctx.frame_bias[name][1] - ctx.frame_dnu_c[name][1]
+        if a is not None:
+            wdot += ctx.frame_J[name][1] @ a
+        # omega x e_y = (-omega_z, 0, omega_x)
+        F = np.empty(3)
+        F[0] = 0.5 * self.m * w * w + self.mL * w * omega[2]
+        F[1] = -self.m * u * w - self.mL * wdot
+        F[2] = -self.mL * w * omega[0]
+        return F
+
+    def tip_force(self, ctx: FluidContext, a: np.ndarray | None = None) -> np.ndarray:
+        """The full reactive force in the world frame [N], given the generalized acceleration ``a``.
+
+        ``a=None`` leaves out the acceleration-proportional (virtual-mass) part.
+        """
+        return ctx.frame_R[self.fin.frame] @ self._local_force(ctx, a)
+
+    def force(self, ctx: FluidContext, t: float) -> np.ndarray:  # noqa: D102
+        J = ctx.frame_J[self.fin.frame]
+        return J[:3].T @ self._local_force(ctx, None)
+
+    def mass(self, ctx: FluidContext) -> np.ndarray:  # noqa: D102
+        Jy = ctx.frame_J[self.fin.frame][1]
+        return self.mL * np.outer(Jy, Jy)
+
+    def scaled(self, s: float) -> LighthillThrust:  # noqa: D102
+        return LighthillThrust(self.params.scaled(s))
+
+    def __repr__(self) -> str:
+        return f"LighthillThrust(m={self.m:.4g} kg/m, L_f={self.fin.chord:g} m)"

@@ -1,0 +1,285 @@
+"""Hydrodynamic parameter sets (frozen dataclasses with units) and their loader.
+
+The numbers live in ``urdf/biofish_hydro.toml`` beside the URDF; this module
+reads them, validates them and scales them:
+
+* :func:`load_hydro_params` with ``length=`` gives the geometrically (Froude)
+  scaled vehicle (:mod:`biofish_pin.scaling`);
+* every parameter class has ``scaled(s)``, which multiplies every coefficient
+  (volumes, added masses, damping, fin virtual mass) by ``s`` and leaves the
+  geometry alone: ``scaled(0.8)`` is the paper's nominal model.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .. import scaling
+from .._validation import check_positive
+from ..exceptions import DimensionError, InvalidParameterError, ModelLoadError
+from ..model import LINK_NAMES, URDF_DIR
+
+#: Default sidecar file.
+HYDRO_PATH = URDF_DIR / "biofish_hydro.toml"
+
+_TRANSLATION = slice(0, 3)
+_ROTATION = slice(3, 6)
+
+
+def _vec(name: str, value, size: int) -> np.ndarray:
+    x = np.asarray(value, dtype=float)
+    if x.shape != (size,):
+        raise DimensionError(name, x.shape, (size,))
+    if not np.all(np.isfinite(x)):
+        raise InvalidParameterError(name, value, "finite entries")
+    x.setflags(write=False)
+    return x
+
+
+def check_added_mass(name: str, value) -> np.ndarray:
+    """Return a read-only 6×6 added-mass matrix after checking it is symmetric PSD.
+
+    Accepts a 6-vector (the diagonal) or a 6×6 matrix [kg, kg·m, kg·m²].
+
+    Raises:
+        DimensionError: not 6 or 6×6.
+        InvalidParameterError: non-finite, not symmetric, or indefinite.
+    """
+    a = np.asarray(value, dtype=float)
+    if a.shape == (6,):
+        a = np.diag(a)
+    if a.shape != (6, 6):
+        raise DimensionError(name, a.shape, (6, 6))
+    if not np.all(np.isfinite(a)):
+        raise InvalidParameterError(name, value, "finite entries")
+    scale = max(1.0, float(np.abs(a).max()))
+    if not np.allclose(a, a.T, rtol=0.0, atol=1e-12 * scale):
+        raise InvalidParameterError(name, a.tolist(), "a symmetric matrix")
+    eig = np.linalg.eigvalsh(a)
+    if eig.min() < -1e-12 * scale:
+        raise InvalidParameterError(
+            name, a.tolist(), f"a positive semidefinite matrix (min eigenvalue {eig.min():.3g})"
+        )
+    a = 0.5 * (a + a.T)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class LinkHydroParams:
+    """Hydrodynamic coefficients of one link, in its hydrodynamic centre frame.
+
+    The centre frame is the link frame translated to ``center`` (the centre of
+    buoyancy), with the link's axes.
+
+    Attributes:
+        name: link name in the URDF.
+        volume: displaced volume [m³].
+        center: centre of buoyancy in the link frame [m], shape ``(3,)``.
+        added_mass: 6×6 symmetric PSD added-mass matrix [kg, kg·m, kg·m²].
+        linear_damping: diagonal linear damping, ``(3,)`` [N·s/m] then ``(3,)`` [N·m·s].
+        quadratic_damping: diagonal quadratic damping, ``(3,)`` [kg/m] then ``(3,)`` [kg·m²].
+    """
+
+    name: str
+    volume: float
+    center: np.ndarray
+    added_mass: np.ndarray
+    linear_damping: np.ndarray
+    quadratic_damping: np.ndarray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "volume", check_positive(f"{self.name}.volume", self.volume, allow_zero=True)
+        )
+        object.__setattr__(self, "center", _vec(f"{self.name}.center", self.center, 3))
+        object.__setattr__(
+            self, "added_mass", check_added_mass(f"{self.name}.added_mass", self.added_mass)
+        )
+        for field in ("linear_damping", "quadratic_damping"):
+            x = _vec(f"{self.name}.{field}", getattr(self, field), 6)
+            if np.any(x < 0):
+                raise InvalidParameterError(f"{self.name}.{field}", x.tolist(), "entries >= 0")
+            object.__setattr__(self, field, x)
+
+    def scaled(self, s: float) -> LinkHydroParams:
+        """Every coefficient times ``s`` (geometry unchanged): the nominal variant."""
+        s = check_positive("s", s)
+        return dataclasses.replace(
+            self,
+            volume=s * self.volume,
+            added_mass=s * self.added_mass,
+            linear_damping=s * self.linear_damping,
+            quadratic_damping=s * self.quadratic_damping,
+        )
+
+    def resized(self, k: float) -> LinkHydroParams:
+        """Geometrically scaled by length ratio ``k`` (Froude powers, :mod:`biofish_pin.scaling`)."""
+        f = scaling.factor
+        ma = np.array(self.added_mass)
+        ma[_TRANSLATION, _TRANSLATION] *= f("mass", k)
+        ma[_ROTATION, _ROTATION] *= f("inertia", k)
+        ma[_TRANSLATION, _ROTATION] *= f("coupling", k)
+        ma[_ROTATION, _TRANSLATION] *= f("coupling", k)
+        dl = np.concatenate(
+            [
+                self.linear_damping[:3] * f("linear_damping_translation", k),
+                self.linear_damping[3:] * f("linear_damping_rotation", k),
+            ]
+        )
+        dq = np.concatenate(
+            [
+                self.quadratic_damping[:3] * f("quadratic_damping_translation", k),
+                self.quadratic_damping[3:] * f("quadratic_damping_rotation", k),
+            ]
+        )
+        return dataclasses.replace(
+            self,
+            volume=self.volume * k**3,
+            center=k * self.center,
+            added_mass=ma,
+            linear_damping=dl,
+            quadratic_damping=dq,
+        )
+
+
+@dataclass(frozen=True)
+class FinParams:
+    """Caudal-fin parameters of Lighthill's elongated-body theory.
+
+    Attributes:
+        frame: name of the trailing-edge frame in the model.
+        span: fin span (depth) at the trailing edge ``s`` [m].
+        chord: fin chord ``L_f`` [m].
+        beta: Lighthill's correction factor [-].
+        mass_factor: extra factor on the virtual mass (1 for the true plant,
+            0.8 for the nominal one) [-].
+    """
+
+    frame: str = "trailing_edge"
+    span: float = 0.12
+    chord: float = 0.05
+    beta: float = 1.0
+    mass_factor: float = 1.0
+
+    def __post_init__(self) -> None:
+        for field in ("span", "chord", "beta"):
+            object.__setattr__(self, field, check_positive(f"fin.{field}", getattr(self, field)))
+        object.__setattr__(
+            self, "mass_factor", check_positive("fin.mass_factor", self.mass_factor, allow_zero=True)
+        )
+
+    def virtual_mass(self, density: float) -> float:
+        r"""Virtual mass per unit length :math:`m = \frac{\pi}{4}\rho s^2 \beta` [kg/m]."""
+        return self.mass_factor * 0.25 * np.pi * density * self.span**2 * self.beta
+
+    def scaled(self, s: float) -> FinParams:
+        """Virtual mass times ``s`` (geometry unchanged)."""
+        return dataclasses.replace(self, mass_factor=check_positive("s", s) * self.mass_factor)
+
+    def resized(self, k: float) -> FinParams:
+        """Geometrically scaled by length ratio ``k``."""
+        return dataclasses.replace(self, span=k * self.span, chord=k * self.chord)
+
+
+@dataclass(frozen=True)
+class GaitParams:
+    """Carangiform tail-beat gait (Lighthill body wave).
+
+    Attributes:
+        frequency: tail-beat frequency ``f`` [Hz].
+        tip_amplitude: lateral amplitude of the trailing edge (half peak-to-peak) [m].
+        wavelength: body wavelength λ [m].
+    """
+
+    frequency: float = 1.5
+    tip_amplitude: float = 0.05
+    wavelength: float = 0.5
+
+    def __post_init__(self) -> None:
+        for field in ("frequency", "tip_amplitude", "wavelength"):
+            object.__setattr__(self, field, check_positive(f"gait.{field}", getattr(self, field)))
+
+    def resized(self, k: float) -> GaitParams:
+        """Geometrically scaled by ``k``: lengths ×k, frequency ×k^(-1/2) (Froude)."""
+        return GaitParams(
+            frequency=self.frequency * scaling.factor("frequency", k),
+            tip_amplitude=k * self.tip_amplitude,
+            wavelength=k * self.wavelength,
+        )
+
+
+@dataclass(frozen=True)
+class HydroParams:
+    """Everything the water needs to know about one vehicle.
+
+    Attributes:
+        density: water density ρ [kg/m³].
+        links: per-link coefficients, in :data:`biofish_pin.model.LINK_NAMES` order.
+        fin: caudal-fin (Lighthill) parameters.
+        gait: default tail-beat gait.
+        length: body length of the vehicle these numbers describe [m].
+    """
+
+    density: float
+    links: tuple[LinkHydroParams, ...]
+    fin: FinParams
+    gait: GaitParams
+    length: float = scaling.REFERENCE_LENGTH
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "density", check_positive("density", self.density))
+
+    def scaled(self, s: float) -> HydroParams:
+        """Every hydrodynamic coefficient times ``s`` (the nominal model for ``s = 0.8``)."""
+        return dataclasses.replace(
+            self, links=tuple(p.scaled(s) for p in self.links), fin=self.fin.scaled(s)
+        )
+
+    def link(self, name: str) -> LinkHydroParams:
+        """Parameters of the link called ``name``."""
+        for p in self.links:
+            if p.name == name:
+                return p
+        raise InvalidParameterError("link", name, f"one of {[p.name for p in self.links]}")
+
+
+def load_hydro_params(length: float | None = None, path: str | Path | None = None) -> HydroParams:
+    """Read the hydrodynamic sidecar, optionally scaled to a vehicle of ``length`` [m].
+
+    Raises:
+        ModelLoadError: the file is missing or malformed.
+        InvalidParameterError, DimensionError: a value is out of range or of the wrong shape.
+    """
+    path = Path(path) if path is not None else HYDRO_PATH
+    try:
+        raw = tomllib.loads(path.read_text())
+    except OSError as err:
+        raise ModelLoadError(path, f"file not readable ({err.strerror})") from err
+    except tomllib.TOMLDecodeError as err:
+        raise ModelLoadError(path, f"malformed TOML ({err})") from err
+    try:
+        links = tuple(LinkHydroParams(name=n, **raw["links"][n]) for n in LINK_NAMES)
+        params = HydroParams(
+            density=raw["water"]["density"],
+            links=links,
+            fin=FinParams(**raw.get("fin", {})),
+            gait=GaitParams(**raw.get("gait", {})),
+        )
+    except (KeyError, TypeError) as err:
+        raise ModelLoadError(path, f"missing or unexpected entry {err}") from err
+    k = scaling.length_ratio(length)
+    if k == 1.0:
+        return params
+    return dataclasses.replace(
+        params,
+        links=tuple(p.resized(k) for p in params.links),
+        fin=params.fin.resized(k),
+        gait=params.gait.resized(k),
+        length=k * scaling.REFERENCE_LENGTH,
+    )

@@ -1,0 +1,57 @@
+r"""Buoyancy: the restoring partner of the rigid-body gravity.
+
+Gravity :math:`W = m g` is part of Pinocchio's rigid-body :math:`g(q)`
+(``model.gravity``); this plug-in adds the buoyancy :math:`B_k = \rho g V_k`
+of each link at its centre of buoyancy, upward in the world frame.  With the
+default parameters every link is neutral (:math:`B_k = W_k`) and the head's
+centre of gravity sits 10 mm below its centre of buoyancy, so the fish rights
+itself in roll and pitch with moment :math:`-W\,\overline{BG}\sin\phi`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .._validation import check_positive
+from .base import ForceModel
+from .context import FluidContext
+from .params import HydroParams
+
+
+class Buoyancy(ForceModel):
+    """Buoyancy of every link at its centre of buoyancy.
+
+    Args:
+        params: the vehicle's hydrodynamic parameters (volumes [m³], centres, ρ [kg/m³]).
+    """
+
+    def __init__(self, params: HydroParams) -> None:
+        self.params = params
+        self._volumes = np.array([p.volume for p in params.links])
+        self._rho = params.density
+        self.enabled = True
+
+    def buoyancy_forces(self, ctx: FluidContext) -> np.ndarray:
+        """Per-link wrenches in the centre frames [N], shape ``(n_links, 6)``."""
+        g = float(np.linalg.norm(ctx.model.gravity.linear))
+        up = -ctx.model.gravity.linear / g if g > 0 else np.zeros(3)
+        w = np.zeros((ctx.n_links, 6))
+        for k in range(ctx.n_links):
+            w[k, :3] = (self._rho * g * self._volumes[k]) * (ctx.R[k].T @ up)
+        return w
+
+    def force(self, ctx: FluidContext, t: float) -> np.ndarray:  # noqa: D102
+        return ctx.generalized(self.buoyancy_forces(ctx))
+
+    def scaled(self, s: float) -> Buoyancy:  # noqa: D102
+        return Buoyancy(self.params.scaled(check_positive("s", s)))
+
+    def with_volume_factor(self, f: float) -> Buoyancy:
+        """All volumes times ``f`` (``f > 1``: positively buoyant)."""
+        links = tuple(dataclasses.replace(p, volume=f * p.volume) for p in self.params.links)
+        return Buoyancy(dataclasses.replace(self.params, links=links))
+
+    def __repr__(self) -> str:
+        return f"Buoyancy(V={self._volumes.sum():.4g} m^3, rho={self._rho:g})"

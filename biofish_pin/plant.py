@@ -1,0 +1,126 @@
+r"""Plant dynamics of the fish in water: the function the simulator calls.
+
+.. math::  \big(M(q) + M_f(q)\big)\,a = \tau - \mathrm{nle}(q, v) + Q_0(q, v, t)
+
+:math:`M` and :math:`\mathrm{nle} = C(q, v)v + g(q)` come from Pinocchio
+(CRBA, RNEA); :math:`M_f` (added mass, fin virtual mass) and :math:`Q_0` from
+the force models (:mod:`biofish_pin.hydro.base`).  The augmented matrix has the
+sparsity of :math:`M` (each :math:`J_k` is non-zero only on the ancestors of
+link :math:`k`), so it is factorised in place with Pinocchio's sparse
+:func:`pinocchio.cholesky.decompose` and solved with
+:func:`pinocchio.cholesky.solve`.  Without force models the plant is
+:func:`pinocchio.aba`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from .exceptions import InvalidParameterError
+from .hydro.base import ForceModel
+from .hydro.context import FluidContext
+from .hydro.current import Current
+from .hydro.params import HydroParams
+
+
+def _params_of(water: ForceModel) -> HydroParams | None:
+    for m in water.models():
+        p = getattr(m, "params", None)
+        if isinstance(p, HydroParams):
+            return p
+    return None
+
+
+class Plant:
+    """Forward dynamics of a Pinocchio model under joint torques and force models.
+
+    Args:
+        robot: a :class:`pinocchio.RobotWrapper` or a :class:`pinocchio.Model`.
+        water: force models (e.g. :func:`biofish_pin.hydro.default_water`), or
+            None for the rigid body alone.
+        params: hydrodynamic parameters giving the link centres; taken from the
+            force models when omitted.
+        current: water velocity field (still water when omitted).
+
+    Attributes:
+        model: the Pinocchio model.
+        data: its workspace.
+        water: the force models (or None).
+        ctx: the fluid kinematics cache (or None without water).
+    """
+
+    def __init__(
+        self,
+        robot,
+        water: ForceModel | None = None,
+        *,
+        params: HydroParams | None = None,
+        current: Current | None = None,
+    ) -> None:
+        self.model: pin.Model = robot.model if hasattr(robot, "model") else robot
+        self.robot = robot
+        self.data = self.model.createData()
+        self.water = water
+        self.ctx: FluidContext | None = None
+        if water is not None:
+            params = params or _params_of(water)
+            if params is None:
+                raise InvalidParameterError(
+                    "params", None, "HydroParams (none of the force models carries them)"
+                )
+            centers = np.array([p.center for p in params.links])
+            self.ctx = FluidContext(self.model, centers, current, frames=water.frames)
+        self._zero_v = np.zeros(self.model.nv)
+
+    @property
+    def nq(self) -> int:
+        """Configuration size."""
+        return self.model.nq
+
+    @property
+    def nv(self) -> int:
+        """Velocity size."""
+        return self.model.nv
+
+    def _assemble(self, q: np.ndarray, v: np.ndarray, t: float) -> np.ndarray:
+        """Fill ``data.M`` with the augmented mass matrix; return ``nle - Q0``."""
+        model, data = self.model, self.data
+        pin.crba(model, data, q)
+        bias = pin.nonLinearEffects(model, data, q, v).copy()
+        if self.water is not None:
+            self.ctx.update(q, v, t)
+            bias -= self.water.force(self.ctx, t)
+            mf = self.water.mass(self.ctx)
+            if mf is not None:
+                data.M += mf
+        return bias
+
+    def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, t: float = 0.0):
+        """Generalized acceleration ``a`` [m/s², rad/s²] under ``tau`` [N, N·m] at time ``t`` [s]."""
+        if self.water is None:
+            return pin.aba(self.model, self.data, q, v, tau).copy()
+        bias = self._assemble(q, v, t)
+        pin.cholesky.decompose(self.model, self.data)
+        return pin.cholesky.solve(self.model, self.data, tau - bias)
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Augmented mass matrix :math:`M(q) + M_f(q)`, shape ``(nv, nv)``."""
+        self._assemble(q, self._zero_v, 0.0)
+        return self.data.M.copy()
+
+    def bias(self, q: np.ndarray, v: np.ndarray, t: float = 0.0) -> np.ndarray:
+        """:math:`\\mathrm{nle}(q, v) - Q_0(q, v, t)`: so that :math:`(M+M_f)a + b = \\tau`."""
+        return self._assemble(q, v, t)
+
+    def inverse_dynamics(self, q, v, a, t: float = 0.0) -> np.ndarray:
+        """Torque ``tau`` [N, N·m] that produces acceleration ``a`` (exact inverse of the plant)."""
+        bias = self._assemble(q, v, t)
+        return self.data.M @ a + bias
+
+    def kinetic_energy(self, q: np.ndarray, v: np.ndarray) -> float:
+        """Kinetic energy of fish and entrained water :math:`\\tfrac12 v^T (M + M_f) v` [J].
+
+        Exact for still water (no current).
+        """
+        return 0.5 * float(v @ self.mass_matrix(q) @ v)

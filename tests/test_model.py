@@ -1,0 +1,167 @@
+"""The URDF and the Pinocchio model layer: rigid-body identities, not smoke."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import yourdfpy
+
+import biofish_pin as bf
+from biofish_pin import dynamics, model as fm
+
+from .conftest import random_state
+
+
+def test_urdf_validates_with_yourdfpy():
+    """The URDF parses and validates with yourdfpy, with its three links and two revolute joints."""
+    urdf = yourdfpy.URDF.load(str(bf.URDF_PATH), mesh_dir=str(bf.URDF_PATH.parent))
+    assert urdf.validate()
+    assert set(fm.LINK_NAMES) <= set(urdf.link_map)
+    revolute = [j.name for j in urdf.robot.joints if j.type == "revolute"]
+    assert revolute == list(fm.TAIL_JOINTS)
+    for j in urdf.robot.joints:
+        if j.type == "revolute":
+            assert j.limit.lower < 0 < j.limit.upper and j.limit.velocity > 0 and j.limit.effort > 0
+
+
+@pytest.mark.parametrize(("root", "nq", "nv"), [("freeflyer", 9, 8), ("euler", 8, 8)])
+def test_dimensions(root, nq, nv):
+    """Free-flyer: nq = 9, nv = 8; Euler composite root: nq = nv = 8."""
+    robot = bf.load(root)
+    assert (robot.model.nq, robot.model.nv) == (nq, nv)
+    assert len(robot.visual_model.geometryObjects) >= 4
+
+
+def test_total_mass_matches_urdf(fish_ff):
+    """scale=1 reproduces the URDF masses: 2.0 + 0.3 + 0.2 kg."""
+    masses = [fish_ff.model.inertias[i].mass for i in range(1, 4)]
+    np.testing.assert_allclose(masses, [2.0, 0.3, 0.2], rtol=0, atol=1e-15)
+
+
+def test_mass_matrix_spd(fish, rng):
+    """M(q) is symmetric positive definite on 200 random configurations."""
+    m, d = fish.model, fish.model.createData()
+    for _ in range(200):
+        q, _ = random_state(m, rng)
+        M = dynamics.mass_matrix(m, d, q)
+        np.testing.assert_allclose(M, M.T, atol=1e-14)
+        assert np.linalg.eigvalsh(M).min() > 1e-6
+
+
+def test_rnea_decomposition(fish, rng):
+    """rnea(q, v, a) == M a + C v + g."""
+    m, d = fish.model, fish.model.createData()
+    for _ in range(20):
+        q, v = random_state(m, rng)
+        a = rng.normal(size=m.nv)
+        lhs = pin.rnea(m, d, q, v, a)
+        rhs = (
+            dynamics.mass_matrix(m, d, q) @ a
+            + dynamics.coriolis_matrix(m, d, q, v) @ v
+            + dynamics.gravity(m, d, q)
+        )
+        np.testing.assert_allclose(lhs, rhs, atol=1e-10)
+        np.testing.assert_allclose(dynamics.nle(m, d, q, v), pin.rnea(m, d, q, v, 0 * v), atol=1e-12)
+
+
+def test_mdot_minus_2c_skew(fish, rng):
+    """Ṁ − 2C is skew-symmetric, with Ṁ from a central difference along pin.integrate."""
+    m, d = fish.model, fish.model.createData()
+    h = 1e-6
+    for _ in range(10):
+        q, v = random_state(m, rng)
+        Mp = dynamics.mass_matrix(m, d, pin.integrate(m, q, h * v))
+        Mm = dynamics.mass_matrix(m, d, pin.integrate(m, q, -h * v))
+        Mdot = (Mp - Mm) / (2 * h)
+        C = dynamics.coriolis_matrix(m, d, q, v)
+        S = Mdot - 2 * C
+        # central difference error O(h^2) plus roundoff O(eps/h) ~ 1e-10
+        np.testing.assert_allclose(S, -S.T, atol=1e-7)
+
+
+def test_nominal_scale_exact(fish, rng):
+    """scale=0.8 gives exactly 0.8·M and 0.8·g."""
+    root = "freeflyer" if fish.model.nq == 9 else "euler"
+    nominal = bf.load(root, scale=0.8)
+    m1, d1 = fish.model, fish.model.createData()
+    m2, d2 = nominal.model, nominal.model.createData()
+    for _ in range(20):
+        q, _ = random_state(m1, rng)
+        np.testing.assert_allclose(
+            dynamics.mass_matrix(m2, d2, q), 0.8 * dynamics.mass_matrix(m1, d1, q), rtol=1e-13, atol=1e-14
+        )
+        np.testing.assert_allclose(
+            dynamics.gravity(m2, d2, q), 0.8 * dynamics.gravity(m1, d1, q), rtol=1e-13, atol=1e-13
+        )
+
+
+def test_roots_same_physics(fish_ff, fish_euler, rng):
+    """Same head pose and twist: kinetic energy and tail accelerations agree to 1e-9."""
+    mf, df = fish_ff.model, fish_ff.model.createData()
+    me, de = fish_euler.model, fish_euler.model.createData()
+    for _ in range(20):
+        pose = np.concatenate([rng.uniform(-1, 1, 3), rng.uniform([-3, -1.2, -3], [3, 1.2, 3])])
+        pose_dot = rng.normal(size=6)
+        tail = rng.uniform(-0.5, 0.5, 2)
+        tail_dot = rng.normal(size=2)
+        qf = fm.head_configuration(mf, pose, tail)
+        qe = fm.head_configuration(me, pose, tail)
+        np.testing.assert_allclose(fm.head_pose(mf, qf), pose, atol=1e-12)
+        np.testing.assert_allclose(fm.head_pose(me, qe), pose, atol=1e-12)
+        vf = np.concatenate([fm.head_velocity(mf, pose, pose_dot), tail_dot])
+        ve = np.concatenate([fm.head_velocity(me, pose, pose_dot), tail_dot])
+        ke_f = pin.computeKineticEnergy(mf, df, qf, vf)
+        ke_e = pin.computeKineticEnergy(me, de, qe, ve)
+        assert abs(ke_f - ke_e) < 1e-9 * max(1.0, ke_f)
+        tau_tail = rng.normal(size=2)
+        af = pin.aba(mf, df, qf, vf, np.concatenate([np.zeros(6), tau_tail]))
+        ae = pin.aba(me, de, qe, ve, np.concatenate([np.zeros(6), tau_tail]))
+        np.testing.assert_allclose(af[6:], ae[6:], atol=1e-9)
+
+
+def test_geometric_scaling():
+    """The paper-scale vehicle: masses ×k³, inertias ×k⁵, lengths ×k (k = 3.2)."""
+    k = 1.6 / 0.5
+    small, big = bf.load("freeflyer").model, bf.load("freeflyer", length=1.6).model
+    for i in range(1, small.njoints):
+        assert big.inertias[i].mass == pytest.approx(k**3 * small.inertias[i].mass, rel=1e-12)
+        np.testing.assert_allclose(big.inertias[i].lever, k * small.inertias[i].lever, atol=1e-12)
+        np.testing.assert_allclose(big.jointPlacements[i].translation, k * small.jointPlacements[i].translation)
+    # rotational inertia about the CoM
+    np.testing.assert_allclose(
+        big.inertias[1].inertia, k**5 * small.inertias[1].inertia, rtol=1e-12, atol=1e-15
+    )
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"root": "planar"}, "root"),
+        ({"scale": 0.0}, "scale"),
+        ({"scale": -1.0}, "scale"),
+        ({"scale": float("nan")}, "scale"),
+        ({"scale": float("inf")}, "scale"),
+        ({"length": -0.5}, "length"),
+    ],
+)
+def test_bad_input_named(kwargs, name):
+    """Unknown root, non-positive or non-finite scale/length raise a typed error naming the value."""
+    with pytest.raises(bf.InvalidParameterError) as info:
+        bf.load(**kwargs)
+    assert info.value.name == name
+    assert name in str(info.value)
+
+
+def test_missing_and_malformed_urdf(tmp_path):
+    """A missing or malformed URDF path gives ModelLoadError naming the path."""
+    with pytest.raises(bf.ModelLoadError, match="nope.urdf"):
+        bf.load(urdf_path=tmp_path / "nope.urdf")
+    bad = tmp_path / "bad.urdf"
+    bad.write_text("<robot name='x'><link name='a'>")
+    with pytest.raises(bf.ModelLoadError, match="malformed"):
+        bf.load(urdf_path=bad)
+    other = tmp_path / "other.urdf"
+    other.write_text("<robot name='x'><link name='a'/></robot>")
+    with pytest.raises(bf.ModelLoadError, match="not a biofish"):
+        bf.load(urdf_path=other)
