@@ -1,0 +1,44 @@
+"""The controller interface and tangent-space tracking errors."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+import pinocchio as pin
+
+from ..exceptions import DimensionError
+from ..reference import ReferenceSample
+
+
+class Controller(ABC):
+    """A feedback law ``tau = step(q, v, ref, t)`` on a Pinocchio model.
+
+    Tracking errors live in the tangent space: ``e = pin.difference(model, q_ref, q)``
+    (so ``q = q_ref ⊕ e``, and the SE(3) free-flyer is handled without
+    subtracting quaternions) and ``de = v - v_ref``.
+
+    Attributes:
+        model: the model the law is written for (its ``nq``/``nv`` fix the shapes).
+    """
+
+    def __init__(self, model: pin.Model) -> None:
+        self.model = model
+        self.nq, self.nv = model.nq, model.nv
+
+    def reset(self) -> None:
+        """Forget every internal state (delay buffers, filters, noise generators)."""
+
+    @abstractmethod
+    def step(self, q: np.ndarray, v: np.ndarray, ref: ReferenceSample, t: float) -> np.ndarray:
+        """Joint torque ``tau`` [N, N·m], shape ``(nv,)``, from measured ``q``, ``v`` at ``t`` [s]."""
+
+    def _check_state(self, q: np.ndarray, v: np.ndarray) -> None:
+        if q.shape != (self.nq,):
+            raise DimensionError("q", np.shape(q), (self.nq,))
+        if v.shape != (self.nv,):
+            raise DimensionError("v", np.shape(v), (self.nv,))
+
+    def errors(self, q: np.ndarray, v: np.ndarray, ref: ReferenceSample):
+        """Tangent-space position error ``q ⊖ q_ref`` and velocity error ``v - v_ref``."""
+        return pin.difference(self.model, ref.q, q), v - ref.v

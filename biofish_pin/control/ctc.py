@@ -1,0 +1,64 @@
+r"""Baselines: computed-torque PD (the paper's CTC-PD) and plain PD.
+
+CTC-PD on the nominal model (hat):
+
+.. math::  \tau = \hat M(q)\,(\ddot q_r - K_v\dot{\tilde q} - K_p\tilde q)
+   + \hat C(q,\dot q)\dot q + \hat g(q) - \hat Q_0(q, \dot q, t),
+
+where :math:`\hat M` includes the nominal added mass and :math:`\hat Q_0` the
+nominal hydrodynamic forces (buoyancy, damping, added-mass Coriolis, Lighthill):
+exactly :meth:`Plant.mass_matrix` and :meth:`Plant.bias` of the nominal plant.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from .._validation import as_gain
+from ..exceptions import InvalidParameterError
+from ..plant import Plant
+from ..reference import ReferenceSample
+from .base import Controller
+
+
+class ComputedTorquePD(Controller):
+    """Computed-torque control with PD compensation on a nominal model.
+
+    Args:
+        model: the controlled model (sizes).
+        kp: :math:`K_p` [1/s²] (paper: 20).
+        kv: :math:`K_v` [1/s] (paper: 30).
+        nominal: the nominal plant (its mass matrix and bias terms).
+    """
+
+    def __init__(self, model: pin.Model, *, kp, kv, nominal: Plant) -> None:
+        super().__init__(model)
+        self.kp = as_gain("kp", kp, self.nv)
+        self.kv = as_gain("kv", kv, self.nv)
+        if nominal.nv != self.nv:
+            raise InvalidParameterError("nominal", f"Plant with nv={nominal.nv}", f"nv={self.nv}")
+        self.nominal = nominal
+        self.last_inertia = None
+
+    def step(self, q: np.ndarray, v: np.ndarray, ref: ReferenceSample, t: float) -> np.ndarray:  # noqa: D102
+        self._check_state(q, v)
+        e, de = self.errors(q, v, ref)
+        bias = self.nominal.bias(q, v, t)
+        M = self.nominal.data.M
+        self.last_inertia = M
+        return M @ (ref.a - self.kv * de - self.kp * e) + bias
+
+
+class PDController(Controller):
+    """Plain PD: :math:`\\tau = -K_p\\tilde q - K_d\\dot{\\tilde q}` [N, N·m]."""
+
+    def __init__(self, model: pin.Model, *, kp, kd) -> None:
+        super().__init__(model)
+        self.kp = as_gain("kp", kp, self.nv)
+        self.kd = as_gain("kd", kd, self.nv)
+
+    def step(self, q: np.ndarray, v: np.ndarray, ref: ReferenceSample, t: float) -> np.ndarray:  # noqa: D102
+        self._check_state(q, v)
+        e, de = self.errors(q, v, ref)
+        return -self.kp * e - self.kd * de

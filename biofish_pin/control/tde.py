@@ -1,0 +1,183 @@
+r"""Time-delay estimation (TDE) control, paper eq. (16), in discrete time.
+
+.. math::  \tau(p) = \bar M(p)\,u(p) - \bar M(p-L)\,\ddot{\tilde q}(p-L) + \tau(p-L),
+   \qquad u = -K_D\dot{\tilde q} - K_P\tilde q,
+
+with :math:`\gamma = L\,\Delta t` (control period :math:`\Delta t`).  The second
+and third terms are the time-delayed estimate of the lumped unknown dynamics,
+:math:`-\hat N(p) = \tau(p-L) - \bar M(p-L)\ddot{\tilde q}(p-L)`.
+
+The controller never sees the plant's acceleration.  The acceleration over
+control step :math:`p-1` (the one produced by the held :math:`\tau(p-1)`) is
+estimated from measurements:
+
+* ``"velocity"`` (default): backward difference :math:`(v(p) - v(p-1))/\Delta t`;
+* ``"position"``: second difference
+  :math:`[(q(p)\ominus q(p-1)) - (q(p-1)\ominus q(p-2))]/\Delta t^2`,
+
+optionally with seeded Gaussian measurement noise and a first-order low-pass
+filter.  :math:`\tau(p-1)` and :math:`\bar M(p-1)\ddot{\tilde q}(p-1)` are pushed
+into a ring buffer of length :math:`L`, and the entry from :math:`L` steps back is
+read.  Until the buffer is full, :math:`\tau = \bar M u` (no estimate yet).
+
+:math:`\bar M` is the nominal model's mass matrix at the measured configuration
+(a :class:`~biofish_pin.plant.Plant`: the 80 % model plus nominal added mass),
+a constant matrix, or a callable ``q -> (nv, nv)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pinocchio as pin
+
+from .._validation import as_gain, as_matrix, check_positive
+from ..exceptions import InvalidParameterError
+from ..plant import Plant
+from ..reference import ReferenceSample
+from .base import Controller
+
+ESTIMATORS = ("velocity", "position")
+
+
+class TDEController(Controller):
+    """The paper's TDE law (16).
+
+    Args:
+        model: the controlled model (sizes).
+        kp: :math:`K_P` [1/s²], scalar or per coordinate (paper: 18).
+        kd: :math:`K_D` [1/s], scalar or per coordinate (paper: 12).
+        dt: control period Δt [s] (paper: γ = Δt = 1 ms).
+        inertia: :math:`\\bar M`: a nominal :class:`Plant`, an ``(nv, nv)`` array,
+            or a callable ``q -> (nv, nv)``.
+        delay_steps: :math:`L \\ge 1`; the delay is γ = L·Δt.
+        estimator: ``"velocity"`` or ``"position"``.
+        noise_q, noise_v: standard deviation of the measurement noise on the
+            tangent of ``q`` [m, rad] and on ``v`` [m/s, rad/s] (0: none).
+        filter_time_constant: time constant of a first-order low-pass on the
+            acceleration estimate [s] (None: no filter).
+        seed: seed of the noise generator.
+
+    Attributes:
+        last_inertia: :math:`\\bar M(p)` used at the last step.
+        last_u: the auxiliary input :math:`u(p)` of the last step.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        *,
+        kp,
+        kd,
+        dt: float,
+        inertia: Plant | np.ndarray | Callable[[np.ndarray], np.ndarray],
+        delay_steps: int = 1,
+        estimator: str = "velocity",
+        noise_q: float = 0.0,
+        noise_v: float = 0.0,
+        filter_time_constant: float | None = None,
+        seed: int = 0,
+    ) -> None:
+        super().__init__(model)
+        n = self.nv
+        self.kp = as_gain("kp", kp, n)
+        self.kd = as_gain("kd", kd, n)
+        self.dt = check_positive("dt", dt)
+        if not isinstance(delay_steps, (int, np.integer)) or delay_steps < 1:
+            raise InvalidParameterError("delay_steps", delay_steps, "an integer L >= 1")
+        self.L = int(delay_steps)
+        if estimator not in ESTIMATORS:
+            raise InvalidParameterError("estimator", estimator, f"one of {ESTIMATORS}")
+        self.estimator = estimator
+        self.noise_q = check_positive("noise_q", noise_q, allow_zero=True)
+        self.noise_v = check_positive("noise_v", noise_v, allow_zero=True)
+        self.alpha = 1.0
+        if filter_time_constant is not None:
+            tc = check_positive("filter_time_constant", filter_time_constant)
+            self.alpha = self.dt / (tc + self.dt)
+        self.seed = seed
+        if isinstance(inertia, Plant):
+            if inertia.nv != n:
+                raise InvalidParameterError("inertia", f"Plant with nv={inertia.nv}", f"nv={n}")
+            self._inertia = inertia.mass_matrix
+        elif callable(inertia):
+            self._inertia = inertia
+        else:
+            M = as_matrix("inertia", inertia, (n, n))
+            self._inertia = lambda _q: M
+        self.reset()
+
+    def reset(self) -> None:  # noqa: D102
+        n = self.nv
+        self._tau_buf = np.zeros((self.L, n))
+        self._macc_buf = np.zeros((self.L, n))
+        self._count = 0  # number of entries pushed
+        self._prev = None  # (q, v, a_ref, Mbar, tau) of step p-1
+        self._prev2_q = None
+        self._acc_filt = None
+        self._rng = np.random.default_rng(self.seed)
+        self.last_inertia = None
+        self.last_u = np.zeros(n)
+
+    def _measure(self, q, v):
+        if self.noise_q > 0.0:
+            q = pin.integrate(self.model, q, self._rng.normal(0.0, self.noise_q, self.nv))
+        if self.noise_v > 0.0:
+            v = v + self._rng.normal(0.0, self.noise_v, self.nv)
+        return q, v
+
+    def _acceleration_estimate(self, q, v) -> np.ndarray | None:
+        """Estimate of the acceleration over the previous control step, or None."""
+        q1, v1 = self._prev[0], self._prev[1]
+        if self.estimator == "velocity":
+            acc = (v - v1) / self.dt
+        else:
+            if self._prev2_q is None:
+                return None
+            d1 = pin.difference(self.model, q1, q)
+            d0 = pin.difference(self.model, self._prev2_q, q1)
+            acc = (d1 - d0) / (self.dt * self.dt)
+        if self.alpha < 1.0:
+            if self._acc_filt is None:
+                self._acc_filt = acc
+            else:
+                self._acc_filt = self._acc_filt + self.alpha * (acc - self._acc_filt)
+            acc = self._acc_filt
+        return acc
+
+    def step(self, q: np.ndarray, v: np.ndarray, ref: ReferenceSample, t: float) -> np.ndarray:  # noqa: D102
+        self._check_state(q, v)
+        q, v = self._measure(q, v)
+        if self._prev is not None:
+            acc = self._acceleration_estimate(q, v)
+            if acc is not None:
+                _, _, a_ref1, M1, tau1 = self._prev
+                slot = self._count % self.L
+                self._tau_buf[slot] = tau1
+                self._macc_buf[slot] = M1 @ (acc - a_ref1)
+                self._count += 1
+        e, de = self.errors(q, v, ref)
+        u = -self.kd * de - self.kp * e
+        Mbar = self._inertia(q)
+        tau = Mbar @ u
+        if self._count >= self.L:
+            # entry of step p-L: pushed L pushes ago
+            slot = (self._count - self.L) % self.L
+            tau += self._tau_buf[slot] - self._macc_buf[slot]
+        if self._prev is not None:
+            self._prev2_q = self._prev[0]
+        self._prev = (q, v, ref.a, Mbar, tau)
+        self.last_inertia = Mbar
+        self.last_u = u
+        return tau
+
+    def delayed_entry(self, steps_back: int) -> tuple[np.ndarray, np.ndarray]:
+        """The buffered ``(tau, Mbar·acc_error)`` of ``steps_back`` steps ago (1 ≤ steps_back ≤ L).
+
+        Entry ``steps_back = 1`` is the step just before the last call.
+        """
+        if not 1 <= steps_back <= min(self.L, self._count):
+            raise InvalidParameterError("steps_back", steps_back, f"1..{min(self.L, self._count)}")
+        slot = (self._count - steps_back) % self.L
+        return self._tau_buf[slot].copy(), self._macc_buf[slot].copy()

@@ -1,0 +1,134 @@
+r"""Reference trajectories :math:`q_r(t)` with analytic :math:`\dot q_r, \ddot q_r`.
+
+A :class:`Reference` returns a :class:`ReferenceSample` ``(q, v, a)`` in the
+model's own coordinates (``q`` of size ``nq``, ``v`` and ``a`` of size ``nv``),
+so the same reference object serves either root of the fish.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .gait import TailGait
+from .model import head_acceleration, head_configuration, head_velocity
+
+
+@dataclass(frozen=True)
+class ReferenceSample:
+    """One sample of a reference trajectory.
+
+    Attributes:
+        q: configuration, shape ``(nq,)``.
+        v: velocity, shape ``(nv,)`` [m/s, rad/s].
+        a: acceleration, shape ``(nv,)`` [m/s², rad/s²].
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+
+
+class Reference:
+    """Base class: ``sample(t)`` returns the reference at time ``t`` [s]."""
+
+    def sample(self, t: float) -> ReferenceSample:
+        """Reference ``(q, v, a)`` at time ``t`` [s]."""
+        raise NotImplementedError
+
+
+class ConstantReference(Reference):
+    """Hold a configuration ``q`` with zero velocity."""
+
+    def __init__(self, model: pin.Model, q: np.ndarray) -> None:
+        self._s = ReferenceSample(np.asarray(q, float), np.zeros(model.nv), np.zeros(model.nv))
+
+    def sample(self, t: float) -> ReferenceSample:  # noqa: D102
+        return self._s
+
+
+class SinusoidReference(Reference):
+    r""":math:`q_r = q_0 \oplus (A \odot \sin(\omega t + \varphi))` in the tangent space at ``q0``.
+
+    For vector spaces this is the usual sinusoid; for a free-flyer the tangent
+    offset is exponentiated (velocities are then exact only for the vector
+    part, which is what a smooth tracking test needs).
+    """
+
+    def __init__(self, model: pin.Model, q0, amplitude, omega, phase=0.0) -> None:
+        self.model = model
+        self.q0 = np.asarray(q0, float)
+        self.A = np.broadcast_to(np.asarray(amplitude, float), (model.nv,)).copy()
+        self.w = np.broadcast_to(np.asarray(omega, float), (model.nv,)).copy()
+        self.ph = np.broadcast_to(np.asarray(phase, float), (model.nv,)).copy()
+
+    def sample(self, t: float) -> ReferenceSample:  # noqa: D102
+        arg = self.w * t + self.ph
+        dq = self.A * np.sin(arg)
+        q = pin.integrate(self.model, self.q0, dq)
+        v = self.A * self.w * np.cos(arg)
+        a = -self.A * self.w**2 * np.sin(arg)
+        return ReferenceSample(q, v, a)
+
+
+# Table I of the paper: amplitudes [m, m, m, rad, rad, rad] and rates [rad/s].
+PAPER_AMPLITUDES = np.array([0.4, 0.6, 0.3, 0.2, 0.3, 0.4])
+PAPER_RATES = np.array([0.3, 0.6, 0.6, 0.5, 0.4, 0.7])
+
+
+class PaperReference(Reference):
+    r"""The paper's lemniscate (Table I) for the head, plus an optional tail beat.
+
+    Head, in the paper's order (x, y, z, φ, θ, ψ):
+    :math:`q_{r,i}(t) = A_i \sin(\omega_i t)` with
+    :math:`A = (0.4, 0.6, 0.3, 0.2, 0.3, 0.4)` [m, rad] and
+    :math:`\omega = (0.3, 0.6, 0.6, 0.5, 0.4, 0.7)` [rad/s], mapped to the
+    model's coordinates (exact velocity and acceleration for both roots).
+    Tail: :class:`~biofish_pin.gait.TailGait` sinusoids, or zero (locked).
+
+    Args:
+        model: the fish model (either root).
+        tail: tail-joint gait; None holds the tail at zero.
+        amplitudes, rates: override Table I.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        tail: TailGait | None = None,
+        amplitudes: np.ndarray = PAPER_AMPLITUDES,
+        rates: np.ndarray = PAPER_RATES,
+    ) -> None:
+        self.model = model
+        self.tail = tail
+        self.A = np.asarray(amplitudes, float)
+        self.w = np.asarray(rates, float)
+
+    def head(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Head pose, rates and accelerations in paper order at ``t``."""
+        s, c = np.sin(self.w * t), np.cos(self.w * t)
+        return self.A * s, self.A * self.w * c, -self.A * self.w**2 * s
+
+    def sample(self, t: float) -> ReferenceSample:  # noqa: D102
+        pose, rate, acc = self.head(t)
+        if self.tail is None:
+            th = dth = ddth = np.zeros(2)
+        else:
+            th, dth, ddth = self.tail.sample(t)
+        q = head_configuration(self.model, pose, th)
+        v = np.concatenate([head_velocity(self.model, pose, rate), dth])
+        a = np.concatenate([head_acceleration(self.model, pose, rate, acc), ddth])
+        return ReferenceSample(q, v, a)
+
+
+class FunctionReference(Reference):
+    """Wrap a function ``t -> (q, v, a)``."""
+
+    def __init__(self, fn: Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]):
+        self._fn = fn
+
+    def sample(self, t: float) -> ReferenceSample:  # noqa: D102
+        return ReferenceSample(*self._fn(t))
