@@ -175,12 +175,21 @@ def load(
     if missing or not model.existFrame(TRAILING_EDGE):
         raise ModelLoadError(path, f"not a biofish description (missing {missing or TRAILING_EDGE})")
     if scale != 1.0:
-        for i in range(1, model.njoints):
-            inertia = model.inertias[i]
-            model.inertias[i] = pin.Inertia(
-                scale * inertia.mass, inertia.lever.copy(), scale * inertia.inertia
-            )
+        model = scale_inertias(model, scale)
     return pin.RobotWrapper(model, collision, visual)
+
+
+def scale_inertias(model: pin.Model, scale: float) -> pin.Model:
+    """A copy of any Pinocchio model with every mass and rotational inertia times ``scale``.
+
+    Lengths and centres of mass are kept, so ``M`` and ``g`` scale exactly by ``scale``.
+    """
+    scale = check_positive("scale", scale)
+    out = model.copy()
+    for i in range(1, out.njoints):
+        inertia = out.inertias[i]
+        out.inertias[i] = pin.Inertia(scale * inertia.mass, inertia.lever.copy(), scale * inertia.inertia)
+    return out
 
 
 def link_joint_ids(model: pin.Model) -> list[int]:

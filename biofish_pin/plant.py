@@ -106,8 +106,14 @@ class Plant:
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """Augmented mass matrix :math:`M(q) + M_f(q)`, shape ``(nv, nv)``."""
-        self._assemble(q, self._zero_v, 0.0)
-        return self.data.M.copy()
+        model, data = self.model, self.data
+        pin.crba(model, data, q)
+        if self.water is not None:
+            self.ctx.update_jacobians(q)
+            mf = self.water.mass(self.ctx)
+            if mf is not None:
+                data.M += mf
+        return data.M.copy()
 
     def bias(self, q: np.ndarray, v: np.ndarray, t: float = 0.0) -> np.ndarray:
         """:math:`\\mathrm{nle}(q, v) - Q_0(q, v, t)`: so that :math:`(M+M_f)a + b = \\tau`."""

@@ -184,6 +184,9 @@ class Simulator:
         QR, VR, AR = np.empty((n, nq)), np.empty((n, nv)), np.empty((n, nv))
         E, DE, L1 = np.empty((n, nv)), np.empty((n, nv)), np.full(n, np.nan)
         ctrl.reset()
+        cached_mass = (
+            self.integrator == "semi_implicit" and self.substeps == 1 and plant.water is not None
+        )
         step, f, dtp, sub = self._step, plant.forward_dynamics, self.dt_plant, self.substeps
         dtc, sat, bound, log1 = self.dt_control, self.saturation, self.divergence_bound, self.log_lemma1
         if progress is None:
@@ -213,11 +216,13 @@ class Simulator:
                 QR[p], VR[p], AR[p] = ref.q, ref.v, ref.a
                 E[p] = pin.difference(model, ref.q, q)
                 DE[p] = v - ref.v
-                if log1 and ctrl.last_inertia is not None:
+                if log1 and not cached_mass and ctrl.last_inertia is not None:
                     L1[p] = lemma1_margin(plant.mass_matrix(q), ctrl.last_inertia)
                 if not np.isfinite(tau).all():
                     raise SimulationDiverged(t, p, "non-finite tau", result(p + 1))
                 if p == n - 1:
+                    if log1 and cached_mass and ctrl.last_inertia is not None:
+                        L1[p] = lemma1_margin(plant.mass_matrix(q), ctrl.last_inertia)
                     break
                 v_start = v
                 ts = t
@@ -225,6 +230,11 @@ class Simulator:
                     q, v, _ = step(model, f, q, v, tau, ts, dtp)
                     ts += dtp
                 A[p] = (v - v_start) / dtc
+                if log1 and cached_mass and ctrl.last_inertia is not None:
+                    # the single dynamics evaluation of this step was at (q_p, v_p):
+                    # plant.data.M holds the augmented M(q_p) (the factorisation
+                    # lives in data.U / data.D and leaves data.M intact)
+                    L1[p] = lemma1_margin(plant.data.M, ctrl.last_inertia)
                 if not (np.isfinite(q).all() and np.isfinite(v).all()):
                     raise SimulationDiverged(t + dtc, p + 1, "non-finite state", result(p + 1))
                 if np.abs(v).max() > bound or np.abs(q).max() > bound:

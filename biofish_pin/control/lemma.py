@@ -29,8 +29,8 @@ from ..exceptions import InvalidParameterError
 def lemma1_margin(M: np.ndarray, Mbar: np.ndarray) -> float:
     r""":math:`\|M^{-1}\bar M - I\|_2` (spectral norm); Lemma 1 holds when it is < 1."""
     X = np.linalg.solve(M, Mbar)
-    X[np.diag_indices_from(X)] -= 1.0
-    return float(np.linalg.norm(X, 2))
+    X.flat[:: X.shape[0] + 1] -= 1.0
+    return float(np.linalg.svd(X, compute_uv=False)[0])
 
 
 def closed_loop_matrix(kp, kd, n: int) -> np.ndarray:

@@ -32,6 +32,10 @@ def spatial_cross_force(v: np.ndarray, f: np.ndarray) -> np.ndarray:
     return out
 
 
+_I1 = np.array([1, 2, 0])
+_I2 = np.array([2, 0, 1])
+
+
 class AddedMass(ForceModel):
     """Per-link 6×6 added mass with its Coriolis/centripetal term.
 
@@ -50,12 +54,18 @@ class AddedMass(ForceModel):
 
     def wrenches(self, ctx: FluidContext) -> np.ndarray:
         """Per-link wrenches at zero generalized acceleration [N, N·m], ``(n_links, 6)``."""
-        w = np.empty((ctx.n_links, 6))
-        for k in range(ctx.n_links):
-            MA = self._MA[k]
-            vr = ctx.vr[k]
-            w[k] = -(MA @ (ctx.bias[k] - ctx.dnu_c[k]) + spatial_cross_force(vr, MA @ vr))
-        return w
+        n = ctx.n_links
+        vr = ctx.vr
+        h = (self._block @ vr.reshape(-1)).reshape(n, 6)  # momentum M_A ν_r per link
+        acc = ctx.bias if ctx.still else ctx.bias - ctx.dnu_c
+        w = (self._block @ acc.reshape(-1)).reshape(n, 6)
+        # ν ×* h = [ω × h_lin; ω × h_ang + u × h_lin], the 3n cross products in one go
+        a = np.concatenate([vr[:, 3:], vr[:, 3:], vr[:, :3]])
+        b = np.concatenate([h[:, :3], h[:, 3:], h[:, :3]])
+        c = a[:, _I1] * b[:, _I2] - a[:, _I2] * b[:, _I1]
+        w[:, :3] += c[:n]
+        w[:, 3:] += c[n : 2 * n] + c[2 * n :]
+        return -w
 
     def force(self, ctx: FluidContext, t: float) -> np.ndarray:  # noqa: D102
         return ctx.generalized(self.wrenches(ctx))

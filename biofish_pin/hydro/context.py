@@ -43,6 +43,11 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 class FluidContext:
     """Kinematics of the hydrodynamic links at one ``(q, v, t)``.
 
+    The context works on its own copy of the model, to which it adds one
+    operational frame per link at the link's centre of buoyancy (named
+    ``"<link>_hydro"``), so Pinocchio computes every centre-frame Jacobian,
+    velocity and acceleration directly; the caller's model is not modified.
+
     Args:
         model: the fish model (either root, any size).
         centers: centre of buoyancy of each link in its link frame [m],
@@ -58,33 +63,35 @@ class FluidContext:
         current: Current | None = None,
         frames: tuple[str, ...] = (),
     ) -> None:
-        self.model = model
-        self.data = model.createData()
+        self.model = model.copy()
+        model = self.model
         self.current = current if current is not None else UniformCurrent()
         self.joint_ids = link_joint_ids(model)
         self.n_links = len(LINK_NAMES)
         centers = np.asarray(centers, dtype=float)
-        # motion transform from joint frame to centre frame (same axes, offset by center)
-        self._X = np.empty((self.n_links, 6, 6))
         self._jMc = []
+        self.center_ids = []
         for k in range(self.n_links):
             body = model.frames[model.getFrameId(LINK_NAMES[k], pin.BODY)]
             jMc = body.placement * pin.SE3(np.eye(3), centers[k])
             self._jMc.append(jMc)
-            self._X[k] = jMc.inverse().toActionMatrix()
+            frame = pin.Frame(f"{LINK_NAMES[k]}_hydro", body.parentJoint, jMc, pin.OP_FRAME)
+            self.center_ids.append(model.addFrame(frame, False))
         self.frame_ids = {}
         for name in frames:
             if not model.existFrame(name):
                 raise InvalidParameterError("frame", name, "a frame of the model")
             self.frame_ids[name] = model.getFrameId(name)
+        self.data = model.createData()
         nv = model.nv
         self.J = np.zeros((self.n_links, 6, nv))
         self.J_flat = self.J.reshape(6 * self.n_links, nv)
         self.vel = np.zeros((self.n_links, 6))
         self.bias = np.zeros((self.n_links, 6))
         self.R = np.zeros((self.n_links, 3, 3))
-        self.vr = np.zeros((self.n_links, 6))
+        self.vr = self.vel
         self.dnu_c = np.zeros((self.n_links, 6))
+        self.still = True
         self.frame_J: dict[str, np.ndarray] = {}
         self.frame_vel: dict[str, np.ndarray] = {}
         self.frame_bias: dict[str, np.ndarray] = {}
@@ -92,6 +99,7 @@ class FluidContext:
         self.frame_vr: dict[str, np.ndarray] = {}
         self.frame_dnu_c: dict[str, np.ndarray] = {}
         self._zero_a = np.zeros(nv)
+        self._zero6 = np.zeros(6)
         self.q = None
         self.v = None
         self.t = 0.0
@@ -104,35 +112,53 @@ class FluidContext:
         dnu[:3] = R.T @ duw - _cross(vel[3:], ub)
         return vr, dnu
 
+    def update_jacobians(self, q: np.ndarray) -> None:
+        """Recompute only the placements and Jacobians at ``q`` (enough for ``mass``)."""
+        model, data = self.model, self.data
+        self.q = q
+        pin.computeJointJacobians(model, data, q)
+        LOCAL = pin.LOCAL
+        for k, fid in enumerate(self.center_ids):
+            self.J[k] = pin.getFrameJacobian(model, data, fid, LOCAL)
+        for name, fid in self.frame_ids.items():
+            self.frame_J[name] = pin.getFrameJacobian(model, data, fid, LOCAL)
+
     def update(self, q: np.ndarray, v: np.ndarray, t: float) -> None:
         """Recompute every cached quantity at ``(q [nq], v [nv], t [s])``."""
         model, data = self.model, self.data
         self.q, self.v, self.t = q, v, t
         pin.forwardKinematics(model, data, q, v, self._zero_a)
-        pin.computeJointJacobians(model, data, q)
+        pin.computeJointJacobians(model, data)
+        LOCAL = pin.LOCAL
         uw = self.current.velocity(t)
         duw = self.current.acceleration(t)
         still = not (uw.any() or duw.any())
-        for k, jid in enumerate(self.joint_ids):
-            X = self._X[k]
-            self.J[k] = X @ pin.getJointJacobian(model, data, jid, pin.LOCAL)
-            self.vel[k] = X @ data.v[jid].vector
-            self.bias[k] = X @ data.a[jid].vector
-            self.R[k] = data.oMi[jid].rotation
-            if still:
-                self.vr[k] = self.vel[k]
-                self.dnu_c[k] = 0.0
-            else:
+        self.still = still
+        for k, fid in enumerate(self.center_ids):
+            oMf = pin.updateFramePlacement(model, data, fid)
+            self.J[k] = pin.getFrameJacobian(model, data, fid, LOCAL)
+            self.vel[k] = pin.getFrameVelocity(model, data, fid, LOCAL).vector
+            self.bias[k] = pin.getFrameAcceleration(model, data, fid, LOCAL).vector
+            self.R[k] = oMf.rotation
+        if still:
+            self.vr = self.vel
+            self.dnu_c[:] = 0.0
+        else:
+            self.vr = self.vel.copy()
+            for k in range(self.n_links):
                 self.vr[k], self.dnu_c[k] = self._relative(self.R[k], self.vel[k], uw, duw)
         for name, fid in self.frame_ids.items():
-            pin.updateFramePlacement(model, data, fid)
-            self.frame_J[name] = pin.getFrameJacobian(model, data, fid, pin.LOCAL)
-            vel = pin.getFrameVelocity(model, data, fid, pin.LOCAL).vector
+            oMf = pin.updateFramePlacement(model, data, fid)
+            self.frame_J[name] = pin.getFrameJacobian(model, data, fid, LOCAL)
+            vel = pin.getFrameVelocity(model, data, fid, LOCAL).vector
             self.frame_vel[name] = vel
-            self.frame_bias[name] = pin.getFrameAcceleration(model, data, fid, pin.LOCAL).vector
-            R = data.oMf[fid].rotation
+            self.frame_bias[name] = pin.getFrameAcceleration(model, data, fid, LOCAL).vector
+            R = oMf.rotation
             self.frame_R[name] = R
-            self.frame_vr[name], self.frame_dnu_c[name] = self._relative(R, vel, uw, duw)
+            if still:
+                self.frame_vr[name], self.frame_dnu_c[name] = vel, self._zero6
+            else:
+                self.frame_vr[name], self.frame_dnu_c[name] = self._relative(R, vel, uw, duw)
 
     def generalized(self, wrenches: np.ndarray) -> np.ndarray:
         """Generalized force [N, N·m] of per-link wrenches, shape ``(n_links, 6)``.

@@ -34,12 +34,17 @@ class Buoyancy(ForceModel):
         self.enabled = True
 
     def buoyancy_forces(self, ctx: FluidContext) -> np.ndarray:
-        """Per-link wrenches in the centre frames [N], shape ``(n_links, 6)``."""
-        g = float(np.linalg.norm(ctx.model.gravity.linear))
-        up = -ctx.model.gravity.linear / g if g > 0 else np.zeros(3)
+        """Per-link wrenches in the centre frames [N], shape ``(n_links, 6)``.
+
+        The force is :math:`B_k R_k^T e_{up}`, at the centre of buoyancy (no moment there).
+        """
+        g_lin = ctx.model.gravity.linear
+        g = float(np.sqrt(g_lin @ g_lin))
         w = np.zeros((ctx.n_links, 6))
-        for k in range(ctx.n_links):
-            w[k, :3] = (self._rho * g * self._volumes[k]) * (ctx.R[k].T @ up)
+        if g > 0.0:
+            up = -g_lin / g
+            # R_k^T up for every link at once: (n, 3, 3)^T @ (3,)
+            w[:, :3] = (self._rho * g) * self._volumes[:, None] * (up @ ctx.R)
         return w
 
     def force(self, ctx: FluidContext, t: float) -> np.ndarray:  # noqa: D102

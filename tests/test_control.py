@@ -1,0 +1,251 @@
+"""TDE law, baselines and the closed-loop simulator: analytic and Lemma-1 checks."""
+
+from __future__ import annotations
+
+import example_robot_data as erd
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import biofish_pin as bf
+from biofish_pin import hydro
+from biofish_pin.control import (
+    ComputedTorquePD,
+    PDController,
+    TDEController,
+    lemma1_margin,
+    theorem1_report,
+)
+from biofish_pin.model import scale_inertias
+from biofish_pin.plant import Plant
+from biofish_pin.reference import ConstantReference, PaperReference, ReferenceSample, SinusoidReference
+from biofish_pin.simulation import Simulator
+
+Q0_PAPER = np.array([0.05, 0.4, 0.1, -0.5, -0.1, -0.4])
+
+
+def _fish_plants(root="euler", length=1.6, disturbance=True, nominal_scale=0.8):
+    p = hydro.load_hydro_params(length=length)
+    robot = bf.load(root, length=length)
+    dist = hydro.PaperDisturbance() if disturbance else None
+    plant = Plant(robot, hydro.default_water(p, disturbance=dist))
+    nominal = Plant(
+        bf.load(root, nominal_scale, length=length), hydro.default_water(p.scaled(nominal_scale))
+    )
+    return robot, plant, nominal
+
+
+def test_perfect_model_follows_linear_error_dynamics():
+    """M̄ = M, no disturbance, L = 1: the error follows ë + K_D ė + K_P e = 0 (analytic)."""
+    robot, plant, _ = _fish_plants(disturbance=False)
+    oracle = Plant(robot, hydro.default_water(hydro.load_hydro_params(length=1.6)))
+    kp, kd, dt = 18.0, 12.0, 1e-3
+    ctrl = TDEController(robot.model, kp=kp, kd=kd, dt=dt, inertia=oracle)
+    ref = PaperReference(robot.model)
+    q0 = bf.head_configuration(robot.model, Q0_PAPER)
+    res = Simulator(plant, ctrl, ref, dt_control=dt).run(q0, np.zeros(8), 4.0)
+    e0, de0 = res.error[0], res.error_rate[0]
+    r1, r2 = np.roots([1.0, kd, kp])
+    c2 = (de0 - r1 * e0) / (r2 - r1)
+    c1 = e0 - c2
+    t = res.t[:, None]
+    e_exact = c1 * np.exp(r1 * t) + c2 * np.exp(r2 * t)
+    # One-step delay and ZOH perturb the error by O(dt) relative to its scale; the
+    # first step has no estimate yet, which costs O(dt · |N|/M) in velocity.
+    scale = np.abs(e0).max() + np.abs(de0).max() / abs(r1)
+    assert np.abs(res.error - e_exact).max() < 20 * dt * scale
+
+
+def test_ring_buffer_uses_values_from_L_steps_back(rng):
+    """With L = 3 the law uses exactly τ and q̈̃ from three control steps back."""
+    model = bf.load("euler").model
+    n, dt, L = model.nv, 1e-3, 3
+    Mbar = np.diag(rng.uniform(1, 2, n))
+    ctrl = TDEController(model, kp=18, kd=12, dt=dt, inertia=Mbar, delay_steps=L)
+    qs = [rng.normal(size=n) * 0.1 for _ in range(10)]
+    vs = [rng.normal(size=n) for _ in range(10)]
+    refs = [ReferenceSample(rng.normal(size=n) * 0.1, rng.normal(size=n), rng.normal(size=n)) for _ in range(10)]
+    taus = []
+    for p in range(10):
+        taus.append(ctrl.step(qs[p], vs[p], refs[p], p * dt))
+    for p in range(10):
+        u = -12 * (vs[p] - refs[p].v) - 18 * (qs[p] - refs[p].q)
+        expected = Mbar @ u
+        if p >= L:  # entry p-L is complete once v(p-L+1) was measured
+            k = p - L
+            acc = (vs[k + 1] - vs[k]) / dt
+            expected = expected + taus[k] - Mbar @ (acc - refs[k].a)
+        np.testing.assert_allclose(taus[p], expected, rtol=1e-12, atol=1e-9)
+    tau_back, _ = ctrl.delayed_entry(3)
+    np.testing.assert_array_equal(tau_back, taus[9 - 3])
+
+
+@pytest.mark.parametrize("root", ["euler", "freeflyer"])
+def test_lemma1_holds_along_default_scenario(root):
+    """Default scenario (80 % nominal, paper disturbance): margin < 1 at every step, both roots."""
+    robot, plant, nominal = _fish_plants(root)
+    ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
+    gait = bf.gait.fit_tail_gait(hydro.load_hydro_params(length=1.6).gait, 1.6, (0.8, 1.0656, 1.6))
+    ref = PaperReference(robot.model, gait)
+    q0 = bf.head_configuration(robot.model, Q0_PAPER)
+    res = Simulator(plant, ctrl, ref, dt_control=1e-3).run(q0, np.zeros(8), 3.0)
+    assert np.all(np.isfinite(res.lemma1))
+    assert res.lemma1.max() < 1.0
+    # all coefficients at 80 %: M̄ = 0.8 M exactly, so the margin is 0.2
+    np.testing.assert_allclose(res.lemma1, 0.2, atol=1e-9)
+
+
+@pytest.mark.parametrize(("s", "stable"), [(0.2, True), (1.5, True), (1.9, True), (2.2, False), (3.0, False)])
+def test_lemma1_boundary_by_simulation(s, stable):
+    """M̄ = s·M: margin |s − 1|; bounded for s < 2, dedicated divergence error for s > 2."""
+    robot, plant, _ = _fish_plants()
+    oracle = Plant(robot, hydro.default_water(hydro.load_hydro_params(length=1.6)))
+    ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=lambda q: s * oracle.mass_matrix(q))
+    ref = PaperReference(robot.model)
+    q0 = bf.head_configuration(robot.model, Q0_PAPER)
+    sim = Simulator(plant, ctrl, ref, dt_control=1e-3, divergence_bound=100.0)
+    if stable:
+        res = sim.run(q0, np.zeros(8), 3.0)
+        np.testing.assert_allclose(res.lemma1, abs(s - 1), atol=1e-9)
+        assert np.abs(res.error[-500:]).max() < 0.05
+    else:
+        with pytest.raises(bf.SimulationDiverged) as info:
+            sim.run(q0, np.zeros(8), 3.0)
+        partial = info.value.result
+        assert 0 < len(partial) < 3001 and info.value.step == len(partial)
+        np.testing.assert_allclose(partial.lemma1[:-1], abs(s - 1), atol=1e-9)
+        assert info.value.time == pytest.approx(partial.t[-1] + 1e-3)
+
+
+def _arm_setup(name):
+    robot = erd.load(name)
+    model = robot.model
+    plant = Plant(model)
+    nominal = Plant(scale_inertias(model, 0.8))
+    q0 = pin.neutral(model)
+    if name == "ur5":
+        q0 = np.array([0.0, -1.0, 1.0, -0.5, 0.3, 0.0])
+    ref = SinusoidReference(model, q0, 0.3, 0.8)
+    return model, plant, nominal, q0, ref
+
+
+@pytest.mark.parametrize("name", ["ur5", "iris"])
+def test_tde_and_ctc_track_on_example_robots(name):
+    """TDE (80 % nominal) and CTC-PD (exact nominal) track a smooth reference on ur5 and iris."""
+    model, plant, nominal, q0, ref = _arm_setup(name)
+    tde = TDEController(model, kp=18, kd=12, dt=1e-3, inertia=nominal)
+    res = Simulator(plant, tde, ref, dt_control=1e-3).run(q0, np.zeros(model.nv), 6.0)
+    assert np.abs(res.error[-1000:]).max() < 1e-3
+    ctc = ComputedTorquePD(model, kp=20, kv=30, nominal=plant)
+    res = Simulator(plant, ctc, ref, dt_control=1e-3, dt_plant=2.5e-4).run(q0, np.zeros(model.nv), 6.0)
+    assert np.abs(res.error[-1000:]).max() < 1e-3
+
+
+def test_pd_regulates_ur5_without_gravity():
+    """Plain PD brings a gravity-free ur5 to a constant set point."""
+    robot = erd.load("ur5")
+    model = robot.model.copy()
+    model.gravity = pin.Motion.Zero()
+    plant = Plant(model)
+    target = np.array([0.3, -0.8, 0.9, -0.4, 0.2, 0.1])
+    ctrl = PDController(model, kp=50, kd=10)
+    res = Simulator(plant, ctrl, ConstantReference(model, target), dt_control=1e-3).run(
+        pin.neutral(model), np.zeros(6), 6.0
+    )
+    assert np.abs(res.error[-1]).max() < 1e-3
+
+
+def test_seeded_determinism():
+    """Two noisy TDE runs with the same seed are bitwise identical; another seed differs."""
+    robot, plant, nominal = _fish_plants()
+    ref = PaperReference(robot.model)
+    q0 = bf.head_configuration(robot.model, Q0_PAPER)
+
+    def run(seed):
+        ctrl = TDEController(
+            robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal, noise_q=1e-5, noise_v=1e-4,
+            filter_time_constant=5e-3, seed=seed,
+        )  # fmt: skip
+        return Simulator(plant, ctrl, ref, dt_control=1e-3).run(q0, np.zeros(8), 0.5)
+
+    a, b, c = run(7), run(7), run(8)
+    for name in ("q", "v", "tau", "lemma1"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    assert not np.array_equal(a.tau, c.tau)
+
+
+def test_position_estimator_and_rk4_track():
+    """The second-difference estimator on an RK4 plant tracks like the default (velocity, semi-implicit)."""
+    robot, plant, nominal = _fish_plants()
+    ref = PaperReference(robot.model)
+    q0 = bf.head_configuration(robot.model, Q0_PAPER)
+    runs = []
+    for estimator, integrator in (("position", "rk4"), ("velocity", "semi_implicit")):
+        ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal, estimator=estimator)
+        sim = Simulator(plant, ctrl, ref, dt_control=1e-3, integrator=integrator)
+        runs.append(sim.run(q0, np.zeros(8), 3.0))
+    e_pos, e_vel = runs[0].error[:, :6], runs[1].error[:, :6]
+    assert np.abs(e_pos - e_vel).max() < 0.02 * np.abs(e_vel).max()
+    assert np.abs(e_pos[-1]).max() < 0.02 * np.abs(e_pos[0]).max()
+
+
+def test_theorem1_error_enters_bound():
+    """Theorem 1 on a TDE run: Θ solves the Lyapunov equation and the error enters the bound."""
+    robot, plant, nominal = _fish_plants()
+    ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
+    ref = PaperReference(robot.model)
+    q0 = bf.head_configuration(robot.model, Q0_PAPER)
+    res = Simulator(plant, ctrl, ref, dt_control=1e-3).run(q0, np.zeros(8), 4.0)
+    rep = theorem1_report(res, 18, 12, skip=0.01)
+    K = bf.control.closed_loop_matrix(18, 12, 8)
+    np.testing.assert_allclose(K.T @ rep.Theta + rep.Theta @ K, -np.eye(16), atol=1e-10)
+    assert rep.entered and rep.entry_time is not None and rep.entry_time < 4.0
+    assert rep.error_norm[-1] <= rep.bound
+
+
+def test_bad_inputs_typed():
+    """Wrong-shaped state/gains, negative gains, L < 1, non-finite dt: typed errors."""
+    model = bf.load("euler").model
+    M = np.eye(8)
+    with pytest.raises(bf.DimensionError, match="kp"):
+        TDEController(model, kp=np.ones(3), kd=12, dt=1e-3, inertia=M)
+    with pytest.raises(bf.InvalidParameterError, match="kd"):
+        TDEController(model, kp=18, kd=-1.0, dt=1e-3, inertia=M)
+    with pytest.raises(bf.InvalidParameterError, match="delay_steps"):
+        TDEController(model, kp=18, kd=12, dt=1e-3, inertia=M, delay_steps=0)
+    with pytest.raises(bf.InvalidParameterError, match="dt"):
+        TDEController(model, kp=18, kd=12, dt=float("nan"), inertia=M)
+    with pytest.raises(bf.DimensionError, match="inertia"):
+        TDEController(model, kp=18, kd=12, dt=1e-3, inertia=np.eye(3))
+    ctrl = TDEController(model, kp=18, kd=12, dt=1e-3, inertia=M)
+    ref = ReferenceSample(np.zeros(8), np.zeros(8), np.zeros(8))
+    with pytest.raises(bf.DimensionError, match="q"):
+        ctrl.step(np.zeros(9), np.zeros(8), ref, 0.0)
+    plant = Plant(model)
+    with pytest.raises(bf.InvalidParameterError, match="dt_plant"):
+        Simulator(plant, ctrl, ConstantReference(model, np.zeros(8)), dt_control=1e-3, dt_plant=3e-4)
+    with pytest.raises(bf.InvalidParameterError, match="dt_control"):
+        Simulator(plant, ctrl, ConstantReference(model, np.zeros(8)), dt_control=float("inf"))
+
+
+def test_lemma1_margin_scaled():
+    """‖M⁻¹(sM) − I‖ = |s − 1| on random SPD matrices."""
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(8, 8))
+    M = A @ A.T + 8 * np.eye(8)
+    for s in (0.2, 0.8, 1.5, 2.5):
+        assert lemma1_margin(M, s * M) == pytest.approx(abs(s - 1), abs=1e-12)
+
+
+def test_result_exports(tmp_path):
+    """Results export to .npz and to a pandas DataFrame with time first."""
+    robot, plant, nominal = _fish_plants()
+    ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
+    res = Simulator(plant, ctrl, PaperReference(robot.model), dt_control=1e-3).run(
+        bf.head_configuration(robot.model, Q0_PAPER), np.zeros(8), 0.2
+    )
+    data = np.load(res.to_npz(tmp_path / "r.npz"))
+    assert data["q"].shape == (201, 8) and data["t"].shape == (201,)
+    df = res.to_dataframe()
+    assert len(df) == 201 and "tau_0" in df.columns and df.index.name == "t"
+    assert res.head_error().shape == (201, 6)
