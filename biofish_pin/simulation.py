@@ -28,7 +28,7 @@ from .control.lemma import lemma1_margin
 from .control.tde import TDEController
 from .exceptions import InvalidParameterError, SimulationDiverged
 from .integrators import get_integrator
-from .model import head_pose
+from .model import PAPER_ORDER, head_pose, is_euler_root
 from .plant import Plant
 from .reference import Reference
 
@@ -72,19 +72,22 @@ class SimulationResult:
 
         Pose minus reference pose, with angles wrapped to (−π, π]; the same for both roots.
         """
-        pose = np.array([head_pose(self.model, q) for q in self.q])
-        ref = np.array([head_pose(self.model, q) for q in self.q_ref])
-        err = pose - ref
+        err = self.head_pose() - self.head_pose_ref()
         err[:, 3:] = (err[:, 3:] + np.pi) % (2 * np.pi) - np.pi
         return err
 
+    def _poses(self, qs: np.ndarray) -> np.ndarray:
+        if is_euler_root(self.model):
+            return qs[:, PAPER_ORDER]
+        return np.array([head_pose(self.model, q) for q in qs])
+
     def head_pose(self) -> np.ndarray:
         """Head pose in paper order, ``(N, 6)``."""
-        return np.array([head_pose(self.model, q) for q in self.q])
+        return self._poses(self.q)
 
     def head_pose_ref(self) -> np.ndarray:
         """Reference head pose in paper order, ``(N, 6)``."""
-        return np.array([head_pose(self.model, q) for q in self.q_ref])
+        return self._poses(self.q_ref)
 
     def arrays(self) -> dict[str, np.ndarray]:
         """All arrays by name."""

@@ -32,10 +32,6 @@ def spatial_cross_force(v: np.ndarray, f: np.ndarray) -> np.ndarray:
     return out
 
 
-_I1 = np.array([1, 2, 0])
-_I2 = np.array([2, 0, 1])
-
-
 class AddedMass(ForceModel):
     """Per-link 6×6 added mass with its Coriolis/centripetal term.
 
@@ -56,16 +52,23 @@ class AddedMass(ForceModel):
         """Per-link wrenches at zero generalized acceleration [N, N·m], ``(n_links, 6)``."""
         n = ctx.n_links
         vr = ctx.vr
-        h = (self._block @ vr.reshape(-1)).reshape(n, 6)  # momentum M_A ν_r per link
+        h = self._block @ vr.reshape(-1)  # momentum M_A ν_r, stacked
         acc = ctx.bias if ctx.still else ctx.bias - ctx.dnu_c
-        w = (self._block @ acc.reshape(-1)).reshape(n, 6)
-        # ν ×* h = [ω × h_lin; ω × h_ang + u × h_lin], the 3n cross products in one go
-        a = np.concatenate([vr[:, 3:], vr[:, 3:], vr[:, :3]])
-        b = np.concatenate([h[:, :3], h[:, 3:], h[:, :3]])
-        c = a[:, _I1] * b[:, _I2] - a[:, _I2] * b[:, _I1]
-        w[:, :3] += c[:n]
-        w[:, 3:] += c[n : 2 * n] + c[2 * n :]
-        return -w
+        w = self._block @ acc.reshape(-1)
+        # ν ×* h = [ω × h_lin; ω × h_ang + u × h_lin]: on 3-vectors plain floats beat NumPy calls
+        c = [0.0] * (6 * n)
+        V, H = vr.reshape(-1).tolist(), h.tolist()
+        for k in range(0, 6 * n, 6):
+            u0, u1, u2, w0, w1, w2 = V[k : k + 6]
+            f0, f1, f2, m0, m1, m2 = H[k : k + 6]
+            c[k] = w1 * f2 - w2 * f1
+            c[k + 1] = w2 * f0 - w0 * f2
+            c[k + 2] = w0 * f1 - w1 * f0
+            c[k + 3] = w1 * m2 - w2 * m1 + u1 * f2 - u2 * f1
+            c[k + 4] = w2 * m0 - w0 * m2 + u2 * f0 - u0 * f2
+            c[k + 5] = w0 * m1 - w1 * m0 + u0 * f1 - u1 * f0
+        w += c
+        return -w.reshape(n, 6)
 
     def force(self, ctx: FluidContext, t: float) -> np.ndarray:  # noqa: D102
         return ctx.generalized(self.wrenches(ctx))

@@ -43,8 +43,12 @@ class Buoyancy(ForceModel):
         w = np.zeros((ctx.n_links, 6))
         if g > 0.0:
             up = -g_lin / g
-            # R_k^T up for every link at once: (n, 3, 3)^T @ (3,)
-            w[:, :3] = (self._rho * g) * self._volumes[:, None] * (up @ ctx.R)
+            coef = (self._rho * g) * self._volumes
+            if up[0] == 0.0 and up[1] == 0.0:
+                # vertical gravity: R_k^T e_z is the third row of each R_k
+                w[:, :3] = (coef * up[2])[:, None] * ctx.R[:, 2, :]
+            else:
+                w[:, :3] = coef[:, None] * np.einsum("kij,i->kj", ctx.R, up)
         return w
 
     def force(self, ctx: FluidContext, t: float) -> np.ndarray:  # noqa: D102
