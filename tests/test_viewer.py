@@ -1,0 +1,134 @@
+"""meshcat viewer: a live headless server and the offline HTML replay, checked in a real browser."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import tempfile
+
+import numpy as np
+import pytest
+
+from biofish_pin.scenario import PaperScenario, build
+from biofish_pin.viewer import FishViewer, MeshcatServer, ViewerError, fin_forces
+
+pytestmark = pytest.mark.browser
+
+CHROMIUM_FLAGS = [
+    "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
+    "--use-angle=swiftshader", "--disable-background-networking", "--disable-component-update",
+    "--disable-sync", "--no-first-run", "--window-size=800,600",
+]  # fmt: skip
+
+
+def _install_chromium() -> str | None:
+    path = shutil.which("chromium")
+    if path:
+        return path
+    if os.geteuid() != 0 or not shutil.which("apt-get"):
+        return None
+    env = dict(os.environ, DEBIAN_FRONTEND="noninteractive")
+    subprocess.run(["apt-get", "update", "-qq"], env=env, capture_output=True, timeout=600)
+    subprocess.run(["apt-get", "install", "-y", "-qq", "chromium"], env=env, capture_output=True, timeout=1200)
+    return shutil.which("chromium")
+
+
+@pytest.fixture(scope="module")
+def chromium():
+    """Debian's chromium, installed when missing (skip only if that is impossible)."""
+    path = _install_chromium()
+    if path is None:
+        pytest.skip("chromium is not installed and cannot be installed here (needs root and apt-get)")
+    return path
+
+
+@pytest.fixture(scope="module")
+def swim():
+    """A 3 s TDE run of the paper-scale scenario and its fin forces."""
+    setup = build(PaperScenario(duration=3.0))
+    res = setup.simulator("tde").run(setup.q0, setup.v0, 3.0)
+    return setup, res, fin_forces(setup, res)
+
+
+def _screenshot(chromium, url, out, budget_ms):
+    cmd = [chromium, *CHROMIUM_FLAGS, f"--user-data-dir={tempfile.mkdtemp()}",
+           f"--virtual-time-budget={budget_ms}", f"--screenshot={out}", url]  # fmt: skip
+    subprocess.run(cmd, capture_output=True, timeout=180, check=True)
+    import matplotlib.image
+
+    return matplotlib.image.imread(str(out))[..., :3]
+
+
+def _fish_share(img):
+    """(fish pixels / all pixels, fish pixels / pixels differing from meshcat's background).
+
+    meshcat's background is the grey vertical gradient plus its grey grid and
+    black controls bar: a pixel differs from it when it is off its row's median
+    colour and chromatic.  What differs is the fish (blue body, orange fin) and
+    the thin red/green path lines.
+    """
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    fish = ((b - r) > 0.2) | (((r - b) > 0.3) & (g > 0.25))
+    background = np.median(img, axis=1, keepdims=True)
+    chromatic = (img.max(axis=2) - img.min(axis=2)) > 0.15
+    differs = (np.abs(img - background).max(axis=2) > 0.08) & chromatic
+    return fish.mean(), (fish & differs).sum() / max(differs.sum(), 1)
+
+
+def _check_pictures(a, b):
+    frac, share = _fish_share(a)
+    assert frac > 0.02, f"the fish covers only {frac:.2%} of the view"
+    assert share > 0.6, f"the fish is only {share:.0%} of what differs from the background"
+    moved = (np.abs(a - b).max(axis=2) > 0.1).mean()
+    assert moved > 0.002, f"two animation times look the same ({moved:.3%} of the pixels changed)"
+
+
+def test_offline_html_replay_in_browser(chromium, swim, tmp_path):
+    """The offline HTML replay renders the fish and animates by itself."""
+    setup, res, force = swim
+    with FishViewer(setup.robot, length=setup.scenario.length) as viewer:
+        frames = viewer.animate(res, fin_force=force)
+        html = viewer.save_html(tmp_path / "replay.html")
+    assert frames > 50
+    text = html.read_text()
+    assert "MeshCat.Viewer" in text and "http://" not in text.split("<script>")[0]
+    a = _screenshot(chromium, html.as_uri(), tmp_path / "a.png", 800)
+    b = _screenshot(chromium, html.as_uri(), tmp_path / "b.png", 2500)
+    _check_pictures(a, b)
+
+
+def test_live_headless_server_in_browser(chromium, swim, tmp_path):
+    """The live server on 127.0.0.1 serves the scene and the animation plays."""
+    setup, res, _ = swim
+    with FishViewer(setup.robot, length=setup.scenario.length) as viewer:
+        viewer.animate(res)
+        assert viewer.url.startswith("http://127.0.0.1:")
+        a = _screenshot(chromium, viewer.url, tmp_path / "a.png", 800)
+        b = _screenshot(chromium, viewer.url, tmp_path / "b.png", 2500)
+        proc = viewer.server.proc
+    _check_pictures(a, b)
+    assert proc.poll() is not None, "the server process outlived the viewer"
+
+
+def test_busy_port_is_a_clear_error():
+    """Asking for a busy port raises ViewerError naming it; without a port the next free one is used."""
+    first = MeshcatServer()
+    try:
+        with pytest.raises(ViewerError, match=str(first.port)):
+            MeshcatServer(port=first.port)
+        second = MeshcatServer()
+        assert second.port != first.port
+        second.close()
+    finally:
+        first.close()
+
+
+def test_cli_view_html_no_serve(tmp_path):
+    """`biofish view --html FILE --no-serve` writes the replay and exits."""
+    from biofish_pin.cli import main
+
+    out = tmp_path / "replay.html"
+    assert main(["view", "--duration", "1", "--html", str(out), "--no-serve"]) == 0
+    assert out.stat().st_size > 100_000
+    assert main(["view", "--no-serve"]) == 2
