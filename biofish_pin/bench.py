@@ -41,7 +41,10 @@ def run_benchmark(duration: float = 3.0, repeat: int = 3, log_lemma1: bool = Tru
     q, v = setup.q0, np.full(model.nv, 0.1)
     tau = np.ones(model.nv)
     number = 20000
-    aba = min(timeit.repeat(lambda: pin.aba(model, data, q, v, tau), number=number, repeat=repeat)) / number
+    aba = (
+        min(timeit.repeat(lambda: pin.aba(model, data, q, v, tau), number=number, repeat=repeat))
+        / number
+    )
     us_step = best / n * 1e6
     return {
         "steps_per_second": n / best,

@@ -36,9 +36,11 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--root", choices=("euler", "freeflyer"), default="euler")
     r.add_argument("--vehicle", choices=("paper-scale", "fish"), default="paper-scale")
     r.add_argument(
-        "--compare", choices=("fish", "paper-scale", "none"), default="fish",
+        "--compare",
+        choices=("fish", "paper-scale", "none"),
+        default="fish",
         help="second vehicle reported as extra Table III columns (default: fish)",
-    )  # fmt: skip
+    )
     r.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
     r.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout")
 
@@ -47,7 +49,9 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--no-lemma1", action="store_true", help="do not log the Lemma-1 margin")
     b.add_argument("--json", action="store_true")
 
-    v = sub.add_parser("view", help="meshcat visualisation (served headless) or offline HTML replay")
+    v = sub.add_parser(
+        "view", help="meshcat visualisation (served headless) or offline HTML replay"
+    )
     v.add_argument("--controller", choices=("tde", "ctc-pd"), default="tde")
     v.add_argument("--duration", type=_positive, default=20.0)
     v.add_argument("--vehicle", choices=("paper-scale", "fish"), default="paper-scale")
@@ -64,10 +68,15 @@ def _reproduce(args) -> int:
     from .scenario import PaperScenario
 
     scenario = PaperScenario(
-        vehicle=args.vehicle, root=args.root, tail=args.tail, nominal_scale=args.nominal_scale,
+        vehicle=args.vehicle,
+        root=args.root,
+        tail=args.tail,
+        nominal_scale=args.nominal_scale,
         duration=args.duration,
-    )  # fmt: skip
-    controllers = ("tde", "ctc_pd") if args.controller == "both" else (args.controller.replace("-", "_"),)
+    )
+    controllers = (
+        ("tde", "ctc_pd") if args.controller == "both" else (args.controller.replace("-", "_"),)
+    )
     compare = None if args.compare == "none" else args.compare
     t0 = time.perf_counter()
     res = reproduce(args.out, scenario, controllers, compare, workers=max(1, args.workers))

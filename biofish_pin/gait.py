@@ -58,7 +58,9 @@ def body_wave(gait: GaitParams, length: float, x: np.ndarray, t: np.ndarray) -> 
     return env * np.sin(k * np.asarray(x) - w * np.asarray(t))
 
 
-def fit_tail_gait(gait: GaitParams, length: float, stations: tuple[float, float, float]) -> TailGait:
+def fit_tail_gait(
+    gait: GaitParams, length: float, stations: tuple[float, float, float]
+) -> TailGait:
     """Fit the two tail joints to the body wave.
 
     Args:

@@ -61,8 +61,17 @@ def get_integrator(name: str):
     raise InvalidParameterError("integrator", name, f"one of {INTEGRATORS}")
 
 
-def integrate_open_loop(plant, q0, v0, duration: float, dt: float, tau=None, integrator="rk4",
-                        t0: float = 0.0, callback=None):
+def integrate_open_loop(
+    plant,
+    q0,
+    v0,
+    duration: float,
+    dt: float,
+    tau=None,
+    integrator="rk4",
+    t0: float = 0.0,
+    callback=None,
+):
     """Integrate the plant under a constant or time-varying torque; return ``(t, q, v)``.
 
     Args:

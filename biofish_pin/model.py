@@ -167,13 +167,17 @@ def load(
         package_dirs = [str(path.parent)]
         # Meshes are referenced relative to the URDF's directory.
         xml_abs = xml.replace('filename="meshes/', f'filename="{path.parent}/meshes/')
-        collision = pin.buildGeomFromUrdfString(model, xml_abs, pin.COLLISION, package_dirs=package_dirs)
+        collision = pin.buildGeomFromUrdfString(
+            model, xml_abs, pin.COLLISION, package_dirs=package_dirs
+        )
         visual = pin.buildGeomFromUrdfString(model, xml_abs, pin.VISUAL, package_dirs=package_dirs)
     except (RuntimeError, ValueError) as err:
         raise ModelLoadError(path, str(err)) from err
     missing = [n for n in (*TAIL_JOINTS,) if not model.existJointName(n)]
     if missing or not model.existFrame(TRAILING_EDGE):
-        raise ModelLoadError(path, f"not a biofish description (missing {missing or TRAILING_EDGE})")
+        raise ModelLoadError(
+            path, f"not a biofish description (missing {missing or TRAILING_EDGE})"
+        )
     if scale != 1.0:
         model = scale_inertias(model, scale)
     return pin.RobotWrapper(model, collision, visual)
@@ -188,7 +192,9 @@ def scale_inertias(model: pin.Model, scale: float) -> pin.Model:
     out = model.copy()
     for i in range(1, out.njoints):
         inertia = out.inertias[i]
-        out.inertias[i] = pin.Inertia(scale * inertia.mass, inertia.lever.copy(), scale * inertia.inertia)
+        out.inertias[i] = pin.Inertia(
+            scale * inertia.mass, inertia.lever.copy(), scale * inertia.inertia
+        )
     return out
 
 
@@ -214,7 +220,9 @@ def head_pose(model: pin.Model, q: np.ndarray) -> np.ndarray:
     return np.concatenate([oMh.translation, pin.rpy.matrixToRpy(oMh.rotation)])
 
 
-def head_configuration(model: pin.Model, pose: np.ndarray, tail: np.ndarray | None = None) -> np.ndarray:
+def head_configuration(
+    model: pin.Model, pose: np.ndarray, tail: np.ndarray | None = None
+) -> np.ndarray:
     """Return ``q`` for a head pose in the paper's order and tail angles [rad].
 
     Inverse of :func:`head_pose` (for either root).

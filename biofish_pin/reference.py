@@ -46,7 +46,7 @@ class ConstantReference(Reference):
     def __init__(self, model: pin.Model, q: np.ndarray) -> None:
         self._s = ReferenceSample(np.asarray(q, float), np.zeros(model.nv), np.zeros(model.nv))
 
-    def sample(self, t: float) -> ReferenceSample:  # noqa: D102
+    def sample(self, t: float) -> ReferenceSample:
         return self._s
 
 
@@ -65,7 +65,7 @@ class SinusoidReference(Reference):
         self.w = np.broadcast_to(np.asarray(omega, float), (model.nv,)).copy()
         self.ph = np.broadcast_to(np.asarray(phase, float), (model.nv,)).copy()
 
-    def sample(self, t: float) -> ReferenceSample:  # noqa: D102
+    def sample(self, t: float) -> ReferenceSample:
         arg = self.w * t + self.ph
         dq = self.A * np.sin(arg)
         q = pin.integrate(self.model, self.q0, dq)
@@ -112,7 +112,7 @@ class PaperReference(Reference):
         s, c = np.sin(self.w * t), np.cos(self.w * t)
         return self.A * s, self.A * self.w * c, -self.A * self.w**2 * s
 
-    def sample(self, t: float) -> ReferenceSample:  # noqa: D102
+    def sample(self, t: float) -> ReferenceSample:
         pose, rate, acc = self.head(t)
         if self.tail is None:
             th = dth = ddth = np.zeros(2)
@@ -130,5 +130,5 @@ class FunctionReference(Reference):
     def __init__(self, fn: Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]):
         self._fn = fn
 
-    def sample(self, t: float) -> ReferenceSample:  # noqa: D102
+    def sample(self, t: float) -> ReferenceSample:
         return ReferenceSample(*self._fn(t))

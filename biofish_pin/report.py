@@ -35,7 +35,9 @@ def _fmt(x) -> str:
     return str(x)
 
 
-def table3(summaries: dict[str, dict[str, dict]], headline: str) -> tuple[list[str], list[list[str]]]:
+def table3(
+    summaries: dict[str, dict[str, dict]], headline: str
+) -> tuple[list[str], list[list[str]]]:
     """Header and rows of Table III: the paper's numbers and ours side by side.
 
     Args:
@@ -67,10 +69,17 @@ def verdict(summary: dict[str, dict]) -> list[str]:
     lines = []
     lines.append(
         "convergence time: TDE "
-        + ("beats" if better_time(tde["convergence_time_s"], ctc["convergence_time_s"]) else "does not beat")
+        + (
+            "beats"
+            if better_time(tde["convergence_time_s"], ctc["convergence_time_s"])
+            else "does not beat"
+        )
         + " CTC-PD"
     )
-    for key, name in (("linear_residual_bound_m", "linear"), ("angular_residual_bound_rad", "angular")):
+    for key, name in (
+        ("linear_residual_bound_m", "linear"),
+        ("angular_residual_bound_rad", "angular"),
+    ):
         ratio = ctc[key] / tde[key] if tde[key] > 0 else float("inf")
         lines.append(f"{name} residual bound: CTC-PD / TDE = {ratio:.3g}x")
     return lines
@@ -125,9 +134,21 @@ def figures(out: Path, results: dict, title_suffix: str = "") -> list[Path]:
     paths.append(p)
     specs = (
         ("tde", (0, 1, 2), "fig3_tde_linear_error.png", "Fig. 3 — linear error, TDE", "[m]"),
-        ("ctc_pd", (0, 1, 2), "fig4_ctcpd_linear_error.png", "Fig. 4 — linear error, CTC-PD", "[m]"),
+        (
+            "ctc_pd",
+            (0, 1, 2),
+            "fig4_ctcpd_linear_error.png",
+            "Fig. 4 — linear error, CTC-PD",
+            "[m]",
+        ),
         ("tde", (3, 4, 5), "fig5_tde_angular_error.png", "Fig. 5 — angular error, TDE", "[rad]"),
-        ("ctc_pd", (3, 4, 5), "fig6_ctcpd_angular_error.png", "Fig. 6 — angular error, CTC-PD", "[rad]"),
+        (
+            "ctc_pd",
+            (3, 4, 5),
+            "fig6_ctcpd_angular_error.png",
+            "Fig. 6 — angular error, CTC-PD",
+            "[rad]",
+        ),
     )
     for name, cols, fname, title, unit in specs:
         if name not in results:

@@ -76,7 +76,9 @@ def reproduce(
     summaries: dict[str, dict] = {v: {} for v in scenarios}
     by_vehicle: dict[str, dict] = {v: {} for v in scenarios}
     for (s, c), o in zip(jobs, outcomes, strict=True):
-        summaries[s.vehicle][c] = metrics.summarize(o.result, window=s.residual_window, diverged=o.diverged)
+        summaries[s.vehicle][c] = metrics.summarize(
+            o.result, window=s.residual_window, diverged=o.diverged
+        )
         if o.diverged:
             summaries[s.vehicle][c]["divergence"] = o.divergence
             log(f"  {s.vehicle} {c}: DIVERGED ({o.divergence})")

@@ -47,9 +47,17 @@ TABLE_I_Q0 = (0.05, 0.4, 0.1, -0.5, -0.1, -0.4)
 
 #: The paper's Table III.
 PAPER_TABLE_III = {
-    "tde": {"convergence_time_s": 7.86, "linear_residual_bound_m": 5.99e-4, "angular_residual_bound_rad": 2.53e-4},
-    "ctc_pd": {"convergence_time_s": 12.16, "linear_residual_bound_m": 6.6e-3, "angular_residual_bound_rad": 7.79e-4},
-}  # fmt: skip
+    "tde": {
+        "convergence_time_s": 7.86,
+        "linear_residual_bound_m": 5.99e-4,
+        "angular_residual_bound_rad": 2.53e-4,
+    },
+    "ctc_pd": {
+        "convergence_time_s": 12.16,
+        "linear_residual_bound_m": 6.6e-3,
+        "angular_residual_bound_rad": 7.79e-4,
+    },
+}
 
 CONTROLLERS = ("tde", "ctc_pd")
 TAILS = ("beating", "locked")
@@ -143,7 +151,9 @@ class ScenarioSetup:
         """The Table II controller ``"tde"`` or ``"ctc_pd"``."""
         s, model = self.scenario, self.robot.model
         if name == "tde":
-            return TDEController(model, kp=s.tde_kp, kd=s.tde_kd, dt=s.dt_control, inertia=self.nominal)
+            return TDEController(
+                model, kp=s.tde_kp, kd=s.tde_kd, dt=s.dt_control, inertia=self.nominal
+            )
         if name == "ctc_pd":
             return ComputedTorquePD(model, kp=s.ctc_kp, kv=s.ctc_kv, nominal=self.nominal)
         raise InvalidParameterError("controller", name, f"one of {CONTROLLERS}")
@@ -152,9 +162,12 @@ class ScenarioSetup:
         """A simulator of the true plant under controller ``name``."""
         s = self.scenario
         return Simulator(
-            self.plant, self.controller(name), self.reference, dt_control=s.dt_control,
+            self.plant,
+            self.controller(name),
+            self.reference,
+            dt_control=s.dt_control,
             integrator=s.integrator,
-        )  # fmt: skip
+        )
 
 
 def tail_stations(robot: pin.RobotWrapper) -> tuple[float, float, float]:
@@ -166,7 +179,9 @@ def tail_stations(robot: pin.RobotWrapper) -> tuple[float, float, float]:
     x1 = data.oMi[model.getJointId(TAIL_JOINTS[0])].translation[0]
     x2 = data.oMi[model.getJointId(TAIL_JOINTS[1])].translation[0]
     x3 = data.oMf[model.getFrameId(TRAILING_EDGE)].translation[0]
-    nose = -x1  # the head is symmetric about its frame: the nose is as far ahead as joint 1 is behind
+    nose = (
+        -x1
+    )  # the head is symmetric about its frame: the nose is as far ahead as joint 1 is behind
     return (nose - x1, nose - x2, nose - x3)
 
 
@@ -197,7 +212,9 @@ class RunOutcome:
     divergence: str | None = None
 
 
-def run_controller(scenario: PaperScenario, name: str, *, progress: bool | None = None) -> RunOutcome:
+def run_controller(
+    scenario: PaperScenario, name: str, *, progress: bool | None = None
+) -> RunOutcome:
     """Run controller ``name`` on the scenario; divergence is recorded, not raised."""
     setup = build(scenario)
     sim = setup.simulator(name)

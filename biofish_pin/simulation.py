@@ -91,7 +91,19 @@ class SimulationResult:
 
     def arrays(self) -> dict[str, np.ndarray]:
         """All arrays by name."""
-        names = ("t", "q", "v", "a", "tau", "q_ref", "v_ref", "a_ref", "error", "error_rate", "lemma1")
+        names = (
+            "t",
+            "q",
+            "v",
+            "a",
+            "tau",
+            "q_ref",
+            "v_ref",
+            "a_ref",
+            "error",
+            "error_rate",
+            "lemma1",
+        )
         return {n: getattr(self, n) for n in names}
 
     def to_npz(self, path: str | Path, **extra: np.ndarray) -> Path:
@@ -152,20 +164,26 @@ class Simulator:
         ratio = self.dt_control / dt_plant
         if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
             raise InvalidParameterError(
-                "dt_plant", dt_plant, f"a divisor of dt_control={self.dt_control} (ratio {ratio:.6g})"
+                "dt_plant",
+                dt_plant,
+                f"a divisor of dt_control={self.dt_control} (ratio {ratio:.6g})",
             )
         self.substeps = int(round(ratio))
         self.dt_plant = self.dt_control / self.substeps
         self.integrator = integrator
         self._step = get_integrator(integrator)
         nv = plant.nv
-        self.saturation = None if saturation is None else np.abs(as_vector("saturation", saturation, nv))
+        self.saturation = (
+            None if saturation is None else np.abs(as_vector("saturation", saturation, nv))
+        )
         self.divergence_bound = check_positive("divergence_bound", divergence_bound)
         if controller.nv != nv or controller.nq != plant.nq:
             raise InvalidParameterError(
                 "controller", f"nq={controller.nq}, nv={controller.nv}", f"nq={plant.nq}, nv={nv}"
             )
-        self.log_lemma1 = isinstance(controller, TDEController) if log_lemma1 is None else log_lemma1
+        self.log_lemma1 = (
+            isinstance(controller, TDEController) if log_lemma1 is None else log_lemma1
+        )
 
     def run(self, q0, v0, duration: float, *, t0: float = 0.0, progress: bool | None = None):
         """Simulate ``duration`` [s] from ``(q0, v0)``; return a :class:`SimulationResult`.
@@ -191,7 +209,12 @@ class Simulator:
             self.integrator == "semi_implicit" and self.substeps == 1 and plant.water is not None
         )
         step, f, dtp, sub = self._step, plant.forward_dynamics, self.dt_plant, self.substeps
-        dtc, sat, bound, log1 = self.dt_control, self.saturation, self.divergence_bound, self.log_lemma1
+        dtc, sat, bound, log1 = (
+            self.dt_control,
+            self.saturation,
+            self.divergence_bound,
+            self.log_lemma1,
+        )
         if progress is None:
             progress = n > 10_000 and sys.stderr.isatty()
         bar = tqdm(total=n, disable=not progress, unit="step", mininterval=0.5, leave=False)
@@ -204,9 +227,20 @@ class Simulator:
 
         def result(k: int) -> SimulationResult:
             return SimulationResult(
-                T[:k], Q[:k], V[:k], A[:k], TAU[:k], QR[:k], VR[:k], AR[:k], E[:k], DE[:k], L1[:k],
-                dict(info, steps=k), model,
-            )  # fmt: skip
+                T[:k],
+                Q[:k],
+                V[:k],
+                A[:k],
+                TAU[:k],
+                QR[:k],
+                VR[:k],
+                AR[:k],
+                E[:k],
+                DE[:k],
+                L1[:k],
+                dict(info, steps=k),
+                model,
+            )
 
         try:
             for p in range(n):
@@ -242,7 +276,10 @@ class Simulator:
                     raise SimulationDiverged(t + dtc, p + 1, "non-finite state", result(p + 1))
                 if np.abs(v).max() > bound or np.abs(q).max() > bound:
                     raise SimulationDiverged(
-                        t + dtc, p + 1, f"|q| or |v| above divergence_bound={bound:g}", result(p + 1)
+                        t + dtc,
+                        p + 1,
+                        f"|q| or |v| above divergence_bound={bound:g}",
+                        result(p + 1),
                     )
                 if p % 1000 == 999:
                     bar.update(1000)

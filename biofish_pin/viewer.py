@@ -63,13 +63,17 @@ class MeshcatServer:
             line = self.proc.stdout.readline().decode().strip()
             if line.startswith("error:"):
                 self.close()
-                raise ViewerError(line[len("error: ") :] + (f" (asked for port {port})" if port else ""))
+                raise ViewerError(
+                    line[len("error: ") :] + (f" (asked for port {port})" if port else "")
+                )
             if line.startswith("zmq_url="):
                 self.zmq_url = line.split("=", 1)[1]
             elif line.startswith("web_url="):
                 self.web_url = line.split("=", 1)[1]
             elif self.proc.poll() is not None or time.monotonic() - t0 > timeout:
-                err = self.proc.stderr.read().decode()[-500:] if self.proc.poll() is not None else ""
+                err = (
+                    self.proc.stderr.read().decode()[-500:] if self.proc.poll() is not None else ""
+                )
                 self.close()
                 raise ViewerError(f"meshcat server did not start: {err or 'timeout'}")
         atexit.register(self.close)
@@ -139,7 +143,9 @@ class FishViewer:
         off = _look_at_offset(self.length) if offset is None else np.asarray(offset, float)
         self.vis["/Cameras/default"].set_transform(tf.translation_matrix(np.asarray(target, float)))
         # the camera node is y-up: world (x, y, z) -> (x, z, -y)
-        self.vis["/Cameras/default/rotated/<object>"].set_property("position", [off[0], off[2], -off[1]])
+        self.vis["/Cameras/default/rotated/<object>"].set_property(
+            "position", [off[0], off[2], -off[1]]
+        )
 
     def show(self, q: np.ndarray) -> None:
         """Display configuration ``q``."""
@@ -148,7 +154,9 @@ class FishViewer:
     def draw_path(self, name: str, points: np.ndarray, color: int = 0x00AA00, width: float = 2.0):
         """Draw a polyline through ``points`` ``(N, 3)`` [m] in the world frame."""
         geom = mg.PointsGeometry(np.asarray(points, float).T)
-        self.vis[f"paths/{name}"].set_object(mg.Line(geom, mg.LineBasicMaterial(color=color, linewidth=width)))
+        self.vis[f"paths/{name}"].set_object(
+            mg.Line(geom, mg.LineBasicMaterial(color=color, linewidth=width))
+        )
 
     def _arrow(self) -> None:
         k = self.length
@@ -162,7 +170,10 @@ class FishViewer:
         pin.forwardKinematics(viz.model, viz.data, q)
         pin.updateGeometryPlacements(viz.model, viz.data, viz.visual_model, viz.visual_data)
         for gid, g in enumerate(viz.visual_model.geometryObjects):
-            yield viz.getViewerNodeName(g, pin.GeometryType.VISUAL), viz.visual_data.oMg[gid].homogeneous
+            yield (
+                viz.getViewerNodeName(g, pin.GeometryType.VISUAL),
+                viz.visual_data.oMg[gid].homogeneous,
+            )
 
     def animate(
         self,
@@ -200,7 +211,9 @@ class FishViewer:
         if paths:
             self.draw_path("travelled", head, color=0xCC2222)
             if getattr(result, "q_ref", None) is not None:
-                ref = np.array([self._head_position(data, q) for q in np.asarray(result.q_ref)[idx]])
+                ref = np.array(
+                    [self._head_position(data, q) for q in np.asarray(result.q_ref)[idx]]
+                )
                 self.draw_path("reference", ref, color=0x22AA22)
         if fin_force is not None:
             self._arrow()
@@ -222,7 +235,9 @@ class FishViewer:
                     T = np.eye(4)
                     T[:3, :3], T[:3, 3] = R, data.oMf[fid].translation
                     frame["force"].set_transform(T)
-                    frame["force"].set_property("scale", "vector3", [max(n * force_scale, 1e-6), 1, 1])
+                    frame["force"].set_property(
+                        "scale", "vector3", [max(n * force_scale, 1e-6), 1, 1]
+                    )
         self.viz.display(qs[0])
         self.vis.set_animation(anim, play=True, repetitions=repetitions)
         return len(idx)
@@ -315,7 +330,10 @@ def view_command(args) -> int:
             )
     else:
         name = args.controller.replace("-", "_")
-        print(f"simulating {scenario.duration:g} s of {name} on the {scenario.vehicle} fish ...", file=sys.stderr)
+        print(
+            f"simulating {scenario.duration:g} s of {name} on the {scenario.vehicle} fish ...",
+            file=sys.stderr,
+        )
         result = setup.simulator(name).run(setup.q0, setup.v0, scenario.duration)
         force = fin_forces(setup, result)
     viewer = FishViewer(setup.robot, port=args.port, length=scenario.length)
@@ -323,7 +341,9 @@ def view_command(args) -> int:
         frames = viewer.animate(result, fps=args.fps, fin_force=force)
         if args.html:
             out = viewer.save_html(args.html)
-            print(f"wrote {out} ({frames} frames, {out.stat().st_size / 1e6:.1f} MB)", file=sys.stderr)
+            print(
+                f"wrote {out} ({frames} frames, {out.stat().st_size / 1e6:.1f} MB)", file=sys.stderr
+            )
         if args.no_serve:
             return 0
         print(viewer.url, flush=True)

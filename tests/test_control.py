@@ -18,7 +18,12 @@ from biofish_pin.control import (
 )
 from biofish_pin.model import scale_inertias
 from biofish_pin.plant import Plant
-from biofish_pin.reference import ConstantReference, PaperReference, ReferenceSample, SinusoidReference
+from biofish_pin.reference import (
+    ConstantReference,
+    PaperReference,
+    ReferenceSample,
+    SinusoidReference,
+)
 from biofish_pin.simulation import Simulator
 
 Q0_PAPER = np.array([0.05, 0.4, 0.1, -0.5, -0.1, -0.4])
@@ -64,7 +69,10 @@ def test_ring_buffer_uses_values_from_L_steps_back(rng):
     ctrl = TDEController(model, kp=18, kd=12, dt=dt, inertia=Mbar, delay_steps=L)
     qs = [rng.normal(size=n) * 0.1 for _ in range(10)]
     vs = [rng.normal(size=n) for _ in range(10)]
-    refs = [ReferenceSample(rng.normal(size=n) * 0.1, rng.normal(size=n), rng.normal(size=n)) for _ in range(10)]
+    refs = [
+        ReferenceSample(rng.normal(size=n) * 0.1, rng.normal(size=n), rng.normal(size=n))
+        for _ in range(10)
+    ]
     taus = []
     for p in range(10):
         taus.append(ctrl.step(qs[p], vs[p], refs[p], p * dt))
@@ -95,12 +103,16 @@ def test_lemma1_holds_along_default_scenario(root):
     np.testing.assert_allclose(res.lemma1, 0.2, atol=1e-9)
 
 
-@pytest.mark.parametrize(("s", "stable"), [(0.2, True), (1.5, True), (1.9, True), (2.2, False), (3.0, False)])
+@pytest.mark.parametrize(
+    ("s", "stable"), [(0.2, True), (1.5, True), (1.9, True), (2.2, False), (3.0, False)]
+)
 def test_lemma1_boundary_by_simulation(s, stable):
     """M̄ = s·M: margin |s − 1|; bounded for s < 2, dedicated divergence error for s > 2."""
     robot, plant, _ = _fish_plants()
     oracle = Plant(robot, hydro.default_water(hydro.load_hydro_params(length=1.6)))
-    ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=lambda q: s * oracle.mass_matrix(q))
+    ctrl = TDEController(
+        robot.model, kp=18, kd=12, dt=1e-3, inertia=lambda q: s * oracle.mass_matrix(q)
+    )
     ref = PaperReference(robot.model)
     q0 = bf.head_configuration(robot.model, Q0_PAPER)
     sim = Simulator(plant, ctrl, ref, dt_control=1e-3, divergence_bound=100.0)
@@ -137,7 +149,9 @@ def test_tde_and_ctc_track_on_example_robots(name):
     res = Simulator(plant, tde, ref, dt_control=1e-3).run(q0, np.zeros(model.nv), 6.0)
     assert np.abs(res.error[-1000:]).max() < 1e-3
     ctc = ComputedTorquePD(model, kp=20, kv=30, nominal=plant)
-    res = Simulator(plant, ctc, ref, dt_control=1e-3, dt_plant=2.5e-4).run(q0, np.zeros(model.nv), 6.0)
+    res = Simulator(plant, ctc, ref, dt_control=1e-3, dt_plant=2.5e-4).run(
+        q0, np.zeros(model.nv), 6.0
+    )
     assert np.abs(res.error[-1000:]).max() < 1e-3
 
 
@@ -163,9 +177,16 @@ def test_seeded_determinism():
 
     def run(seed):
         ctrl = TDEController(
-            robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal, noise_q=1e-5, noise_v=1e-4,
-            filter_time_constant=5e-3, seed=seed,
-        )  # fmt: skip
+            robot.model,
+            kp=18,
+            kd=12,
+            dt=1e-3,
+            inertia=nominal,
+            noise_q=1e-5,
+            noise_v=1e-4,
+            filter_time_constant=5e-3,
+            seed=seed,
+        )
         return Simulator(plant, ctrl, ref, dt_control=1e-3).run(q0, np.zeros(8), 0.5)
 
     a, b, c = run(7), run(7), run(8)
@@ -181,7 +202,9 @@ def test_position_estimator_and_rk4_track():
     q0 = bf.head_configuration(robot.model, Q0_PAPER)
     runs = []
     for estimator, integrator in (("position", "rk4"), ("velocity", "semi_implicit")):
-        ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal, estimator=estimator)
+        ctrl = TDEController(
+            robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal, estimator=estimator
+        )
         sim = Simulator(plant, ctrl, ref, dt_control=1e-3, integrator=integrator)
         runs.append(sim.run(q0, np.zeros(8), 3.0))
     e_pos, e_vel = runs[0].error[:, :6], runs[1].error[:, :6]
@@ -223,7 +246,9 @@ def test_bad_inputs_typed():
         ctrl.step(np.zeros(9), np.zeros(8), ref, 0.0)
     plant = Plant(model)
     with pytest.raises(bf.InvalidParameterError, match="dt_plant"):
-        Simulator(plant, ctrl, ConstantReference(model, np.zeros(8)), dt_control=1e-3, dt_plant=3e-4)
+        Simulator(
+            plant, ctrl, ConstantReference(model, np.zeros(8)), dt_control=1e-3, dt_plant=3e-4
+        )
     with pytest.raises(bf.InvalidParameterError, match="dt_control"):
         Simulator(plant, ctrl, ConstantReference(model, np.zeros(8)), dt_control=float("inf"))
 

@@ -67,7 +67,12 @@ def test_coasting_kinetic_energy_never_increases(params, rng):
     v0 = np.concatenate([rng.normal(0, 0.5, 3), rng.normal(0, 2.0, 3), rng.normal(0, 1.0, 2)])
     energies = []
     integrate_open_loop(
-        plant, q0, v0, 60.0, 0.01, callback=lambda t, q, v: energies.append(plant.kinetic_energy(q, v))
+        plant,
+        q0,
+        v0,
+        60.0,
+        0.01,
+        callback=lambda t, q, v: energies.append(plant.kinetic_energy(q, v)),
     )
     e = np.array([plant.kinetic_energy(q0, v0), *energies])
     assert np.all(np.diff(e) <= 1e-12 * e[0]), np.diff(e).max()
@@ -88,7 +93,7 @@ def test_added_mass_coriolis_does_no_work(params, rng):
         plant.ctx.update(q, v, 0.0)
         Q0 = am.force(plant.ctx, 0.0)
 
-        def mf(qq):
+        def mf(qq, v=v):
             plant.ctx.update(qq, v, 0.0)
             return am.mass(plant.ctx)
 

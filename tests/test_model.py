@@ -8,7 +8,8 @@ import pytest
 import yourdfpy
 
 import biofish_pin as bf
-from biofish_pin import dynamics, model as fm
+from biofish_pin import dynamics
+from biofish_pin import model as fm
 
 from .conftest import random_state
 
@@ -62,7 +63,9 @@ def test_rnea_decomposition(fish, rng):
             + dynamics.gravity(m, d, q)
         )
         np.testing.assert_allclose(lhs, rhs, atol=1e-10)
-        np.testing.assert_allclose(dynamics.nle(m, d, q, v), pin.rnea(m, d, q, v, 0 * v), atol=1e-12)
+        np.testing.assert_allclose(
+            dynamics.nle(m, d, q, v), pin.rnea(m, d, q, v, 0 * v), atol=1e-12
+        )
 
 
 def test_mdot_minus_2c_skew(fish, rng):
@@ -89,7 +92,10 @@ def test_nominal_scale_exact(fish, rng):
     for _ in range(20):
         q, _ = random_state(m1, rng)
         np.testing.assert_allclose(
-            dynamics.mass_matrix(m2, d2, q), 0.8 * dynamics.mass_matrix(m1, d1, q), rtol=1e-13, atol=1e-14
+            dynamics.mass_matrix(m2, d2, q),
+            0.8 * dynamics.mass_matrix(m1, d1, q),
+            rtol=1e-13,
+            atol=1e-14,
         )
         np.testing.assert_allclose(
             dynamics.gravity(m2, d2, q), 0.8 * dynamics.gravity(m1, d1, q), rtol=1e-13, atol=1e-13
@@ -127,7 +133,9 @@ def test_geometric_scaling():
     for i in range(1, small.njoints):
         assert big.inertias[i].mass == pytest.approx(k**3 * small.inertias[i].mass, rel=1e-12)
         np.testing.assert_allclose(big.inertias[i].lever, k * small.inertias[i].lever, atol=1e-12)
-        np.testing.assert_allclose(big.jointPlacements[i].translation, k * small.jointPlacements[i].translation)
+        np.testing.assert_allclose(
+            big.jointPlacements[i].translation, k * small.jointPlacements[i].translation
+        )
     # rotational inertia about the CoM
     np.testing.assert_allclose(
         big.inertias[1].inertia, k**5 * small.inertias[1].inertia, rtol=1e-12, atol=1e-15
@@ -155,7 +163,7 @@ def test_bad_input_named(kwargs, name):
 
 def test_missing_and_malformed_urdf(tmp_path):
     """A missing or malformed URDF path gives ModelLoadError naming the path."""
-    with pytest.raises(bf.ModelLoadError, match="nope.urdf"):
+    with pytest.raises(bf.ModelLoadError, match=r"nope\.urdf"):
         bf.load(urdf_path=tmp_path / "nope.urdf")
     bad = tmp_path / "bad.urdf"
     bad.write_text("<robot name='x'><link name='a'>")

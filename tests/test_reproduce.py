@@ -31,14 +31,18 @@ def test_scenario_matches_tables_I_and_II():
     t = 1.7
     ref = setup.reference.sample(t)
     np.testing.assert_allclose(
-        bf.head_pose(setup.robot.model, ref.q), PAPER_AMPLITUDES * np.sin(PAPER_RATES * t), atol=1e-12
+        bf.head_pose(setup.robot.model, ref.q),
+        PAPER_AMPLITUDES * np.sin(PAPER_RATES * t),
+        atol=1e-12,
     )
     # reference velocity is the analytic derivative (central difference check)
     h = 1e-6
     qp, qm = setup.reference.sample(t + h).q, setup.reference.sample(t - h).q
     np.testing.assert_allclose((qp - qm) / (2 * h), ref.v, atol=1e-6)
     # nominal masses at 80 %
-    assert bf.model.total_mass(setup.nominal.model) == pytest.approx(0.8 * bf.model.total_mass(setup.plant.model))
+    assert bf.model.total_mass(setup.nominal.model) == pytest.approx(
+        0.8 * bf.model.total_mass(setup.plant.model)
+    )
     assert setup.robot.model.inertias[1].mass == pytest.approx(2.0 * 3.2**3)
 
 
@@ -50,7 +54,9 @@ def test_metrics_on_hand_made_signals():
     err[:, 4] = 1e-3 * np.sin(t)
     assert metrics.settling_time(t, err) == pytest.approx(np.log(50), abs=1e-3)
     assert metrics.residual_bound(t, err, metrics.ANGULAR) == pytest.approx(1e-3, rel=1e-4)
-    assert metrics.residual_bound(t, err, metrics.LINEAR) == pytest.approx(0.5 * np.exp(-40), rel=1e-3)
+    assert metrics.residual_bound(t, err, metrics.LINEAR) == pytest.approx(
+        0.5 * np.exp(-40), rel=1e-3
+    )
     never = err.copy()
     never[:, 1] = 0.3 * np.cos(t)  # stays above 2 % of its initial size
     assert metrics.settling_time(t, never) is None
@@ -76,16 +82,45 @@ def test_short_reproduction_tde_beats_ctc():
 def test_cli_json_and_files(tmp_path, capsys):
     """`biofish reproduce --json` prints the documented keys and writes every file."""
     out = tmp_path / "res"
-    code = main(["reproduce", "--out", str(out), "--duration", "1.5", "--compare", "none", "--json", "--workers", "1"])
+    code = main(
+        [
+            "reproduce",
+            "--out",
+            str(out),
+            "--duration",
+            "1.5",
+            "--compare",
+            "none",
+            "--json",
+            "--workers",
+            "1",
+        ]
+    )
     assert code == 0
     payload = json.loads(capsys.readouterr().out)
-    keys = {"convergence_time_s", "linear_residual_bound_m", "angular_residual_bound_rad", "converged",
-            "rms_error", "control_energy", "lemma1_max", "diverged"}  # fmt: skip
+    keys = {
+        "convergence_time_s",
+        "linear_residual_bound_m",
+        "angular_residual_bound_rad",
+        "converged",
+        "rms_error",
+        "control_energy",
+        "lemma1_max",
+        "diverged",
+    }
     assert keys <= set(payload["tde"]) and keys <= set(payload["ctc_pd"])
     assert payload["tde"]["lemma1_max"] == pytest.approx(0.2)
-    for name in ("table3.md", "table3.csv", "fig2_trajectory_3d.png", "fig3_tde_linear_error.png",
-                 "fig4_ctcpd_linear_error.png", "fig5_tde_angular_error.png", "fig6_ctcpd_angular_error.png",
-                 "tde.npz", "ctc_pd.npz"):  # fmt: skip
+    for name in (
+        "table3.md",
+        "table3.csv",
+        "fig2_trajectory_3d.png",
+        "fig3_tde_linear_error.png",
+        "fig4_ctcpd_linear_error.png",
+        "fig5_tde_angular_error.png",
+        "fig6_ctcpd_angular_error.png",
+        "tde.npz",
+        "ctc_pd.npz",
+    ):
         assert (out / name).stat().st_size > 0, name
     data = np.load(out / "tde.npz")
     for key in ("t", "q", "v", "tau", "q_ref", "error", "lemma1"):
@@ -105,6 +140,8 @@ def test_cli_json_and_files(tmp_path, capsys):
 )
 def test_cli_bad_arguments_exit_2(argv):
     """Bad arguments: a one-line error on stderr and exit code 2."""
-    proc = subprocess.run([sys.executable, "-m", "biofish_pin.cli", *argv], capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "biofish_pin.cli", *argv], capture_output=True, text=True
+    )
     assert proc.returncode == 2
     assert "error" in proc.stderr.lower()

@@ -16,10 +16,17 @@ from biofish_pin.viewer import FishViewer, MeshcatServer, ViewerError, fin_force
 pytestmark = pytest.mark.browser
 
 CHROMIUM_FLAGS = [
-    "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
-    "--use-angle=swiftshader", "--disable-background-networking", "--disable-component-update",
-    "--disable-sync", "--no-first-run", "--window-size=800,600",
-]  # fmt: skip
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--enable-unsafe-swiftshader",
+    "--use-angle=swiftshader",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--window-size=800,600",
+]
 
 
 def _install_chromium() -> str | None:
@@ -30,7 +37,9 @@ def _install_chromium() -> str | None:
         return None
     env = dict(os.environ, DEBIAN_FRONTEND="noninteractive")
     subprocess.run(["apt-get", "update", "-qq"], env=env, capture_output=True, timeout=600)
-    subprocess.run(["apt-get", "install", "-y", "-qq", "chromium"], env=env, capture_output=True, timeout=1200)
+    subprocess.run(
+        ["apt-get", "install", "-y", "-qq", "chromium"], env=env, capture_output=True, timeout=1200
+    )
     return shutil.which("chromium")
 
 
@@ -39,7 +48,9 @@ def chromium():
     """Debian's chromium, installed when missing (skip only if that is impossible)."""
     path = _install_chromium()
     if path is None:
-        pytest.skip("chromium is not installed and cannot be installed here (needs root and apt-get)")
+        pytest.skip(
+            "chromium is not installed and cannot be installed here (needs root and apt-get)"
+        )
     return path
 
 
@@ -52,8 +63,14 @@ def swim():
 
 
 def _screenshot(chromium, url, out, budget_ms):
-    cmd = [chromium, *CHROMIUM_FLAGS, f"--user-data-dir={tempfile.mkdtemp()}",
-           f"--virtual-time-budget={budget_ms}", f"--screenshot={out}", url]  # fmt: skip
+    cmd = [
+        chromium,
+        *CHROMIUM_FLAGS,
+        f"--user-data-dir={tempfile.mkdtemp()}",
+        f"--virtual-time-budget={budget_ms}",
+        f"--screenshot={out}",
+        url,
+    ]
     subprocess.run(cmd, capture_output=True, timeout=180, check=True)
     import matplotlib.image
 

@@ -26,7 +26,7 @@ class Controller(ABC):
         self.model = model
         self.nq, self.nv = model.nq, model.nv
 
-    def reset(self) -> None:
+    def reset(self) -> None:  # noqa: B027 - optional hook, stateless laws keep it
         """Forget every internal state (delay buffers, filters, noise generators)."""
 
     @abstractmethod

@@ -41,7 +41,7 @@ class ComputedTorquePD(Controller):
         self.nominal = nominal
         self.last_inertia = None
 
-    def step(self, q: np.ndarray, v: np.ndarray, ref: ReferenceSample, t: float) -> np.ndarray:  # noqa: D102
+    def step(self, q: np.ndarray, v: np.ndarray, ref: ReferenceSample, t: float) -> np.ndarray:
         self._check_state(q, v)
         e, de = self.errors(q, v, ref)
         bias = self.nominal.bias(q, v, t)
@@ -58,7 +58,7 @@ class PDController(Controller):
         self.kp = as_gain("kp", kp, self.nv)
         self.kd = as_gain("kd", kd, self.nv)
 
-    def step(self, q: np.ndarray, v: np.ndarray, ref: ReferenceSample, t: float) -> np.ndarray:  # noqa: D102
+    def step(self, q: np.ndarray, v: np.ndarray, ref: ReferenceSample, t: float) -> np.ndarray:
         self._check_state(q, v)
         e, de = self.errors(q, v, ref)
         return -self.kp * e - self.kd * de

@@ -84,7 +84,9 @@ def theorem1_report(result, kp, kd, Lambda=None, rho_fraction: float = 0.5, skip
     K = closed_loop_matrix(kp, kd, n)
     Lam = np.eye(2 * n) if Lambda is None else np.asarray(Lambda, float)
     if Lam.shape != (2 * n, 2 * n) or np.linalg.eigvalsh(0.5 * (Lam + Lam.T)).min() <= 0:
-        raise InvalidParameterError("Lambda", Lam.shape, f"a positive definite {2 * n}x{2 * n} matrix")
+        raise InvalidParameterError(
+            "Lambda", Lam.shape, f"a positive definite {2 * n}x{2 * n} matrix"
+        )
     Theta = scipy.linalg.solve_continuous_lyapunov(K.T, -Lam)
     e, de = result.error, result.error_rate
     x = np.hstack([e, de])

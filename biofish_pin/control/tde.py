@@ -108,7 +108,7 @@ class TDEController(Controller):
             self._inertia = lambda _q: M
         self.reset()
 
-    def reset(self) -> None:  # noqa: D102
+    def reset(self) -> None:
         n = self.nv
         self._tau_buf = np.zeros((self.L, n))
         self._macc_buf = np.zeros((self.L, n))
@@ -146,7 +146,7 @@ class TDEController(Controller):
             acc = self._acc_filt
         return acc
 
-    def step(self, q: np.ndarray, v: np.ndarray, ref: ReferenceSample, t: float) -> np.ndarray:  # noqa: D102
+    def step(self, q: np.ndarray, v: np.ndarray, ref: ReferenceSample, t: float) -> np.ndarray:
         self._check_state(q, v)
         q, v = self._measure(q, v)
         if self._prev is not None:

@@ -70,10 +70,10 @@ class AddedMass(ForceModel):
         w += c
         return -w.reshape(n, 6)
 
-    def force(self, ctx: FluidContext, t: float) -> np.ndarray:  # noqa: D102
+    def force(self, ctx: FluidContext, t: float) -> np.ndarray:
         return ctx.generalized(self.wrenches(ctx))
 
-    def mass(self, ctx: FluidContext) -> np.ndarray:  # noqa: D102
+    def mass(self, ctx: FluidContext) -> np.ndarray:
         J = ctx.J_flat
         return J.T @ self._block @ J
 
@@ -81,7 +81,7 @@ class AddedMass(ForceModel):
         r"""Fluid kinetic energy :math:`\tfrac12\sum_k \nu_{r,k}^T M_{A,k}\nu_{r,k}` [J]."""
         return 0.5 * float(sum(ctx.vr[k] @ self._MA[k] @ ctx.vr[k] for k in range(ctx.n_links)))
 
-    def scaled(self, s: float) -> AddedMass:  # noqa: D102
+    def scaled(self, s: float) -> AddedMass:
         return AddedMass(self.params.scaled(s))
 
     def __repr__(self) -> str:

@@ -73,7 +73,7 @@ class ForceModelSum(ForceModel):
         self._models = leaves
         self.frames = tuple(dict.fromkeys(f for m in leaves for f in m.frames))
 
-    def models(self) -> list[ForceModel]:  # noqa: D102
+    def models(self) -> list[ForceModel]:
         return list(self._models)
 
     def __getitem__(self, cls_or_index):
@@ -85,14 +85,14 @@ class ForceModelSum(ForceModel):
                 return m
         raise KeyError(cls_or_index)
 
-    def force(self, ctx: FluidContext, t: float) -> np.ndarray:  # noqa: D102
+    def force(self, ctx: FluidContext, t: float) -> np.ndarray:
         out = np.zeros(ctx.model.nv)
         for m in self._models:
             if m.enabled:
                 out += m.force(ctx, t)
         return out
 
-    def mass(self, ctx: FluidContext) -> np.ndarray | None:  # noqa: D102
+    def mass(self, ctx: FluidContext) -> np.ndarray | None:
         out = None
         for m in self._models:
             if m.enabled:
@@ -101,7 +101,7 @@ class ForceModelSum(ForceModel):
                     out = mf if out is None else out + mf
         return out
 
-    def scaled(self, s: float) -> ForceModelSum:  # noqa: D102
+    def scaled(self, s: float) -> ForceModelSum:
         return ForceModelSum([m.scaled(s) for m in self._models])
 
     def __repr__(self) -> str:

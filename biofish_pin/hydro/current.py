@@ -38,10 +38,10 @@ class UniformCurrent(Current):
         self._v = as_vector("velocity", velocity, 3)
         self._zero = np.zeros(3)
 
-    def velocity(self, t: float) -> np.ndarray:  # noqa: D102
+    def velocity(self, t: float) -> np.ndarray:
         return self._v
 
-    def acceleration(self, t: float) -> np.ndarray:  # noqa: D102
+    def acceleration(self, t: float) -> np.ndarray:
         return self._zero
 
     def __repr__(self) -> str:
@@ -68,10 +68,10 @@ class TimeVaryingCurrent(Current):
         self._df = acceleration
         self._dt = check_positive("dt", dt)
 
-    def velocity(self, t: float) -> np.ndarray:  # noqa: D102
+    def velocity(self, t: float) -> np.ndarray:
         return as_vector("current velocity", self._f(t), 3)
 
-    def acceleration(self, t: float) -> np.ndarray:  # noqa: D102
+    def acceleration(self, t: float) -> np.ndarray:
         if self._df is not None:
             return as_vector("current acceleration", self._df(t), 3)
         h = self._dt
@@ -85,6 +85,4 @@ class SinusoidalCurrent(TimeVaryingCurrent):
         mean = as_vector("mean", mean, 3)
         amp = as_vector("amplitude", amplitude, 3)
         w = 2.0 * np.pi * check_positive("frequency", frequency)
-        super().__init__(
-            lambda t: mean + amp * np.sin(w * t), lambda t: amp * w * np.cos(w * t)
-        )
+        super().__init__(lambda t: mean + amp * np.sin(w * t), lambda t: amp * w * np.cos(w * t))

@@ -37,10 +37,10 @@ class Damping(ForceModel):
         vr = ctx.vr
         return -(self._Dl + self._Dq * np.abs(vr)) * vr
 
-    def force(self, ctx: FluidContext, t: float) -> np.ndarray:  # noqa: D102
+    def force(self, ctx: FluidContext, t: float) -> np.ndarray:
         return ctx.generalized(self.wrenches(ctx))
 
-    def scaled(self, s: float) -> Damping:  # noqa: D102
+    def scaled(self, s: float) -> Damping:
         return Damping(self.params.scaled(s), linear=self.linear, quadratic=self.quadratic)
 
     def __repr__(self) -> str:

@@ -72,7 +72,7 @@ class PaperDisturbance(ForceModel):
             + self.amplitude * np.sin(self.frequency * t)
         )
 
-    def force(self, ctx: FluidContext, t: float) -> np.ndarray:  # noqa: D102
+    def force(self, ctx: FluidContext, t: float) -> np.ndarray:
         model, q, v = ctx.model, ctx.q, ctx.v
         out = np.zeros(model.nv)
         if is_euler_root(model):

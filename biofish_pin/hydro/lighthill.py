@@ -68,15 +68,15 @@ class LighthillThrust(ForceModel):
         """
         return ctx.frame_R[self.fin.frame] @ self._local_force(ctx, a)
 
-    def force(self, ctx: FluidContext, t: float) -> np.ndarray:  # noqa: D102
+    def force(self, ctx: FluidContext, t: float) -> np.ndarray:
         J = ctx.frame_J[self.fin.frame]
         return J[:3].T @ self._local_force(ctx, None)
 
-    def mass(self, ctx: FluidContext) -> np.ndarray:  # noqa: D102
+    def mass(self, ctx: FluidContext) -> np.ndarray:
         Jy = ctx.frame_J[self.fin.frame][1]
         return self.mL * np.outer(Jy, Jy)
 
-    def scaled(self, s: float) -> LighthillThrust:  # noqa: D102
+    def scaled(self, s: float) -> LighthillThrust:
         return LighthillThrust(self.params.scaled(s))
 
     def __repr__(self) -> str:

@@ -13,11 +13,11 @@ reads them, validates them and scales them:
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import tomllib
 
 from .. import scaling
 from .._validation import check_positive
@@ -171,7 +171,9 @@ class FinParams:
         for field in ("span", "chord", "beta"):
             object.__setattr__(self, field, check_positive(f"fin.{field}", getattr(self, field)))
         object.__setattr__(
-            self, "mass_factor", check_positive("fin.mass_factor", self.mass_factor, allow_zero=True)
+            self,
+            "mass_factor",
+            check_positive("fin.mass_factor", self.mass_factor, allow_zero=True),
         )
 
     def virtual_mass(self, density: float) -> float:

@@ -51,10 +51,10 @@ class Buoyancy(ForceModel):
                 w[:, :3] = coef[:, None] * np.einsum("kij,i->kj", ctx.R, up)
         return w
 
-    def force(self, ctx: FluidContext, t: float) -> np.ndarray:  # noqa: D102
+    def force(self, ctx: FluidContext, t: float) -> np.ndarray:
         return ctx.generalized(self.buoyancy_forces(ctx))
 
-    def scaled(self, s: float) -> Buoyancy:  # noqa: D102
+    def scaled(self, s: float) -> Buoyancy:
         return Buoyancy(self.params.scaled(check_positive("s", s)))
 
     def with_volume_factor(self, f: float) -> Buoyancy:
