@@ -2,10 +2,16 @@
 
 The plant is ours (``shared/PHYSICS.md``), not the paper's exact one: the
 paper's ref. [27] is unknown.
+
+Floors (each imports only from the ones above it): ``model`` / ``dynamics`` →
+``hydro`` (plug-in force models) → ``plant`` → ``control`` → ``simulation`` →
+``scenario`` / ``metrics`` → ``report`` / ``reproduce`` / ``viewer`` / ``cli``.
 """
 
 from __future__ import annotations
 
+from . import control, gait, hydro, integrators, metrics, model, scaling
+from .control import ComputedTorquePD, PDController, TDEController, lemma1_margin, theorem1_report
 from .dynamics import coriolis_matrix, gravity, kinetic_energy, mass_matrix, nle
 from .exceptions import (
     BiofishError,
@@ -14,6 +20,7 @@ from .exceptions import (
     ModelLoadError,
     SimulationDiverged,
 )
+from .hydro import default_water, load_hydro_params
 from .model import (
     LINK_NAMES,
     PAPER_COORDINATES,
@@ -22,8 +29,13 @@ from .model import (
     head_configuration,
     head_pose,
     load,
+    scale_inertias,
     scaled_urdf_xml,
 )
+from .plant import Plant
+from .reference import PaperReference, Reference, ReferenceSample, SinusoidReference
+from .scenario import PaperScenario, build_scenario
+from .simulation import SimulationResult, Simulator
 
 __version__ = "0.1.0"
 
@@ -33,18 +45,42 @@ __all__ = [
     "PAPER_ORDER",
     "URDF_PATH",
     "BiofishError",
+    "ComputedTorquePD",
     "DimensionError",
     "InvalidParameterError",
     "ModelLoadError",
+    "PDController",
+    "PaperReference",
+    "PaperScenario",
+    "Plant",
+    "Reference",
+    "ReferenceSample",
     "SimulationDiverged",
+    "SimulationResult",
+    "Simulator",
+    "SinusoidReference",
+    "TDEController",
     "__version__",
+    "build_scenario",
+    "control",
     "coriolis_matrix",
+    "default_water",
+    "gait",
     "gravity",
     "head_configuration",
     "head_pose",
+    "hydro",
+    "integrators",
     "kinetic_energy",
+    "lemma1_margin",
     "load",
+    "load_hydro_params",
     "mass_matrix",
+    "metrics",
+    "model",
     "nle",
+    "scale_inertias",
     "scaled_urdf_xml",
+    "scaling",
+    "theorem1_report",
 ]

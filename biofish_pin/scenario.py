@@ -243,3 +243,7 @@ def run_many(jobs: list[tuple[PaperScenario, str]], workers: int = 2) -> list[Ru
     for (s, _), out in zip(jobs, outs, strict=True):
         out.result.model = load(s.root, length=s.length).model
     return outs
+
+
+#: Public alias of :func:`build` (``biofish_pin.build_scenario``).
+build_scenario = build
