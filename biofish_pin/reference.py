@@ -14,7 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from .gait import TailGait
-from .model import head_acceleration, head_configuration, head_velocity
+from .model import PAPER_ORDER, head_acceleration, head_configuration, head_velocity
 
 
 @dataclass(frozen=True)
@@ -38,6 +38,18 @@ class Reference:
     def sample(self, t: float) -> ReferenceSample:
         """Reference ``(q, v, a)`` at time ``t`` [s]."""
         raise NotImplementedError
+
+    def sample_many(self, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The reference on a time grid: arrays ``q (N, nq)``, ``v (N, nv)``, ``a (N, nv)``.
+
+        The simulator precomputes the reference with this; subclasses may vectorise it.
+        """
+        samples = [self.sample(float(t)) for t in ts]
+        return (
+            np.array([s.q for s in samples]),
+            np.array([s.v for s in samples]),
+            np.array([s.a for s in samples]),
+        )
 
 
 class ConstantReference(Reference):
@@ -111,6 +123,30 @@ class PaperReference(Reference):
         """Head pose, rates and accelerations in paper order at ``t``."""
         s, c = np.sin(self.w * t), np.cos(self.w * t)
         return self.A * s, self.A * self.w * c, -self.A * self.w**2 * s
+
+    def sample_many(self, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Vectorised over the grid for the Euler root (a permutation of paper coordinates)."""
+        if self.model.nq != self.model.nv:
+            return super().sample_many(ts)
+        ts = np.asarray(ts, float)[:, None]
+        arg = self.w[None, :] * ts
+        pose, rate, acc = (
+            self.A * np.sin(arg),
+            self.A * self.w * np.cos(arg),
+            -self.A * self.w**2 * np.sin(arg),
+        )
+        n = len(ts)
+        q, v, a = np.zeros((n, 8)), np.zeros((n, 8)), np.zeros((n, 8))
+        for out, x in ((q, pose), (v, rate), (a, acc)):
+            out[:, :3] = x[:, :3]
+            out[:, PAPER_ORDER[3:]] = x[:, 3:]
+        if self.tail is not None:
+            targ = self.tail.omega * ts + self.tail.phases[None, :]
+            amp, w = self.tail.amplitudes, self.tail.omega
+            q[:, 6:] = amp * np.sin(targ)
+            v[:, 6:] = amp * w * np.cos(targ)
+            a[:, 6:] = -amp * w**2 * np.sin(targ)
+        return q, v, a
 
     def sample(self, t: float) -> ReferenceSample:
         pose, rate, acc = self.head(t)

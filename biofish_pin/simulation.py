@@ -24,13 +24,13 @@ from tqdm.auto import tqdm
 
 from ._validation import as_vector, check_positive
 from .control.base import Controller
-from .control.lemma import lemma1_margin
+from .control.lemma import lemma1_margin, lemma1_margin_from_inverse
 from .control.tde import TDEController
 from .exceptions import InvalidParameterError, SimulationDiverged
 from .integrators import get_integrator
 from .model import PAPER_ORDER, head_pose, is_euler_root
 from .plant import Plant
-from .reference import Reference
+from .reference import Reference, ReferenceSample
 
 
 @dataclass
@@ -242,15 +242,16 @@ class Simulator:
                 model,
             )
 
+        T[:] = t0 + dtc * np.arange(n)
+        QR[:], VR[:], AR[:] = self.reference.sample_many(T)
         try:
             for p in range(n):
-                t = t0 + p * dtc
-                ref = self.reference.sample(t)
+                t = T[p]
+                ref = ReferenceSample(QR[p], VR[p], AR[p])
                 tau = ctrl.step(q, v, ref, t)
                 if sat is not None:
                     tau = np.clip(tau, -sat, sat)
-                T[p], Q[p], V[p], TAU[p] = t, q, v, tau
-                QR[p], VR[p], AR[p] = ref.q, ref.v, ref.a
+                Q[p], V[p], TAU[p] = q, v, tau
                 E[p] = pin.difference(model, ref.q, q)
                 DE[p] = v - ref.v
                 if log1 and not cached_mass and ctrl.last_inertia is not None:
@@ -269,9 +270,9 @@ class Simulator:
                 A[p] = (v - v_start) / dtc
                 if log1 and cached_mass and ctrl.last_inertia is not None:
                     # the single dynamics evaluation of this step was at (q_p, v_p):
-                    # plant.data.M holds the augmented M(q_p) (the factorisation
-                    # lives in data.U / data.D and leaves data.M intact)
-                    L1[p] = lemma1_margin(plant.data.M, ctrl.last_inertia)
+                    # plant.data holds the Cholesky factor of the augmented M(q_p)
+                    Minv = pin.cholesky.computeMinv(model, plant.data)
+                    L1[p] = lemma1_margin_from_inverse(Minv, ctrl.last_inertia)
                 if not (np.isfinite(q).all() and np.isfinite(v).all()):
                     raise SimulationDiverged(t + dtc, p + 1, "non-finite state", result(p + 1))
                 if np.abs(v).max() > bound or np.abs(q).max() > bound:

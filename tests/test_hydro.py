@@ -306,3 +306,19 @@ def test_disturbance_roots_agree(rng):
         pe.ctx.update(qe, ve, 1.0)
         assert vf @ dist.force(pf.ctx, 1.0) == pytest.approx(ve @ dist.force(pe.ctx, 1.0), rel=1e-9)
         np.testing.assert_allclose(head_pose(ff.model, qf), pose, atol=1e-12)
+
+
+def test_buoyancy_gravity_model_matches_link_wrenches(params, rng):
+    """The one-call buoyancy (a gravity model of the displaced water) equals Σ Jᵀ f of the link forces."""
+    for root in ("freeflyer", "euler"):
+        robot = bf.load(root)
+        b = Buoyancy(params)
+        plant = Plant(robot, hydro.ForceModelSum([b]))
+        for _ in range(10):
+            q, v = random_state(robot.model, rng)
+            plant.ctx.update(q, v, 0.0)
+            np.testing.assert_allclose(
+                b.force(plant.ctx, 0.0),
+                plant.ctx.generalized(b.buoyancy_forces(plant.ctx)),
+                atol=1e-12,
+            )

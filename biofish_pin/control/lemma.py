@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+from scipy.linalg import lapack
 
 from .._validation import as_gain
 from ..exceptions import InvalidParameterError
@@ -28,9 +29,15 @@ from ..exceptions import InvalidParameterError
 
 def lemma1_margin(M: np.ndarray, Mbar: np.ndarray) -> float:
     r""":math:`\|M^{-1}\bar M - I\|_2` (spectral norm); Lemma 1 holds when it is < 1."""
-    X = np.linalg.solve(M, Mbar)
+    return lemma1_margin_from_inverse(np.linalg.inv(M), Mbar)
+
+
+def lemma1_margin_from_inverse(Minv: np.ndarray, Mbar: np.ndarray) -> float:
+    r"""Same as :func:`lemma1_margin` given :math:`M^{-1}` (e.g. :func:`pinocchio.cholesky.computeMinv`)."""
+    X = Minv @ Mbar
     X.flat[:: X.shape[0] + 1] -= 1.0
-    return float(np.linalg.svd(X, compute_uv=False)[0])
+    # LAPACK's divide-and-conquer SVD directly: a third of np.linalg.svd's overhead on 8x8
+    return float(lapack.dgesdd(X, compute_uv=0)[1][0])
 
 
 def closed_loop_matrix(kp, kd, n: int) -> np.ndarray:

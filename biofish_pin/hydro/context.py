@@ -130,20 +130,19 @@ class FluidContext:
         pin.forwardKinematics(model, data, q, v, self._zero_a)
         pin.computeJointJacobians(model, data)
         LOCAL = pin.LOCAL
-        uw = self.current.velocity(t)
-        duw = self.current.acceleration(t)
-        still = not (uw.any() or duw.any())
+        still = self.current.is_still(t)
         self.still = still
         for k, fid in enumerate(self.center_ids):
             oMf = pin.updateFramePlacement(model, data, fid)
             self.J[k] = pin.getFrameJacobian(model, data, fid, LOCAL)
-            self.vel[k] = pin.getFrameVelocity(model, data, fid, LOCAL).vector
             self.bias[k] = pin.getFrameAcceleration(model, data, fid, LOCAL).vector
             self.R[k] = oMf.rotation
+        self.vel[:] = (self.J_flat @ v).reshape(self.n_links, 6)
         if still:
             self.vr = self.vel
             self.dnu_c[:] = 0.0
         else:
+            uw, duw = self.current.velocity(t), self.current.acceleration(t)
             self.vr = self.vel.copy()
             for k in range(self.n_links):
                 self.vr[k], self.dnu_c[k] = self._relative(self.R[k], self.vel[k], uw, duw)
@@ -158,6 +157,7 @@ class FluidContext:
             if still:
                 self.frame_vr[name], self.frame_dnu_c[name] = vel, self._zero6
             else:
+                uw, duw = self.current.velocity(t), self.current.acceleration(t)
                 self.frame_vr[name], self.frame_dnu_c[name] = self._relative(R, vel, uw, duw)
 
     def generalized(self, wrenches: np.ndarray) -> np.ndarray:

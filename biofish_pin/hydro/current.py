@@ -30,6 +30,10 @@ class Current:
         """Currents are not model parameters: the nominal model sees the same water."""
         return self
 
+    def is_still(self, t: float) -> bool:
+        """True when the water is at rest at ``t`` (velocity and acceleration zero)."""
+        return not (self.velocity(t).any() or self.acceleration(t).any())
+
 
 class UniformCurrent(Current):
     """A constant current of world-frame velocity ``velocity`` [m/s]."""
@@ -37,6 +41,10 @@ class UniformCurrent(Current):
     def __init__(self, velocity=(0.0, 0.0, 0.0)) -> None:
         self._v = as_vector("velocity", velocity, 3)
         self._zero = np.zeros(3)
+        self._still = not self._v.any()
+
+    def is_still(self, t: float) -> bool:
+        return self._still
 
     def velocity(self, t: float) -> np.ndarray:
         return self._v

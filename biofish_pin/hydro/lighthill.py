@@ -74,7 +74,7 @@ class LighthillThrust(ForceModel):
 
     def mass(self, ctx: FluidContext) -> np.ndarray:
         Jy = ctx.frame_J[self.fin.frame][1]
-        return self.mL * np.outer(Jy, Jy)
+        return (self.mL * Jy)[:, None] * Jy[None, :]
 
     def scaled(self, s: float) -> LighthillThrust:
         return LighthillThrust(self.params.scaled(s))

@@ -13,8 +13,10 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pinocchio as pin
 
 from .._validation import check_positive
+from ..model import LINK_NAMES
 from .base import ForceModel
 from .context import FluidContext
 from .params import HydroParams
@@ -31,6 +33,7 @@ class Buoyancy(ForceModel):
         self.params = params
         self._volumes = np.array([p.volume for p in params.links])
         self._rho = params.density
+        self._cache = None
         self.enabled = True
 
     def buoyancy_forces(self, ctx: FluidContext) -> np.ndarray:
@@ -51,8 +54,31 @@ class Buoyancy(ForceModel):
                 w[:, :3] = coef[:, None] * np.einsum("kij,i->kj", ctx.R, up)
         return w
 
+    def _buoyancy_model(self, model: pin.Model):
+        """A copy of ``model`` whose "weights" are the buoyancies, with gravity pointing up.
+
+        Each link gets a point mass :math:`\rho V_k` at its centre of buoyancy, so
+        Pinocchio's generalized gravity of that model is minus the generalized
+        buoyancy force, in one C++ call.
+        """
+        key = id(model)
+        if self._cache is None or self._cache[0] != key:
+            mb = model.copy()
+            for i in range(1, mb.njoints):
+                mb.inertias[i] = pin.Inertia.Zero()
+            for k, name in enumerate(LINK_NAMES):
+                body = mb.frames[mb.getFrameId(name, pin.BODY)]
+                center = body.placement.act(self.params.links[k].center)
+                mb.inertias[body.parentJoint] += pin.Inertia(
+                    self._rho * self._volumes[k], center, np.zeros((3, 3))
+                )
+            mb.gravity = pin.Motion(-model.gravity.linear, np.zeros(3))
+            self._cache = (key, mb, mb.createData())
+        return self._cache[1], self._cache[2]
+
     def force(self, ctx: FluidContext, t: float) -> np.ndarray:
-        return ctx.generalized(self.buoyancy_forces(ctx))
+        mb, db = self._buoyancy_model(ctx.model)
+        return -pin.computeGeneralizedGravity(mb, db, ctx.q)
 
     def scaled(self, s: float) -> Buoyancy:
         return Buoyancy(self.params.scaled(check_positive("s", s)))
