@@ -108,6 +108,11 @@ def _plt():
     return plt
 
 
+def _every(n: int, max_points: int = 6000) -> slice:
+    """A slice keeping at most ``max_points`` samples (the figures need no more)."""
+    return slice(None, None, max(1, n // max_points))
+
+
 def figures(out: Path, results: dict, title_suffix: str = "") -> list[Path]:
     """Figures 2–6 from ``{"tde": SimulationResult, "ctc_pd": SimulationResult}``."""
     plt = _plt()
@@ -116,11 +121,11 @@ def figures(out: Path, results: dict, title_suffix: str = "") -> list[Path]:
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
     any_res = next(iter(results.values()))
-    ref = any_res.head_pose_ref()
+    ref = any_res.head_pose_ref()[_every(len(any_res))]
     ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], "k--", lw=1.5, label="reference")
     styles = {"tde": ("tab:blue", "TDE"), "ctc_pd": ("tab:red", "CTC-PD")}
     for name, res in results.items():
-        pose = res.head_pose()
+        pose = res.head_pose()[_every(len(res))]
         color, label = styles[name]
         ax.plot(pose[:, 0], pose[:, 1], pose[:, 2], color=color, lw=1.2, label=label)
     ax.set_xlabel("x [m]")
@@ -154,12 +159,13 @@ def figures(out: Path, results: dict, title_suffix: str = "") -> list[Path]:
         if name not in results:
             continue
         res = results[name]
-        err = res.head_error()
+        keep = _every(len(res))
+        err, t = res.head_error()[keep], res.t[keep]
         fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
         for j, c in enumerate(cols):
             label = rf"$\tilde q_{c + 1}$ ({PAPER_COORDINATES[c]})"
-            ax1.plot(res.t, err[:, c], lw=1.2, label=label, color=f"C{j}")
-            ax2.plot(res.t, np.abs(err[:, c]), lw=1.0, color=f"C{j}")
+            ax1.plot(t, err[:, c], lw=1.2, label=label, color=f"C{j}")
+            ax2.plot(t, np.abs(err[:, c]), lw=1.0, color=f"C{j}")
         ax1.set_ylabel(f"error {unit}")
         ax1.legend(loc="upper right")
         ax1.grid(alpha=0.3)

@@ -19,7 +19,7 @@ def _save_npz(out: Path, outcome: RunOutcome) -> Path:
     res = outcome.result
     extra = {"error_paper": res.head_error(), "q_ref_paper": res.head_pose_ref()}
     path = out / FILE_NAMES[outcome.controller]
-    np.savez_compressed(
+    np.savez(
         path,
         t=res.t,
         q=res.q,
