@@ -18,6 +18,7 @@ model); this module adds what a swimming-fish replay needs:
 from __future__ import annotations
 
 import atexit
+import contextlib
 import os
 import signal
 import subprocess
@@ -114,7 +115,8 @@ class FishViewer:
 
     def __init__(self, robot, port: int | None = None, zmq_url: str | None = None, length=None):
         self.server = None if zmq_url else MeshcatServer(port)
-        self.vis = meshcat.Visualizer(zmq_url=zmq_url or self.server.zmq_url)
+        with contextlib.redirect_stdout(sys.stderr):  # meshcat prints its URL on stdout
+            self.vis = meshcat.Visualizer(zmq_url=zmq_url or self.server.zmq_url)
         self.robot = robot
         self.viz = MeshcatVisualizer(robot.model, robot.collision_model, robot.visual_model)
         self.viz.initViewer(viewer=self.vis)

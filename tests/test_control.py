@@ -274,3 +274,16 @@ def test_result_exports(tmp_path):
     df = res.to_dataframe()
     assert len(df) == 201 and "tau_0" in df.columns and df.index.name == "t"
     assert res.head_error().shape == (201, 6)
+
+
+def test_saturation_clips_torque():
+    """Actuator saturation: the applied torque never exceeds the limit, and the fish still moves."""
+    robot, plant, nominal = _fish_plants()
+    limit = np.full(8, 50.0)
+    ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
+    sim = Simulator(plant, ctrl, PaperReference(robot.model), dt_control=1e-3, saturation=limit)
+    res = sim.run(bf.head_configuration(robot.model, Q0_PAPER), np.zeros(8), 0.5)
+    assert np.abs(res.tau).max() <= 50.0
+    assert np.isclose(np.abs(res.tau).max(), 50.0)
+    with pytest.raises(bf.DimensionError, match="saturation"):
+        Simulator(plant, ctrl, PaperReference(robot.model), dt_control=1e-3, saturation=np.ones(3))

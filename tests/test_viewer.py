@@ -149,3 +149,29 @@ def test_cli_view_html_no_serve(tmp_path):
     assert main(["view", "--duration", "1", "--html", str(out), "--no-serve"]) == 0
     assert out.stat().st_size > 100_000
     assert main(["view", "--no-serve"]) == 2
+
+
+def test_cli_view_serves_and_cleans_up_on_ctrl_c():
+    """`biofish view` prints a 127.0.0.1 URL, serves it, and Ctrl-C stops it and its server."""
+    import signal
+    import sys
+    import urllib.request
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "biofish_pin.cli", "view", "--duration", "0.5"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        url = proc.stdout.readline().strip()
+        assert url.startswith("http://127.0.0.1:"), url
+        with urllib.request.urlopen(url, timeout=10) as page:
+            assert page.status == 200 and b"meshcat" in page.read().lower()
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
+        with pytest.raises(OSError):
+            urllib.request.urlopen(url, timeout=2)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
