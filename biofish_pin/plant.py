@@ -42,6 +42,9 @@ class Plant:
         params: hydrodynamic parameters giving the link centres; taken from the
             force models when omitted.
         current: water velocity field (still water when omitted).
+        context: share the fluid kinematics cache of another plant with the same
+            kinematics (e.g. the nominal model of the same fish); each state is
+            then evaluated once for both.
 
     Attributes:
         model: the Pinocchio model.
@@ -57,6 +60,7 @@ class Plant:
         *,
         params: HydroParams | None = None,
         current: Current | None = None,
+        context: FluidContext | None = None,
     ) -> None:
         self.model: pin.Model = robot.model if hasattr(robot, "model") else robot
         self.robot = robot
@@ -69,8 +73,20 @@ class Plant:
                 raise InvalidParameterError(
                     "params", None, "HydroParams (none of the force models carries them)"
                 )
-            centers = np.array([p.center for p in params.links])
-            self.ctx = FluidContext(self.model, centers, current, frames=water.frames)
+            if context is not None:
+                if not context.compatible_with(self.model):
+                    raise InvalidParameterError(
+                        "context", context, "a context of the same kinematics"
+                    )
+                missing = set(water.frames) - set(context.frame_ids)
+                if missing:
+                    raise InvalidParameterError(
+                        "context", sorted(missing), "frames tracked by the context"
+                    )
+                self.ctx = context
+            else:
+                centers = np.array([p.center for p in params.links])
+                self.ctx = FluidContext(self.model, centers, current, frames=water.frames)
         self._zero_v = np.zeros(self.model.nv)
 
     @property

@@ -193,8 +193,11 @@ def build(scenario: PaperScenario | None = None) -> ScenarioSetup:
     robot = load(s.root, length=L)
     disturbance = PaperDisturbance(state=s.disturbance_state)
     plant = Plant(robot, default_water(params, disturbance=disturbance))
+    # the nominal fish has the true fish's kinematics: share the fluid kinematics cache
     nominal = Plant(
-        load(s.root, s.nominal_scale, length=L), default_water(params.scaled(s.nominal_scale))
+        load(s.root, s.nominal_scale, length=L),
+        default_water(params.scaled(s.nominal_scale)),
+        context=plant.ctx,
     )
     gait = fit_tail_gait(params.gait, L, tail_stations(robot)) if s.tail == "beating" else None
     reference = PaperReference(robot.model, gait)

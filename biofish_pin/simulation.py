@@ -24,7 +24,7 @@ from tqdm.auto import tqdm
 
 from ._validation import as_vector, check_positive
 from .control.base import Controller
-from .control.lemma import lemma1_margin, lemma1_margin_from_inverse
+from .control.lemma import lemma1_margin, lemma1_margins_from_inverses
 from .control.tde import TDEController
 from .exceptions import InvalidParameterError, SimulationDiverged
 from .integrators import get_integrator
@@ -128,6 +128,35 @@ class SimulationResult:
         return pd.DataFrame(cols, index=pd.Index(self.t, name="t"))
 
 
+class _Lemma1Log:
+    """Collects (M⁻¹, M̄) per step and evaluates the Lemma-1 margins in batches.
+
+    One batched SVD over a block of steps costs a fraction of one NumPy call per step.
+    """
+
+    BLOCK = 1024
+
+    def __init__(self, out: np.ndarray, nv: int) -> None:
+        self.out = out
+        self.minv = np.empty((self.BLOCK, nv, nv))
+        self.mbar = np.empty((self.BLOCK, nv, nv))
+        self.idx = np.empty(self.BLOCK, dtype=int)
+        self.n = 0
+
+    def add(self, p: int, minv: np.ndarray, mbar: np.ndarray) -> None:
+        k = self.n
+        self.minv[k], self.mbar[k], self.idx[k] = minv, mbar, p
+        self.n = k + 1
+        if self.n == self.BLOCK:
+            self.flush()
+
+    def flush(self) -> None:
+        if self.n:
+            k = self.n
+            self.out[self.idx[:k]] = lemma1_margins_from_inverses(self.minv[:k], self.mbar[:k])
+            self.n = 0
+
+
 class Simulator:
     """Closed-loop simulator of a plant and a controller.
 
@@ -139,7 +168,7 @@ class Simulator:
         dt_plant: plant step [s]; must divide ``dt_control`` (default: equal).
         integrator: ``"semi_implicit"`` (default) or ``"rk4"``.
         saturation: symmetric torque limit ``(nv,)`` [N, N·m] (None: no limit).
-        divergence_bound: stop when ``|q|`` or ``|v|`` exceeds this (on any entry).
+        divergence_bound: stop when the Euclidean norm of ``q`` or of ``v`` exceeds this.
         log_lemma1: log the Lemma-1 margin each step (default: for TDE controllers).
     """
 
@@ -215,6 +244,7 @@ class Simulator:
             self.divergence_bound,
             self.log_lemma1,
         )
+        bound2 = bound * bound
         if progress is None:
             progress = n > 10_000 and sys.stderr.isatty()
         bar = tqdm(total=n, disable=not progress, unit="step", mininterval=0.5, leave=False)
@@ -225,7 +255,10 @@ class Simulator:
             "controller": type(ctrl).__name__,
         }
 
+        lemma_log = _Lemma1Log(L1, nv)
+
         def result(k: int) -> SimulationResult:
+            lemma_log.flush()
             return SimulationResult(
                 T[:k],
                 Q[:k],
@@ -256,7 +289,7 @@ class Simulator:
                 DE[p] = v - ref.v
                 if log1 and not cached_mass and ctrl.last_inertia is not None:
                     L1[p] = lemma1_margin(plant.mass_matrix(q), ctrl.last_inertia)
-                if not np.isfinite(tau).all():
+                if not math.isfinite(tau @ tau):  # one dot product: NaN/inf anywhere poisons it
                     raise SimulationDiverged(t, p, "non-finite tau", result(p + 1))
                 if p == n - 1:
                     if log1 and cached_mass and ctrl.last_inertia is not None:
@@ -271,17 +304,16 @@ class Simulator:
                 if log1 and cached_mass and ctrl.last_inertia is not None:
                     # the single dynamics evaluation of this step was at (q_p, v_p):
                     # plant.data holds the Cholesky factor of the augmented M(q_p)
-                    Minv = pin.cholesky.computeMinv(model, plant.data)
-                    L1[p] = lemma1_margin_from_inverse(Minv, ctrl.last_inertia)
-                if not (np.isfinite(q).all() and np.isfinite(v).all()):
-                    raise SimulationDiverged(t + dtc, p + 1, "non-finite state", result(p + 1))
-                if np.abs(v).max() > bound or np.abs(q).max() > bound:
-                    raise SimulationDiverged(
-                        t + dtc,
-                        p + 1,
-                        f"|q| or |v| above divergence_bound={bound:g}",
-                        result(p + 1),
+                    lemma_log.add(p, pin.cholesky.computeMinv(model, plant.data), ctrl.last_inertia)
+                # ‖q‖ and ‖v‖ against the bound; NaN fails every comparison
+                if not (v @ v <= bound2 and q @ q <= bound2):
+                    finite = np.isfinite(q).all() and np.isfinite(v).all()
+                    why = (
+                        f"‖q‖ or ‖v‖ above divergence_bound={bound:g}"
+                        if finite
+                        else "non-finite state"
                     )
+                    raise SimulationDiverged(t + dtc, p + 1, why, result(p + 1))
                 if p % 1000 == 999:
                     bar.update(1000)
         finally:

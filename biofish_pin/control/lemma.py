@@ -40,6 +40,14 @@ def lemma1_margin_from_inverse(Minv: np.ndarray, Mbar: np.ndarray) -> float:
     return float(lapack.dgesdd(X, compute_uv=0)[1][0])
 
 
+def lemma1_margins_from_inverses(Minv: np.ndarray, Mbar: np.ndarray) -> np.ndarray:
+    """Batched :func:`lemma1_margin_from_inverse` over stacks ``(N, n, n)``; returns ``(N,)``."""
+    X = np.matmul(Minv, Mbar)
+    n = X.shape[-1]
+    X[:, np.arange(n), np.arange(n)] -= 1.0
+    return np.linalg.svd(X, compute_uv=False)[:, 0]
+
+
 def closed_loop_matrix(kp, kd, n: int) -> np.ndarray:
     r""":math:`\mathcal K = [[0, I], [-K_P, -K_D]]`, shape ``(2n, 2n)``."""
     KP, KD = np.diag(as_gain("kp", kp, n)), np.diag(as_gain("kd", kd, n))

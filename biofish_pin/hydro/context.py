@@ -103,6 +103,18 @@ class FluidContext:
         self.q = None
         self.v = None
         self.t = 0.0
+        self._key_full = None  # (q, v, t) of the last full update
+        self._key_q = None  # q of the last Jacobian update
+
+    def compatible_with(self, model: pin.Model) -> bool:
+        """True when ``model`` has this context's kinematics (same joints and placements)."""
+        if model.njoints != self.model.njoints or model.nq != self.model.nq:
+            return False
+        return all(
+            model.jointPlacements[i].isApprox(self.model.jointPlacements[i], 1e-12)
+            and model.joints[i].shortname() == self.model.joints[i].shortname()
+            for i in range(1, model.njoints)
+        )
 
     def _relative(self, R: np.ndarray, vel: np.ndarray, uw: np.ndarray, duw: np.ndarray):
         ub = R.T @ uw
@@ -114,6 +126,10 @@ class FluidContext:
 
     def update_jacobians(self, q: np.ndarray) -> None:
         """Recompute only the placements and Jacobians at ``q`` (enough for ``mass``)."""
+        key = q.tobytes()
+        if key == self._key_q:
+            return  # Jacobians already at this configuration
+        self._key_q, self._key_full = key, None
         model, data = self.model, self.data
         self.q = q
         pin.computeJointJacobians(model, data, q)
@@ -124,7 +140,16 @@ class FluidContext:
             self.frame_J[name] = pin.getFrameJacobian(model, data, fid, LOCAL)
 
     def update(self, q: np.ndarray, v: np.ndarray, t: float) -> None:
-        """Recompute every cached quantity at ``(q [nq], v [nv], t [s])``."""
+        """Recompute every cached quantity at ``(q [nq], v [nv], t [s])``.
+
+        A call with the same values as the previous one returns at once, so plants
+        sharing this context (the true and the nominal fish, which have the same
+        kinematics) compute it once per state.
+        """
+        key = (q.tobytes(), v.tobytes(), float(t))
+        if key == self._key_full:
+            return
+        self._key_full, self._key_q = key, key[0]
         model, data = self.model, self.data
         self.q, self.v, self.t = q, v, t
         pin.forwardKinematics(model, data, q, v, self._zero_a)
