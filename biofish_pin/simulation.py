@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from ._validation import as_vector, check_positive
 from .control.base import Controller
