@@ -5,7 +5,8 @@ All take the head error in the paper's order (x, y, z [m], φ, θ, ψ [rad]),
 
 ``residual_bound(t, err, cols, window)``
     :math:`\max |\tilde q_i(t)|` over :math:`i\in` ``cols`` and :math:`t \ge t_{end} - window`
-    (linear: columns 0–2 [m]; angular: 3–5 [rad]; window 20 s).
+    (linear: columns 0–2 [m]; angular: 3–5 [rad]; window 20 s, or the last third of
+    runs shorter than 60 s).
 ``settling_time(t, err, cols, fraction=0.02)``
     the standard 2 % settling time: the last time :math:`\|\tilde q(t)\|_\infty` over
     ``cols`` is above :math:`0.02\,\|\tilde q(0)\|_\infty`; ``None`` when the error is

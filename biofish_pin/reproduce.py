@@ -76,9 +76,7 @@ def reproduce(
     summaries: dict[str, dict] = {v: {} for v in scenarios}
     by_vehicle: dict[str, dict] = {v: {} for v in scenarios}
     for (s, c), o in zip(jobs, outcomes, strict=True):
-        summaries[s.vehicle][c] = metrics.summarize(
-            o.result, window=s.residual_window, diverged=o.diverged
-        )
+        summaries[s.vehicle][c] = metrics.summarize(o.result, window=s.window, diverged=o.diverged)
         if o.diverged:
             summaries[s.vehicle][c]["divergence"] = o.divergence
             log(f"  {s.vehicle} {c}: DIVERGED ({o.divergence})")
@@ -90,7 +88,8 @@ def reproduce(
     notes = [
         f"scenario v{scenario.version}: {scenario.vehicle} vehicle ({scenario.length} m), root "
         f"{scenario.root}, tail {scenario.tail}, nominal scale {scenario.nominal_scale}, "
-        f"{scenario.duration:g} s, γ = Δt = {scenario.dt_control * 1e3:g} ms, {scenario.integrator}",
+        f"{scenario.duration:g} s, γ = Δt = {scenario.dt_control * 1e3:g} ms, {scenario.integrator}, "
+        f"residual bounds over the last {scenario.window:g} s",
         "the plant is ours (shared/PHYSICS.md, geometrically scaled), not the paper's ref. [27]",
     ]
     if set(controllers) == set(CONTROLLERS):

@@ -79,7 +79,8 @@ class PaperScenario:
         tde_kp, tde_kd: Table II TDE gains [1/s², 1/s].
         ctc_kp, ctc_kv: Table II CTC-PD gains [1/s², 1/s].
         q0: Table I initial head pose.
-        residual_window: length of the final window for the residual bounds [s].
+        residual_window: length of the final window for the residual bounds [s]
+            (20 s; runs shorter than 60 s use their last third, see :attr:`window`).
     """
 
     vehicle: str = "paper-scale"
@@ -107,6 +108,11 @@ class PaperScenario:
         check_positive("nominal_scale", self.nominal_scale)
         check_positive("duration", self.duration)
         check_positive("dt_control", self.dt_control)
+
+    @property
+    def window(self) -> float:
+        """Residual-bound window actually used: ``min(residual_window, duration / 3)`` [s]."""
+        return min(self.residual_window, self.duration / 3.0)
 
     @property
     def length(self) -> float:
