@@ -123,9 +123,9 @@ class FishViewer:
         self.viz.loadViewerModel(rootNodeName="biofish")
         self.model = robot.model
         if length is None:
-            d = self.model.createData()
-            pin.framesForwardKinematics(self.model, d, pin.neutral(self.model))
-            length = 2.0 * abs(d.oMf[self.model.getFrameId("trailing_edge")].translation[0]) * 2 / 3
+            from .scenario import tail_stations
+
+            length = tail_stations(robot)[2]  # nose to trailing edge
         self.length = float(length)
         self.vis["/Grid"].set_property("visible", True)
         self.vis["/Axes"].set_property("visible", False)
@@ -245,8 +245,9 @@ class FishViewer:
         return len(idx)
 
     def _head_position(self, data, q) -> np.ndarray:
+        """World position of the head frame (joint 1: the free-flyer or the composite root) [m]."""
         pin.forwardKinematics(self.model, data, q)
-        return data.oMi[1 if self.model.nq == 9 else self.model.njoints - 3].translation.copy()
+        return data.oMi[1].translation.copy()
 
     def static_html(self) -> str:
         """A self-contained HTML page of the current scene and animation (opens offline)."""
