@@ -41,7 +41,8 @@ class SimulationResult:
         t: control-step times [s], ``(N,)``.
         q: configurations, ``(N, nq)``.
         v: velocities, ``(N, nv)``.
-        a: mean plant acceleration over each control step, ``(v[p+1]-v[p])/dt`` [m/s², rad/s²], ``(N, nv)``.
+        a: mean plant acceleration over each control step, ``(v[p+1]-v[p])/dt`` [m/s², rad/s²],
+            ``(N, nv)``; the last row is zero (no step follows it).
         tau: applied (saturated) torques, ``(N, nv)`` [N, N·m].
         q_ref, v_ref, a_ref: the reference, ``(N, nq)``, ``(N, nv)``, ``(N, nv)``.
         error: tangent-space error ``q ⊖ q_ref``, ``(N, nv)``.

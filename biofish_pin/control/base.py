@@ -20,7 +20,11 @@ class Controller(ABC):
 
     Attributes:
         model: the model the law is written for (its ``nq``/``nv`` fix the shapes).
+        last_inertia: the inertia matrix the law used at its last step (None for laws
+            without one); the simulator logs Lemma 1 from it.
     """
+
+    last_inertia: np.ndarray | None = None
 
     def __init__(self, model: pin.Model) -> None:
         self.model = model
