@@ -11,7 +11,7 @@ import pinocchio as pin
 from .scenario import PaperScenario, build
 
 
-def run_benchmark(duration: float = 3.0, repeat: int = 3, log_lemma1: bool = True) -> dict:
+def run_benchmark(duration: float = 3.0, repeat: int = 5, log_lemma1: bool = True) -> dict:
     """Time the paper scenario's TDE closed loop with every hydrodynamic plug-in on.
 
     The loop is the default scenario's: paper-scale fish, Euler root, tail beating,

@@ -322,3 +322,31 @@ def test_buoyancy_gravity_model_matches_link_wrenches(params, rng):
                 plant.ctx.generalized(b.buoyancy_forces(plant.ctx)),
                 atol=1e-12,
             )
+
+
+def test_compiled_kernels_match_numpy_references(params, rng):
+    """Each model's compiled force/mass equals its plain NumPy twin (Σ Jᵀw, Jᵀ B J, outer)."""
+    current = hydro.UniformCurrent([0.1, -0.05, 0.02])
+    for root in ("freeflyer", "euler"):
+        robot = bf.load(root, length=1.6)
+        p = hydro.load_hydro_params(length=1.6)
+        am, dmp, lh = AddedMass(p), Damping(p), LighthillThrust(p)
+        plant = Plant(robot, am + dmp + lh, current=current)
+        ctx = plant.ctx
+        for _ in range(10):
+            q, v = random_state(robot.model, rng)
+            ctx.update(q, v, 0.3)
+            np.testing.assert_allclose(
+                am.force(ctx, 0.3), ctx.generalized(am.wrenches(ctx)), atol=1e-9
+            )
+            np.testing.assert_allclose(
+                am.mass(ctx), ctx.J_flat.T @ am._block @ ctx.J_flat, atol=1e-9
+            )
+            np.testing.assert_allclose(
+                dmp.force(ctx, 0.3), ctx.generalized(dmp.wrenches(ctx)), atol=1e-9
+            )
+            J = ctx.frame_J["trailing_edge"]
+            np.testing.assert_allclose(
+                lh.force(ctx, 0.3), J[:3].T @ lh._local_force(ctx, None), atol=1e-9
+            )
+            np.testing.assert_allclose(lh.mass(ctx), lh.mL * np.outer(J[1], J[1]), atol=1e-12)

@@ -32,6 +32,7 @@ from collections.abc import Callable
 import numpy as np
 import pinocchio as pin
 
+from .. import _kernels
 from .._validation import as_gain, as_matrix, check_positive
 from ..exceptions import InvalidParameterError
 from ..plant import Plant
@@ -155,16 +156,22 @@ class TDEController(Controller):
                 _, _, a_ref1, M1, tau1 = self._prev
                 slot = self._count % self.L
                 self._tau_buf[slot] = tau1
-                self._macc_buf[slot] = M1 @ (acc - a_ref1)
+                self._macc_buf[slot] = _kernels.matvec_of_difference(M1, acc, a_ref1)
                 self._count += 1
         e, de = self.errors(q, v, ref)
-        u = -self.kd * de - self.kp * e
         Mbar = self._inertia(q)
-        tau = Mbar @ u
-        if self._count >= self.L:
-            # entry of step p-L: pushed L pushes ago
-            slot = (self._count - self.L) % self.L
-            tau += self._tau_buf[slot] - self._macc_buf[slot]
+        # entry of step p-L: pushed L pushes ago (read only once the buffer is full)
+        slot = (self._count - self.L) % self.L
+        tau, u = _kernels.tde_law(
+            Mbar,
+            e,
+            de,
+            self.kp,
+            self.kd,
+            self._tau_buf[slot],
+            self._macc_buf[slot],
+            self._count >= self.L,
+        )  # τ = M̄u + τ(p−L) − M̄q̈̃(p−L), u = −K_D ė − K_P e
         if self._prev is not None:
             self._prev2_q = self._prev[0]
         self._prev = (q, v, ref.a, Mbar, tau)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import _kernels
 from .base import ForceModel
 from .context import FluidContext, _cross
 from .params import HydroParams
@@ -71,11 +72,13 @@ class AddedMass(ForceModel):
         return -w.reshape(n, 6)
 
     def force(self, ctx: FluidContext, t: float) -> np.ndarray:
-        return ctx.generalized(self.wrenches(ctx))
+        """Σ J_kᵀ w_k of :meth:`wrenches`, fused in one compiled kernel."""
+        acc = ctx.bias if ctx.still else ctx.bias - ctx.dnu_c
+        return _kernels.added_mass_force(ctx.J, self._MA, ctx.vr, acc)
 
     def mass(self, ctx: FluidContext) -> np.ndarray:
-        J = ctx.J_flat
-        return J.T @ self._block @ J
+        """Σ J_kᵀ M_A,k J_k (the NumPy twin is ``J_flat.T @ block @ J_flat``)."""
+        return _kernels.congruence_sum(ctx.J, self._MA)
 
     def kinetic_energy(self, ctx: FluidContext) -> float:
         r"""Fluid kinetic energy :math:`\tfrac12\sum_k \nu_{r,k}^T M_{A,k}\nu_{r,k}` [J]."""

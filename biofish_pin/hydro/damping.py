@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import _kernels
 from .base import ForceModel
 from .context import FluidContext
 from .params import HydroParams
@@ -38,7 +39,8 @@ class Damping(ForceModel):
         return -(self._Dl + self._Dq * np.abs(vr)) * vr
 
     def force(self, ctx: FluidContext, t: float) -> np.ndarray:
-        return ctx.generalized(self.wrenches(ctx))
+        """Σ J_kᵀ of :meth:`wrenches`, fused in one compiled kernel."""
+        return _kernels.damping_force(ctx.J, self._Dl, self._Dq, ctx.vr)
 
     def scaled(self, s: float) -> Damping:
         return Damping(self.params.scaled(s), linear=self.linear, quadratic=self.quadratic)

@@ -28,7 +28,7 @@ import pinocchio as pin
 
 from .._validation import check_finite, check_positive
 from ..exceptions import InvalidParameterError
-from ..model import PAPER_ORDER, is_euler_root
+from ..model import is_euler_root
 from .base import ForceModel
 from .context import FluidContext
 
@@ -76,8 +76,10 @@ class PaperDisturbance(ForceModel):
         model, q, v = ctx.model, ctx.q, ctx.v
         out = np.zeros(model.nv)
         if is_euler_root(model):
-            x = q[:6][PAPER_ORDER] if self.state == "position" else v[:6][PAPER_ORDER]
-            out[PAPER_ORDER] = -self.paper_d(x, t)
+            # d is the same function of each coordinate, so the permutation between the
+            # model's order and the paper's (PAPER_ORDER) commutes with it
+            x = q[:6] if self.state == "position" else v[:6]
+            out[:6] = -self.paper_d(x, t)
             return out
         R = pin.Quaternion(q[3:7]).toRotationMatrix()
         rpy = pin.rpy.matrixToRpy(R)

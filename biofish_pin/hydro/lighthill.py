@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import _kernels
 from .base import ForceModel
 from .context import FluidContext
 from .params import HydroParams
@@ -69,12 +70,16 @@ class LighthillThrust(ForceModel):
         return ctx.frame_R[self.fin.frame] @ self._local_force(ctx, a)
 
     def force(self, ctx: FluidContext, t: float) -> np.ndarray:
-        J = ctx.frame_J[self.fin.frame]
-        return J[:3].T @ self._local_force(ctx, None)
+        """J_linᵀ of :meth:`_local_force` (acceleration part excluded), in one compiled kernel."""
+        name = self.fin.frame
+        wdot0 = ctx.frame_bias[name][1] - ctx.frame_dnu_c[name][1]
+        return _kernels.lighthill_force(
+            ctx.frame_J[name], ctx.frame_vr[name], ctx.frame_vel[name][3:], wdot0, self.m, self.mL
+        )
 
     def mass(self, ctx: FluidContext) -> np.ndarray:
-        Jy = ctx.frame_J[self.fin.frame][1]
-        return (self.mL * Jy)[:, None] * Jy[None, :]
+        """m L_f J_yᵀ J_y, the fin's virtual mass along its lateral normal."""
+        return _kernels.scaled_outer(ctx.frame_J[self.fin.frame][1], self.mL)
 
     def scaled(self, s: float) -> LighthillThrust:
         return LighthillThrust(self.params.scaled(s))

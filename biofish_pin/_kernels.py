@@ -1,0 +1,139 @@
+"""Compiled (numba) kernels of the hot path, with NumPy references kept beside their callers.
+
+On 3–8-element arrays a NumPy call costs ~1 µs of dispatch for nanoseconds of
+arithmetic; these kernels fuse each force model's arithmetic (and the TDE law's)
+into one call.  Every kernel has an obviously-correct NumPy twin in the module
+that calls it (``AddedMass.wrenches``, ``Damping.wrenches``, ...) and the tests
+compare the two.  ``cache=True`` keeps compiled code in ``__pycache__``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def added_mass_force(J, MA, vr, acc):  # pragma: no cover - compiled
+    """Σ_k J_kᵀ w_k with w_k = −[M_A,k acc_k + ν_r,k ×* (M_A,k ν_r,k)]."""
+    n, _, nv = J.shape
+    out = np.zeros(nv)
+    w = np.empty(6)
+    h = np.empty(6)
+    for k in range(n):
+        for i in range(6):
+            s_h = 0.0
+            s_a = 0.0
+            for j in range(6):
+                s_h += MA[k, i, j] * vr[k, j]
+                s_a += MA[k, i, j] * acc[k, j]
+            h[i] = s_h
+            w[i] = s_a
+        u0, u1, u2, o0, o1, o2 = vr[k, 0], vr[k, 1], vr[k, 2], vr[k, 3], vr[k, 4], vr[k, 5]
+        w[0] += o1 * h[2] - o2 * h[1]
+        w[1] += o2 * h[0] - o0 * h[2]
+        w[2] += o0 * h[1] - o1 * h[0]
+        w[3] += o1 * h[5] - o2 * h[4] + u1 * h[2] - u2 * h[1]
+        w[4] += o2 * h[3] - o0 * h[5] + u2 * h[0] - u0 * h[2]
+        w[5] += o0 * h[4] - o1 * h[3] + u0 * h[1] - u1 * h[0]
+        for c in range(nv):
+            s = 0.0
+            for i in range(6):
+                s += J[k, i, c] * w[i]
+            out[c] -= s
+    return out
+
+
+@njit(cache=True)
+def congruence_sum(J, MA):  # pragma: no cover - compiled
+    """Σ_k J_kᵀ M_A,k J_k, shape (nv, nv)."""
+    n, _, nv = J.shape
+    out = np.zeros((nv, nv))
+    tmp = np.empty((6, nv))
+    for k in range(n):
+        for i in range(6):
+            for c in range(nv):
+                s = 0.0
+                for j in range(6):
+                    s += MA[k, i, j] * J[k, j, c]
+                tmp[i, c] = s
+        for r in range(nv):
+            for c in range(r, nv):
+                s = 0.0
+                for i in range(6):
+                    s += J[k, i, r] * tmp[i, c]
+                out[r, c] += s
+    for r in range(nv):
+        for c in range(r):
+            out[r, c] = out[c, r]
+    return out
+
+
+@njit(cache=True)
+def damping_force(J, Dl, Dq, vr):  # pragma: no cover - compiled
+    """Σ_k J_kᵀ [−(D_l + D_q |ν_r|) ν_r]_k."""
+    n, _, nv = J.shape
+    out = np.zeros(nv)
+    for k in range(n):
+        for i in range(6):
+            x = vr[k, i]
+            f = -(Dl[k, i] + Dq[k, i] * abs(x)) * x
+            if f != 0.0:
+                for c in range(nv):
+                    out[c] += J[k, i, c] * f
+    return out
+
+
+@njit(cache=True)
+def lighthill_force(J, vr, omega, wdot0, m, mL):  # pragma: no cover - compiled
+    """J_linᵀ F at the trailing edge, F without its acceleration-proportional part."""
+    u, w = vr[0], vr[1]
+    F0 = 0.5 * m * w * w + mL * w * omega[2]
+    F1 = -m * u * w - mL * wdot0
+    F2 = -mL * w * omega[0]
+    nv = J.shape[1]
+    out = np.empty(nv)
+    for c in range(nv):
+        out[c] = J[0, c] * F0 + J[1, c] * F1 + J[2, c] * F2
+    return out
+
+
+@njit(cache=True)
+def scaled_outer(row, s):  # pragma: no cover - compiled
+    """s · row rowᵀ."""
+    nv = row.shape[0]
+    out = np.empty((nv, nv))
+    for r in range(nv):
+        a = s * row[r]
+        for c in range(nv):
+            out[r, c] = a * row[c]
+    return out
+
+
+@njit(cache=True)
+def tde_law(Mbar, e, de, kp, kd, tau_d, macc_d, delayed):  # pragma: no cover - compiled
+    """τ = M̄ u (+ τ(p−L) − M̄q̈̃(p−L) when ``delayed``), u = −K_D ė − K_P e; returns (τ, u)."""
+    n = e.shape[0]
+    u = np.empty(n)
+    for i in range(n):
+        u[i] = -kd[i] * de[i] - kp[i] * e[i]
+    tau = np.empty(n)
+    for r in range(n):
+        s = 0.0
+        for c in range(n):
+            s += Mbar[r, c] * u[c]
+        tau[r] = s + (tau_d[r] - macc_d[r] if delayed else 0.0)
+    return tau, u
+
+
+@njit(cache=True)
+def matvec_of_difference(M, a, b):  # pragma: no cover - compiled
+    """M (a − b)."""
+    n = a.shape[0]
+    out = np.empty(M.shape[0])
+    for r in range(M.shape[0]):
+        s = 0.0
+        for c in range(n):
+            s += M[r, c] * (a[c] - b[c])
+        out[r] = s
+    return out
