@@ -287,3 +287,22 @@ def test_saturation_clips_torque():
     assert np.isclose(np.abs(res.tau).max(), 50.0)
     with pytest.raises(bf.DimensionError, match="saturation"):
         Simulator(plant, ctrl, PaperReference(robot.model), dt_control=1e-3, saturation=np.ones(3))
+
+
+def test_logged_acceleration_is_the_plant_forward_dynamics():
+    """Semi-implicit plant: (v[p+1] − v[p])/Δt, which the TDE's backward difference sees, is the plant's a(q_p, v_p, τ_p)."""
+    robot, plant, nominal = _fish_plants()
+    ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
+    res = Simulator(plant, ctrl, PaperReference(robot.model), dt_control=1e-3).run(
+        bf.head_configuration(robot.model, Q0_PAPER), np.zeros(8), 0.05
+    )
+    oracle = Plant(
+        robot,
+        hydro.default_water(
+            hydro.load_hydro_params(length=1.6), disturbance=hydro.PaperDisturbance()
+        ),
+    )
+    for p in (0, 10, 40):
+        a = oracle.forward_dynamics(res.q[p], res.v[p], res.tau[p], res.t[p])
+        np.testing.assert_allclose(res.a[p], a, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose((res.v[p + 1] - res.v[p]) / 1e-3, a, rtol=1e-7, atol=1e-7)
