@@ -4,7 +4,8 @@ The plant is ours (``shared/PHYSICS.md``), not the paper's exact one: the
 paper's ref. [27] is unknown.
 
 Floors (each imports only from the ones above it): ``model`` / ``dynamics`` →
-``hydro`` (plug-in force models) → ``plant`` → ``control`` → ``simulation`` →
+``hydro`` (plug-in force models) → ``plant`` → ``reference`` / ``gait`` → ``control`` →
+``simulation`` →
 ``scenario`` / ``metrics`` → ``report`` / ``reproduce`` / ``viewer`` / ``cli``.
 """
 
