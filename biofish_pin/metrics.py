@@ -64,9 +64,18 @@ def better_time(a: float | None, b: float | None) -> bool:
     return b is None or a < b
 
 
-def summarize(result, *, window: float = 20.0, diverged: bool = False) -> dict:
-    """Every metric of one run, JSON-ready (keys as in the CLI's ``--json``)."""
+def summarize(result, *, window: float | None = None, diverged: bool = False) -> dict:
+    """Every metric of one run, JSON-ready (keys as in the CLI's ``--json``).
+
+    Args:
+        result: a :class:`~biofish_pin.simulation.SimulationResult`.
+        window: residual-bound window [s]; default 20 s, or the last third of a run
+            shorter than 60 s.
+        diverged: the run was cut short by divergence (settling times are then None).
+    """
     t = result.t
+    if window is None:
+        window = min(20.0, (t[-1] - t[0]) / 3.0)
     err = result.head_error()
     times = {
         "all": settling_time(t, err, ALL),
