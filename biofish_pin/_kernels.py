@@ -137,3 +137,15 @@ def matvec_of_difference(M, a, b):  # pragma: no cover - compiled
             s += M[r, c] * (a[c] - b[c])
         out[r] = s
     return out
+
+
+@njit(cache=True)
+def paper_disturbance_head(x, linear, coulomb, amplitude, frequency, t, nv):  # pragma: no cover
+    """−d = k₁x + k₂ sign(x) − k₃ sin(ωt) on the first six coordinates of an ``(nv,)`` vector."""
+    out = np.zeros(nv)
+    s = amplitude * np.sin(frequency * t)
+    for i in range(6):
+        xi = x[i]
+        sg = 1.0 if xi > 0.0 else (-1.0 if xi < 0.0 else 0.0)
+        out[i] = linear * xi + coulomb * sg - s
+    return out

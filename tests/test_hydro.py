@@ -350,3 +350,20 @@ def test_compiled_kernels_match_numpy_references(params, rng):
                 lh.force(ctx, 0.3), J[:3].T @ lh._local_force(ctx, None), atol=1e-9
             )
             np.testing.assert_allclose(lh.mass(ctx), lh.mL * np.outer(J[1], J[1]), atol=1e-12)
+
+
+def test_disturbance_kernel_matches_paper_formula(rng):
+    """Euler root: the force on the head is −d(x) of the paper's formula, for both readings of x."""
+    robot = bf.load("euler")
+    for state in ("position", "velocity"):
+        dist = hydro.PaperDisturbance(state=state)
+        plant = Plant(robot, hydro.ForceModelSum([dist]), params=hydro.load_hydro_params())
+        for _ in range(5):
+            q, v = rng.normal(size=8), rng.normal(size=8)
+            q[0] = 0.0  # sign(0) = 0
+            plant.ctx.update(q, v, 2.0)
+            x = (q if state == "position" else v)[:6]
+            expected = -(-0.3 * x - 0.3 * np.sign(x) + 0.3 * np.sin(0.3 * 2.0))
+            np.testing.assert_allclose(
+                dist.force(plant.ctx, 2.0), np.r_[expected, 0, 0], atol=1e-14
+            )

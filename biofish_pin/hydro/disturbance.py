@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from .. import _kernels
 from .._validation import check_finite, check_positive
 from ..exceptions import InvalidParameterError
 from ..model import is_euler_root
@@ -74,13 +75,13 @@ class PaperDisturbance(ForceModel):
 
     def force(self, ctx: FluidContext, t: float) -> np.ndarray:
         model, q, v = ctx.model, ctx.q, ctx.v
-        out = np.zeros(model.nv)
         if is_euler_root(model):
             # d is the same function of each coordinate, so the permutation between the
             # model's order and the paper's (PAPER_ORDER) commutes with it
-            x = q[:6] if self.state == "position" else v[:6]
-            out[:6] = -self.paper_d(x, t)
-            return out
+            x = q if self.state == "position" else v
+            return _kernels.paper_disturbance_head(
+                x, self.linear, self.coulomb, self.amplitude, self.frequency, float(t), model.nv
+            )
         R = pin.Quaternion(q[3:7]).toRotationMatrix()
         rpy = pin.rpy.matrixToRpy(R)
         if self.state == "position":
@@ -89,6 +90,7 @@ class PaperDisturbance(ForceModel):
             rates = pin.rpy.computeRpyJacobianInverse(rpy, pin.LOCAL) @ v[3:6]
             x = np.concatenate([R @ v[:3], rates])
         Q_eta = -self.paper_d(x, t)
+        out = np.zeros(model.nv)
         out[:3] = R.T @ Q_eta[:3]
         out[3:6] = pin.rpy.computeRpyJacobianInverse(rpy, pin.LOCAL).T @ Q_eta[3:]
         return out
