@@ -124,44 +124,50 @@ class FluidContext:
         dnu[:3] = R.T @ duw - _cross(vel[3:], ub)
         return vr, dnu
 
+    def _placements_and_jacobians(self) -> None:
+        """Frame placements, rotations and LOCAL Jacobians from the joint placements in ``data``."""
+        model, data, LOCAL = self.model, self.data, pin.LOCAL
+        for k, fid in enumerate(self.center_ids):
+            self.R[k] = pin.updateFramePlacement(model, data, fid).rotation
+            self.J[k] = pin.getFrameJacobian(model, data, fid, LOCAL)
+        for name, fid in self.frame_ids.items():
+            self.frame_R[name] = pin.updateFramePlacement(model, data, fid).rotation
+            self.frame_J[name] = pin.getFrameJacobian(model, data, fid, LOCAL)
+
     def update_jacobians(self, q: np.ndarray) -> None:
         """Recompute only the placements and Jacobians at ``q`` (enough for ``mass``)."""
         key = q.tobytes()
         if key == self._key_q:
             return  # Jacobians already at this configuration
         self._key_q, self._key_full = key, None
-        model, data = self.model, self.data
         self.q = q
-        pin.computeJointJacobians(model, data, q)
-        LOCAL = pin.LOCAL
-        for k, fid in enumerate(self.center_ids):
-            self.J[k] = pin.getFrameJacobian(model, data, fid, LOCAL)
-        for name, fid in self.frame_ids.items():
-            self.frame_J[name] = pin.getFrameJacobian(model, data, fid, LOCAL)
+        pin.computeJointJacobians(self.model, self.data, q)
+        self._placements_and_jacobians()
 
     def update(self, q: np.ndarray, v: np.ndarray, t: float) -> None:
         """Recompute every cached quantity at ``(q [nq], v [nv], t [s])``.
 
         A call with the same values as the previous one returns at once, so plants
         sharing this context (the true and the nominal fish, which have the same
-        kinematics) compute it once per state.
+        kinematics) compute it once per state; the Jacobians of an earlier
+        :meth:`update_jacobians` at the same ``q`` are reused.
         """
-        key = (q.tobytes(), v.tobytes(), float(t))
+        qkey = q.tobytes()
+        key = (qkey, v.tobytes(), float(t))
         if key == self._key_full:
             return
-        self._key_full, self._key_q = key, key[0]
         model, data = self.model, self.data
         self.q, self.v, self.t = q, v, t
         pin.forwardKinematics(model, data, q, v, self._zero_a)
-        pin.computeJointJacobians(model, data)
+        if qkey != self._key_q:
+            pin.computeJointJacobians(model, data)
+            self._placements_and_jacobians()
+        self._key_full, self._key_q = key, qkey
         LOCAL = pin.LOCAL
         still = self.current.is_still(t)
         self.still = still
         for k, fid in enumerate(self.center_ids):
-            oMf = pin.updateFramePlacement(model, data, fid)
-            self.J[k] = pin.getFrameJacobian(model, data, fid, LOCAL)
             self.bias[k] = pin.getFrameAcceleration(model, data, fid, LOCAL).vector
-            self.R[k] = oMf.rotation
         self.vel[:] = (self.J_flat @ v).reshape(self.n_links, 6)
         if still:
             self.vr = self.vel
@@ -172,18 +178,16 @@ class FluidContext:
             for k in range(self.n_links):
                 self.vr[k], self.dnu_c[k] = self._relative(self.R[k], self.vel[k], uw, duw)
         for name, fid in self.frame_ids.items():
-            oMf = pin.updateFramePlacement(model, data, fid)
-            self.frame_J[name] = pin.getFrameJacobian(model, data, fid, LOCAL)
-            vel = pin.getFrameVelocity(model, data, fid, LOCAL).vector
+            vel = self.frame_J[name] @ v
             self.frame_vel[name] = vel
             self.frame_bias[name] = pin.getFrameAcceleration(model, data, fid, LOCAL).vector
-            R = oMf.rotation
-            self.frame_R[name] = R
             if still:
                 self.frame_vr[name], self.frame_dnu_c[name] = vel, self._zero6
             else:
                 uw, duw = self.current.velocity(t), self.current.acceleration(t)
-                self.frame_vr[name], self.frame_dnu_c[name] = self._relative(R, vel, uw, duw)
+                self.frame_vr[name], self.frame_dnu_c[name] = self._relative(
+                    self.frame_R[name], vel, uw, duw
+                )
 
     def generalized(self, wrenches: np.ndarray) -> np.ndarray:
         """Generalized force [N, N·m] of per-link wrenches, shape ``(n_links, 6)``.
