@@ -173,3 +173,25 @@ def test_missing_and_malformed_urdf(tmp_path):
     other.write_text("<robot name='x'><link name='a'/></robot>")
     with pytest.raises(bf.ModelLoadError, match="not a biofish"):
         bf.load(urdf_path=other)
+
+
+def test_head_velocity_and_acceleration_match_finite_differences(fish_ff):
+    """Free-flyer: head_velocity is the twist of d/dt head_configuration (on SE(3)); head_acceleration its derivative."""
+    m = fish_ff.model
+    A, w = np.array([0.4, 0.6, 0.3, 0.2, 0.3, 0.4]), np.array([0.3, 0.6, 0.6, 0.5, 0.4, 0.7])
+
+    def state(t):
+        pose, rate, acc = A * np.sin(w * t), A * w * np.cos(w * t), -A * w**2 * np.sin(w * t)
+        q = fm.head_configuration(m, pose)
+        v = fm.head_velocity(m, pose, rate)
+        a = fm.head_acceleration(m, pose, rate, acc)
+        return q, v, a
+
+    h = 1e-5
+    for t in (0.3, 2.1, 7.7):
+        q, v, a = state(t)
+        qp, vp, _ = state(t + h)
+        qm, vm, _ = state(t - h)
+        v_fd = pin.difference(m, qm, qp)[:6] / (2 * h)
+        np.testing.assert_allclose(v, v_fd, atol=1e-7)
+        np.testing.assert_allclose(a, (vp - vm) / (2 * h), atol=1e-6)
