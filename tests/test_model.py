@@ -189,7 +189,7 @@ def test_head_velocity_and_acceleration_match_finite_differences(fish_ff):
 
     h = 1e-5
     for t in (0.3, 2.1, 7.7):
-        q, v, a = state(t)
+        _, v, a = state(t)
         qp, vp, _ = state(t + h)
         qm, vm, _ = state(t - h)
         v_fd = pin.difference(m, qm, qp)[:6] / (2 * h)
