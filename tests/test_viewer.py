@@ -175,3 +175,20 @@ def test_cli_view_serves_and_cleans_up_on_ctrl_c():
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def test_cli_view_from_saved_run(tmp_path):
+    """`biofish view --from run.npz --html FILE --no-serve` replays a saved run; a wrong file is a clear error."""
+    from biofish_pin.cli import main
+
+    assert main(["reproduce", "--out", str(tmp_path), "--duration", "1", "--controller", "tde",
+                 "--compare", "none", "--workers", "1"]) == 0  # fmt: skip
+    out = tmp_path / "replay.html"
+    assert (
+        main(["view", "--from", str(tmp_path / "tde.npz"), "--html", str(out), "--no-serve"]) == 0
+    )
+    assert out.stat().st_size > 100_000
+    assert (
+        main(["view", "--from", str(tmp_path / "missing.npz"), "--html", str(out), "--no-serve"])
+        == 2
+    )
