@@ -259,7 +259,16 @@ class Simulator:
         lemma_log = _Lemma1Log(L1, nv)
 
         def result(k: int) -> SimulationResult:
+            """The first ``k`` samples; errors and step accelerations are filled in here, vectorised."""
             lemma_log.flush()
+            if k > 1:
+                A[: k - 1] = np.diff(V[:k], axis=0) / dtc
+            if nq == nv:  # vector-space configuration: q ⊖ q_ref is a subtraction
+                np.subtract(Q[:k], QR[:k], out=E[:k])
+            else:
+                for i in range(k):
+                    E[i] = pin.difference(model, QR[i], Q[i])
+            np.subtract(V[:k], VR[:k], out=DE[:k])
             return SimulationResult(
                 T[:k],
                 Q[:k],
@@ -286,8 +295,6 @@ class Simulator:
                 if sat is not None:
                     tau = np.clip(tau, -sat, sat)
                 Q[p], V[p], TAU[p] = q, v, tau
-                E[p] = pin.difference(model, ref.q, q)
-                DE[p] = v - ref.v
                 if log1 and not cached_mass and ctrl.last_inertia is not None:
                     L1[p] = lemma1_margin(plant.mass_matrix(q), ctrl.last_inertia)
                 if not math.isfinite(tau @ tau):  # one dot product: NaN/inf anywhere poisons it
@@ -296,12 +303,10 @@ class Simulator:
                     if log1 and cached_mass and ctrl.last_inertia is not None:
                         L1[p] = lemma1_margin(plant.mass_matrix(q), ctrl.last_inertia)
                     break
-                v_start = v
                 ts = t
                 for _ in range(sub):
                     q, v, _ = step(model, f, q, v, tau, ts, dtp)
                     ts += dtp
-                A[p] = (v - v_start) / dtc
                 if log1 and cached_mass and ctrl.last_inertia is not None:
                     # the single dynamics evaluation of this step was at (q_p, v_p):
                     # plant.data holds the Cholesky factor of the augmented M(q_p)
