@@ -74,6 +74,10 @@ class Plant:
                     "params", None, "HydroParams (none of the force models carries them)"
                 )
             if context is not None:
+                if current is not None and current is not context.current:
+                    raise InvalidParameterError(
+                        "current", current, "None when sharing a context (it carries its own water)"
+                    )
                 if not context.compatible_with(self.model):
                     raise InvalidParameterError(
                         "context", context, "a context of the same kinematics"

@@ -367,3 +367,22 @@ def test_disturbance_kernel_matches_paper_formula(rng):
             np.testing.assert_allclose(
                 dist.force(plant.ctx, 2.0), np.r_[expected, 0, 0], atol=1e-14
             )
+
+
+def test_shared_context_checks(params):
+    """A shared fluid context must have the plant's kinematics and carry the water itself."""
+    robot = bf.load("euler")
+    plant = Plant(robot, hydro.default_water(params))
+    nominal = Plant(
+        bf.load("euler", 0.8), hydro.default_water(params.scaled(0.8)), context=plant.ctx
+    )
+    assert nominal.ctx is plant.ctx
+    with pytest.raises(bf.InvalidParameterError, match="context"):
+        Plant(bf.load("freeflyer"), hydro.default_water(params), context=plant.ctx)
+    with pytest.raises(bf.InvalidParameterError, match="current"):
+        Plant(
+            robot,
+            hydro.default_water(params),
+            context=plant.ctx,
+            current=hydro.UniformCurrent([1, 0, 0]),
+        )
