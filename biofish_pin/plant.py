@@ -111,10 +111,14 @@ class Plant:
         if self.water is not None:
             self.ctx.update(q, v, t)
             bias -= self.water.force(self.ctx, t)
-            mf = self.water.mass(self.ctx)
-            if mf is not None:
-                data.M += mf
+            self._add_fluid_mass()
         return bias
+
+    def _add_fluid_mass(self) -> None:
+        """``data.M += M_f`` from the force models, at the context's current configuration."""
+        mf = self.water.mass(self.ctx)
+        if mf is not None:
+            self.data.M += mf
 
     def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, t: float = 0.0):
         """Generalized acceleration ``a`` [m/s², rad/s²] under ``tau`` [N, N·m] at time ``t`` [s]."""
@@ -130,9 +134,7 @@ class Plant:
         pin.crba(model, data, q)
         if self.water is not None:
             self.ctx.update_jacobians(q)
-            mf = self.water.mass(self.ctx)
-            if mf is not None:
-                data.M += mf
+            self._add_fluid_mass()
         return data.M.copy()
 
     def bias(self, q: np.ndarray, v: np.ndarray, t: float = 0.0) -> np.ndarray:
