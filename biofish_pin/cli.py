@@ -23,6 +23,16 @@ def _positive(x: str) -> float:
     return v
 
 
+def _port(x: str) -> int:
+    try:
+        v = int(x)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a TCP port number, got {x!r}") from None
+    if not 1 <= v <= 65535:
+        raise argparse.ArgumentTypeError(f"expected a TCP port in 1..65535, got {x!r}")
+    return v
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="biofish", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -54,9 +64,10 @@ def _parser() -> argparse.ArgumentParser:
     )
     v.add_argument("--controller", choices=("tde", "ctc-pd"), default="tde")
     v.add_argument("--duration", type=_positive, default=20.0)
-    v.add_argument("--vehicle", choices=("paper-scale", "fish"), default="paper-scale")
+    v.add_argument("--vehicle", choices=("paper-scale", "fish"), default=None)
     v.add_argument("--from", dest="from_npz", default=None, help="replay a saved run (.npz)")
-    v.add_argument("--port", type=int, default=None, help="zmq port of the meshcat server")
+    v.add_argument("--port", type=_port, default=None, help="web port of the viewer")
+    v.add_argument("--host", default="127.0.0.1", help="address to serve on")
     v.add_argument("--html", default=None, help="write a self-contained animated replay")
     v.add_argument("--no-serve", action="store_true", help="with --html: write the file and exit")
     v.add_argument("--fps", type=_positive, default=30.0, help="animation frames per second")

@@ -19,11 +19,16 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import io
+import ipaddress
 import os
 import signal
 import subprocess
 import sys
+import threading
 import time
+import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import meshcat
@@ -34,25 +39,73 @@ import pinocchio as pin
 from meshcat.animation import Animation
 from pinocchio.visualize import MeshcatVisualizer
 
-from .exceptions import BiofishError
+from .exceptions import BiofishError, InvalidParameterError
 
 
 class ViewerError(BiofishError, RuntimeError):
     """The meshcat server could not be started (e.g. a busy port)."""
 
 
+#: Addresses that only this machine can reach.
+LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
+
+
+def check_port(port) -> int | None:
+    """Return ``port`` as a TCP port number in 1..65535 (None stays None).
+
+    Raises:
+        InvalidParameterError: not an integer in 1..65535.
+    """
+    if port is None:
+        return None
+    if isinstance(port, bool) or not isinstance(port, (int, np.integer)) or not 1 <= port <= 65535:
+        raise InvalidParameterError("port", port, "an integer TCP port in 1..65535")
+    return int(port)
+
+
+def is_loopback(host: str) -> bool:
+    """True when ``host`` is a loopback address (127.0.0.0/8, ::1 or localhost)."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
 class MeshcatServer:
-    """A meshcat server subprocess on 127.0.0.1.
+    """A meshcat server subprocess, bound to loopback unless told otherwise.
+
+    Both its ZMQ socket and its web server listen on ``host`` only.  The process
+    is stopped by :meth:`close`, at interpreter exit, and by itself when the
+    Python process that started it is gone (even after SIGKILL).
 
     Args:
         port: web port to serve on; None takes the first free port from 7000.
+        host: address to bind (default ``127.0.0.1``).  A non-loopback address
+            exposes the viewer to the network and gives a :class:`UserWarning`.
+        timeout: how long to wait for the server to start [s].
 
     Raises:
+        InvalidParameterError: ``port`` is not in 1..65535.
         ViewerError: the port is busy or the server did not start.
     """
 
-    def __init__(self, port: int | None = None, timeout: float = 20.0) -> None:
-        args = [sys.executable, "-u", "-m", "biofish_pin._meshcat_server"]
+    def __init__(
+        self, port: int | None = None, host: str = "127.0.0.1", timeout: float = 20.0
+    ) -> None:
+        port = check_port(port)
+        if not isinstance(host, str) or not host:
+            raise InvalidParameterError("host", host, "an IP address or host name")
+        if not is_loopback(host):
+            warnings.warn(
+                f"the meshcat server binds {host}: the viewer is reachable from the network",
+                UserWarning,
+                stacklevel=2,
+            )
+        self.host = host
+        args = [sys.executable, "-u", "-m", "biofish_pin._meshcat_server", "--host", host]
+        args += ["--parent-pid", str(os.getpid())]
         if port is not None:
             args += ["--port", str(port)]
         self.proc = subprocess.Popen(
@@ -77,12 +130,18 @@ class MeshcatServer:
                 )
                 self.close()
                 raise ViewerError(f"meshcat server did not start: {err or 'timeout'}")
+        # drain the server's stderr (its per-connection log) so the pipe never fills up
+        threading.Thread(target=self.proc.stderr.read, daemon=True).start()
         atexit.register(self.close)
 
     @property
     def port(self) -> int:
         """The web port [-]."""
         return int(self.web_url.rstrip("/").split(":")[-1].split("/")[0])
+
+    def alive(self) -> bool:
+        """True while the server process runs."""
+        return self.proc.poll() is None
 
     def close(self) -> None:
         """Stop the server process (idempotent)."""
@@ -109,13 +168,21 @@ class FishViewer:
     Args:
         robot: the fish (:func:`biofish_pin.load`).
         port: web port (None: first free from 7000).
+        host: address the server binds (loopback by default).
         zmq_url: connect to a running meshcat server instead of starting one.
         length: body length for camera framing [m] (default: from the model).
     """
 
-    def __init__(self, robot, port: int | None = None, zmq_url: str | None = None, length=None):
-        self.server = None if zmq_url else MeshcatServer(port)
-        with contextlib.redirect_stdout(sys.stderr):  # meshcat prints its URL on stdout
+    def __init__(
+        self,
+        robot,
+        port: int | None = None,
+        zmq_url: str | None = None,
+        length=None,
+        host: str = "127.0.0.1",
+    ):
+        self.server = None if zmq_url else MeshcatServer(port, host=host)
+        with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its URL on stdout
             self.vis = meshcat.Visualizer(zmq_url=zmq_url or self.server.zmq_url)
         self.robot = robot
         self.viz = MeshcatVisualizer(robot.model, robot.collision_model, robot.visual_model)
@@ -303,34 +370,167 @@ def fin_forces(setup, result) -> np.ndarray:
     return out
 
 
-class _Replay:
-    """Minimal result-like object for a saved ``.npz`` (``t``, ``q``, ``q_ref``)."""
+class ReplayFileError(ViewerError):
+    """A saved run cannot be replayed (missing arrays, wrong shapes, non-finite values, ...)."""
 
-    def __init__(self, path: Path) -> None:
-        with np.load(path) as data:
-            self.t = data["t"]
-            self.q = data["q"]
-            self.q_ref = data["q_ref"] if "q_ref" in data.files else None
+    def __init__(self, path, reason: str) -> None:
+        self.path = path
+        super().__init__(f"cannot replay {str(path)!r}: {reason}")
+
+
+@dataclass
+class Replay:
+    """A saved run read back from ``.npz`` for the viewer.
+
+    Attributes:
+        t: sample times [s], ``(N,)``.
+        q: configurations, ``(N, nq)``.
+        q_ref: reference configurations ``(N, nq)`` or None.
+        vehicle, root: what the file says it was simulated on (None when it does not say).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    q_ref: np.ndarray | None = None
+    vehicle: str | None = None
+    root: str | None = None
+
+
+def _text_field(data, name: str) -> str | None:
+    if name not in data.files:
+        return None
+    value = data[name]
+    return str(value.item()) if value.ndim == 0 else None
+
+
+def load_replay(path: str | Path) -> Replay:
+    """Read and check a saved run (``tde.npz``, ``ctc_pd.npz`` or any file with ``t`` and ``q``).
+
+    Raises:
+        ReplayFileError: the file is missing, not an ``.npz``, lacks ``t`` or ``q``,
+            has arrays of the wrong rank, of different lengths, empty or non-finite.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ReplayFileError(path, "no such file")
+    try:
+        data = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError) as err:
+        raise ReplayFileError(path, f"not a NumPy .npz file ({err})") from None
+    if not hasattr(data, "files"):
+        raise ReplayFileError(path, "a single array, expected an .npz archive with t and q")
+    with data:
+        missing = [n for n in ("t", "q") if n not in data.files]
+        if missing:
+            raise ReplayFileError(path, f"missing array(s) {missing}; it holds {data.files}")
+        try:
+            t, q = np.asarray(data["t"], dtype=float), np.asarray(data["q"], dtype=float)
+            q_ref = np.asarray(data["q_ref"], dtype=float) if "q_ref" in data.files else None
+        except (TypeError, ValueError) as err:
+            raise ReplayFileError(path, f"non-numeric t, q or q_ref ({err})") from None
+        vehicle, root = _text_field(data, "vehicle"), _text_field(data, "root")
+    if t.ndim != 1 or q.ndim != 2:
+        raise ReplayFileError(path, f"t must be (N,) and q (N, nq); got {t.shape} and {q.shape}")
+    if len(t) == 0:
+        raise ReplayFileError(path, "no samples")
+    if len(t) != len(q):
+        raise ReplayFileError(path, f"t has {len(t)} samples but q has {len(q)}")
+    if q_ref is not None and q_ref.shape != q.shape:
+        raise ReplayFileError(path, f"q_ref has shape {q_ref.shape}, q has {q.shape}")
+    for name, arr in (("t", t), ("q", q), ("q_ref", q_ref)):
+        if arr is not None and not np.isfinite(arr).all():
+            bad = int(np.argmax(~np.isfinite(arr).reshape(len(arr), -1).all(axis=1)))
+            raise ReplayFileError(path, f"{name} is not finite (first at sample {bad})")
+    if len(t) > 1 and not (np.diff(t) > 0).all():
+        raise ReplayFileError(path, "t is not strictly increasing")
+    return Replay(t, q, q_ref, vehicle, root)
+
+
+def _check_writable_file(path: Path, what: str) -> None:
+    """Refuse an output file path that cannot be written, before any work is done."""
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise InvalidParameterError(what, str(path), "a file path, not a directory")
+    if not parent.is_dir():
+        raise InvalidParameterError(
+            what, str(path), f"a path in an existing folder ({parent} is not one)"
+        )
+    if not os.access(parent, os.W_OK):
+        raise InvalidParameterError(
+            what, str(path), f"a path in a writable folder ({parent} is not)"
+        )
+
+
+class _Stop(Exception):
+    """Raised by the signal handlers of :func:`view_command` to unwind and clean up."""
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+        super().__init__(signal.Signals(signum).name)
+
+
+@contextlib.contextmanager
+def _cleanup_on_signals(signals=(signal.SIGTERM, signal.SIGHUP)):
+    """Turn SIGTERM/SIGHUP into an exception so ``finally`` blocks stop the server."""
+
+    def handler(signum, _frame):
+        raise _Stop(signum)
+
+    previous = {s: signal.signal(s, handler) for s in signals}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
 
 
 def view_command(args) -> int:
-    """``biofish view``: run or load a trajectory, serve it, and/or write an HTML replay."""
+    """``biofish view``: run or load a trajectory, serve it, and/or write an HTML replay.
+
+    Exit codes: 0 after Ctrl-C or with ``--no-serve``; 128 + signal number after
+    SIGTERM/SIGHUP (the server is stopped first); 1 when the meshcat server dies.
+    Every input (port, host, output path, replay file) is checked before simulating.
+    """
     from .scenario import PaperScenario, build
 
     if args.no_serve and not args.html:
         raise ViewerError("--no-serve needs --html FILE (nothing would be shown)")
-    scenario = PaperScenario(vehicle=args.vehicle, duration=args.duration)
-    setup = build(scenario)
+    port = check_port(args.port)
+    html = Path(args.html) if args.html else None
+    if html is not None:
+        _check_writable_file(html, "--html")
+    replay = load_replay(args.from_npz) if args.from_npz else None
+    vehicle = args.vehicle
+    root = "euler"
+    if replay is not None:
+        if replay.vehicle is not None:
+            if vehicle is not None and vehicle != replay.vehicle:
+                raise ReplayFileError(
+                    args.from_npz,
+                    f"it is a run of the {replay.vehicle} vehicle, not of --vehicle {vehicle}",
+                )
+            vehicle = replay.vehicle
+        root = replay.root or root
+    vehicle = vehicle or "paper-scale"
+    scenario = PaperScenario(vehicle=vehicle, root=root, duration=args.duration)
+    with _cleanup_on_signals():
+        try:
+            return _serve(args, scenario, build(scenario), replay, port, html)
+        except _Stop as stop:
+            print(f"biofish view: stopped by {stop}", file=sys.stderr)
+            return 128 + stop.signum
+
+
+def _serve(args, scenario, setup, replay, port, html) -> int:
     force = None
-    if args.from_npz:
-        path = Path(args.from_npz)
-        if not path.is_file():
-            raise ViewerError(f"no such result file: {path}")
-        result = _Replay(path)
-        if result.q.shape[1] != setup.robot.model.nq:
-            raise ViewerError(
-                f"{path} holds nq={result.q.shape[1]}, the {args.vehicle} scenario needs nq={setup.robot.model.nq}"
+    if replay is not None:
+        if replay.q.shape[1] != setup.robot.model.nq:
+            raise ReplayFileError(
+                args.from_npz,
+                f"q has nq={replay.q.shape[1]}, the {scenario.vehicle} fish "
+                f"({scenario.root} root) has nq={setup.robot.model.nq}",
             )
+        result = replay
     else:
         name = args.controller.replace("-", "_")
         print(
@@ -339,20 +539,23 @@ def view_command(args) -> int:
         )
         result = setup.simulator(name).run(setup.q0, setup.v0, scenario.duration)
         force = fin_forces(setup, result)
-    viewer = FishViewer(setup.robot, port=args.port, length=scenario.length)
+    viewer = FishViewer(setup.robot, port=port, length=scenario.length, host=args.host)
     try:
         frames = viewer.animate(result, fps=args.fps, fin_force=force)
-        if args.html:
-            out = viewer.save_html(args.html)
+        if html is not None:
+            out = viewer.save_html(html)
             print(
                 f"wrote {out} ({frames} frames, {out.stat().st_size / 1e6:.1f} MB)", file=sys.stderr
             )
         if args.no_serve:
             return 0
         print(viewer.url, flush=True)
-        print("serving headless on 127.0.0.1; Ctrl-C to stop", file=sys.stderr, flush=True)
-        while True:
-            time.sleep(1.0)
+        print(f"serving headless on {args.host}; Ctrl-C to stop", file=sys.stderr, flush=True)
+        while viewer.server.alive():
+            time.sleep(0.2)
+        code = viewer.server.proc.returncode
+        print(f"biofish view: the meshcat server exited (code {code})", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         return 0
     finally:

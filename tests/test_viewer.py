@@ -192,3 +192,149 @@ def test_cli_view_from_saved_run(tmp_path):
         main(["view", "--from", str(tmp_path / "missing.npz"), "--html", str(out), "--no-serve"])
         == 2
     )
+
+
+def _start_view(*extra):
+    import sys
+
+    return subprocess.Popen(
+        [sys.executable, "-m", "biofish_pin.cli", "view", "--duration", "0.3", *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _listening(proc_tree):
+    """(pid, ip, port) of every listening inet socket of the given psutil processes."""
+    import psutil
+
+    out = []
+    for p in proc_tree:
+        for c in p.net_connections(kind="inet"):
+            if c.status == psutil.CONN_LISTEN:
+                out.append((p.pid, c.laddr.ip, c.laddr.port))
+    return out
+
+
+def test_view_listens_on_loopback_only_and_sigterm_stops_its_server():
+    """Every socket a running `biofish view` listens on is loopback; SIGTERM stops the server too."""
+    import ipaddress
+    import signal
+
+    import psutil
+
+    proc = _start_view()
+    try:
+        url = proc.stdout.readline().strip()
+        assert url.startswith("http://127.0.0.1:"), url
+        tree = [psutil.Process(proc.pid), *psutil.Process(proc.pid).children(recursive=True)]
+        sockets = _listening(tree)
+        assert len(sockets) >= 2, sockets  # the web port and the ZMQ port
+        for pid, ip, port in sockets:
+            assert ipaddress.ip_address(ip).is_loopback, f"pid {pid} listens on {ip}:{port}"
+        children = tree[1:]
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=20) == 128 + signal.SIGTERM
+        gone, alive = psutil.wait_procs(children, timeout=10)
+        assert not alive, f"orphaned server processes: {alive}"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def test_server_stops_by_itself_when_the_viewer_is_killed():
+    """SIGKILL leaves no handler to run: the server notices its parent is gone and exits."""
+    import psutil
+
+    proc = _start_view()
+    try:
+        assert proc.stdout.readline().startswith("http://127.0.0.1:")
+        children = psutil.Process(proc.pid).children(recursive=True)
+        assert children
+        proc.kill()
+        proc.wait(timeout=10)
+        gone, alive = psutil.wait_procs(children, timeout=10)
+        assert not alive, f"orphaned server processes: {alive}"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def test_view_exits_nonzero_when_its_server_dies():
+    """A dead meshcat server is noticed: `biofish view` exits 1 instead of "serving" forever."""
+    import psutil
+
+    proc = _start_view()
+    try:
+        assert proc.stdout.readline().startswith("http://127.0.0.1:")
+        for child in psutil.Process(proc.pid).children(recursive=True):
+            child.kill()
+        assert proc.wait(timeout=20) == 1
+        assert "server exited" in proc.stderr.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+@pytest.mark.parametrize("port", ["0", "-1", "99999", "http"])
+def test_invalid_port_is_a_clear_error(port, capsys):
+    """`--port` outside 1..65535 is refused by the parser (exit 2), never a wrong URL."""
+    from biofish_pin.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["view", f"--port={port}", "--no-serve", "--html", "x.html"])
+    assert exc.value.code == 2
+    assert "port" in capsys.readouterr().err
+
+
+def test_server_port_and_host_are_checked():
+    """The Python API refuses bad ports and warns before binding a non-loopback address."""
+    from biofish_pin.exceptions import InvalidParameterError
+    from biofish_pin.viewer import is_loopback
+
+    for bad in (0, -1, 70000, 1.5, True):
+        with pytest.raises(InvalidParameterError, match="port"):
+            MeshcatServer(port=bad)
+    assert is_loopback("127.0.0.2") and is_loopback("::1") and is_loopback("localhost")
+    assert not is_loopback("0.0.0.0") and not is_loopback("192.0.2.1")
+
+
+def test_no_serve_prints_no_url(tmp_path, capsys):
+    """With --no-serve nothing is served, so no URL is printed (stdout or stderr)."""
+    from biofish_pin.cli import main
+
+    assert (
+        main(["view", "--duration", "0.2", "--html", str(tmp_path / "r.html"), "--no-serve"]) == 0
+    )
+    out = capsys.readouterr()
+    assert "http://" not in out.out and "http://" not in out.err
+
+
+def test_view_checks_its_inputs_before_simulating(tmp_path, capsys):
+    """A missing output folder or a bad replay file fails at once with one line (exit 2)."""
+    from biofish_pin.cli import main
+
+    good = dict(t=np.arange(3.0), q=np.zeros((3, 8)))
+    cases = {
+        "no_q.npz": dict(t=np.arange(3.0)),
+        "q_1d.npz": dict(t=np.arange(3.0), q=np.zeros(3)),
+        "empty.npz": dict(t=np.zeros(0), q=np.zeros((0, 8))),
+        "nan.npz": dict(t=np.arange(3.0), q=np.full((3, 8), np.nan)),
+        "lengths.npz": dict(t=np.arange(4.0), q=np.zeros((3, 8))),
+        "other_vehicle.npz": dict(good, vehicle=np.array("fish")),
+        "wrong_nq.npz": dict(t=np.arange(3.0), q=np.zeros((3, 5))),
+    }
+    for name, arrays in cases.items():
+        np.savez(tmp_path / name, **arrays)
+    (tmp_path / "text.npz").write_text("not an archive")
+    html = str(tmp_path / "r.html")
+    for name in [*cases, "text.npz"]:
+        extra = ["--vehicle", "paper-scale"] if name == "other_vehicle.npz" else []
+        code = main(["view", "--from", str(tmp_path / name), *extra, "--html", html, "--no-serve"])
+        err = capsys.readouterr().err
+        assert code == 2, name
+        assert err.count("\n") == 1 and "cannot replay" in err, (name, err)
+    code = main(["view", "--html", str(tmp_path / "missing" / "r.html"), "--no-serve"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--html" in err and "simulating" not in err
