@@ -236,7 +236,7 @@ def test_view_listens_on_loopback_only_and_sigterm_stops_its_server():
         children = tree[1:]
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=20) == 128 + signal.SIGTERM
-        gone, alive = psutil.wait_procs(children, timeout=10)
+        _gone, alive = psutil.wait_procs(children, timeout=10)
         assert not alive, f"orphaned server processes: {alive}"
     finally:
         if proc.poll() is None:
@@ -254,7 +254,7 @@ def test_server_stops_by_itself_when_the_viewer_is_killed():
         assert children
         proc.kill()
         proc.wait(timeout=10)
-        gone, alive = psutil.wait_procs(children, timeout=10)
+        _gone, alive = psutil.wait_procs(children, timeout=10)
         assert not alive, f"orphaned server processes: {alive}"
     finally:
         if proc.poll() is None:
