@@ -12,6 +12,7 @@ Floors (each imports only from the ones above it): ``model`` / ``dynamics`` →
 from __future__ import annotations
 
 from . import control, gait, hydro, integrators, metrics, model, scaling
+from ._version import __version__
 from .control import ComputedTorquePD, PDController, TDEController, lemma1_margin, theorem1_report
 from .dynamics import coriolis_matrix, gravity, kinetic_energy, mass_matrix, nle
 from .exceptions import (
@@ -37,8 +38,6 @@ from .plant import Plant
 from .reference import PaperReference, Reference, ReferenceSample, SinusoidReference
 from .scenario import PaperScenario, build_scenario
 from .simulation import SimulationResult, Simulator
-
-__version__ = "0.1.0"
 
 __all__ = [
     "LINK_NAMES",

@@ -1,16 +1,22 @@
-"""Command-line interface: ``biofish reproduce | bench | view``.
+"""biofish: reproduce the TDE paper, benchmark the closed loop, and view runs in meshcat.
 
-A thin layer over the Python API; bad arguments give a one-line error and exit code 2.
+A thin layer over the Python API. Bad arguments give a one-line error and exit
+code 2; every input is checked before anything is simulated.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 
+from ._version import __version__
 from .exceptions import BiofishError
+
+#: Fewest control steps a benchmark may time.
+MIN_BENCH_STEPS = 1000
 
 
 def _positive(x: str) -> float:
@@ -18,8 +24,18 @@ def _positive(x: str) -> float:
         v = float(x)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got {x!r}") from None
-    if not v > 0 or v == float("inf"):
+    if not v > 0 or not math.isfinite(v):
         raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {x!r}")
+    return v
+
+
+def _positive_int(x: str) -> int:
+    try:
+        v = int(x)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {x!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {x!r}")
     return v
 
 
@@ -33,64 +49,122 @@ def _port(x: str) -> int:
     return v
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="biofish", description=__doc__)
-    sub = p.add_subparsers(dest="command", required=True)
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Shows each option's default and keeps the description's line breaks."""
 
-    r = sub.add_parser("reproduce", help="reproduce the paper's Table III and Figs 2-6")
-    r.add_argument("--out", default="results", help="output directory (default: results/)")
-    r.add_argument("--duration", type=_positive, default=60.0, help="simulated time [s]")
-    r.add_argument("--controller", choices=("tde", "ctc-pd", "both"), default="both")
-    r.add_argument("--tail", choices=("beating", "locked"), default="beating")
-    r.add_argument("--nominal-scale", type=_positive, default=0.8)
-    r.add_argument("--root", choices=("euler", "freeflyer"), default="euler")
-    r.add_argument("--vehicle", choices=("paper-scale", "fish"), default="paper-scale")
+
+def _parser() -> argparse.ArgumentParser:
+    from .scenario import CLI_CONTROLLERS, TAILS, PaperScenario
+
+    d = PaperScenario()
+    p = argparse.ArgumentParser(prog="biofish", description=__doc__, formatter_class=_Formatter)
+    p.add_argument("--version", action="version", version=f"biofish_pin {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    r = sub.add_parser(
+        "reproduce",
+        help="reproduce the paper's Table III and Figs 2-6",
+        description="Run the paper scenario and write Table III, Figs 2-6, the runs (.npz), "
+        "summary.json and manifest.json into a results folder, all or nothing.",
+        formatter_class=_Formatter,
+    )
+    r.add_argument("--out", default="results", help="results folder (replaced as a whole)")
+    r.add_argument("--duration", type=_positive, default=d.duration, help="simulated time [s]")
+    r.add_argument(
+        "--controller", choices=(*CLI_CONTROLLERS, "both"), default="both", help="what to run"
+    )
+    r.add_argument("--tail", choices=TAILS, default=d.tail, help="tail joints: beat or hold at 0")
+    r.add_argument(
+        "--nominal-scale",
+        type=_positive,
+        default=d.nominal_scale,
+        help="nominal/true ratio of every mass, inertia and coefficient",
+    )
+    r.add_argument("--root", choices=("euler", "freeflyer"), default=d.root, help="head joint")
+    r.add_argument(
+        "--vehicle", choices=("paper-scale", "fish"), default=d.vehicle, help="1.6 m or 0.5 m"
+    )
     r.add_argument(
         "--compare",
         choices=("fish", "paper-scale", "none"),
         default="fish",
-        help="second vehicle reported as extra Table III columns (default: fish)",
+        help="second vehicle reported as extra Table III columns",
     )
-    r.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
+    r.add_argument(
+        "--plant-substeps",
+        type=_positive_int,
+        default=d.plant_substeps,
+        help="plant integration steps per 1 ms control period (1: the plant step is the control step)",
+    )
+    r.add_argument(
+        "--no-actuator-limits",
+        action="store_true",
+        help="do not enforce the URDF effort limits of the tail joints",
+    )
+    r.add_argument("--workers", type=_positive_int, default=2, help="parallel processes")
     r.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout")
 
-    b = sub.add_parser("bench", help="closed-loop steps per second")
-    b.add_argument("--duration", type=_positive, default=3.0)
+    b = sub.add_parser(
+        "bench",
+        help="closed-loop steps per second",
+        description="Time the paper scenario's TDE loop (every force model on) against one "
+        "pin.aba call on the same model.",
+        formatter_class=_Formatter,
+    )
+    b.add_argument("--duration", type=_positive, default=3.0, help="simulated time per repeat [s]")
     b.add_argument("--no-lemma1", action="store_true", help="do not log the Lemma-1 margin")
-    b.add_argument("--json", action="store_true")
+    b.add_argument("--json", action="store_true", help="print the result as JSON")
 
     v = sub.add_parser(
-        "view", help="meshcat visualisation (served headless) or offline HTML replay"
+        "view",
+        help="meshcat visualisation (served headless) or offline HTML replay",
+        description="Simulate (or load with --from) a run and serve it in meshcat on "
+        "loopback, and/or write a self-contained HTML replay.",
+        formatter_class=_Formatter,
     )
-    v.add_argument("--controller", choices=("tde", "ctc-pd"), default="tde")
-    v.add_argument("--duration", type=_positive, default=20.0)
-    v.add_argument("--vehicle", choices=("paper-scale", "fish"), default=None)
+    v.add_argument(
+        "--controller", choices=CLI_CONTROLLERS, default="tde", help="controller to simulate"
+    )
+    v.add_argument("--duration", type=_positive, default=20.0, help="simulated time [s]")
+    v.add_argument(
+        "--vehicle",
+        choices=("paper-scale", "fish"),
+        default=None,
+        help="vehicle (default: the replay file's, else paper-scale)",
+    )
     v.add_argument("--from", dest="from_npz", default=None, help="replay a saved run (.npz)")
-    v.add_argument("--port", type=_port, default=None, help="web port of the viewer")
-    v.add_argument("--host", default="127.0.0.1", help="address to serve on")
-    v.add_argument("--html", default=None, help="write a self-contained animated replay")
+    v.add_argument(
+        "--port", type=_port, default=None, help="web (HTTP) port; default: first free from 7000"
+    )
+    v.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="address to serve on; anything but loopback exposes the viewer to the network",
+    )
+    v.add_argument("--html", default=None, help="write a self-contained animated replay here")
     v.add_argument("--no-serve", action="store_true", help="with --html: write the file and exit")
     v.add_argument("--fps", type=_positive, default=30.0, help="animation frames per second")
     return p
 
 
 def _reproduce(args) -> int:
-    from .reproduce import reproduce
-    from .scenario import PaperScenario
+    from .reproduce import check_output_dir, reproduce
+    from .scenario import CONTROLLERS, PaperScenario, controller_name
 
+    check_output_dir(args.out)
     scenario = PaperScenario(
         vehicle=args.vehicle,
         root=args.root,
         tail=args.tail,
         nominal_scale=args.nominal_scale,
         duration=args.duration,
+        plant_substeps=args.plant_substeps,
+        actuator_limits=not args.no_actuator_limits,
     )
-    controllers = (
-        ("tde", "ctc_pd") if args.controller == "both" else (args.controller.replace("-", "_"),)
-    )
+    controllers = CONTROLLERS if args.controller == "both" else (controller_name(args.controller),)
     compare = None if args.compare == "none" else args.compare
     t0 = time.perf_counter()
-    res = reproduce(args.out, scenario, controllers, compare, workers=max(1, args.workers))
+    res = reproduce(args.out, scenario, controllers, compare, workers=args.workers)
     print(f"wrote {args.out}/ in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     if args.json:
         payload = {k: v for k, v in res.items() if k != "table_markdown"}
@@ -102,13 +176,23 @@ def _reproduce(args) -> int:
 
 def _bench(args) -> int:
     from .bench import run_benchmark
+    from .exceptions import InvalidParameterError
+    from .scenario import PaperScenario
 
+    steps = args.duration / PaperScenario().dt_control
+    if steps < MIN_BENCH_STEPS:
+        raise InvalidParameterError(
+            "--duration",
+            args.duration,
+            f"at least {MIN_BENCH_STEPS} control steps "
+            f"({MIN_BENCH_STEPS * PaperScenario().dt_control:g} s) to time a speed",
+        )
     res = run_benchmark(args.duration, log_lemma1=not args.no_lemma1)
     if args.json:
         print(json.dumps(res, indent=2))
     else:
-        for k, v in res.items():
-            print(f"{k:>20}: {v:.4g}" if isinstance(v, float) else f"{k:>20}: {v}")
+        for k, val in res.items():
+            print(f"{k:>24}: {val:.4g}" if isinstance(val, float) else f"{k:>24}: {val}")
     return 0
 
 

@@ -9,8 +9,22 @@ quaternion stays on SE(3).
     symplectic (semi-implicit) Euler: :math:`v^+ = v + a\,dt`,
     :math:`q^+ = q \oplus v^+ dt`; one dynamics evaluation per step.
 ``rk4``
-    classical Runge–Kutta 4 on the manifold (the stages are taken in the
-    tangent space at ``q``); four evaluations per step.
+    fourth-order Runge–Kutta–Munthe-Kaas (RKMK4) on the configuration Lie group;
+    four evaluations per step.  The configuration is written
+    :math:`q(t) = q_0 \oplus \theta(t)` with :math:`\theta` in the tangent
+    space at the step's start, and classical RK4 integrates
+    :math:`\dot\theta = \mathrm{dexp}^{-1}_{\theta}\,v`, :math:`\dot v = a`.
+    :math:`\mathrm{dexp}_\theta` is Pinocchio's ``dIntegrate`` with respect
+    to the tangent argument (the right Jacobian of :math:`q_0 \oplus \theta`,
+    which maps :math:`\dot\theta` to the velocity at :math:`q(t)` in its own
+    frame), so its inverse is an exact linear solve, not a truncated series.
+    On vector-space configurations (the Euler root) it is the identity and the
+    scheme is classical RK4.  Summing the stage velocities in the tangent space
+    at ``q`` without that correction is only second order on SE(3).
+
+References: H. Munthe-Kaas, "High order Runge–Kutta methods on manifolds",
+Appl. Numer. Math. 29 (1999) 115–127; E. Hairer, C. Lubich, G. Wanner,
+*Geometric Numerical Integration*, 2nd ed., Springer 2006, §IV.8.
 """
 
 from __future__ import annotations
@@ -20,7 +34,7 @@ from collections.abc import Callable
 import numpy as np
 import pinocchio as pin
 
-from .exceptions import InvalidParameterError
+from .exceptions import InvalidParameterError, SimulationDiverged
 
 Dynamics = Callable[[np.ndarray, np.ndarray, np.ndarray, float], np.ndarray]
 
@@ -34,22 +48,38 @@ def semi_implicit_step(model: pin.Model, f: Dynamics, q, v, tau, t: float, dt: f
     return pin.integrate(model, q, dt * v_next), v_next, a
 
 
+def dexp_inv(model: pin.Model, q: np.ndarray, theta: np.ndarray, w: np.ndarray) -> np.ndarray:
+    r""":math:`\mathrm{dexp}^{-1}_\theta w`: the :math:`\dot\theta` that moves
+    :math:`q \oplus \theta` with velocity ``w`` (expressed at :math:`q \oplus \theta`)."""
+    if model.nq == model.nv:
+        return w
+    J = pin.dIntegrate(model, q, theta, pin.ArgumentPosition.ARG1)
+    return np.linalg.solve(J, w)
+
+
 def rk4_step(model: pin.Model, f: Dynamics, q, v, tau, t: float, dt: float):
-    """One RK4 step on the manifold; returns ``(q_next, v_next, a)`` with ``a`` the RK4 mean."""
+    """One RKMK4 step on the configuration group; returns ``(q_next, v_next, a)``.
+
+    ``a`` is the step's mean acceleration ``(v_next - v) / dt``.
+    """
     h = 0.5 * dt
     a1 = f(q, v, tau, t)
+    k1 = v
+    th2 = h * k1
     v2 = v + h * a1
-    q2 = pin.integrate(model, q, h * v)
-    a2 = f(q2, v2, tau, t + h)
+    a2 = f(pin.integrate(model, q, th2), v2, tau, t + h)
+    k2 = dexp_inv(model, q, th2, v2)
+    th3 = h * k2
     v3 = v + h * a2
-    q3 = pin.integrate(model, q, h * v2)
-    a3 = f(q3, v3, tau, t + h)
+    a3 = f(pin.integrate(model, q, th3), v3, tau, t + h)
+    k3 = dexp_inv(model, q, th3, v3)
+    th4 = dt * k3
     v4 = v + dt * a3
-    q4 = pin.integrate(model, q, dt * v3)
-    a4 = f(q4, v4, tau, t + dt)
-    dq = (v + 2.0 * v2 + 2.0 * v3 + v4) * (dt / 6.0)
+    a4 = f(pin.integrate(model, q, th4), v4, tau, t + dt)
+    k4 = dexp_inv(model, q, th4, v4)
+    theta = (k1 + 2.0 * k2 + 2.0 * k3 + k4) * (dt / 6.0)
     a = (a1 + 2.0 * a2 + 2.0 * a3 + a4) / 6.0
-    return pin.integrate(model, q, dq), v + dt * a, a
+    return pin.integrate(model, q, theta), v + dt * a, a
 
 
 def get_integrator(name: str):
@@ -74,6 +104,10 @@ def integrate_open_loop(
 ):
     """Integrate the plant under a constant or time-varying torque; return ``(t, q, v)``.
 
+    Raises:
+        SimulationDiverged: the state became non-finite; its ``result`` is
+            ``(t, q, v)`` up to the last finite sample.
+
     Args:
         plant: a :class:`~biofish_pin.plant.Plant`.
         q0, v0: initial state.
@@ -82,10 +116,13 @@ def integrate_open_loop(
         integrator: ``"rk4"`` or ``"semi_implicit"``.
         callback: called as ``callback(t, q, v)`` after every step.
     """
-    from ._validation import check_positive
+    from ._validation import as_vector, check_finite, check_positive
 
     dt = check_positive("dt", dt)
+    t0 = check_finite("t0", t0)
     n = int(round(check_positive("duration", duration) / dt))
+    if n < 1:
+        raise InvalidParameterError("duration", duration, f"at least one step dt={dt:g} s")
     step = get_integrator(integrator)
     model = plant.model
     zero = np.zeros(model.nv)
@@ -93,10 +130,14 @@ def integrate_open_loop(
     ts = t0 + dt * np.arange(n + 1)
     qs = np.empty((n + 1, model.nq))
     vs = np.empty((n + 1, model.nv))
-    q, v = np.array(q0, dtype=float), np.array(v0, dtype=float)
+    q, v = as_vector("q0", q0, model.nq).copy(), as_vector("v0", v0, model.nv).copy()
     qs[0], vs[0] = q, v
     for i in range(n):
         q, v, _ = step(model, plant.forward_dynamics, q, v, tau_fn(ts[i]), ts[i], dt)
+        if not (np.isfinite(q).all() and np.isfinite(v).all()):
+            raise SimulationDiverged(
+                float(ts[i + 1]), i + 1, "non-finite state", (ts[: i + 1], qs[: i + 1], vs[: i + 1])
+            )
         qs[i + 1], vs[i + 1] = q, v
         if callback is not None:
             callback(ts[i + 1], q, v)

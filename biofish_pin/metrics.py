@@ -7,12 +7,17 @@ All take the head error in the paper's order (x, y, z [m], φ, θ, ψ [rad]),
     :math:`\max |\tilde q_i(t)|` over :math:`i\in` ``cols`` and :math:`t \ge t_{end} - window`
     (linear: columns 0–2 [m]; angular: 3–5 [rad]; window 20 s, or the last third of
     runs shorter than 60 s).
-``settling_time(t, err, cols, fraction=0.02)``
+``settling_time(t, err, cols, fraction=0.02, window=...)``
     the standard 2 % settling time: the last time :math:`\|\tilde q(t)\|_\infty` over
-    ``cols`` is above :math:`0.02\,\|\tilde q(0)\|_\infty`; ``None`` when the error is
-    still above the band at the end of the run (never settled).  A band scaled by
-    each controller's own residual would reward the worse controller, so the
-    band is fixed by the initial error.
+    ``cols`` is above :math:`0.02\,\|\tilde q(0)\|_\infty`.  A run has converged only
+    if its error stays inside the band for the *whole final residual window*;
+    otherwise the time is ``None`` ("not reached"): a residual that keeps
+    crossing the band is not convergence, and its "last exit" would only grow
+    with the run's length.  A band scaled by each controller's own residual
+    would reward the worse controller, so the band is fixed by the initial error.
+``residual_window(duration)``
+    the final window of the residual bounds: 20 s, or the last third of runs
+    shorter than 60 s (the one definition, used by the scenario and the CLI).
 ``rms(err)``
     root-mean-square of each column over the whole run.
 ``control_energy(t, tau)``
@@ -21,11 +26,27 @@ All take the head error in the paper's order (x, y, z [m], φ, θ, ψ [rad]),
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from ._validation import check_positive
+from .exceptions import InvalidParameterError
+
+#: Residual-bound window of a long run [s].
+RESIDUAL_WINDOW = 20.0
+
+#: Fewest samples a residual window may hold for the metrics to mean anything.
+MIN_WINDOW_SAMPLES = 10
 
 LINEAR = (0, 1, 2)
 ANGULAR = (3, 4, 5)
 ALL = (0, 1, 2, 3, 4, 5)
+
+
+def residual_window(duration: float, window: float = RESIDUAL_WINDOW) -> float:
+    """The residual window of a run of ``duration`` [s]: ``min(window, duration / 3)`` [s]."""
+    return min(check_positive("window", window), check_positive("duration", duration) / 3.0)
 
 
 def residual_bound(t: np.ndarray, err: np.ndarray, cols=LINEAR, window: float = 20.0) -> float:
@@ -34,16 +55,31 @@ def residual_bound(t: np.ndarray, err: np.ndarray, cols=LINEAR, window: float = 
     return float(np.abs(err[np.ix_(mask, list(cols))]).max())
 
 
-def settling_time(t: np.ndarray, err: np.ndarray, cols=ALL, fraction: float = 0.02) -> float | None:
-    """2 % settling time [s], or None when the error never settles in the band."""
+def settling_time(
+    t: np.ndarray,
+    err: np.ndarray,
+    cols=ALL,
+    fraction: float = 0.02,
+    window: float | None = None,
+) -> float | None:
+    """2 % settling time [s], or None when the error has not settled in the band.
+
+    Args:
+        window: the error must stay in the band over the last ``window`` seconds
+            (default :func:`residual_window` of the run); a last exit inside that
+            window means "not reached".
+    """
+    if window is None:
+        window = residual_window(float(t[-1] - t[0])) if len(t) > 1 else 0.0
     e = np.abs(err[:, list(cols)]).max(axis=1)
     band = fraction * e[0]
     above = np.nonzero(e > band)[0]
     if above.size == 0:
         return float(t[0])
-    if above[-1] == len(e) - 1:
+    t_exit = float(t[above[-1]])
+    if above[-1] == len(e) - 1 or t_exit >= t[-1] - window:
         return None
-    return float(t[above[-1]])
+    return t_exit
 
 
 def rms(err: np.ndarray) -> np.ndarray:
@@ -64,27 +100,52 @@ def better_time(a: float | None, b: float | None) -> bool:
     return b is None or a < b
 
 
-def summarize(result, *, window: float | None = None, diverged: bool = False) -> dict:
+def summarize(result, *, window: float | None = None, diverged: bool = False, limits=None) -> dict:
     """Every metric of one run, JSON-ready (keys as in the CLI's ``--json``).
 
     Args:
         result: a :class:`~biofish_pin.simulation.SimulationResult`.
-        window: residual-bound window [s]; default 20 s, or the last third of a run
-            shorter than 60 s.
+        window: residual-bound window [s]; default :func:`residual_window` of the run.
         diverged: the run was cut short by divergence (settling times are then None).
+        limits: actuator torque limits ``(nv,)`` [N, N·m] (``inf``: none), reported
+            beside the peak torques.
+
+    Raises:
+        InvalidParameterError: the residual window holds fewer than
+            :data:`MIN_WINDOW_SAMPLES` samples (the run is too short for these metrics).
     """
     t = result.t
+    if len(t) < 2:
+        raise InvalidParameterError(
+            "result", f"{len(t)} sample(s)", "a run of at least 2 samples for any metric"
+        )
     if window is None:
-        window = min(20.0, (t[-1] - t[0]) / 3.0)
+        window = residual_window(float(t[-1] - t[0]))
+    n_window = int(np.count_nonzero(t >= t[-1] - window))
+    if n_window < MIN_WINDOW_SAMPLES and not diverged:
+        raise InvalidParameterError(
+            "window",
+            window,
+            f"a residual window holding at least {MIN_WINDOW_SAMPLES} samples (it holds "
+            f"{n_window}: the run of {t[-1] - t[0]:.3g} s is too short for these metrics)",
+        )
     err = result.head_error()
     times = {
-        "all": settling_time(t, err, ALL),
-        "linear": settling_time(t, err, LINEAR),
-        "angular": settling_time(t, err, ANGULAR),
+        "all": settling_time(t, err, ALL, window=window),
+        "linear": settling_time(t, err, LINEAR, window=window),
+        "angular": settling_time(t, err, ANGULAR, window=window),
     }
     if diverged:
         times = dict.fromkeys(times)
     lemma = result.lemma1
+    peak = np.abs(result.tau).max(axis=0)
+    lim, frac = None, None
+    if limits is not None:
+        limits = np.asarray(limits, dtype=float)
+        lim = [float(x) if math.isfinite(x) else None for x in limits]
+        frac = [
+            float(p / x) if math.isfinite(x) else None for p, x in zip(peak, limits, strict=True)
+        ]
     out = {
         "convergence_time_s": times["all"],
         "convergence_time_linear_s": times["linear"],
@@ -93,10 +154,21 @@ def summarize(result, *, window: float | None = None, diverged: bool = False) ->
         "linear_residual_bound_m": residual_bound(t, err, LINEAR, window),
         "angular_residual_bound_rad": residual_bound(t, err, ANGULAR, window),
         "rms_error": rms(err).tolist(),
-        "peak_abs_tau": np.abs(result.tau).max(axis=0).tolist(),
+        "peak_abs_tau": peak.tolist(),
+        "peak_head_force": float(peak[:3].max()),
+        "peak_head_moment": float(peak[3:6].max()),
+        "peak_joint_torque": float(peak[6:].max()) if peak.size > 6 else None,
+        "joint_torque_limit": (
+            float(np.min(limits[6:]))
+            if limits is not None and peak.size > 6 and np.isfinite(limits[6:]).all()
+            else None
+        ),
+        "torque_limit": lim,
+        "peak_torque_fraction_of_limit": frac,
         "control_energy": control_energy(t, result.tau),
         "lemma1_max": float(np.nanmax(lemma)) if np.isfinite(lemma).any() else None,
         "diverged": diverged,
         "duration_s": float(t[-1] - t[0]),
+        "residual_window_s": float(window),
     }
     return out

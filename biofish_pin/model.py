@@ -34,10 +34,12 @@ from . import scaling
 from ._validation import check_positive
 from .exceptions import InvalidParameterError, ModelLoadError
 
-#: Directory holding the URDF, its meshes and the hydrodynamic sidecar.
-URDF_DIR = Path(__file__).resolve().parent.parent / "urdf"
-if not URDF_DIR.is_dir():  # installed as a wheel: data shipped inside the package
-    URDF_DIR = Path(__file__).resolve().parent / "urdf"
+#: Directory holding the URDF, its meshes and the hydrodynamic sidecar: inside the
+#: installed package (``biofish_pin/urdf``), or the repository's ``urdf/`` in an
+#: editable install.
+URDF_DIR = Path(__file__).resolve().parent / "urdf"
+if not (URDF_DIR / "biofish.urdf").is_file():
+    URDF_DIR = Path(__file__).resolve().parent.parent / "urdf"
 
 #: Default URDF path.
 URDF_PATH = URDF_DIR / "biofish.urdf"

@@ -1,15 +1,22 @@
-"""Table III and Figures 2–6 of the reproduction, from simulation results."""
+"""Table III and Figures 2–6 of the reproduction, from simulation results.
+
+Figures are built on :class:`matplotlib.figure.Figure` objects and never touch
+pyplot's global state or backend, so calling them in a notebook keeps inline
+plotting working.
+"""
 
 from __future__ import annotations
 
 import csv
+import math
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
 
-from .metrics import better_time
+from .metrics import ALL, ANGULAR, LINEAR, better_time
 from .model import PAPER_COORDINATES
-from .scenario import PAPER_TABLE_III
+from .scenario import CONTROLLER_LABELS, CONTROLLERS, PAPER_TABLE_III
 
 ROWS = (
     ("convergence_time_s", "Convergence time (s), 2 % band, six head coordinates"),
@@ -18,8 +25,22 @@ ROWS = (
     ("linear_residual_bound_m", "Linear residual bound (m), final window"),
     ("angular_residual_bound_rad", "Angular residual bound (rad), final window"),
     ("control_energy", "Control energy ∫τᵀτ dt"),
+    ("peak_head_force", "Peak head force |τ₁..₃| (N)"),
+    ("peak_head_moment", "Peak head moment |τ₄..₆| (N·m)"),
+    ("peak_joint_torque", "Peak tail-joint torque (N·m)"),
+    ("joint_torque_limit", "Tail-joint torque limit (N·m)"),
     ("lemma1_max", "max Lemma-1 margin ‖M⁻¹M̄ − I‖₂"),
     ("diverged", "Diverged"),
+)
+
+#: Measures on which "lower is better", compared by :func:`verdict`.
+COMPARED = (
+    ("convergence_time_s", "convergence time"),
+    ("linear_residual_bound_m", "linear residual bound"),
+    ("angular_residual_bound_rad", "angular residual bound"),
+    ("control_energy", "control energy"),
+    ("peak_head_force", "peak head force"),
+    ("peak_head_moment", "peak head moment"),
 )
 
 
@@ -29,10 +50,23 @@ def _fmt(x) -> str:
     if isinstance(x, bool):
         return "yes" if x else "no"
     if isinstance(x, float):
+        if not math.isfinite(x):
+            return "none" if x > 0 else "–"
         if x == 0 or 1e-2 <= abs(x) < 1e4:
             return f"{x:.3g}" if abs(x) < 100 else f"{x:.4g}"
         return f"{x:.3g}"
     return str(x)
+
+
+def _cell(summary: dict, key: str) -> str:
+    if key not in summary:
+        return "–"
+    val = summary[key]
+    if val is None and key in ("lemma1_max", "peak_joint_torque"):
+        return "–"
+    if val is None and key == "joint_torque_limit":
+        return "none"
+    return _fmt(val)
 
 
 def table3(
@@ -41,47 +75,77 @@ def table3(
     """Header and rows of Table III: the paper's numbers and ours side by side.
 
     Args:
-        summaries: ``{vehicle: {"tde": metrics, "ctc_pd": metrics}}``.
+        summaries: ``{vehicle: {"tde": metrics, "ctc_pd": metrics}}`` (either may be absent).
         headline: the vehicle reported first.
     """
     vehicles = [headline] + [v for v in summaries if v != headline]
-    header = ["Measure", "Paper TDE", "Paper CTC-PD"]
+    header = ["Measure"] + [f"Paper {CONTROLLER_LABELS[c]}" for c in CONTROLLERS]
     for v in vehicles:
-        header += [f"Ours TDE ({v})", f"Ours CTC-PD ({v})"]
+        header += [f"Ours {CONTROLLER_LABELS[c]} ({v})" for c in CONTROLLERS]
     rows = []
     for key, label in ROWS:
         row = [label]
-        for c in ("tde", "ctc_pd"):
-            row.append(_fmt(PAPER_TABLE_III[c].get(key)) if key in PAPER_TABLE_III[c] else "–")
+        for c in CONTROLLERS:
+            row.append(_fmt(PAPER_TABLE_III[c][key]) if key in PAPER_TABLE_III[c] else "–")
         for v in vehicles:
-            for c in ("tde", "ctc_pd"):
-                val = summaries[v].get(c, {}).get(key, "–")
-                if key == "lemma1_max" and val is None:
-                    val = "–"  # not a TDE run
-                row.append(_fmt(val) if val != "–" else "–")
+            for c in CONTROLLERS:
+                row.append(_cell(summaries[v].get(c, {}), key))
         rows.append(row)
     return header, rows
 
 
+def _better(key: str, a, b) -> bool | None:
+    """True when ``a`` beats ``b`` on ``key`` (lower is better), None on a tie."""
+    if key == "convergence_time_s":
+        if a == b:
+            return None
+        return better_time(a, b)
+    if a == b:
+        return None
+    return a < b
+
+
 def verdict(summary: dict[str, dict]) -> list[str]:
-    """One line per Table III measure: does TDE beat CTC-PD on this vehicle?"""
-    tde, ctc = summary["tde"], summary["ctc_pd"]
+    """What the two runs of one vehicle show, measure by measure, computed from the numbers.
+
+    A diverged run is reported as diverged (when and why); its numbers are over
+    the samples before divergence and are not compared.
+    """
     lines = []
-    lines.append(
-        "convergence time: TDE "
-        + (
-            "beats"
-            if better_time(tde["convergence_time_s"], ctc["convergence_time_s"])
-            else "does not beat"
+    runs = {c: summary[c] for c in CONTROLLERS if c in summary}
+    diverged = [c for c, s in runs.items() if s["diverged"]]
+    for c in diverged:
+        s = runs[c]
+        lines.append(
+            f"{CONTROLLER_LABELS[c]} diverged"
+            + (f" ({s['divergence']})" if s.get("divergence") else "")
+            + "; its numbers are over the samples before divergence"
         )
-        + " CTC-PD"
-    )
-    for key, name in (
-        ("linear_residual_bound_m", "linear"),
-        ("angular_residual_bound_rad", "angular"),
-    ):
-        ratio = ctc[key] / tde[key] if tde[key] > 0 else float("inf")
-        lines.append(f"{name} residual bound: CTC-PD / TDE = {ratio:.3g}x")
+    if len(runs) < 2 or diverged:
+        return lines
+    tde, ctc = runs["tde"], runs["ctc_pd"]
+    wins, losses = [], []
+    for key, name in COMPARED:
+        a, b = tde[key], ctc[key]
+        better = _better(key, a, b)
+        if key == "convergence_time_s":
+            detail = f"TDE {_fmt(a)} s, CTC-PD {_fmt(b)} s"
+        else:
+            ratio = b / a if a else math.inf
+            detail = f"CTC-PD / TDE = {ratio:.3g}x"
+        if better is None:
+            lines.append(f"{name}: tie ({detail})")
+            continue
+        (wins if better else losses).append(name)
+        lines.append(f"{name}: TDE {'better' if better else 'worse'} ({detail})")
+    total = len(wins) + len(losses)
+    if losses:
+        lines.append(
+            f"TDE is better on {len(wins)} of {total} compared measures; "
+            f"CTC-PD is better on: {', '.join(losses)}"
+        )
+    else:
+        lines.append(f"TDE is better on all {total} compared measures")
     return lines
 
 
@@ -99,83 +163,108 @@ def write_table(out: Path, header: list[str], rows: list[list[str]], notes: list
     return text
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _every(n: int, max_points: int = 6000) -> slice:
     """A slice keeping at most ``max_points`` samples (the figures need no more)."""
     return slice(None, None, max(1, n // max_points))
 
 
-def figures(out: Path, results: dict, title_suffix: str = "") -> list[Path]:
-    """Figures 2–6 from ``{"tde": SimulationResult, "ctc_pd": SimulationResult}``."""
-    plt = _plt()
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
-    fig = plt.figure(figsize=(7, 6))
-    ax = fig.add_subplot(projection="3d")
+STYLES = {
+    "tde": dict(color="tab:blue", lw=2.2, ls="-", zorder=4),
+    "ctc_pd": dict(color="tab:red", lw=1.2, ls="--", zorder=3),
+}
+
+
+def trajectory_figure(results: dict, title_suffix: str = "") -> Figure:
+    """Fig. 2: the head paths in 3-D, with start points, and a top view to separate them."""
+    fig = Figure(figsize=(11, 5.2))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    top = fig.add_subplot(1, 2, 2)
     any_res = next(iter(results.values()))
     ref = any_res.head_pose_ref()[_every(len(any_res))]
-    ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], "k--", lw=1.5, label="reference")
-    styles = {"tde": ("tab:blue", "TDE"), "ctc_pd": ("tab:red", "CTC-PD")}
+    ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], color="k", lw=1.0, ls=":", label="reference")
+    top.plot(ref[:, 0], ref[:, 1], color="k", lw=1.0, ls=":", label="reference")
     for name, res in results.items():
         pose = res.head_pose()[_every(len(res))]
-        color, label = styles[name]
-        ax.plot(pose[:, 0], pose[:, 1], pose[:, 2], color=color, lw=1.2, label=label)
+        style, label = STYLES[name], CONTROLLER_LABELS[name]
+        ax.plot(pose[:, 0], pose[:, 1], pose[:, 2], label=label, **style)
+        top.plot(pose[:, 0], pose[:, 1], label=label, **style)
+        for a, pts in ((ax, pose[0]), (top, pose[0])):
+            coords = pts[:3] if a is ax else pts[:2]
+            a.scatter(*coords, color=style["color"], marker="o", s=40, zorder=5)
+    ax.scatter(*ref[0, :3], color="k", marker="x", s=40)
+    top.scatter(*ref[0, :2], color="k", marker="x", s=40, label="start (reference)")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    ax.set_title("Fig. 2 — 3-D trajectory tracking" + title_suffix)
-    ax.legend()
+    ax.set_title("3-D head path (dots: start)")
+    top.set_xlabel("x [m]")
+    top.set_ylabel("y [m]")
+    top.set_aspect("equal", adjustable="datalim")
+    top.grid(alpha=0.3)
+    top.set_title("top view")
+    top.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
+    fig.suptitle("Fig. 2 — 3-D trajectory tracking" + title_suffix)
+    fig.tight_layout()
+    return fig
+
+
+def error_figure(res, cols, title: str, unit: str, window: float) -> Figure:
+    """Figs 3–6: head errors against time with the 2 % band and the residual window marked."""
+    keep = _every(len(res))
+    err_full = res.head_error()
+    err, t = err_full[keep], res.t[keep]
+    group = LINEAR if tuple(cols) == LINEAR else ANGULAR
+    band = 0.02 * np.abs(err_full[0, list(group)]).max()
+    band_all = 0.02 * np.abs(err_full[0, list(ALL)]).max()
+    fig = Figure(figsize=(8.5, 5.5))
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    for j, c in enumerate(cols):
+        label = rf"$\tilde q_{c + 1}$ ({PAPER_COORDINATES[c]})"
+        ax1.plot(t, err[:, c], lw=1.2, label=label, color=f"C{j}")
+        ax2.plot(t, np.abs(err[:, c]), lw=1.0, color=f"C{j}")
+    t_end = float(res.t[-1])
+    for a in (ax1, ax2):
+        a.axvspan(t_end - window, t_end, color="0.85", zorder=0, label="residual window")
+    ax2.axhline(band, color="k", ls="--", lw=0.9, label=f"2 % band of this group ({band:.3g})")
+    ax2.axhline(
+        band_all, color="0.4", ls=":", lw=0.9, label=f"2 % band, six coordinates ({band_all:.3g})"
+    )
+    ax1.set_ylabel(f"error {unit}")
+    ax1.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    ax1.grid(alpha=0.3)
+    ax2.set_yscale("log")
+    ax2.set_ylabel(f"|error| {unit} (log)")
+    ax2.set_xlabel("time [s]")
+    ax2.grid(alpha=0.3, which="both")
+    ax2.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+#: (controller, head columns, file name, title, unit) of Figs 3–6.
+ERROR_FIGURES = (
+    ("tde", LINEAR, "fig3_tde_linear_error.png", "Fig. 3 — linear error, TDE", "[m]"),
+    ("ctc_pd", LINEAR, "fig4_ctcpd_linear_error.png", "Fig. 4 — linear error, CTC-PD", "[m]"),
+    ("tde", ANGULAR, "fig5_tde_angular_error.png", "Fig. 5 — angular error, TDE", "[rad]"),
+    ("ctc_pd", ANGULAR, "fig6_ctcpd_angular_error.png", "Fig. 6 — angular error, CTC-PD", "[rad]"),
+)
+
+
+def figures(out: Path, results: dict, title_suffix: str = "", window: float = 20.0) -> list[Path]:
+    """Figures 2–6 from ``{"tde": SimulationResult, "ctc_pd": SimulationResult}``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    fig = trajectory_figure(results, title_suffix)
     p = out / "fig2_trajectory_3d.png"
     fig.savefig(p, dpi=120, bbox_inches="tight")
-    plt.close(fig)
     paths.append(p)
-    specs = (
-        ("tde", (0, 1, 2), "fig3_tde_linear_error.png", "Fig. 3 — linear error, TDE", "[m]"),
-        (
-            "ctc_pd",
-            (0, 1, 2),
-            "fig4_ctcpd_linear_error.png",
-            "Fig. 4 — linear error, CTC-PD",
-            "[m]",
-        ),
-        ("tde", (3, 4, 5), "fig5_tde_angular_error.png", "Fig. 5 — angular error, TDE", "[rad]"),
-        (
-            "ctc_pd",
-            (3, 4, 5),
-            "fig6_ctcpd_angular_error.png",
-            "Fig. 6 — angular error, CTC-PD",
-            "[rad]",
-        ),
-    )
-    for name, cols, fname, title, unit in specs:
+    for name, cols, fname, title, unit in ERROR_FIGURES:
         if name not in results:
             continue
-        res = results[name]
-        keep = _every(len(res))
-        err, t = res.head_error()[keep], res.t[keep]
-        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
-        for j, c in enumerate(cols):
-            label = rf"$\tilde q_{c + 1}$ ({PAPER_COORDINATES[c]})"
-            ax1.plot(t, err[:, c], lw=1.2, label=label, color=f"C{j}")
-            ax2.plot(t, np.abs(err[:, c]), lw=1.0, color=f"C{j}")
-        ax1.set_ylabel(f"error {unit}")
-        ax1.legend(loc="upper right")
-        ax1.grid(alpha=0.3)
-        ax2.set_yscale("log")
-        ax2.set_ylabel(f"|error| {unit} (log)")
-        ax2.set_xlabel("time [s]")
-        ax2.grid(alpha=0.3, which="both")
-        fig.suptitle(title + title_suffix)
+        fig = error_figure(results[name], cols, title + title_suffix, unit, window)
         p = out / fname
         fig.savefig(p, dpi=120, bbox_inches="tight")
-        plt.close(fig)
         paths.append(p)
     return paths

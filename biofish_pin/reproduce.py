@@ -1,23 +1,43 @@
-"""The paper reproduction: run the scenario, write Table III, Figures 2–6 and the ``.npz`` files."""
+"""The paper reproduction: run the scenario, write Table III, Figures 2–6 and the ``.npz`` files.
+
+The output folder is written all-or-nothing: every file goes into a staging
+folder beside the target, and the staging folder replaces the target only once
+everything is written.  An interrupted or failed run leaves the previous
+results untouched, and a partial rerun (``--controller tde``) replaces the whole
+folder, so no file of an older run is left looking current.  Each results
+folder carries ``manifest.json`` (scenario, version, commit, files and their
+SHA-256), and only a folder holding such a manifest (or an empty one) is ever
+replaced.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import datetime
+import hashlib
 import json
+import os
+import shutil
+import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from . import metrics, report
+from ._version import __version__
 from .exceptions import InvalidParameterError
-from .scenario import CONTROLLERS, PaperScenario, RunOutcome, run_many
+from .scenario import CONTROLLER_LABELS, CONTROLLERS, PaperScenario, RunOutcome, run_many
 
 FILE_NAMES = {"tde": "tde.npz", "ctc_pd": "ctc_pd.npz"}
 
+#: Name of the manifest written into every results folder.
+MANIFEST = "manifest.json"
 
-def _save_npz(out: Path, outcome: RunOutcome) -> Path:
+
+def _save_npz(out: Path, outcome: RunOutcome, scenario: PaperScenario) -> Path:
     res = outcome.result
-    extra = {"error_paper": res.head_error(), "q_ref_paper": res.head_pose_ref()}
     path = out / FILE_NAMES[outcome.controller]
     np.savez(
         path,
@@ -25,15 +45,116 @@ def _save_npz(out: Path, outcome: RunOutcome) -> Path:
         q=res.q,
         v=res.v,
         tau=res.tau,
+        tau_cmd=res.tau_cmd,
         q_ref=res.q_ref,
-        error=extra["error_paper"],
+        error=res.head_error(),
         error_tangent=res.error,
         lemma1=res.lemma1,
         q_paper=res.head_pose(),
-        q_ref_paper=extra["q_ref_paper"],
+        q_ref_paper=res.head_pose_ref(),
         diverged=np.array(outcome.diverged),
+        vehicle=np.array(scenario.vehicle),
+        root=np.array(scenario.root),
+        controller=np.array(outcome.controller),
     )
     return path
+
+
+def git_commit() -> str | None:
+    """The commit of the source tree this package runs from (``+dirty`` when modified), or None."""
+    here = Path(__file__).resolve().parent
+    try:
+        sha = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=10
+        )
+        if sha.returncode != 0:
+            return None
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=here,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+        return sha.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def check_output_dir(out: str | Path) -> Path:
+    """Check, before any work, that ``out`` can receive a results folder.
+
+    ``out`` may be missing (its parent must then be a writable folder), an empty
+    folder, or a results folder of an earlier run (holding :data:`MANIFEST`).
+
+    Raises:
+        InvalidParameterError: ``out`` is a file, a folder of other files, or not writable.
+    """
+    out = Path(out)
+    parent = out.resolve().parent
+    if out.exists() and not out.is_dir():
+        raise InvalidParameterError("out", str(out), "a folder path (it is a file)")
+    if out.is_dir() and any(out.iterdir()) and not (out / MANIFEST).is_file():
+        raise InvalidParameterError(
+            "out",
+            str(out),
+            f"an empty folder or a results folder of biofish (it holds other files and no "
+            f"{MANIFEST}; it is never overwritten)",
+        )
+    if not parent.is_dir():
+        raise InvalidParameterError("out", str(out), f"a path in an existing folder ({parent})")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InvalidParameterError("out", str(out), f"a path in a writable folder ({parent})")
+    return out
+
+
+def _swap_in(staging: Path, out: Path) -> None:
+    """Replace ``out`` by ``staging`` (two renames on the same file system)."""
+    old = None
+    if out.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.resolve().parent))
+        old.rmdir()
+        os.replace(out, old)
+    try:
+        os.replace(staging, out)
+    except BaseException:
+        if old is not None:
+            os.replace(old, out)
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _notes(scenario: PaperScenario, summaries: dict, actuator: str, controllers) -> list[str]:
+    s = scenario
+    notes = [
+        f"scenario v{s.version}: {s.vehicle} vehicle ({s.length} m), root {s.root}, tail "
+        f"{s.tail}, nominal scale {s.nominal_scale}, {s.duration:g} s, γ = Δt = "
+        f"{s.dt_control * 1e3:g} ms, plant {s.integrator} with {s.plant_substeps} sub-step(s) "
+        f"of {s.dt_plant * 1e3:g} ms, residual bounds and the 2 % band checked over the "
+        f"last {s.window:g} s",
+        f"actuators: {actuator}",
+        "the plant is ours (docs/physics.md, geometrically scaled), not the paper's ref. [27]",
+    ]
+    if any(s.current):
+        notes.append(
+            f"current {list(s.current)} m/s on the true plant; the nominal model sees still water"
+        )
+    for v, by_ctrl in summaries.items():
+        lines = report.verdict(by_ctrl)
+        notes += [f"{v}: {line}" for line in lines]
+        missing = [CONTROLLER_LABELS[c] for c in CONTROLLERS if c not in controllers]
+        if missing:
+            notes.append(f"{v}: not run: {', '.join(missing)}")
+    return notes
 
 
 def reproduce(
@@ -44,27 +165,45 @@ def reproduce(
     workers: int = 2,
     log=None,
 ) -> dict:
-    """Run the reproduction and write every artefact into ``out``.
+    """Run the reproduction and write every artefact into ``out``, all or nothing.
 
     Args:
-        out: output directory.
+        out: output directory (missing, empty, or an earlier results folder).
         scenario: the headline scenario (default :class:`PaperScenario`).
         controllers: subset of ``("tde", "ctc_pd")``.
         compare_vehicle: a second vehicle reported as extra Table III columns
             (``"fish"`` by default; None to skip).
-        workers: parallel processes.
+        workers: parallel processes (an integer >= 1).
         log: a callable for progress lines (stderr when omitted).
 
     Returns:
         ``{"tde": metrics, "ctc_pd": metrics, "scenario": ..., "secondary": {...}}``.
+
+    Raises:
+        InvalidParameterError: a bad controller, worker count or output folder,
+            before anything is simulated.
     """
+    from .scaling import VEHICLE_LENGTHS
+    from .scenario import build
+
     scenario = scenario or PaperScenario()
+    if not isinstance(scenario, PaperScenario):
+        raise InvalidParameterError("scenario", type(scenario).__name__, "a PaperScenario")
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    if isinstance(controllers, str) or not controllers:
+        raise InvalidParameterError(
+            "controllers", controllers, f"a non-empty subset of {CONTROLLERS}"
+        )
     for c in controllers:
         if c not in CONTROLLERS:
             raise InvalidParameterError("controller", c, f"one of {CONTROLLERS}")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    if compare_vehicle is not None and compare_vehicle not in VEHICLE_LENGTHS:
+        raise InvalidParameterError(
+            "compare_vehicle", compare_vehicle, f"None or one of {sorted(VEHICLE_LENGTHS)}"
+        )
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise InvalidParameterError("workers", workers, "an integer >= 1")
+    out = check_output_dir(out)
     scenarios = {scenario.vehicle: scenario}
     if compare_vehicle and compare_vehicle != scenario.vehicle:
         scenarios[compare_vehicle] = scenario.replace(vehicle=compare_vehicle)
@@ -73,40 +212,75 @@ def reproduce(
     jobs.sort(key=lambda j: (j[1] != "tde", j[0].vehicle != scenario.vehicle))
     log(f"biofish reproduce: {len(jobs)} runs of {scenario.duration:g} s on {workers} workers ...")
     outcomes = run_many(jobs, workers=workers)
+    actuators = {v: build(s).actuator for v, s in scenarios.items()}
     summaries: dict[str, dict] = {v: {} for v in scenarios}
     by_vehicle: dict[str, dict] = {v: {} for v in scenarios}
     for (s, c), o in zip(jobs, outcomes, strict=True):
-        summaries[s.vehicle][c] = metrics.summarize(o.result, window=s.window, diverged=o.diverged)
+        summary = metrics.summarize(
+            o.result, window=s.window, diverged=o.diverged, limits=actuators[s.vehicle].limits
+        )
         if o.diverged:
-            summaries[s.vehicle][c]["divergence"] = o.divergence
+            summary["divergence"] = o.divergence
             log(f"  {s.vehicle} {c}: DIVERGED ({o.divergence})")
+        summaries[s.vehicle][c] = summary
         by_vehicle[s.vehicle][c] = o
     headline = by_vehicle[scenario.vehicle]
-    for o in headline.values():
-        _save_npz(out, o)
-    report.figures(out, {c: o.result for c, o in headline.items()}, f" ({scenario.vehicle})")
-    notes = [
-        f"scenario v{scenario.version}: {scenario.vehicle} vehicle ({scenario.length} m), root "
-        f"{scenario.root}, tail {scenario.tail}, nominal scale {scenario.nominal_scale}, "
-        f"{scenario.duration:g} s, γ = Δt = {scenario.dt_control * 1e3:g} ms, {scenario.integrator}, "
-        f"residual bounds over the last {scenario.window:g} s",
-        "the plant is ours (shared/PHYSICS.md, geometrically scaled), not the paper's ref. [27]",
-    ]
-    if set(controllers) == set(CONTROLLERS):
-        for v in scenarios:
-            if not any(summaries[v][c]["diverged"] for c in CONTROLLERS):
-                notes += [f"{v}: {line}" for line in report.verdict(summaries[v])]
-            else:
-                notes.append(
-                    f"{v}: CTC-PD diverged (its 80 % nominal PD stiffness is below the paper "
-                    "disturbance's 0.3 N·m/rad anti-stiffness on this small vehicle); the numbers "
-                    "shown are over the samples before divergence"
-                )
+    notes = _notes(scenario, summaries, actuators[scenario.vehicle].describe(), controllers)
     header, rows = report.table3(summaries, scenario.vehicle)
-    text = report.write_table(out, header, rows, notes)
-    result = dict(summaries[scenario.vehicle])
+    result = {c: summaries[scenario.vehicle][c] for c in controllers}
     result["scenario"] = scenario.as_dict()
     result["secondary"] = {v: summaries[v] for v in scenarios if v != scenario.vehicle}
-    (out / "summary.json").write_text(json.dumps(result, indent=2))
+    result["notes"] = notes
+
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.resolve().parent))
+    try:
+        for c in controllers:
+            _save_npz(staging, headline[c], scenario)
+        report.figures(
+            staging,
+            {c: headline[c].result for c in controllers},
+            f" ({scenario.vehicle})",
+            window=scenario.window,
+        )
+        text = report.write_table(staging, header, rows, notes)
+        (staging / "summary.json").write_text(json.dumps(result, indent=2))
+        files = sorted(p for p in staging.iterdir() if p.is_file())
+        manifest = {
+            "biofish_pin": __version__,
+            "commit": git_commit(),
+            "scenario_version": scenario.version,
+            "scenario": scenario.as_dict(),
+            "controllers": list(controllers),
+            "compare_vehicle": compare_vehicle,
+            "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+            "files": {p.name: {"bytes": p.stat().st_size, "sha256": _sha256(p)} for p in files},
+        }
+        (staging / MANIFEST).write_text(json.dumps(manifest, indent=2))
+        _swap_in(staging, out)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            shutil.rmtree(staging)
+        raise
     result["table_markdown"] = text
     return result
+
+
+def verify(out: str | Path) -> list[str]:
+    """Check a results folder against its manifest; return the problems (empty: intact)."""
+    out = Path(out)
+    try:
+        manifest = json.loads((out / MANIFEST).read_text())
+    except (OSError, ValueError) as err:
+        return [f"no readable {MANIFEST} ({err})"]
+    problems = []
+    listed = set(manifest.get("files", {}))
+    for name, meta in manifest.get("files", {}).items():
+        p = out / name
+        if not p.is_file():
+            problems.append(f"{name}: missing")
+        elif _sha256(p) != meta["sha256"]:
+            problems.append(f"{name}: checksum differs from the manifest")
+    for p in out.iterdir():
+        if p.name != MANIFEST and p.name not in listed:
+            problems.append(f"{p.name}: not in the manifest (stale or foreign)")
+    return problems

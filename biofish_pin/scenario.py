@@ -17,6 +17,16 @@ r"""The paper's numerical study (§V) as one documented, versioned scenario.
   ``"locked"`` holds both tail joints at zero.  The same controller drives all
   eight coordinates; metrics use the six head coordinates.
 
+* the plant: integrated with ``plant_substeps`` (4) semi-implicit Euler steps
+  inside each 1 ms control period, so the controller's backward difference of
+  the measured velocity is a real finite difference, not the plant's own
+  acceleration (``plant_substeps=1`` is the setting of scenario 1.0);
+* the actuators: the tail joints are limited to their URDF efforts (the head's
+  six generalized forces have no limit in the URDF and are unlimited);
+  ``actuator_limits=False`` removes the tail limits;
+* the water: still by default; ``current`` gives the true plant a uniform current,
+  which the nominal model does not know (it always sees still water).
+
 Bump :data:`SCENARIO_VERSION` whenever a default changes.
 """
 
@@ -28,19 +38,22 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from . import scaling
-from ._validation import check_positive
+from . import metrics, scaling
+from ._validation import as_vector, check_finite, check_positive
+from .actuator import Actuator
 from .control import ComputedTorquePD, Controller, TDEController
 from .exceptions import InvalidParameterError, SimulationDiverged
 from .gait import TailGait, fit_tail_gait
-from .hydro import PaperDisturbance, default_water, load_hydro_params
+from .hydro import PaperDisturbance, UniformCurrent, default_water, load_hydro_params
+from .hydro.disturbance import STATES as DISTURBANCE_STATES
+from .integrators import INTEGRATORS
 from .model import ROOTS, TAIL_JOINTS, TRAILING_EDGE, head_configuration, load
 from .plant import Plant
 from .reference import PaperReference
 from .simulation import SimulationResult, Simulator
 
 #: Version of the scenario definition (bump on any change of a default).
-SCENARIO_VERSION = "1.0"
+SCENARIO_VERSION = "2.0"
 
 #: Table I initial head pose (x, y, z [m], φ, θ, ψ [rad]).
 TABLE_I_Q0 = (0.05, 0.4, 0.1, -0.5, -0.1, -0.4)
@@ -59,8 +72,26 @@ PAPER_TABLE_III = {
     },
 }
 
+#: The controllers of the reproduction, by their one name (CLI spelling: ``ctc-pd``).
 CONTROLLERS = ("tde", "ctc_pd")
 TAILS = ("beating", "locked")
+
+#: Display names of :data:`CONTROLLERS`.
+CONTROLLER_LABELS = {"tde": "TDE", "ctc_pd": "CTC-PD"}
+
+#: The CLI spelling of each controller name.
+CLI_CONTROLLERS = tuple(c.replace("_", "-") for c in CONTROLLERS)
+
+#: The smallest number of control steps the residual window must hold.
+MIN_WINDOW_STEPS = 10
+
+
+def controller_name(name: str) -> str:
+    """The registry name of a controller, accepting the CLI spelling (``ctc-pd``)."""
+    key = name.replace("-", "_") if isinstance(name, str) else name
+    if key not in CONTROLLERS:
+        raise InvalidParameterError("controller", name, f"one of {CONTROLLERS}")
+    return key
 
 
 @dataclass(frozen=True)
@@ -74,7 +105,11 @@ class PaperScenario:
         nominal_scale: nominal/true ratio of every mass, inertia and coefficient (0.8).
         duration: simulated time [s].
         dt_control: control period = TDE delay γ [s] (Table II: 1 ms).
-        integrator: plant integrator (``"semi_implicit"``, plant step = control period).
+        integrator: plant integrator (``"semi_implicit"`` or ``"rk4"``).
+        plant_substeps: plant steps per control period (4; 1 was scenario 1.0's setting).
+        actuator_limits: enforce the URDF effort limits of the tail joints.
+        current: uniform current of the true plant, world frame [m/s] (the nominal
+            model sees still water).
         disturbance_state: ``"position"`` or ``"velocity"`` (see :mod:`biofish_pin.hydro.disturbance`).
         tde_kp, tde_kd: Table II TDE gains [1/s², 1/s].
         ctc_kp, ctc_kv: Table II CTC-PD gains [1/s², 1/s].
@@ -90,6 +125,9 @@ class PaperScenario:
     duration: float = 60.0
     dt_control: float = 1e-3
     integrator: str = "semi_implicit"
+    plant_substeps: int = 4
+    actuator_limits: bool = True
+    current: tuple[float, float, float] = (0.0, 0.0, 0.0)
     disturbance_state: str = "position"
     tde_kp: float = 18.0
     tde_kd: float = 12.0
@@ -100,19 +138,61 @@ class PaperScenario:
     version: str = SCENARIO_VERSION
 
     def __post_init__(self) -> None:
-        scaling.vehicle_length(self.vehicle)
-        if self.root not in ROOTS:
-            raise InvalidParameterError("root", self.root, f"one of {ROOTS}")
-        if self.tail not in TAILS:
-            raise InvalidParameterError("tail", self.tail, f"one of {TAILS}")
-        check_positive("nominal_scale", self.nominal_scale)
-        check_positive("duration", self.duration)
-        check_positive("dt_control", self.dt_control)
+        def store(name, value):
+            object.__setattr__(self, name, value)
+
+        for name, choices in (
+            ("vehicle", tuple(scaling.VEHICLE_LENGTHS)),
+            ("root", ROOTS),
+            ("tail", TAILS),
+            ("integrator", INTEGRATORS),
+            ("disturbance_state", DISTURBANCE_STATES),
+        ):
+            if getattr(self, name) not in choices:
+                raise InvalidParameterError(name, getattr(self, name), f"one of {choices}")
+        for name in (
+            "nominal_scale",
+            "duration",
+            "dt_control",
+            "residual_window",
+            "tde_kp",
+            "tde_kd",
+            "ctc_kp",
+            "ctc_kv",
+        ):
+            store(name, check_positive(name, getattr(self, name)))
+        n = self.plant_substeps
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= 1000:
+            raise InvalidParameterError("plant_substeps", n, "an integer in 1..1000")
+        store("plant_substeps", int(n))
+        if not isinstance(self.actuator_limits, (bool, np.bool_)):
+            raise InvalidParameterError("actuator_limits", self.actuator_limits, "True or False")
+        store("actuator_limits", bool(self.actuator_limits))
+        store("current", tuple(float(x) for x in as_vector("current", self.current, 3)))
+        q0 = as_vector("q0", self.q0, 6)
+        if abs(q0[4]) >= 0.5 * np.pi - 1e-3:
+            raise InvalidParameterError(
+                "q0", self.q0, "a pitch |θ| < π/2 (the Euler angles are singular there)"
+            )
+        store("q0", tuple(float(check_finite("q0", x)) for x in q0))
+        if self.window < MIN_WINDOW_STEPS * self.dt_control:
+            raise InvalidParameterError(
+                "duration",
+                self.duration,
+                f"a run whose residual window ({self.window:g} s) holds at least "
+                f"{MIN_WINDOW_STEPS} control steps of {self.dt_control:g} s, i.e. duration >= "
+                f"{3 * MIN_WINDOW_STEPS * self.dt_control:g} s",
+            )
+
+    @property
+    def dt_plant(self) -> float:
+        """Plant integration step ``dt_control / plant_substeps`` [s]."""
+        return self.dt_control / self.plant_substeps
 
     @property
     def window(self) -> float:
-        """Residual-bound window actually used: ``min(residual_window, duration / 3)`` [s]."""
-        return min(self.residual_window, self.duration / 3.0)
+        """Residual-bound window actually used (:func:`biofish_pin.metrics.residual_window`) [s]."""
+        return metrics.residual_window(self.duration, self.residual_window)
 
     @property
     def length(self) -> float:
@@ -127,7 +207,9 @@ class PaperScenario:
         """The settings as a JSON-friendly dict."""
         d = dataclasses.asdict(self)
         d["q0"] = list(self.q0)
+        d["current"] = list(self.current)
         d["length_m"] = self.length
+        d["dt_plant"] = self.dt_plant
         return d
 
 
@@ -152,27 +234,34 @@ class ScenarioSetup:
     gait: TailGait | None
     q0: np.ndarray
     v0: np.ndarray
+    actuator: Actuator
 
     def controller(self, name: str) -> Controller:
-        """The Table II controller ``"tde"`` or ``"ctc_pd"``."""
+        """The Table II controller ``"tde"`` or ``"ctc_pd"`` (``"ctc-pd"`` accepted)."""
         s, model = self.scenario, self.robot.model
+        name = controller_name(name)
         if name == "tde":
             return TDEController(
                 model, kp=s.tde_kp, kd=s.tde_kd, dt=s.dt_control, inertia=self.nominal
             )
         if name == "ctc_pd":
             return ComputedTorquePD(model, kp=s.ctc_kp, kv=s.ctc_kv, nominal=self.nominal)
-        raise InvalidParameterError("controller", name, f"one of {CONTROLLERS}")
 
-    def simulator(self, name: str) -> Simulator:
-        """A simulator of the true plant under controller ``name``."""
+    def simulator(self, name: str, **options) -> Simulator:
+        """A simulator of the true plant under controller ``name``.
+
+        ``options`` go to :class:`~biofish_pin.simulation.Simulator` (e.g. ``log_every``).
+        """
         s = self.scenario
         return Simulator(
             self.plant,
             self.controller(name),
             self.reference,
             dt_control=s.dt_control,
+            dt_plant=s.dt_plant,
             integrator=s.integrator,
+            actuator=self.actuator,
+            **options,
         )
 
 
@@ -197,18 +286,23 @@ def build(scenario: PaperScenario | None = None) -> ScenarioSetup:
     L = s.length
     params = load_hydro_params(length=L)
     robot = load(s.root, length=L)
+    if not isinstance(s, PaperScenario):
+        raise InvalidParameterError("scenario", type(s).__name__, "a PaperScenario")
     disturbance = PaperDisturbance(state=s.disturbance_state)
-    plant = Plant(robot, default_water(params, disturbance=disturbance))
-    # the nominal fish has the true fish's kinematics: share the fluid kinematics cache
+    current = UniformCurrent(s.current)
+    plant = Plant(robot, default_water(params, disturbance=disturbance), current=current)
+    # the nominal fish knows no current: its own fluid context, in still water
     nominal = Plant(
         load(s.root, s.nominal_scale, length=L),
         default_water(params.scaled(s.nominal_scale)),
-        context=plant.ctx,
     )
+    actuator = Actuator.from_model(robot.model) if s.actuator_limits else Actuator(robot.model.nv)
     gait = fit_tail_gait(params.gait, L, tail_stations(robot)) if s.tail == "beating" else None
     reference = PaperReference(robot.model, gait)
     q0 = head_configuration(robot.model, np.array(s.q0))
-    return ScenarioSetup(s, robot, plant, nominal, reference, gait, q0, np.zeros(robot.model.nv))
+    return ScenarioSetup(
+        s, robot, plant, nominal, reference, gait, q0, np.zeros(robot.model.nv), actuator
+    )
 
 
 @dataclass
@@ -226,7 +320,7 @@ def run_controller(
 ) -> RunOutcome:
     """Run controller ``name`` on the scenario; divergence is recorded, not raised."""
     setup = build(scenario)
-    sim = setup.simulator(name)
+    sim = setup.simulator(controller_name(name))
     try:
         res = sim.run(setup.q0, setup.v0, scenario.duration, progress=progress)
         return RunOutcome(name, res, False)
@@ -243,6 +337,8 @@ def _run_detached(args):
 
 def run_many(jobs: list[tuple[PaperScenario, str]], workers: int = 2) -> list[RunOutcome]:
     """Run ``(scenario, controller)`` jobs, in parallel processes when ``workers > 1``."""
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise InvalidParameterError("workers", workers, "an integer >= 1")
     if workers <= 1 or len(jobs) <= 1:
         return [run_controller(s, n) for s, n in jobs]
     from concurrent.futures import ProcessPoolExecutor

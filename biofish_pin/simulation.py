@@ -22,7 +22,8 @@ import numpy as np
 import pinocchio as pin
 from tqdm import tqdm
 
-from ._validation import as_vector, check_positive
+from ._validation import as_vector, check_finite, check_positive
+from .actuator import Actuator
 from .control.base import Controller
 from .control.lemma import lemma1_margin, lemma1_margins_from_inverses
 from .control.tde import TDEController
@@ -31,6 +32,7 @@ from .integrators import get_integrator
 from .model import PAPER_ORDER, head_pose, is_euler_root
 from .plant import Plant
 from .reference import Reference, ReferenceSample
+from .resources import MAX_LOG_BYTES, human_bytes
 
 
 @dataclass
@@ -43,7 +45,9 @@ class SimulationResult:
         v: velocities, ``(N, nv)``.
         a: mean plant acceleration over each control step, ``(v[p+1]-v[p])/dt`` [m/s², rad/s²],
             ``(N, nv)``; the last row is zero (no step follows it).
-        tau: applied (saturated) torques, ``(N, nv)`` [N, N·m].
+        tau: torques actually applied by the actuator, mean over each control period,
+            ``(N, nv)`` [N, N·m].
+        tau_cmd: the controller's commands, ``(N, nv)`` [N, N·m].
         q_ref, v_ref, a_ref: the reference, ``(N, nq)``, ``(N, nv)``, ``(N, nv)``.
         error: tangent-space error ``q ⊖ q_ref``, ``(N, nv)``.
         error_rate: ``v - v_ref``, ``(N, nv)``.
@@ -56,6 +60,7 @@ class SimulationResult:
     v: np.ndarray
     a: np.ndarray
     tau: np.ndarray
+    tau_cmd: np.ndarray
     q_ref: np.ndarray
     v_ref: np.ndarray
     a_ref: np.ndarray
@@ -98,6 +103,7 @@ class SimulationResult:
             "v",
             "a",
             "tau",
+            "tau_cmd",
             "q_ref",
             "v_ref",
             "a_ref",
@@ -168,9 +174,14 @@ class Simulator:
         dt_control: control period [s].
         dt_plant: plant step [s]; must divide ``dt_control`` (default: equal).
         integrator: ``"semi_implicit"`` (default) or ``"rk4"``.
-        saturation: symmetric torque limit ``(nv,)`` [N, N·m] (None: no limit).
+        actuator: the :class:`~biofish_pin.actuator.Actuator` between command and plant
+            (default: ideal, every command passes unchanged).
+        saturation: shortcut for ``Actuator(nv, limits=saturation)`` [N, N·m] (not with
+            ``actuator``).
         divergence_bound: stop when the Euclidean norm of ``q`` or of ``v`` exceeds this.
         log_lemma1: log the Lemma-1 margin each step (default: for TDE controllers).
+        log_every: keep every ``log_every``-th control step in the result (default 1).
+        max_log_bytes: refuse runs whose log would exceed this size [bytes].
     """
 
     def __init__(
@@ -182,10 +193,23 @@ class Simulator:
         dt_control: float,
         dt_plant: float | None = None,
         integrator: str = "semi_implicit",
+        actuator: Actuator | None = None,
         saturation=None,
         divergence_bound: float = 1e3,
         log_lemma1: bool | None = None,
+        log_every: int = 1,
+        max_log_bytes: float = MAX_LOG_BYTES,
     ) -> None:
+        if not isinstance(plant, Plant):
+            raise InvalidParameterError("plant", type(plant).__name__, "a biofish_pin.Plant")
+        if not isinstance(controller, Controller):
+            raise InvalidParameterError(
+                "controller", type(controller).__name__, "a biofish_pin.control.Controller"
+            )
+        if not isinstance(reference, Reference):
+            raise InvalidParameterError(
+                "reference", type(reference).__name__, "a biofish_pin.Reference"
+            )
         self.plant = plant
         self.controller = controller
         self.reference = reference
@@ -203,48 +227,98 @@ class Simulator:
         self.integrator = integrator
         self._step = get_integrator(integrator)
         nv = plant.nv
-        self.saturation = (
-            None if saturation is None else np.abs(as_vector("saturation", saturation, nv))
-        )
+        if actuator is not None and saturation is not None:
+            raise InvalidParameterError(
+                "saturation", saturation, "None when an actuator is given (it owns the limits)"
+            )
+        if actuator is None:
+            limits = None if saturation is None else np.abs(as_vector("saturation", saturation, nv))
+            actuator = Actuator(nv, limits=limits)
+        if not isinstance(actuator, Actuator) or actuator.nv != nv:
+            raise InvalidParameterError("actuator", actuator, f"an Actuator with nv={nv}")
+        self.actuator = actuator
         self.divergence_bound = check_positive("divergence_bound", divergence_bound)
         if controller.nv != nv or controller.nq != plant.nq:
             raise InvalidParameterError(
                 "controller", f"nq={controller.nq}, nv={controller.nv}", f"nq={plant.nq}, nv={nv}"
             )
+        ctrl_dt = getattr(controller, "dt", None)
+        if ctrl_dt is not None and abs(ctrl_dt - self.dt_control) > 1e-9 * self.dt_control:
+            raise InvalidParameterError(
+                "controller.dt",
+                ctrl_dt,
+                f"the simulator's control period dt_control={self.dt_control:g} s "
+                "(the controller's delay and difference quotients are built on it)",
+            )
+        if isinstance(log_every, bool) or not isinstance(log_every, (int, np.integer)):
+            raise InvalidParameterError("log_every", log_every, "an integer >= 1")
+        if log_every < 1:
+            raise InvalidParameterError("log_every", log_every, "an integer >= 1")
+        self.log_every = int(log_every)
+        self.max_log_bytes = check_positive("max_log_bytes", max_log_bytes)
         self.log_lemma1 = (
-            isinstance(controller, TDEController) if log_lemma1 is None else log_lemma1
+            isinstance(controller, TDEController) if log_lemma1 is None else bool(log_lemma1)
         )
+
+    @property
+    def saturation(self) -> np.ndarray | None:
+        """The actuator's torque limits ``(nv,)`` [N, N·m], or None when unlimited."""
+        return self.actuator.limits if self.actuator.saturates else None
+
+    def log_bytes(self, duration: float) -> int:
+        """Size of the result of a ``duration`` [s] run [bytes] (the arrays it allocates)."""
+        n = int(math.floor(duration / self.dt_control + 1e-9)) + 1
+        rows = (n - 1) // self.log_every + 1
+        nq, nv = self.plant.nq, self.plant.nv
+        return 8 * rows * (2 * nq + 8 * nv + 2)
 
     def run(self, q0, v0, duration: float, *, t0: float = 0.0, progress: bool | None = None):
         """Simulate ``duration`` [s] from ``(q0, v0)``; return a :class:`SimulationResult`.
 
         Args:
+            t0: start time [s] (finite).
             progress: show a tqdm bar (None: only on a terminal and for runs over 10 000 steps).
 
         Raises:
+            InvalidParameterError: a bad state, a run shorter than one control period,
+                or a log larger than ``max_log_bytes`` (use ``log_every``).
             SimulationDiverged: with ``.result`` holding the samples computed so far.
         """
         plant, ctrl, model = self.plant, self.controller, self.plant.model
         q = as_vector("q0", q0, model.nq).copy()
         v = as_vector("v0", v0, model.nv).copy()
         duration = check_positive("duration", duration)
+        t0 = check_finite("t0", t0)
+        if duration < self.dt_control * (1.0 - 1e-9):
+            raise InvalidParameterError(
+                "duration", duration, f"at least one control period ({self.dt_control:g} s)"
+            )
+        size = self.log_bytes(duration)
+        if size > self.max_log_bytes:
+            need = int(math.ceil(size * self.log_every / self.max_log_bytes))
+            raise InvalidParameterError(
+                "duration",
+                duration,
+                f"a run whose log fits in {human_bytes(self.max_log_bytes)}; this one needs "
+                f"{human_bytes(size)} at log_every={self.log_every} "
+                f"(use log_every >= {need}, or raise max_log_bytes)",
+            )
         n = int(math.floor(duration / self.dt_control + 1e-9)) + 1
+        every = self.log_every
+        rows = (n - 1) // every + 1
         nq, nv = model.nq, model.nv
-        T = np.empty(n)
-        Q, V, A, TAU = np.empty((n, nq)), np.empty((n, nv)), np.zeros((n, nv)), np.empty((n, nv))
-        QR, VR, AR = np.empty((n, nq)), np.empty((n, nv)), np.empty((n, nv))
-        E, DE, L1 = np.empty((n, nv)), np.empty((n, nv)), np.full(n, np.nan)
+        T = t0 + self.dt_control * every * np.arange(rows)
+        Q, V, A = np.empty((rows, nq)), np.empty((rows, nv)), np.zeros((rows, nv))
+        TAU, TAUC = np.empty((rows, nv)), np.empty((rows, nv))
+        QR, VR, AR = np.empty((rows, nq)), np.empty((rows, nv)), np.empty((rows, nv))
+        E, DE, L1 = np.empty((rows, nv)), np.empty((rows, nv)), np.full(rows, np.nan)
         ctrl.reset()
-        cached_mass = (
-            self.integrator == "semi_implicit" and self.substeps == 1 and plant.water is not None
-        )
+        act = self.actuator
+        act.reset()
+        cached_mass = self.integrator == "semi_implicit" and plant.water is not None
         step, f, dtp, sub = self._step, plant.forward_dynamics, self.dt_plant, self.substeps
-        dtc, sat, bound, log1 = (
-            self.dt_control,
-            self.saturation,
-            self.divergence_bound,
-            self.log_lemma1,
-        )
+        dtc, bound, log1 = self.dt_control, self.divergence_bound, self.log_lemma1
+        ideal, dynamic = act.ideal, act.dynamic
         bound2 = bound * bound
         if progress is None:
             progress = n > 10_000 and sys.stderr.isatty()
@@ -253,15 +327,17 @@ class Simulator:
             "integrator": self.integrator,
             "dt_control": dtc,
             "dt_plant": dtp,
+            "plant_substeps": sub,
+            "log_every": every,
+            "actuator": act.describe(),
             "controller": type(ctrl).__name__,
         }
-
         lemma_log = _Lemma1Log(L1, nv)
 
         def result(k: int) -> SimulationResult:
-            """The first ``k`` samples; errors and step accelerations are filled in here, vectorised."""
+            """The first ``k`` rows; errors are filled in here, vectorised."""
             lemma_log.flush()
-            if k > 1:
+            if every == 1 and k > 1:
                 A[: k - 1] = np.diff(V[:k], axis=0) / dtc
             if nq == nv:  # vector-space configuration: q ⊖ q_ref is a subtraction
                 np.subtract(Q[:k], QR[:k], out=E[:k])
@@ -275,6 +351,7 @@ class Simulator:
                 V[:k],
                 A[:k],
                 TAU[:k],
+                TAUC[:k],
                 QR[:k],
                 VR[:k],
                 AR[:k],
@@ -285,32 +362,66 @@ class Simulator:
                 model,
             )
 
-        T[:] = t0 + dtc * np.arange(n)
+        def diverged(t: float, p: int, why: str, rows_done: int) -> SimulationDiverged:
+            return SimulationDiverged(t, p, why, result(rows_done))
+
         QR[:], VR[:], AR[:] = self.reference.sample_many(T)
+        tau_sum = np.empty(nv)
+        row = 0
         try:
             for p in range(n):
-                t = T[p]
-                ref = ReferenceSample(QR[p], VR[p], AR[p])
-                tau = ctrl.step(q, v, ref, t)
-                if sat is not None:
-                    tau = np.clip(tau, -sat, sat)
-                Q[p], V[p], TAU[p] = q, v, tau
-                if log1 and not cached_mass and ctrl.last_inertia is not None:
-                    L1[p] = lemma1_margin(plant.mass_matrix(q), ctrl.last_inertia)
-                if not math.isfinite(tau @ tau):  # one dot product: NaN/inf anywhere poisons it
-                    raise SimulationDiverged(t, p, "non-finite tau", result(p + 1))
+                t = t0 + p * dtc
+                logged = p % every == 0
+                if logged:
+                    ref = ReferenceSample(QR[row], VR[row], AR[row])
+                else:
+                    ref = self.reference.sample(t)
+                tau_cmd = ctrl.step(q, v, ref, t)
+                if tau_cmd.shape != (nv,) or not math.isfinite(tau_cmd @ tau_cmd):
+                    why = (
+                        f"controller returned shape {tau_cmd.shape}, expected ({nv},)"
+                        if tau_cmd.shape != (nv,)
+                        else "non-finite tau"
+                    )
+                    raise diverged(t, p, why, row)
+                if logged:
+                    Q[row], V[row], TAUC[row] = q, v, tau_cmd
                 if p == n - 1:
-                    if log1 and cached_mass and ctrl.last_inertia is not None:
-                        L1[p] = lemma1_margin(plant.mass_matrix(q), ctrl.last_inertia)
+                    tau = act.step(tau_cmd, dtp) if not ideal else tau_cmd
+                    if logged:
+                        TAU[row] = tau
+                        if log1 and ctrl.last_inertia is not None:
+                            L1[row] = lemma1_margin(plant.mass_matrix(q), ctrl.last_inertia)
+                        row += 1
                     break
+                if logged and log1 and not cached_mass and ctrl.last_inertia is not None:
+                    L1[row] = lemma1_margin(plant.mass_matrix(q), ctrl.last_inertia)
                 ts = t
-                for _ in range(sub):
-                    q, v, _ = step(model, f, q, v, tau, ts, dtp)
-                    ts += dtp
-                if log1 and cached_mass and ctrl.last_inertia is not None:
-                    # the single dynamics evaluation of this step was at (q_p, v_p):
-                    # plant.data holds the Cholesky factor of the augmented M(q_p)
-                    lemma_log.add(p, pin.cholesky.computeMinv(model, plant.data), ctrl.last_inertia)
+                if ideal or not dynamic:
+                    tau = tau_cmd if ideal else act.step(tau_cmd, dtp)
+                    for j in range(sub):
+                        q, v, _ = step(model, f, q, v, tau, ts, dtp)
+                        if j == 0 and logged and log1 and cached_mass:
+                            self._log_margin(lemma_log, row, ctrl)
+                        ts = t + (j + 1) * dtp
+                    tau_mean = tau
+                else:
+                    tau_sum[:] = 0.0
+                    for j in range(sub):
+                        tau = act.step(tau_cmd, dtp)
+                        tau_sum += tau
+                        q, v, _ = step(model, f, q, v, tau, ts, dtp)
+                        if j == 0 and logged and log1 and cached_mass:
+                            self._log_margin(lemma_log, row, ctrl)
+                        ts = t + (j + 1) * dtp
+                    tau_mean = tau_sum / sub
+                if not ideal:
+                    ctrl.applied(tau_mean)
+                if logged:
+                    TAU[row] = tau_mean
+                    if every > 1:  # mean acceleration over the step after the logged sample
+                        A[row] = (v - V[row]) / dtc
+                    row += 1
                 # ‖q‖ and ‖v‖ against the bound; NaN fails every comparison
                 if not (v @ v <= bound2 and q @ q <= bound2):
                     finite = np.isfinite(q).all() and np.isfinite(v).all()
@@ -319,9 +430,19 @@ class Simulator:
                         if finite
                         else "non-finite state"
                     )
-                    raise SimulationDiverged(t + dtc, p + 1, why, result(p + 1))
+                    raise diverged(t + dtc, p + 1, why, row)
                 if p % 1000 == 999:
                     bar.update(1000)
+        except (np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError) as err:
+            raise diverged(t, p, f"numerical failure in the plant: {err}", row) from err
         finally:
             bar.close()
-        return result(n)
+        return result(row)
+
+    def _log_margin(self, lemma_log: _Lemma1Log, row: int, ctrl: Controller) -> None:
+        """Queue the Lemma-1 margin of this step: after the first plant evaluation at
+        ``(q_p, v_p)``, ``plant.data`` holds the Cholesky factor of the augmented M(q_p)."""
+        if ctrl.last_inertia is not None:
+            lemma_log.add(
+                row, pin.cholesky.computeMinv(self.plant.model, self.plant.data), ctrl.last_inertia
+            )

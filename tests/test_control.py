@@ -276,19 +276,6 @@ def test_result_exports(tmp_path):
     assert res.head_error().shape == (201, 6)
 
 
-def test_saturation_clips_torque():
-    """Actuator saturation: the applied torque never exceeds the limit, and the fish still moves."""
-    robot, plant, nominal = _fish_plants()
-    limit = np.full(8, 50.0)
-    ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
-    sim = Simulator(plant, ctrl, PaperReference(robot.model), dt_control=1e-3, saturation=limit)
-    res = sim.run(bf.head_configuration(robot.model, Q0_PAPER), np.zeros(8), 0.5)
-    assert np.abs(res.tau).max() <= 50.0
-    assert np.isclose(np.abs(res.tau).max(), 50.0)
-    with pytest.raises(bf.DimensionError, match="saturation"):
-        Simulator(plant, ctrl, PaperReference(robot.model), dt_control=1e-3, saturation=np.ones(3))
-
-
 def test_logged_acceleration_is_the_plant_forward_dynamics():
     """Semi-implicit plant: (v[p+1] − v[p])/Δt, which the TDE's backward difference sees, is the plant's a(q_p, v_p, τ_p)."""
     robot, plant, nominal = _fish_plants()

@@ -33,6 +33,14 @@ class Controller(ABC):
     def reset(self) -> None:  # noqa: B027 - optional hook, stateless laws keep it
         """Forget every internal state (delay buffers, filters, noise generators)."""
 
+    def applied(self, tau: np.ndarray) -> None:  # noqa: B027 - optional hook
+        """Told by the simulator which torque the plant actually received for the last command.
+
+        ``tau`` [N, N·m] is the mean over the control period of the actuator's output
+        (after saturation, rate limit and lag).  Laws with memory of their own
+        output (TDE) keep this instead of their command.
+        """
+
     @abstractmethod
     def step(self, q: np.ndarray, v: np.ndarray, ref: ReferenceSample, t: float) -> np.ndarray:
         """Joint torque ``tau`` [N, N·m], shape ``(nv,)``, from measured ``q``, ``v`` at ``t`` [s]."""

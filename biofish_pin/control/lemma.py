@@ -36,16 +36,34 @@ def lemma1_margin_from_inverse(Minv: np.ndarray, Mbar: np.ndarray) -> float:
     r"""Same as :func:`lemma1_margin` given :math:`M^{-1}` (e.g. :func:`pinocchio.cholesky.computeMinv`)."""
     X = Minv @ Mbar
     X.flat[:: X.shape[0] + 1] -= 1.0
+    if not np.isfinite(X).all():
+        return float("nan")
     # LAPACK's divide-and-conquer SVD directly: a third of np.linalg.svd's overhead on 8x8
     return float(lapack.dgesdd(X, compute_uv=0)[1][0])
 
 
 def lemma1_margins_from_inverses(Minv: np.ndarray, Mbar: np.ndarray) -> np.ndarray:
-    """Batched :func:`lemma1_margin_from_inverse` over stacks ``(N, n, n)``; returns ``(N,)``."""
+    """Batched :func:`lemma1_margin_from_inverse` over stacks ``(N, n, n)``; returns ``(N,)``.
+
+    A step whose matrices are not finite (a diverging run) gets NaN, never an
+    exception: the margin log must not lose the run it describes.
+    """
     X = np.matmul(Minv, Mbar)
     n = X.shape[-1]
     X[:, np.arange(n), np.arange(n)] -= 1.0
-    return np.linalg.svd(X, compute_uv=False)[:, 0]
+    out = np.full(X.shape[0], np.nan)
+    ok = np.isfinite(X).all(axis=(1, 2))
+    if ok.any():
+        try:
+            out[ok] = np.linalg.svd(X[ok], compute_uv=False)[:, 0]
+        except np.linalg.LinAlgError:  # finite but too large to converge: one at a time
+            idx = np.flatnonzero(ok)
+            for i in idx:
+                try:
+                    out[i] = np.linalg.svd(X[i], compute_uv=False)[0]
+                except np.linalg.LinAlgError:
+                    out[i] = np.inf
+    return out
 
 
 def closed_loop_matrix(kp, kd, n: int) -> np.ndarray:

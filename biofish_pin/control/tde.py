@@ -33,10 +33,11 @@ import numpy as np
 import pinocchio as pin
 
 from .. import _kernels
-from .._validation import as_gain, as_matrix, check_positive
+from .._validation import as_gain, as_matrix, check_positive, check_spd
 from ..exceptions import InvalidParameterError
 from ..plant import Plant
 from ..reference import ReferenceSample
+from ..resources import MAX_DELAY_BUFFER_BYTES, human_bytes
 from .base import Controller
 
 ESTIMATORS = ("velocity", "position")
@@ -58,7 +59,12 @@ class TDEController(Controller):
             tangent of ``q`` [m, rad] and on ``v`` [m/s, rad/s] (0: none).
         filter_time_constant: time constant of a first-order low-pass on the
             acceleration estimate [s] (None: no filter).
-        seed: seed of the noise generator.
+        seed: seed of the noise generator (a non-negative integer).
+
+    Raises:
+        InvalidParameterError: a gain, period, delay, estimator or noise level out of
+            range; an ``inertia`` that is not symmetric positive definite (a callable's
+            first value is checked too); a delay whose buffer would not fit in memory.
 
     Attributes:
         last_inertia: :math:`\\bar M(p)` used at the last step.
@@ -85,8 +91,21 @@ class TDEController(Controller):
         self.kp = as_gain("kp", kp, n)
         self.kd = as_gain("kd", kd, n)
         self.dt = check_positive("dt", dt)
-        if not isinstance(delay_steps, (int, np.integer)) or delay_steps < 1:
+        if (
+            isinstance(delay_steps, bool)
+            or not isinstance(delay_steps, (int, np.integer))
+            or delay_steps < 1
+        ):
             raise InvalidParameterError("delay_steps", delay_steps, "an integer L >= 1")
+        buffer_bytes = 2 * 8 * int(delay_steps) * n
+        if buffer_bytes > MAX_DELAY_BUFFER_BYTES:
+            raise InvalidParameterError(
+                "delay_steps",
+                delay_steps,
+                f"a delay whose ring buffer fits in {human_bytes(MAX_DELAY_BUFFER_BYTES)} "
+                f"(L = {delay_steps} needs {human_bytes(buffer_bytes)}; "
+                f"L <= {MAX_DELAY_BUFFER_BYTES // (16 * n)} for nv = {n})",
+            )
         self.L = int(delay_steps)
         if estimator not in ESTIMATORS:
             raise InvalidParameterError("estimator", estimator, f"one of {ESTIMATORS}")
@@ -97,15 +116,19 @@ class TDEController(Controller):
         if filter_time_constant is not None:
             tc = check_positive("filter_time_constant", filter_time_constant)
             self.alpha = self.dt / (tc + self.dt)
-        self.seed = seed
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise InvalidParameterError("seed", seed, "a non-negative integer")
+        self.seed = int(seed)
+        self._check_callable = False
         if isinstance(inertia, Plant):
             if inertia.nv != n:
                 raise InvalidParameterError("inertia", f"Plant with nv={inertia.nv}", f"nv={n}")
             self._inertia = inertia.mass_matrix
         elif callable(inertia):
             self._inertia = inertia
+            self._check_callable = True  # its first value is checked like a matrix
         else:
-            M = as_matrix("inertia", inertia, (n, n))
+            M = check_spd("inertia", as_matrix("inertia", inertia, (n, n)))
             self._inertia = lambda _q: M
         self.reset()
 
@@ -160,6 +183,9 @@ class TDEController(Controller):
                 self._count += 1
         e, de = self.errors(q, v, ref)
         Mbar = self._inertia(q)
+        if self._check_callable:
+            Mbar = check_spd("inertia(q)", as_matrix("inertia(q)", Mbar, (self.nv, self.nv)))
+            self._check_callable = False
         # entry of step p-L: pushed L pushes ago (read only once the buffer is full)
         slot = (self._count - self.L) % self.L
         tau, u = _kernels.tde_law(
@@ -178,6 +204,12 @@ class TDEController(Controller):
         self.last_inertia = Mbar
         self.last_u = u
         return tau
+
+    def applied(self, tau: np.ndarray) -> None:
+        """Keep the torque the plant actually received as :math:`\tau(p)` for the delayed term."""
+        if self._prev is not None:
+            q, v, a_ref, Mbar, _ = self._prev
+            self._prev = (q, v, a_ref, Mbar, np.array(tau, dtype=float))
 
     def delayed_entry(self, steps_back: int) -> tuple[np.ndarray, np.ndarray]:
         """The buffered ``(tau, Mbar·acc_error)`` of ``steps_back`` steps ago (1 ≤ steps_back ≤ L).

@@ -8,6 +8,7 @@ from .context import FluidContext
 from .current import Current, SinusoidalCurrent, TimeVaryingCurrent, UniformCurrent
 from .damping import Damping
 from .disturbance import PaperDisturbance
+from .froude_krylov import FroudeKrylov
 from .lighthill import LighthillThrust
 from .params import (
     FinParams,
@@ -27,13 +28,14 @@ def default_water(
     added_mass: bool = True,
     damping: bool = True,
     lighthill: bool = True,
+    froude_krylov: bool = True,
     disturbance: PaperDisturbance | None = None,
 ) -> ForceModelSum:
     """The standard set of water plug-ins for a vehicle, each switchable.
 
     Args:
         params: hydrodynamic parameters (:func:`load_hydro_params`).
-        restoring, added_mass, damping, lighthill: include that plug-in.
+        restoring, added_mass, damping, lighthill, froude_krylov: include that plug-in.
         disturbance: an extra disturbance model (e.g. :class:`PaperDisturbance`).
     """
     models: list[ForceModel] = []
@@ -45,6 +47,8 @@ def default_water(
         models.append(Damping(params))
     if lighthill:
         models.append(LighthillThrust(params))
+    if froude_krylov:
+        models.append(FroudeKrylov(params))
     if disturbance is not None:
         models.append(disturbance)
     return ForceModelSum(models)
@@ -59,6 +63,7 @@ __all__ = [
     "FluidContext",
     "ForceModel",
     "ForceModelSum",
+    "FroudeKrylov",
     "GaitParams",
     "HydroParams",
     "LighthillThrust",

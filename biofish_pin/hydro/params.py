@@ -13,11 +13,11 @@ reads them, validates them and scales them:
 from __future__ import annotations
 
 import dataclasses
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import tomllib
 
 from .. import scaling
 from .._validation import check_positive
