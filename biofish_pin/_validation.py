@@ -10,7 +10,7 @@ import numpy as np
 from .exceptions import DimensionError, InvalidParameterError
 
 
-def _real_array(name: str, value: Any) -> np.ndarray:
+def real_array(name: str, value: Any) -> np.ndarray:
     """``value`` as a float array; strings, bytes and non-numeric objects are refused."""
     if isinstance(value, (str, bytes)) or (
         isinstance(value, (list, tuple)) and any(isinstance(v, (str, bytes)) for v in value)
@@ -58,7 +58,7 @@ def check_finite(name: str, value: Any) -> float:
 
 def as_vector(name: str, value: Any, size: int) -> np.ndarray:
     """Return ``value`` as a finite float array of shape ``(size,)``."""
-    x = _real_array(name, value)
+    x = real_array(name, value)
     if x.shape != (size,):
         raise DimensionError(name, x.shape, (size,))
     if not np.all(np.isfinite(x)):
@@ -86,7 +86,7 @@ def as_gain(name: str, value: Any, size: int) -> np.ndarray:
 
     Gains must be finite and non-negative real numbers (strings are refused).
     """
-    x = _real_array(name, value)
+    x = real_array(name, value)
     if x.ndim == 0:
         x = np.full(size, float(x))
     if x.shape != (size,):
@@ -98,7 +98,7 @@ def as_gain(name: str, value: Any, size: int) -> np.ndarray:
 
 def as_matrix(name: str, value: Any, shape: tuple[int, int]) -> np.ndarray:
     """Return ``value`` as a finite float array of the given 2-D shape."""
-    x = _real_array(name, value)
+    x = real_array(name, value)
     if x.shape != shape:
         raise DimensionError(name, x.shape, shape)
     if not np.all(np.isfinite(x)):

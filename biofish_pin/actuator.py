@@ -29,8 +29,8 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from ._validation import as_vector, check_positive
-from .exceptions import InvalidParameterError
+from ._validation import as_vector, check_positive, real_array
+from .exceptions import DimensionError, InvalidParameterError
 
 #: ``model.effortLimit`` entries at or above this mean "no limit in the URDF".
 _NO_LIMIT = 1e300
@@ -38,9 +38,11 @@ _NO_LIMIT = 1e300
 
 def _limits(name: str, value, nv: int) -> np.ndarray:
     """A non-negative per-coordinate limit; a scalar is broadcast, ``inf`` means none."""
-    x = np.asarray(value, dtype=float) if np.ndim(value) else np.full(nv, float(value))
+    x = real_array(name, value)
+    if x.ndim == 0:
+        x = np.full(nv, float(x))
     if x.shape != (nv,):
-        x = as_vector(name, value, nv)  # raises the DimensionError
+        raise DimensionError(name, x.shape, (nv,))
     if np.isnan(x).any() or (x <= 0.0).any():
         raise InvalidParameterError(name, value, "limits > 0 per coordinate (inf: none)")
     return x.copy()
