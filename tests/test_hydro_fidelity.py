@@ -136,7 +136,9 @@ def test_added_mass_and_damping_against_fossen_matrices(rng):
                 ctx.generalized(am.wrenches(ctx)), ref_am, rtol=1e-10, atol=1e-9
             )
             np.testing.assert_allclose(dmp.force(ctx, 0.3), ref_d, rtol=1e-10, atol=1e-9)
-            Mf = sum(ctx.J[k].T @ np.array(lp.added_mass) @ ctx.J[k] for k, lp in enumerate(p.links))
+            Mf = sum(
+                ctx.J[k].T @ np.array(lp.added_mass) @ ctx.J[k] for k, lp in enumerate(p.links)
+            )
             np.testing.assert_allclose(am.mass(ctx), Mf, rtol=1e-10, atol=1e-9)
 
 

@@ -145,3 +145,125 @@ def test_cli_bad_arguments_exit_2(argv):
     )
     assert proc.returncode == 2
     assert "error" in proc.stderr.lower()
+
+
+def test_convergence_requires_the_whole_final_window_inside_the_band():
+    """A residual that re-enters the band late has not converged; its time does not grow with the run."""
+    for t_end in (60.0, 70.0):
+        t = np.linspace(0, t_end, int(t_end * 100) + 1)
+        err = np.zeros((t.size, 6))
+        err[:, 3] = 0.5 * np.exp(-t)
+        # a residual that keeps crossing the band (0.01): it is above it now and then, to the end
+        err[:, 3] += 0.012 * np.maximum(np.sin(2 * np.pi * 0.25 * t), 0.0) ** 8
+        assert metrics.settling_time(t, err, window=20.0) is None, t_end
+    t = np.linspace(0, 60, 6001)
+    err = np.zeros((t.size, 6))
+    err[:, 0] = 0.5 * np.exp(-t)
+    late = err.copy()
+    late[(t > 45.0) & (t < 45.5), 0] = 0.02  # one excursion inside the final 20 s window
+    assert metrics.settling_time(t, late, window=20.0) is None
+    early = err.copy()
+    early[(t > 30.0) & (t < 30.5), 0] = 0.02  # before the window: it converged at its last exit
+    assert metrics.settling_time(t, early, window=20.0) == pytest.approx(30.49, abs=0.011)
+    assert metrics.residual_window(60.0) == 20.0 and metrics.residual_window(9.0) == 3.0
+
+
+def test_metrics_refuse_runs_too_short_for_them():
+    setup = build(PaperScenario(duration=1.0))
+    res = setup.simulator("tde").run(setup.q0, setup.v0, 0.005)
+    with pytest.raises(bf.InvalidParameterError, match="too short"):
+        metrics.summarize(res)
+    with pytest.raises(bf.InvalidParameterError, match="duration"):
+        PaperScenario(duration=1e-9)
+
+
+def test_substeps_make_the_acceleration_estimate_a_real_difference():
+    """With plant sub-steps the backward difference of v is not the plant's own a(q_p, v_p, τ_p)."""
+    for substeps, differs in ((1, False), (4, True)):
+        setup = build(PaperScenario(duration=1.0, plant_substeps=substeps))
+        res = setup.simulator("tde").run(setup.q0, setup.v0, 0.05)
+        gaps = []
+        for p in (5, 20, 40):
+            a = setup.plant.forward_dynamics(res.q[p], res.v[p], res.tau[p], res.t[p])
+            diff = (res.v[p + 1] - res.v[p]) / 1e-3
+            gaps.append(np.abs(diff - a).max() / np.abs(a).max())
+        if differs:
+            assert min(gaps) > 1e-5, gaps
+        else:
+            assert max(gaps) < 1e-9, gaps
+
+
+def _reproduce(out, *extra):
+    return main(
+        [
+            "reproduce",
+            "--out",
+            str(out),
+            "--duration",
+            "1.5",
+            "--compare",
+            "none",
+            "--workers",
+            "1",
+            *extra,
+        ]  # fmt: skip
+    )
+
+
+def test_results_folder_is_all_or_nothing(tmp_path, monkeypatch, capsys):
+    """A partial rerun leaves no stale file; an interrupted run leaves the old results intact."""
+    from biofish_pin import reproduce as rp
+
+    out = tmp_path / "res"
+    assert _reproduce(out) == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert set(manifest["files"]) >= {"tde.npz", "ctc_pd.npz", "table3.md", "summary.json"}
+    assert manifest["scenario_version"] == bf.scenario.SCENARIO_VERSION
+    assert rp.verify(out) == []
+    # partial rerun: only TDE; CTC-PD's files of the older run must not survive
+    assert _reproduce(out, "--controller", "tde") == 0
+    assert not (out / "ctc_pd.npz").exists() and not (out / "fig4_ctcpd_linear_error.png").exists()
+    assert rp.verify(out) == []
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def boom(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(rp.report, "write_table", boom)  # interrupted while writing
+    with pytest.raises(KeyboardInterrupt):
+        rp.reproduce(out, PaperScenario(duration=1.5), ("tde", "ctc_pd"), None, workers=1)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert [p.name for p in tmp_path.iterdir()] == ["res"], "a staging folder was left behind"
+    capsys.readouterr()
+
+
+def test_output_folder_is_checked_before_simulating(tmp_path, capsys):
+    """A file, a foreign folder or an unwritable place as --out: exit 2 at once, nothing written."""
+    (tmp_path / "file").write_text("x")
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("keep me")
+    for out in (tmp_path / "file", foreign, tmp_path / "missing" / "deeper"):
+        assert _reproduce(out) == 2
+        err = capsys.readouterr().err
+        assert "--out" in err or "invalid out" in err, err
+        assert "biofish reproduce:" in err and err.count("\n") == 1
+    assert (foreign / "notes.txt").read_text() == "keep me"
+
+
+def test_notes_are_computed_from_what_happened(tmp_path):
+    """A nominal scale of 3 makes both controllers diverge: the notes say so, and blame no one."""
+    from biofish_pin.reproduce import reproduce
+
+    res = reproduce(
+        tmp_path / "r",
+        PaperScenario(duration=3.0, nominal_scale=3.0),
+        compare_vehicle=None,
+        workers=1,
+    )
+    diverged = [c for c in ("tde", "ctc_pd") if res[c]["diverged"]]
+    text = "\n".join(res["notes"])
+    for c in diverged:
+        assert f"{bf.scenario.CONTROLLER_LABELS[c]} diverged" in text
+    assert "80 %" not in text and "anti-stiffness" not in text
+    assert "tde" in diverged
