@@ -54,7 +54,7 @@ def test_neutral_undamped_body_accelerates_with_the_water():
     for fk in (True, False):
         water = hydro.default_water(params, damping=False, lighthill=False, froude_krylov=fk)
         plant = Plant(robot, water, current=current)
-        t, q, v = integrate_open_loop(plant, pin.neutral(robot.model), np.zeros(8), 2.0, 1e-3)
+        _, q, v = integrate_open_loop(plant, pin.neutral(robot.model), np.zeros(8), 2.0, 1e-3)
         R = pin.Quaternion(q[-1][3:7]).toRotationMatrix()
         head_velocity = R @ v[-1][:3]
         if fk:

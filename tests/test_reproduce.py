@@ -194,20 +194,8 @@ def test_substeps_make_the_acceleration_estimate_a_real_difference():
 
 
 def _reproduce(out, *extra):
-    return main(
-        [
-            "reproduce",
-            "--out",
-            str(out),
-            "--duration",
-            "1.5",
-            "--compare",
-            "none",
-            "--workers",
-            "1",
-            *extra,
-        ]  # fmt: skip
-    )
+    argv = ["reproduce", "--out", str(out), "--duration", "1.5", "--compare", "none"]
+    return main([*argv, "--workers", "1", *extra])
 
 
 def test_results_folder_is_all_or_nothing(tmp_path, monkeypatch, capsys):
