@@ -135,8 +135,14 @@ class Actuator:
         """One line saying which limits are enforced."""
         parts = []
         if self.saturates:
-            lim = [f"{x:.4g}" if math.isfinite(x) else "none" for x in self.limits]
-            parts.append("|τ| ≤ [" + ", ".join(lim) + "]")
+            limited = np.flatnonzero(np.isfinite(self.limits))
+            values = sorted({f"{self.limits[i]:.4g}" for i in limited})
+            free = self.nv - limited.size
+            parts.append(
+                f"|τ| ≤ {' / '.join(values)} [N, N·m] on coordinate(s) "
+                + ", ".join(str(i) for i in limited)
+                + (f"; {free} coordinate(s) unlimited" if free else "")
+            )
         if np.isfinite(self.rate_limit).any():
             parts.append("rate-limited")
         if self.time_constant is not None:

@@ -133,7 +133,8 @@ def integrate_open_loop(
     q, v = as_vector("q0", q0, model.nq).copy(), as_vector("v0", v0, model.nv).copy()
     qs[0], vs[0] = q, v
     for i in range(n):
-        q, v, _ = step(model, plant.forward_dynamics, q, v, tau_fn(ts[i]), ts[i], dt)
+        tau_i = as_vector("tau", tau_fn(ts[i]), model.nv)
+        q, v, _ = step(model, plant.dynamics, q, v, tau_i, ts[i], dt)
         if not (np.isfinite(q).all() and np.isfinite(v).all()):
             raise SimulationDiverged(
                 float(ts[i + 1]), i + 1, "non-finite state", (ts[: i + 1], qs[: i + 1], vs[: i + 1])

@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from ._validation import as_vector, check_finite
 from .exceptions import InvalidParameterError
 from .hydro.base import ForceModel
 from .hydro.context import FluidContext
@@ -91,7 +92,6 @@ class Plant:
             else:
                 centers = np.array([p.center for p in params.links])
                 self.ctx = FluidContext(self.model, centers, current, frames=water.frames)
-        self._zero_v = np.zeros(self.model.nv)
 
     @property
     def nq(self) -> int:
@@ -121,7 +121,23 @@ class Plant:
             self.data.M += mf
 
     def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, t: float = 0.0):
-        """Generalized acceleration ``a`` [m/s², rad/s²] under ``tau`` [N, N·m] at time ``t`` [s]."""
+        """Generalized acceleration ``a`` [m/s², rad/s²] under ``tau`` [N, N·m] at time ``t`` [s].
+
+        Raises:
+            DimensionError, InvalidParameterError: ``q``, ``v`` or ``tau`` of the wrong
+                shape or not finite, or ``t`` not finite.
+        """
+        model = self.model
+        q = as_vector("q", q, model.nq)
+        v = as_vector("v", v, model.nv)
+        tau = as_vector("tau", tau, model.nv)
+        return self.dynamics(q, v, tau, check_finite("t", t))
+
+    def dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, t: float = 0.0):
+        """:meth:`forward_dynamics` without the input checks: the simulator's hot path.
+
+        The caller guarantees float arrays of the right shapes.
+        """
         if self.water is None:
             return pin.aba(self.model, self.data, q, v, tau).copy()
         bias = self._assemble(q, v, t)

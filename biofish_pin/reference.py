@@ -7,7 +7,6 @@ so the same reference object serves either root of the fish.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -158,13 +157,3 @@ class PaperReference(Reference):
         v = np.concatenate([head_velocity(self.model, pose, rate), dth])
         a = np.concatenate([head_acceleration(self.model, pose, rate, acc), ddth])
         return ReferenceSample(q, v, a)
-
-
-class FunctionReference(Reference):
-    """Wrap a function ``t -> (q, v, a)``."""
-
-    def __init__(self, fn: Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]):
-        self._fn = fn
-
-    def sample(self, t: float) -> ReferenceSample:
-        return ReferenceSample(*self._fn(t))

@@ -25,8 +25,8 @@ ROWS = (
     ("linear_residual_bound_m", "Linear residual bound (m), final window"),
     ("angular_residual_bound_rad", "Angular residual bound (rad), final window"),
     ("control_energy", "Control energy ∫τᵀτ dt"),
-    ("peak_head_force", "Peak head force |τ₁..₃| (N)"),
-    ("peak_head_moment", "Peak head moment |τ₄..₆| (N·m)"),
+    ("peak_head_force", "Peak head force, max over τ₁..₃ (N)"),
+    ("peak_head_moment", "Peak head moment, max over τ₄..₆ (N·m)"),
     ("peak_joint_torque", "Peak tail-joint torque (N·m)"),
     ("joint_torque_limit", "Tail-joint torque limit (N·m)"),
     ("lemma1_max", "max Lemma-1 margin ‖M⁻¹M̄ − I‖₂"),
@@ -129,7 +129,10 @@ def verdict(summary: dict[str, dict]) -> list[str]:
         a, b = tde[key], ctc[key]
         better = _better(key, a, b)
         if key == "convergence_time_s":
-            detail = f"TDE {_fmt(a)} s, CTC-PD {_fmt(b)} s"
+            detail = ", ".join(
+                f"{n} {_fmt(x)}" + (" s" if x is not None else "")
+                for n, x in (("TDE", a), ("CTC-PD", b))
+            )
         else:
             ratio = b / a if a else math.inf
             detail = f"CTC-PD / TDE = {ratio:.3g}x"

@@ -316,7 +316,7 @@ class Simulator:
         act = self.actuator
         act.reset()
         cached_mass = self.integrator == "semi_implicit" and plant.water is not None
-        step, f, dtp, sub = self._step, plant.forward_dynamics, self.dt_plant, self.substeps
+        step, f, dtp, sub = self._step, plant.dynamics, self.dt_plant, self.substeps
         dtc, bound, log1 = self.dt_control, self.divergence_bound, self.log_lemma1
         ideal, dynamic = act.ideal, act.dynamic
         bound2 = bound * bound

@@ -86,8 +86,8 @@ def test_open_loop_nan_state_is_a_divergence_with_the_partial_result():
     plant, _ = _plants("euler")
     q0 = pin.neutral(plant.model)
 
-    def tau(t):
-        return np.full(8, np.nan) if t > 0.05 else np.zeros(8)
+    def tau(t):  # finite but so large that the state overflows
+        return np.full(8, 1e308) if t > 0.05 else np.zeros(8)
 
     with pytest.raises(bf.SimulationDiverged) as exc:
         integrate_open_loop(plant, q0, np.zeros(8), 0.2, 1e-2, tau=tau)

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import scaling
-from .._validation import check_positive
+from .._validation import check_positive, real_array
 from ..exceptions import DimensionError, InvalidParameterError, ModelLoadError
 from ..model import LINK_NAMES, URDF_DIR
 
@@ -32,7 +32,7 @@ _ROTATION = slice(3, 6)
 
 
 def _vec(name: str, value, size: int) -> np.ndarray:
-    x = np.asarray(value, dtype=float)
+    x = real_array(name, value)
     if x.shape != (size,):
         raise DimensionError(name, x.shape, (size,))
     if not np.all(np.isfinite(x)):
@@ -50,7 +50,7 @@ def check_added_mass(name: str, value) -> np.ndarray:
         DimensionError: not 6 or 6×6.
         InvalidParameterError: non-finite, not symmetric, or indefinite.
     """
-    a = np.asarray(value, dtype=float)
+    a = real_array(name, value)
     if a.shape == (6,):
         a = np.diag(a)
     if a.shape != (6, 6):
@@ -168,6 +168,8 @@ class FinParams:
     mass_factor: float = 1.0
 
     def __post_init__(self) -> None:
+        if not isinstance(self.frame, str) or not self.frame:
+            raise InvalidParameterError("fin.frame", self.frame, "the name of a model frame")
         for field in ("span", "chord", "beta"):
             object.__setattr__(self, field, check_positive(f"fin.{field}", getattr(self, field)))
         object.__setattr__(
@@ -243,13 +245,6 @@ class HydroParams:
             self, links=tuple(p.scaled(s) for p in self.links), fin=self.fin.scaled(s)
         )
 
-    def link(self, name: str) -> LinkHydroParams:
-        """Parameters of the link called ``name``."""
-        for p in self.links:
-            if p.name == name:
-                return p
-        raise InvalidParameterError("link", name, f"one of {[p.name for p in self.links]}")
-
 
 def load_hydro_params(length: float | None = None, path: str | Path | None = None) -> HydroParams:
     """Read the hydrodynamic sidecar, optionally scaled to a vehicle of ``length`` [m].
@@ -265,6 +260,8 @@ def load_hydro_params(length: float | None = None, path: str | Path | None = Non
         raise ModelLoadError(path, f"file not readable ({err.strerror})") from err
     except tomllib.TOMLDecodeError as err:
         raise ModelLoadError(path, f"malformed TOML ({err})") from err
+    if not isinstance(raw.get("links"), dict) or not isinstance(raw.get("water"), dict):
+        raise ModelLoadError(path, "expected [water] and [links.<name>] tables")
     try:
         links = tuple(LinkHydroParams(name=n, **raw["links"][n]) for n in LINK_NAMES)
         params = HydroParams(

@@ -10,8 +10,6 @@ itself in roll and pitch with moment :math:`-W\,\overline{BG}\sin\phi`.
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pinocchio as pin
 
@@ -82,11 +80,6 @@ class Buoyancy(ForceModel):
 
     def scaled(self, s: float) -> Buoyancy:
         return Buoyancy(self.params.scaled(check_positive("s", s)))
-
-    def with_volume_factor(self, f: float) -> Buoyancy:
-        """All volumes times ``f`` (``f > 1``: positively buoyant)."""
-        links = tuple(dataclasses.replace(p, volume=f * p.volume) for p in self.params.links)
-        return Buoyancy(dataclasses.replace(self.params, links=links))
 
     def __repr__(self) -> str:
         return f"Buoyancy(V={self._volumes.sum():.4g} m^3, rho={self._rho:g})"
