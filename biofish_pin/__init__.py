@@ -1,6 +1,6 @@
 """biofish_pin: a bio-mimetic robotic fish in Pinocchio, controlled by time-delay estimation.
 
-The plant is ours (``shared/PHYSICS.md``), not the paper's exact one: the
+The plant is ours (``docs/physics.md``), not the paper's exact one: the
 paper's ref. [27] is unknown.
 
 Floors (each imports only from the ones above it): ``model`` / ``dynamics`` →

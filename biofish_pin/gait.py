@@ -1,6 +1,6 @@
 r"""Carangiform tail beat: a Lighthill body wave fitted to the two tail links.
 
-The body's lateral displacement is the travelling wave (shared/PHYSICS.md §1.2, §5.5)
+The body's lateral displacement is the travelling wave (docs/physics.md §8)
 
 .. math::  y(x, t) = a(x)\,\sin(k x - \omega t),\qquad
    a(x) = A_{tip}\,\frac{0.02 - 0.08 X + 0.16 X^2}{0.10},\ X = x / L

@@ -19,7 +19,7 @@ World frame: z up, gravity :math:`-9.81\,e_z` [m/s²].  Link frames: x toward
 the nose, y to the left, z up.
 
 The plant is ours, built from the sourced parameter sheet
-``shared/PHYSICS.md``: the paper's own plant (its ref. [27]) is unknown.
+``docs/physics.md``: the paper's own plant (its ref. [27]) is unknown.
 """
 
 from __future__ import annotations

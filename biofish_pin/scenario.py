@@ -9,7 +9,7 @@ r"""The paper's numerical study (§V) as one documented, versioned scenario.
 * Table II: TDE :math:`K_D = 12, K_P = 18, \gamma = 1` ms; CTC-PD :math:`K_v = 30, K_p = 20`;
 * nominal model: masses, inertias and every hydrodynamic coefficient at 80 %;
 * the paper's disturbance on the six head coordinates, as given (not rescaled);
-* the plant: our fish (shared/PHYSICS.md) scaled geometrically to
+* the plant: our fish (docs/physics.md) scaled geometrically to
   ``vehicle="paper-scale"`` (1.6 m, REMUS-100 length; :mod:`biofish_pin.scaling`),
   or the 0.5 m ``"fish"``.  The paper's plant (its ref. [27]) is unknown;
 * the tail: ``"beating"`` tracks a carangiform tail beat fitted to the Lighthill

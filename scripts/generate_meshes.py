@@ -6,7 +6,7 @@ The meshes are committed; run this script only to change their shape::
 
 All dimensions are in [m] in the frame of the link that carries the mesh
 (x forward toward the head, y to the left, z up).  The numbers follow the
-0.5 m fish of ``shared/PHYSICS.md`` §5.1: a 0.25 m head ellipsoid of width
+0.5 m fish of ``docs/physics.md`` §2: a 0.25 m head ellipsoid of width
 0.08 m and depth 0.12 m, a tapering peduncle and a crescent caudal fin of
 span 0.12 m and chord 0.05 m.
 """

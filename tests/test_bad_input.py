@@ -115,7 +115,7 @@ def test_forward_dynamics_checks_tau(fish, tau, error):
 def test_tde_period_must_match_the_simulator(fish):
     robot, plant, nominal = fish
     ctrl = TDEController(robot.model, kp=18, kd=12, dt=2e-3, inertia=nominal)
-    with pytest.raises(bf.InvalidParameterError, match="controller.dt"):
+    with pytest.raises(bf.InvalidParameterError, match=r"controller\.dt"):
         Simulator(plant, ctrl, PaperReference(robot.model), dt_control=1e-3)
 
 

@@ -197,7 +197,7 @@ def test_lighthill_mean_thrust_small_amplitude(params):
 
 
 def test_lighthill_large_amplitude_thrust_matches_sheet(params):
-    """PHYSICS.md §2.3 check: θ1 = 8°, θ2 = 20°, 70° lag, U = 0.4 m/s, 1.5 Hz gives ≈ 1.40 N."""
+    """docs/physics.md §7 check: θ1 = 8°, θ2 = 20°, 70° lag, U = 0.4 m/s, 1.5 Hz gives ≈ 1.40 N."""
     robot = bf.load("euler")
     lh = LighthillThrust(params)
     plant = Plant(robot, hydro.ForceModelSum([lh]))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import nbformat
@@ -26,9 +25,14 @@ def test_notebooks_exist_and_are_stripped():
 @pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_runs(path, monkeypatch, tmp_path):
-    """Execute the notebook with BIOFISH_NB_FAST=1 (shorter runs, same code paths)."""
+    """Execute the notebook in quick mode; every plotting cell shows its figure inline.
+
+    The kernel keeps its own (inline) matplotlib backend: a library call that
+    switched the backend (``matplotlib.use("Agg")``) would leave the later plots
+    of the notebook without an image output, and this test would fail.
+    """
     monkeypatch.setenv("BIOFISH_NB_FAST", "1")
-    monkeypatch.setenv("MPLBACKEND", "Agg")
+    monkeypatch.delenv("MPLBACKEND", raising=False)
     nb = nbformat.read(path, as_version=4)
     client = NotebookClient(
         nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
@@ -36,4 +40,11 @@ def test_notebook_runs(path, monkeypatch, tmp_path):
     client.execute()
     errors = [o for c in nb.cells for o in c.get("outputs", []) if o.get("output_type") == "error"]
     assert not errors
-    assert os.environ["BIOFISH_NB_FAST"] == "1"
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert "FAST = True" in "".join(
+        o.get("text", "") for c in code for o in c.get("outputs", [])
+    ), "the notebook did not run in quick mode"
+    for cell in code:
+        if "plt.subplots" in cell.source or "plt.figure" in cell.source:
+            images = [o for o in cell.outputs if "image/png" in o.get("data", {})]
+            assert images, f"no inline figure from the cell starting {cell.source[:60]!r}"

@@ -5,8 +5,8 @@
   Frames: every link frame has x forward (toward the nose), y to the left, z up.
   The head link frame sits at the head's centre of buoyancy (the body's centre of
   volume); the head's centre of gravity is 10 mm below it, so the whole fish has its
-  centre of gravity 8 mm below its centre of buoyancy (shared/PHYSICS.md §5.2).
-  Masses and inertias: shared/PHYSICS.md §5.1 (head ellipsoid 2.0 kg, peduncle 0.3 kg,
+  centre of gravity 8 mm below its centre of buoyancy (docs/physics.md §3).
+  Masses and inertias: docs/physics.md §2 (head ellipsoid 2.0 kg, peduncle 0.3 kg,
   caudal link with fin 0.2 kg; slender-rod inertias m l^2 / 12 for the tail links).
   Hydrodynamic parameters are not in this file: see biofish_hydro.toml beside it.
   The paper's own plant (its ref. [27]) is unknown: this is our plant, not theirs.

@@ -4,7 +4,7 @@ At the caudal fin's trailing edge, with :math:`\tau_f` the unit tangent toward
 the head (the caudal link's x axis), :math:`n_f` the lateral normal (its y axis),
 :math:`v_r` the trailing edge's velocity relative to the water,
 :math:`u = v_r\cdot\tau_f`, :math:`w = v_r\cdot n_f` and the virtual mass per
-unit length :math:`m = \frac{\pi}{4}\rho s^2\beta` (shared/PHYSICS.md §2.3):
+unit length :math:`m = \frac{\pi}{4}\rho s^2\beta` (docs/physics.md §7):
 
 .. math::  F_{LH} = \tfrac12 m w^2 \tau_f - m u w\, n_f
            - m L_f \frac{d}{dt}(w\, n_f),
