@@ -1,4 +1,18 @@
-"""Closed-loop speed benchmark (``biofish bench``): steps per second and pin.aba calls per step."""
+"""Closed-loop speed benchmark (``biofish bench``): steps per second and pin.aba calls per step.
+
+Two step definitions are timed on the paper scenario (TDE on the 80 % nominal,
+every force model on, Lemma-1 margin logged unless asked not to):
+
+* ``aba_calls_per_step``: one semi-implicit Euler plant step per 1 ms control
+  step (``plant_substeps=1``, scenario 1.0's plant), the definition the
+  compiled-core targets use;
+* ``aba_calls_per_control_step_default``: the scenario's default plant as
+  shipped (four plant sub-steps per control step), so the cost of the default is
+  visible too.
+
+Both are also given as a ratio to one :func:`pinocchio.aba` call on the same
+model, timed in the same process, which does not depend on the machine.
+"""
 
 from __future__ import annotations
 
@@ -11,47 +25,56 @@ import pinocchio as pin
 from .scenario import PaperScenario, build
 
 
-def run_benchmark(duration: float = 3.0, repeat: int = 5, log_lemma1: bool = True) -> dict:
-    """Time the paper scenario's TDE closed loop with every hydrodynamic plug-in on.
-
-    The loop is the default scenario's: paper-scale fish, Euler root, tail beating,
-    the true plant with buoyancy, added mass, damping, Lighthill thrust and the
-    paper's disturbance, integrated with the scenario's integrator (semi-implicit
-    Euler, plant step = control period = 1 ms), TDE on the 80 % nominal model,
-    Lemma-1 margin logged every step (unless ``log_lemma1=False``).
-
-    Returns:
-        ``steps_per_second`` (best of ``repeat``), ``aba_call_us`` (one
-        :func:`pinocchio.aba` on the same model, best of ``repeat``),
-        ``aba_calls_per_step``, ``integrator``, ``us_per_step``, ``steps``,
-        ``lemma1_logged``, ``pin_version``.
-    """
-    scenario = PaperScenario(duration=duration)
+def _time_loop(scenario: PaperScenario, duration: float, repeat: int, log_lemma1: bool) -> float:
+    """Best wall time of ``repeat`` runs [s]."""
     setup = build(scenario)
     sim = setup.simulator("tde")
     sim.log_lemma1 = log_lemma1
-    n = int(round(duration / scenario.dt_control)) + 1
     best = np.inf
     for _ in range(repeat):
         t0 = time.perf_counter()
         sim.run(setup.q0, setup.v0, duration, progress=False)
         best = min(best, time.perf_counter() - t0)
-    model = setup.robot.model
+    return best
+
+
+def aba_call_seconds(model: pin.Model, repeat: int = 5, number: int = 20000) -> float:
+    """Best time of one :func:`pinocchio.aba` call on ``model`` [s]."""
     data = model.createData()
-    q, v = setup.q0, np.full(model.nv, 0.1)
+    q, v = pin.neutral(model), np.full(model.nv, 0.1)
     tau = np.ones(model.nv)
-    number = 20000
-    aba = (
+    return (
         min(timeit.repeat(lambda: pin.aba(model, data, q, v, tau), number=number, repeat=repeat))
         / number
     )
-    us_step = best / n * 1e6
+
+
+def run_benchmark(duration: float = 3.0, repeat: int = 5, log_lemma1: bool = True) -> dict:
+    """Time the paper scenario's TDE closed loop with every hydrodynamic plug-in on.
+
+    Returns:
+        ``steps_per_second`` and ``us_per_step`` (one plant step per control step, best
+        of ``repeat``), ``aba_call_us``, ``aba_calls_per_step``,
+        ``aba_calls_per_control_step_default`` (the shipped default plant with its
+        sub-steps), ``default_plant_substeps``, ``integrator``, ``steps``,
+        ``lemma1_logged``, ``backend`` and ``pin_version``.
+    """
+    default = PaperScenario(duration=duration)
+    single = default.replace(plant_substeps=1)
+    n = int(round(duration / default.dt_control)) + 1
+    t_single = _time_loop(single, duration, repeat, log_lemma1)
+    t_default = _time_loop(default, duration, max(1, repeat // 2), log_lemma1)
+    aba = aba_call_seconds(build(single).robot.model, repeat)
+    us_step = t_single / n * 1e6
     return {
-        "steps_per_second": n / best,
+        "backend": "python",
+        "steps_per_second": n / t_single,
         "us_per_step": us_step,
         "aba_call_us": aba * 1e6,
         "aba_calls_per_step": us_step / (aba * 1e6),
-        "integrator": scenario.integrator,
+        "aba_calls_per_control_step_default": t_default / n / aba,
+        "default_plant_substeps": default.plant_substeps,
+        "integrator": default.integrator,
         "steps": n,
         "lemma1_logged": log_lemma1,
         "pin_version": pin.__version__,

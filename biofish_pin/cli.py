@@ -102,6 +102,12 @@ def _parser() -> argparse.ArgumentParser:
         help="do not enforce the URDF effort limits of the tail joints",
     )
     r.add_argument("--workers", type=_positive_int, default=2, help="parallel processes")
+    r.add_argument(
+        "--log-every",
+        type=_positive_int,
+        default=1,
+        help="keep every N-th control step in the results (for long runs)",
+    )
     r.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout")
 
     b = sub.add_parser(
@@ -164,7 +170,9 @@ def _reproduce(args) -> int:
     controllers = CONTROLLERS if args.controller == "both" else (controller_name(args.controller),)
     compare = None if args.compare == "none" else args.compare
     t0 = time.perf_counter()
-    res = reproduce(args.out, scenario, controllers, compare, workers=args.workers)
+    res = reproduce(
+        args.out, scenario, controllers, compare, workers=args.workers, log_every=args.log_every
+    )
     print(f"wrote {args.out}/ in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     if args.json:
         payload = {k: v for k, v in res.items() if k != "table_markdown"}

@@ -28,7 +28,14 @@ import numpy as np
 from . import metrics, report
 from ._version import __version__
 from .exceptions import InvalidParameterError
-from .scenario import CONTROLLER_LABELS, CONTROLLERS, PaperScenario, RunOutcome, run_many
+from .scenario import (
+    CONTROLLER_LABELS,
+    CONTROLLERS,
+    PaperScenario,
+    RunOutcome,
+    check_log_size,
+    run_many,
+)
 
 FILE_NAMES = {"tde": "tde.npz", "ctc_pd": "ctc_pd.npz"}
 
@@ -164,6 +171,7 @@ def reproduce(
     compare_vehicle: str | None = "fish",
     workers: int = 2,
     log=None,
+    log_every: int = 1,
 ) -> dict:
     """Run the reproduction and write every artefact into ``out``, all or nothing.
 
@@ -175,6 +183,7 @@ def reproduce(
             (``"fish"`` by default; None to skip).
         workers: parallel processes (an integer >= 1).
         log: a callable for progress lines (stderr when omitted).
+        log_every: keep every ``log_every``-th control step in the runs (long runs).
 
     Returns:
         ``{"tde": metrics, "ctc_pd": metrics, "scenario": ..., "secondary": {...}}``.
@@ -210,8 +219,10 @@ def reproduce(
     jobs = [(s, c) for s in scenarios.values() for c in controllers]
     # longest first (TDE logs Lemma 1; a diverging run is short), so two workers share evenly
     jobs.sort(key=lambda j: (j[1] != "tde", j[0].vehicle != scenario.vehicle))
+    for s, c in jobs:
+        check_log_size(s, c, log_every)
     log(f"biofish reproduce: {len(jobs)} runs of {scenario.duration:g} s on {workers} workers ...")
-    outcomes = run_many(jobs, workers=workers)
+    outcomes = run_many(jobs, workers=workers, log_every=log_every)
     actuators = {v: build(s).actuator for v, s in scenarios.items()}
     summaries: dict[str, dict] = {v: {} for v in scenarios}
     by_vehicle: dict[str, dict] = {v: {} for v in scenarios}

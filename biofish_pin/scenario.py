@@ -50,6 +50,7 @@ from .integrators import INTEGRATORS
 from .model import ROOTS, TAIL_JOINTS, TRAILING_EDGE, head_configuration, load
 from .plant import Plant
 from .reference import PaperReference
+from .resources import human_bytes
 from .simulation import SimulationResult, Simulator
 
 #: Version of the scenario definition (bump on any change of a default).
@@ -316,11 +317,15 @@ class RunOutcome:
 
 
 def run_controller(
-    scenario: PaperScenario, name: str, *, progress: bool | None = None
+    scenario: PaperScenario, name: str, *, progress: bool | None = None, log_every: int = 1
 ) -> RunOutcome:
-    """Run controller ``name`` on the scenario; divergence is recorded, not raised."""
+    """Run controller ``name`` on the scenario; divergence is recorded, not raised.
+
+    Args:
+        log_every: keep every ``log_every``-th control step (long runs).
+    """
     setup = build(scenario)
-    sim = setup.simulator(controller_name(name))
+    sim = setup.simulator(controller_name(name), log_every=log_every)
     try:
         res = sim.run(setup.q0, setup.v0, scenario.duration, progress=progress)
         return RunOutcome(name, res, False)
@@ -329,22 +334,44 @@ def run_controller(
 
 
 def _run_detached(args):
-    scenario, name = args
-    out = run_controller(scenario, name, progress=False)
+    scenario, name, log_every = args
+    out = run_controller(scenario, name, progress=False, log_every=log_every)
     out.result.model = None  # pin.Model is rebuilt in the parent process
     return out
 
 
-def run_many(jobs: list[tuple[PaperScenario, str]], workers: int = 2) -> list[RunOutcome]:
-    """Run ``(scenario, controller)`` jobs, in parallel processes when ``workers > 1``."""
+def check_log_size(scenario: PaperScenario, name: str, log_every: int = 1) -> int:
+    """The log size of a run [bytes]; raises the simulator's error if it would not fit."""
+    sim = build(scenario).simulator(controller_name(name), log_every=log_every)
+    size = sim.log_bytes(scenario.duration)
+    if size > sim.max_log_bytes:
+        need = -(-size * sim.log_every // int(sim.max_log_bytes))
+        raise InvalidParameterError(
+            "duration",
+            scenario.duration,
+            f"a run whose log fits in {human_bytes(sim.max_log_bytes)}; this one needs "
+            f"{human_bytes(size)} at log_every={sim.log_every} (use log_every / --log-every {need} or more)",
+        )
+    return size
+
+
+def run_many(
+    jobs: list[tuple[PaperScenario, str]], workers: int = 2, log_every: int = 1
+) -> list[RunOutcome]:
+    """Run ``(scenario, controller)`` jobs, in parallel processes when ``workers > 1``.
+
+    Every job's log size is checked before any job starts.
+    """
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         raise InvalidParameterError("workers", workers, "an integer >= 1")
+    for s, n in jobs:
+        check_log_size(s, n, log_every)
     if workers <= 1 or len(jobs) <= 1:
-        return [run_controller(s, n) for s, n in jobs]
+        return [run_controller(s, n, log_every=log_every) for s, n in jobs]
     from concurrent.futures import ProcessPoolExecutor
 
     with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
-        outs = list(pool.map(_run_detached, jobs))
+        outs = list(pool.map(_run_detached, [(s, n, log_every) for s, n in jobs]))
     for (s, _), out in zip(jobs, outs, strict=True):
         out.result.model = load(s.root, length=s.length).model
     return outs
