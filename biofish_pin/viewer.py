@@ -158,8 +158,8 @@ class MeshcatServer:
 
 
 def _look_at_offset(length: float) -> np.ndarray:
-    """Camera offset from the fish in the world frame [m]: behind-left-above, ~1.5 body lengths."""
-    return length * np.array([-0.8, -1.1, 0.6])
+    """Camera offset from the fish in the world frame [m]: behind-left-above, ~1.2 body lengths."""
+    return length * np.array([-0.65, -0.9, 0.5])
 
 
 class FishViewer:
@@ -255,6 +255,7 @@ class FishViewer:
         fin_force: np.ndarray | None = None,
         force_scale: float | None = None,
         repetitions: int = 1000,
+        play: bool = True,
     ) -> int:
         """Load a meshcat animation of ``result`` that starts playing by itself.
 
@@ -263,11 +264,14 @@ class FishViewer:
                 object with ``t`` ``(N,)`` and ``q`` ``(N, nq)``).
             fps: animation frame rate [1/s].
             speed: playback speed (1: real time, 2: twice as fast).
-            follow: the camera follows the head.
+            follow: the view follows the head (the scene is shifted so the head stays
+                at the origin the camera looks at; the grid stays fixed and shows the motion).
             paths: draw the reference (green) and travelled (red) head paths.
             fin_force: optional Lighthill force at the trailing edge per sample,
                 ``(N, 3)`` world frame [N], drawn as an arrow.
             force_scale: arrow length per newton [m/N] (default: 0.3 body lengths at the peak).
+            play: start playing at once (False: the scene shows the first sample until
+                the user presses play).
 
         Returns:
             The number of animation frames.
@@ -295,7 +299,10 @@ class FishViewer:
                 for name, T in self._geometry_transforms(qs[i]):
                     frame[name].set_transform(T)
                 if follow:
-                    frame["/Cameras/default"].set_transform(tf.translation_matrix(head[frame_no]))
+                    # keep the head at the origin, where the camera (and its orbit
+                    # controls) look: moving the camera node alone would leave the orbit
+                    # target behind, and the fish would drift out of the frame
+                    frame["/meshcat"].set_transform(tf.translation_matrix(-head[frame_no]))
                 if fin_force is not None:
                     pin.framesForwardKinematics(self.model, data, qs[i])
                     F = fin_force[i]
@@ -308,7 +315,7 @@ class FishViewer:
                         "scale", "vector3", [max(n * force_scale, 1e-6), 1, 1]
                     )
         self.viz.display(qs[0])
-        self.vis.set_animation(anim, play=True, repetitions=repetitions)
+        self.vis.set_animation(anim, play=play, repetitions=repetitions)
         return len(idx)
 
     def _head_position(self, data, q) -> np.ndarray:

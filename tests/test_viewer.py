@@ -93,38 +93,57 @@ def _fish_share(img):
     return fish.mean(), (fish & differs).sum() / max(differs.sum(), 1)
 
 
-def _check_pictures(a, b):
-    frac, share = _fish_share(a)
+def _check_fish(img):
+    frac, share = _fish_share(img)
     assert frac > 0.02, f"the fish covers only {frac:.2%} of the view"
     assert share > 0.6, f"the fish is only {share:.0%} of what differs from the background"
+
+
+def _check_moves(a, b):
     moved = (np.abs(a - b).max(axis=2) > 0.1).mean()
     assert moved > 0.002, f"two animation times look the same ({moved:.3%} of the pixels changed)"
+
+
+# The fish is checked on a frame that does not depend on timing: the replay loaded
+# without playing shows the first sample.  A playing replay is at a time that depends
+# on how fast the page loaded, so it is only used to check that the picture moves
+# (before the view followed the head through the scene root, the camera's orbit target
+# stayed at the origin and the fish drifted out of the frame as it swam).
 
 
 def test_offline_html_replay_in_browser(chromium, swim, tmp_path):
     """The offline HTML replay renders the fish and animates by itself."""
     setup, res, force = swim
     with FishViewer(setup.robot, length=setup.scenario.length) as viewer:
+        viewer.animate(res, fin_force=force, play=False)
+        still = viewer.save_html(tmp_path / "still.html")
         frames = viewer.animate(res, fin_force=force)
         html = viewer.save_html(tmp_path / "replay.html")
     assert frames > 50
     text = html.read_text()
     assert "MeshCat.Viewer" in text and "http://" not in text.split("<script>")[0]
+    first = _screenshot(chromium, still.as_uri(), tmp_path / "still.png", 800)
+    again = _screenshot(chromium, still.as_uri(), tmp_path / "still2.png", 2500)
+    _check_fish(first)
+    assert (np.abs(first - again).max(axis=2) > 0.1).mean() < 1e-3, "a still replay moved"
     a = _screenshot(chromium, html.as_uri(), tmp_path / "a.png", 800)
     b = _screenshot(chromium, html.as_uri(), tmp_path / "b.png", 2500)
-    _check_pictures(a, b)
+    _check_moves(a, b)
 
 
 def test_live_headless_server_in_browser(chromium, swim, tmp_path):
     """The live server on 127.0.0.1 serves the scene and the animation plays."""
     setup, res, _ = swim
     with FishViewer(setup.robot, length=setup.scenario.length) as viewer:
-        viewer.animate(res)
+        viewer.animate(res, play=False)
         assert viewer.url.startswith("http://127.0.0.1:")
+        first = _screenshot(chromium, viewer.url, tmp_path / "first.png", 800)
+        viewer.animate(res)
         a = _screenshot(chromium, viewer.url, tmp_path / "a.png", 800)
         b = _screenshot(chromium, viewer.url, tmp_path / "b.png", 2500)
         proc = viewer.server.proc
-    _check_pictures(a, b)
+    _check_fish(first)
+    _check_moves(a, b)
     assert proc.poll() is not None, "the server process outlived the viewer"
 
 
