@@ -1,6 +1,6 @@
 # biofish_pin: two commands do everything on a fresh machine.
 #   make reproduce   the paper reproduction (Table III, Figs 2-6) into results/
-#   make test        ruff (lint + format check) and the whole pytest suite
+#   make test        ruff (lint + format check), mypy and the whole pytest suite
 VENV   ?= .venv
 PYTHON ?= python3
 PY     := $(VENV)/bin/python
@@ -19,6 +19,7 @@ $(VENV)/.installed: pyproject.toml
 lint: install
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy
 
 test: lint
 	$(VENV)/bin/pytest $(PYTEST_ARGS)

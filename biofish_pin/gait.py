@@ -49,7 +49,7 @@ class TailGait:
         return self.omega / (2.0 * np.pi)
 
 
-def body_wave(gait: GaitParams, length: float, x: np.ndarray, t: np.ndarray) -> np.ndarray:
+def body_wave(gait: GaitParams, length: float, x, t) -> np.ndarray:
     """Lateral displacement y(x, t) [m] of the body wave at stations ``x`` [m] from the nose."""
     X = np.asarray(x) / length
     env = gait.tip_amplitude * (0.02 - 0.08 * X + 0.16 * X**2) / 0.10

@@ -79,8 +79,9 @@ def _euler_root() -> pin.JointModelComposite:
 
 
 def _scale_vector_attr(elem: ET.Element, attr: str, f: float) -> None:
-    if elem is not None and elem.get(attr) is not None:
-        vals = [float(x) * f for x in elem.get(attr).split()]
+    text = elem.get(attr) if elem is not None else None
+    if text is not None:
+        vals = [float(x) * f for x in text.split()]
         elem.set(attr, " ".join(repr(v) for v in vals))
 
 
@@ -108,7 +109,7 @@ def scaled_urdf_xml(length: float | None = None, urdf_path: str | Path | None = 
         raise ModelLoadError(path, f"malformed XML ({err})") from err
     if length is None:
         return text
-    root = tree.getroot()
+    root: ET.Element = ET.fromstring(text)
     f_m, f_i = scaling.factor("mass", k), scaling.factor("inertia", k)
     for origin in root.iter("origin"):
         _scale_vector_attr(origin, "xyz", k)

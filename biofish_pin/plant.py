@@ -66,7 +66,7 @@ class Plant:
         self.model: pin.Model = robot.model if hasattr(robot, "model") else robot
         self.robot = robot
         self.data = self.model.createData()
-        self.water = water
+        self.water: ForceModel | None = water
         self.ctx: FluidContext | None = None
         if water is not None:
             params = params or _params_of(water)
@@ -94,6 +94,15 @@ class Plant:
                 self.ctx = FluidContext(self.model, centers, current, frames=water.frames)
 
     @property
+    def fluid(self) -> FluidContext:
+        """The fluid kinematics context (raises for a plant without water)."""
+        if self.ctx is None:
+            raise InvalidParameterError(
+                "plant", "a plant without water", "a plant with force models"
+            )
+        return self.ctx
+
+    @property
     def nq(self) -> int:
         """Configuration size."""
         return self.model.nq
@@ -108,14 +117,17 @@ class Plant:
         model, data = self.model, self.data
         pin.crba(model, data, q)
         bias = pin.nonLinearEffects(model, data, q, v).copy()
-        if self.water is not None:
-            self.ctx.update(q, v, t)
-            bias -= self.water.force(self.ctx, t)
+        water, ctx = self.water, self.ctx
+        if water is not None and ctx is not None:
+            ctx.update(q, v, t)
+            bias -= water.force(ctx, t)
             self._add_fluid_mass()
         return bias
 
     def _add_fluid_mass(self) -> None:
         """``data.M += M_f`` from the force models, at the context's current configuration."""
+        if self.water is None or self.ctx is None:
+            return
         mf = self.water.mass(self.ctx)
         if mf is not None:
             self.data.M += mf
@@ -148,7 +160,7 @@ class Plant:
         """Augmented mass matrix :math:`M(q) + M_f(q)`, shape ``(nv, nv)``."""
         model, data = self.model, self.data
         pin.crba(model, data, q)
-        if self.water is not None:
+        if self.ctx is not None:
             self.ctx.update_jacobians(q)
             self._add_fluid_mass()
         return data.M.copy()

@@ -124,7 +124,8 @@ def verdict(summary: dict[str, dict]) -> list[str]:
     if len(runs) < 2 or diverged:
         return lines
     tde, ctc = runs["tde"], runs["ctc_pd"]
-    wins, losses = [], []
+    wins: list[str] = []
+    losses: list[str] = []
     for key, name in COMPARED:
         a, b = tde[key], ctc[key]
         better = _better(key, a, b)
@@ -171,7 +172,7 @@ def _every(n: int, max_points: int = 6000) -> slice:
     return slice(None, None, max(1, n // max_points))
 
 
-STYLES = {
+STYLES: dict[str, dict] = {
     "tde": dict(color="tab:blue", lw=2.2, ls="-", zorder=4),
     "ctc_pd": dict(color="tab:red", lw=1.2, ls="--", zorder=3),
 }
@@ -191,11 +192,12 @@ def trajectory_figure(results: dict, title_suffix: str = "") -> Figure:
         style, label = STYLES[name], CONTROLLER_LABELS[name]
         ax.plot(pose[:, 0], pose[:, 1], pose[:, 2], label=label, **style)
         top.plot(pose[:, 0], pose[:, 1], label=label, **style)
-        for a, pts in ((ax, pose[0]), (top, pose[0])):
-            coords = pts[:3] if a is ax else pts[:2]
-            a.scatter(*coords, color=style["color"], marker="o", s=40, zorder=5)
-    ax.scatter(*ref[0, :3], color="k", marker="x", s=40)
-    top.scatter(*ref[0, :2], color="k", marker="x", s=40, label="start (reference)")
+        p0 = pose[0]
+        ax.scatter(p0[0], p0[1], p0[2], color=style["color"], marker="o", s=40, zorder=5)
+        top.scatter(p0[0], p0[1], color=style["color"], marker="o", s=40, zorder=5)
+    r0 = ref[0]
+    ax.scatter(r0[0], r0[1], r0[2], color="k", marker="x", s=40)
+    top.scatter(r0[0], r0[1], color="k", marker="x", s=40, label="start (reference)")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")

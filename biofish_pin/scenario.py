@@ -245,8 +245,7 @@ class ScenarioSetup:
             return TDEController(
                 model, kp=s.tde_kp, kd=s.tde_kd, dt=s.dt_control, inertia=self.nominal
             )
-        if name == "ctc_pd":
-            return ComputedTorquePD(model, kp=s.ctc_kp, kv=s.ctc_kv, nominal=self.nominal)
+        return ComputedTorquePD(model, kp=s.ctc_kp, kv=s.ctc_kv, nominal=self.nominal)
 
     def simulator(self, name: str, **options) -> Simulator:
         """A simulator of the true plant under controller ``name``.

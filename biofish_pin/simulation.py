@@ -116,7 +116,7 @@ class SimulationResult:
     def to_npz(self, path: str | Path, **extra: np.ndarray) -> Path:
         """Save every array (plus ``extra``) to a compressed ``.npz``."""
         path = Path(path)
-        np.savez_compressed(path, **self.arrays(), **extra)
+        np.savez_compressed(path, **{**self.arrays(), **extra})  # type: ignore[arg-type]
         return path
 
     def to_dataframe(self):

@@ -41,8 +41,8 @@ def mean_thrust(params: HydroParams, gait: TailGait, speed: float, samples: int 
         q = np.concatenate([[speed * t, 0, 0, 0, 0, 0], th])
         v = np.concatenate([[speed, 0, 0, 0, 0, 0], dth])
         a = np.concatenate([np.zeros(6), ddth])
-        plant.ctx.update(q, v, t)
-        fx.append(lh.tip_force(plant.ctx, a)[0])
+        plant.fluid.update(q, v, t)
+        fx.append(lh.tip_force(plant.fluid, a)[0])
     return float(np.mean(fx))
 
 

@@ -111,10 +111,14 @@ class MeshcatServer:
         self.proc = subprocess.Popen(
             args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
         )
-        self.zmq_url = self.web_url = None
+        self.zmq_url: str | None = None
+        self.web_url: str = ""
+        stdout, stderr = self.proc.stdout, self.proc.stderr
+        if stdout is None or stderr is None:  # pragma: no cover - PIPE always gives both
+            raise ViewerError("meshcat server started without pipes")
         t0 = time.monotonic()
-        while self.web_url is None:
-            line = self.proc.stdout.readline().decode().strip()
+        while not self.web_url:
+            line = stdout.readline().decode().strip()
             if line.startswith("error:"):
                 self.close()
                 raise ViewerError(
@@ -125,13 +129,11 @@ class MeshcatServer:
             elif line.startswith("web_url="):
                 self.web_url = line.split("=", 1)[1]
             elif self.proc.poll() is not None or time.monotonic() - t0 > timeout:
-                err = (
-                    self.proc.stderr.read().decode()[-500:] if self.proc.poll() is not None else ""
-                )
+                err = stderr.read().decode()[-500:] if self.proc.poll() is not None else ""
                 self.close()
                 raise ViewerError(f"meshcat server did not start: {err or 'timeout'}")
         # drain the server's stderr (its per-connection log) so the pipe never fills up
-        threading.Thread(target=self.proc.stderr.read, daemon=True).start()
+        threading.Thread(target=stderr.read, daemon=True).start()
         atexit.register(self.close)
 
     @property
@@ -182,8 +184,9 @@ class FishViewer:
         host: str = "127.0.0.1",
     ):
         self.server = None if zmq_url else MeshcatServer(port, host=host)
+        url = zmq_url if self.server is None else self.server.zmq_url
         with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its URL on stdout
-            self.vis = meshcat.Visualizer(zmq_url=zmq_url or self.server.zmq_url)
+            self.vis = meshcat.Visualizer(zmq_url=url)
         self.robot = robot
         self.viz = MeshcatVisualizer(robot.model, robot.collision_model, robot.visual_model)
         self.viz.initViewer(viewer=self.vis)
@@ -288,10 +291,11 @@ class FishViewer:
                     [self._head_position(data, q) for q in np.asarray(result.q_ref)[idx]]
                 )
                 self.draw_path("reference", ref, color=0x22AA22)
+        scale = 0.0
         if fin_force is not None:
             self._arrow()
             peak = float(np.linalg.norm(fin_force, axis=1).max()) or 1.0
-            force_scale = force_scale or 0.3 * self.length / peak
+            scale = force_scale or 0.3 * self.length / peak
         anim = Animation(default_framerate=fps)
         fid = self.model.getFrameId("trailing_edge")
         for frame_no, i in enumerate(idx):
@@ -311,9 +315,7 @@ class FishViewer:
                     T = np.eye(4)
                     T[:3, :3], T[:3, 3] = R, data.oMf[fid].translation
                     frame["force"].set_transform(T)
-                    frame["force"].set_property(
-                        "scale", "vector3", [max(n * force_scale, 1e-6), 1, 1]
-                    )
+                    frame["force"].set_property("scale", "vector3", [max(n * scale, 1e-6), 1, 1])
         self.viz.display(qs[0])
         self.vis.set_animation(anim, play=play, repetitions=repetitions)
         return len(idx)
@@ -369,7 +371,7 @@ def fin_forces(setup, result) -> np.ndarray:
     from .hydro import LighthillThrust
 
     lh = setup.plant.water[LighthillThrust]
-    ctx = setup.plant.ctx
+    ctx = setup.plant.fluid
     out = np.zeros((len(result.t), 3))
     for i in range(len(result.t)):
         ctx.update(result.q[i], result.v[i], result.t[i])
@@ -558,9 +560,12 @@ def _serve(args, scenario, setup, replay, port, html) -> int:
             return 0
         print(viewer.url, flush=True)
         print(f"serving headless on {args.host}; Ctrl-C to stop", file=sys.stderr, flush=True)
-        while viewer.server.alive():
+        server = viewer.server
+        if server is None:  # pragma: no cover - view_command always starts its own server
+            return 0
+        while server.alive():
             time.sleep(0.2)
-        code = viewer.server.proc.returncode
+        code = server.proc.returncode
         print(f"biofish view: the meshcat server exited (code {code})", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

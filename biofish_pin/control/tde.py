@@ -120,6 +120,7 @@ class TDEController(Controller):
             raise InvalidParameterError("seed", seed, "a non-negative integer")
         self.seed = int(seed)
         self._check_callable = False
+        self._inertia: Callable[[np.ndarray], np.ndarray]
         if isinstance(inertia, Plant):
             if inertia.nv != n:
                 raise InvalidParameterError("inertia", f"Plant with nv={inertia.nv}", f"nv={n}")
@@ -137,9 +138,9 @@ class TDEController(Controller):
         self._tau_buf = np.zeros((self.L, n))
         self._macc_buf = np.zeros((self.L, n))
         self._count = 0  # number of entries pushed
-        self._prev = None  # (q, v, a_ref, Mbar, tau) of step p-1
-        self._prev2_q = None
-        self._acc_filt = None
+        self._prev: tuple[np.ndarray, ...] | None = None  # (q, v, a_ref, Mbar, tau) of step p-1
+        self._prev2_q: np.ndarray | None = None
+        self._acc_filt: np.ndarray | None = None
         self._rng = np.random.default_rng(self.seed)
         self.last_inertia = None
         self.last_u = np.zeros(n)
@@ -153,6 +154,8 @@ class TDEController(Controller):
 
     def _acceleration_estimate(self, q, v) -> np.ndarray | None:
         """Estimate of the acceleration over the previous control step, or None."""
+        if self._prev is None:
+            return None
         q1, v1 = self._prev[0], self._prev[1]
         if self.estimator == "velocity":
             acc = (v - v1) / self.dt

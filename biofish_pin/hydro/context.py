@@ -100,11 +100,11 @@ class FluidContext:
         self.frame_dnu_c: dict[str, np.ndarray] = {}
         self._zero_a = np.zeros(nv)
         self._zero6 = np.zeros(6)
-        self.q = None
-        self.v = None
+        self.q: np.ndarray = np.zeros(model.nq)
+        self.v: np.ndarray = np.zeros(nv)
         self.t = 0.0
-        self._key_full = None  # (q, v, t) of the last full update
-        self._key_q = None  # q of the last Jacobian update
+        self._key_full: tuple[bytes, bytes, float] | None = None  # (q, v, t) of the last update
+        self._key_q: bytes | None = None  # q of the last Jacobian update
 
     def compatible_with(self, model: pin.Model) -> bool:
         """True when ``model`` has this context's kinematics (same joints and placements)."""

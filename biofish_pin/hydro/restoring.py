@@ -31,7 +31,7 @@ class Buoyancy(ForceModel):
         self.params = params
         self._volumes = np.array([p.volume for p in params.links])
         self._rho = params.density
-        self._cache = None
+        self._cache: tuple[int, pin.Model, pin.Data] | None = None
         self.enabled = True
 
     def buoyancy_forces(self, ctx: FluidContext) -> np.ndarray:
