@@ -104,12 +104,11 @@ def scaled_urdf_xml(length: float | None = None, urdf_path: str | Path | None = 
     except OSError as err:
         raise ModelLoadError(path, f"file not readable ({err.strerror})") from err
     try:
-        tree = ET.ElementTree(ET.fromstring(text))
+        root: ET.Element = ET.fromstring(text)
     except ET.ParseError as err:
         raise ModelLoadError(path, f"malformed XML ({err})") from err
     if length is None:
         return text
-    root: ET.Element = ET.fromstring(text)
     f_m, f_i = scaling.factor("mass", k), scaling.factor("inertia", k)
     for origin in root.iter("origin"):
         _scale_vector_attr(origin, "xyz", k)
