@@ -255,3 +255,46 @@ def test_notes_are_computed_from_what_happened(tmp_path):
         assert f"{bf.scenario.CONTROLLER_LABELS[c]} diverged" in text
     assert "80 %" not in text and "anti-stiffness" not in text
     assert "tde" in diverged
+
+
+def _fish_tde_residual(tail="beating", coulomb=0.3, delay_steps=1, duration=20.0):
+    """Angular residual per coordinate (φ, θ, ψ) of TDE on the 0.5 m fish, last 7 s [rad]."""
+    from biofish_pin.control import TDEController
+    from biofish_pin.hydro import PaperDisturbance
+    from biofish_pin.simulation import Simulator
+
+    s = PaperScenario(vehicle="fish", duration=duration, tail=tail)
+    setup = build(s)
+    setup.plant.water[PaperDisturbance].coulomb = coulomb
+    ctrl = TDEController(
+        setup.robot.model, kp=18, kd=12, dt=1e-3, inertia=setup.nominal, delay_steps=delay_steps
+    )
+    sim = Simulator(
+        setup.plant,
+        ctrl,
+        setup.reference,
+        dt_control=1e-3,
+        dt_plant=s.dt_plant,
+        actuator=setup.actuator,
+    )
+    res = sim.run(setup.q0, setup.v0, duration)
+    window = res.t >= res.t[-1] - 7.0
+    return np.abs(res.head_error()[window, 3:]).max(axis=0)
+
+
+@pytest.mark.slow
+def test_fish_angular_residual_is_roll_from_the_delayed_coulomb_term():
+    """What the README says of the 0.5 m fish's TDE angular residual, measured.
+
+    It is in roll (the smallest inertia); it grows in proportion to the delay γ; it
+    comes mostly from the disturbance's sign(x) term (5× smaller without it); and the
+    tail beat has nothing to do with it (locked tail: within 15 %).
+    """
+    base = _fish_tde_residual()
+    assert np.argmax(base) == 0 and base[0] > 5 * max(base[1], base[2]), base
+    double = _fish_tde_residual(delay_steps=2)
+    assert 1.8 < double[0] / base[0] < 2.2, (base, double)
+    no_coulomb = _fish_tde_residual(coulomb=0.0)
+    assert no_coulomb[0] < base[0] / 3, (base, no_coulomb)
+    locked = _fish_tde_residual(tail="locked")
+    assert abs(locked[0] / base[0] - 1.0) < 0.15, (base, locked)

@@ -1,0 +1,59 @@
+"""Packaging: `pip install .` into a fresh environment, used from outside the repository."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+CHECK = """
+import json, pathlib, biofish_pin as bf
+from biofish_pin.hydro.params import HYDRO_PATH
+robot = bf.load("euler", length=1.6)
+meshes = sorted(p.name for p in (bf.URDF_PATH.parent / "meshes").glob("*.obj"))
+print(json.dumps({
+    "package": bf.__file__, "urdf": str(bf.URDF_PATH), "toml": str(HYDRO_PATH),
+    "nq": robot.model.nq, "density": bf.load_hydro_params().density, "meshes": meshes,
+    "typed": (pathlib.Path(bf.__file__).parent / "py.typed").is_file(),
+    "version": bf.__version__,
+}))
+"""
+
+
+@pytest.mark.slow
+def test_pip_install_outside_the_repository(tmp_path):
+    """The URDF, the hydrodynamic sidecar and the meshes ship inside the installed package."""
+    import json
+
+    env_dir = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(env_dir)], check=True, timeout=300)
+    py = env_dir / "bin" / "python"
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    subprocess.run(
+        [str(py), "-m", "pip", "install", "--quiet", str(ROOT)],
+        check=True,
+        timeout=1200,
+        env=env,
+        capture_output=True,
+    )
+    out = subprocess.run(
+        [str(py), "-c", CHECK], cwd=tmp_path, check=True, capture_output=True, text=True, env=env
+    )
+    info = json.loads(out.stdout)
+    site = str(env_dir)
+    for key in ("package", "urdf", "toml"):
+        assert info[key].startswith(site), (key, info[key])
+    assert info["nq"] == 8 and info["density"] == 1000.0 and info["typed"]
+    assert {"head.obj", "peduncle.obj", "caudal_fin.obj", "caudal_body.obj"} <= set(info["meshes"])
+    import biofish_pin
+
+    assert info["version"] == biofish_pin.__version__
+    version = subprocess.run(
+        [str(env_dir / "bin" / "biofish"), "--version"], capture_output=True, text=True, env=env
+    )
+    assert version.stdout.strip() == f"biofish_pin {biofish_pin.__version__}"
