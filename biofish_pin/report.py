@@ -209,7 +209,7 @@ def trajectory_figure(results: dict, title_suffix: str = "") -> Figure:
     top.set_title("top view")
     top.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
     fig.suptitle("Fig. 2 — 3-D trajectory tracking" + title_suffix)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.02, right=0.82, wspace=0.3)
     return fig
 
 
