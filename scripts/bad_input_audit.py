@@ -216,7 +216,7 @@ def cases():
             "--html",
             html,
             "--no-serve",
-        ]  # fmt: skip
+        ]
     )
     for argv in cli:
         yield "biofish " + " ".join(argv), lambda argv=argv: _cli(argv)
