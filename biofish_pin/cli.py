@@ -29,24 +29,24 @@ def _positive(x: str) -> float:
     return v
 
 
-def _positive_int(x: str) -> int:
-    try:
-        v = int(x)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {x!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {x!r}")
-    return v
+def _integer(lo: int, hi: int | None, what: str):
+    """An argparse type: an integer in ``lo..hi`` (``hi=None``: no upper bound)."""
+
+    def parse(x: str) -> int:
+        try:
+            v = int(x)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {x!r}") from None
+        if v < lo or (hi is not None and v > hi):
+            span = f">= {lo}" if hi is None else f"in {lo}..{hi}"
+            raise argparse.ArgumentTypeError(f"expected {what} {span}, got {x!r}")
+        return v
+
+    return parse
 
 
-def _port(x: str) -> int:
-    try:
-        v = int(x)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a TCP port number, got {x!r}") from None
-    if not 1 <= v <= 65535:
-        raise argparse.ArgumentTypeError(f"expected a TCP port in 1..65535, got {x!r}")
-    return v
+_positive_int = _integer(1, None, "an integer")
+_port = _integer(1, 65535, "a TCP port")
 
 
 class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):

@@ -37,14 +37,19 @@ class _Recorder(TDEController):
         return tau
 
 
+def _saturated_run(controller_class, duration, limit=50.0):
+    """TDE on the paper-scale fish with every coordinate limited to ``limit`` [N, N·m]."""
+    robot, plant, nominal = _fish()
+    ctrl = controller_class(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
+    sim = Simulator(
+        plant, ctrl, PaperReference(robot.model), dt_control=1e-3, saturation=np.full(8, limit)
+    )
+    return ctrl, sim.run(bf.head_configuration(robot.model, Q0_PAPER), np.zeros(8), duration)
+
+
 def test_tde_buffers_the_applied_torque_not_its_command():
     """Under saturation the delayed term τ(p−1) is the clipped torque the plant received."""
-    robot, plant, nominal = _fish()
-    ctrl = _Recorder(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
-    sim = Simulator(
-        plant, ctrl, PaperReference(robot.model), dt_control=1e-3, saturation=np.full(8, 50.0)
-    )
-    res = sim.run(bf.head_configuration(robot.model, Q0_PAPER), np.zeros(8), 0.3)
+    ctrl, res = _saturated_run(_Recorder, 0.3)
     saturated = np.abs(res.tau_cmd) > 50.0 + 1e-9
     assert saturated[:-1].any(axis=1).mean() > 0.5, "the test needs a saturating run"
     for p in range(1, len(res.t)):
@@ -54,12 +59,7 @@ def test_tde_buffers_the_applied_torque_not_its_command():
 
 def test_saturated_fish_still_moves_and_tracks():
     """With 50 N / 50 N·m limits the fish moves toward the reference and the error shrinks."""
-    robot, plant, nominal = _fish()
-    ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
-    sim = Simulator(
-        plant, ctrl, PaperReference(robot.model), dt_control=1e-3, saturation=np.full(8, 50.0)
-    )
-    res = sim.run(bf.head_configuration(robot.model, Q0_PAPER), np.zeros(8), 4.0)
+    _, res = _saturated_run(TDEController, 4.0)
     err = np.abs(res.head_error())
     moved = np.linalg.norm(res.head_pose()[-1, :3] - res.head_pose()[0, :3])
     assert moved > 0.2, f"the head moved only {moved:.3g} m"
