@@ -531,6 +531,8 @@ def view_command(args) -> int:
 
 
 def _serve(args, scenario, setup, replay, port, html) -> int:
+    from .scenario import controller_name
+
     force = None
     if replay is not None:
         if replay.q.shape[1] != setup.robot.model.nq:
@@ -541,7 +543,7 @@ def _serve(args, scenario, setup, replay, port, html) -> int:
             )
         result = replay
     else:
-        name = args.controller.replace("-", "_")
+        name = controller_name(args.controller)
         print(
             f"simulating {scenario.duration:g} s of {name} on the {scenario.vehicle} fish ...",
             file=sys.stderr,

@@ -236,13 +236,15 @@ def _listening(proc_tree):
     return out
 
 
-def test_view_listens_on_loopback_only_and_sigterm_stops_its_server():
-    """Every socket a running `biofish view` listens on is loopback; SIGTERM stops the server too."""
+@pytest.mark.parametrize("signame", ["SIGTERM", "SIGHUP"])
+def test_view_listens_on_loopback_only_and_a_signal_stops_its_server(signame):
+    """Every socket a running `biofish view` listens on is loopback; SIGTERM/SIGHUP stop the server too."""
     import ipaddress
     import signal
 
     import psutil
 
+    signum = getattr(signal, signame)
     proc = _start_view()
     try:
         url = proc.stdout.readline().strip()
@@ -253,8 +255,8 @@ def test_view_listens_on_loopback_only_and_sigterm_stops_its_server():
         for pid, ip, port in sockets:
             assert ipaddress.ip_address(ip).is_loopback, f"pid {pid} listens on {ip}:{port}"
         children = tree[1:]
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=20) == 128 + signal.SIGTERM
+        proc.send_signal(signum)
+        assert proc.wait(timeout=20) == 128 + signum
         _gone, alive = psutil.wait_procs(children, timeout=10)
         assert not alive, f"orphaned server processes: {alive}"
     finally:
