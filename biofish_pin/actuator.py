@@ -28,6 +28,7 @@ import math
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from ._validation import as_vector, check_positive, real_array
 from .exceptions import DimensionError, InvalidParameterError
@@ -36,7 +37,7 @@ from .exceptions import DimensionError, InvalidParameterError
 _NO_LIMIT = 1e300
 
 
-def _limits(name: str, value, nv: int) -> np.ndarray:
+def _limits(name: str, value: ArrayLike, nv: int) -> np.ndarray:
     """A non-negative per-coordinate limit; a scalar is broadcast, ``inf`` means none."""
     x = real_array(name, value)
     if x.ndim == 0:
@@ -66,8 +67,8 @@ class Actuator:
         self,
         nv: int,
         *,
-        limits=None,
-        rate_limit=None,
+        limits: ArrayLike | None = None,
+        rate_limit: ArrayLike | None = None,
         time_constant: float | None = None,
     ) -> None:
         if isinstance(nv, bool) or not isinstance(nv, (int, np.integer)) or nv < 1:
@@ -89,8 +90,8 @@ class Actuator:
         cls,
         model: pin.Model,
         *,
-        head_limit=None,
-        rate_limit=None,
+        head_limit: ArrayLike | None = None,
+        rate_limit: ArrayLike | None = None,
         time_constant: float | None = None,
     ) -> Actuator:
         """Limits from the URDF efforts (``model.effortLimit``); unlimited where it has none.
@@ -111,7 +112,7 @@ class Actuator:
         """True when the actuator passes every command through unchanged."""
         return not (self.saturates or self.dynamic)
 
-    def reset(self, tau0=None) -> None:
+    def reset(self, tau0: ArrayLike | None = None) -> None:
         """Set the applied torque (default zero) [N, N·m]."""
         self.state = np.zeros(self.nv) if tau0 is None else as_vector("tau0", tau0, self.nv).copy()
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .hydro.params import GaitParams
 
@@ -49,7 +50,7 @@ class TailGait:
         return self.omega / (2.0 * np.pi)
 
 
-def body_wave(gait: GaitParams, length: float, x, t) -> np.ndarray:
+def body_wave(gait: GaitParams, length: float, x: ArrayLike, t: ArrayLike) -> np.ndarray:
     """Lateral displacement y(x, t) [m] of the body wave at stations ``x`` [m] from the nose."""
     X = np.asarray(x) / length
     env = gait.tip_amplitude * (0.02 - 0.08 * X + 0.16 * X**2) / 0.10

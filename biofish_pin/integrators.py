@@ -30,18 +30,31 @@ Appl. Numer. Math. 29 (1999) 115–127; E. Hairer, C. Lubich, G. Wanner,
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from .exceptions import InvalidParameterError, SimulationDiverged
+
+if TYPE_CHECKING:
+    from .plant import Plant
 
 Dynamics = Callable[[np.ndarray, np.ndarray, np.ndarray, float], np.ndarray]
 
 INTEGRATORS = ("semi_implicit", "rk4")
 
 
-def semi_implicit_step(model: pin.Model, f: Dynamics, q, v, tau, t: float, dt: float):
+def semi_implicit_step(
+    model: pin.Model,
+    f: Dynamics,
+    q: np.ndarray,
+    v: np.ndarray,
+    tau: np.ndarray,
+    t: float,
+    dt: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One symplectic-Euler step; returns ``(q_next, v_next, a)``."""
     a = f(q, v, tau, t)
     v_next = v + dt * a
@@ -57,7 +70,15 @@ def dexp_inv(model: pin.Model, q: np.ndarray, theta: np.ndarray, w: np.ndarray) 
     return np.linalg.solve(J, w)
 
 
-def rk4_step(model: pin.Model, f: Dynamics, q, v, tau, t: float, dt: float):
+def rk4_step(
+    model: pin.Model,
+    f: Dynamics,
+    q: np.ndarray,
+    v: np.ndarray,
+    tau: np.ndarray,
+    t: float,
+    dt: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One RKMK4 step on the configuration group; returns ``(q_next, v_next, a)``.
 
     ``a`` is the step's mean acceleration ``(v_next - v) / dt``.
@@ -82,7 +103,7 @@ def rk4_step(model: pin.Model, f: Dynamics, q, v, tau, t: float, dt: float):
     return pin.integrate(model, q, theta), v + dt * a, a
 
 
-def get_integrator(name: str):
+def get_integrator(name: str) -> Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """The step function called ``name`` (one of :data:`INTEGRATORS`)."""
     if name == "semi_implicit":
         return semi_implicit_step
@@ -92,16 +113,16 @@ def get_integrator(name: str):
 
 
 def integrate_open_loop(
-    plant,
-    q0,
-    v0,
+    plant: Plant,
+    q0: ArrayLike,
+    v0: ArrayLike,
     duration: float,
     dt: float,
-    tau=None,
-    integrator="rk4",
+    tau: ArrayLike | Callable[[float], ArrayLike] | None = None,
+    integrator: str = "rk4",
     t0: float = 0.0,
-    callback=None,
-):
+    callback: Callable[[float, np.ndarray, np.ndarray], object] | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Integrate the plant under a constant or time-varying torque; return ``(t, q, v)``.
 
     Raises:
@@ -126,7 +147,14 @@ def integrate_open_loop(
     step = get_integrator(integrator)
     model = plant.model
     zero = np.zeros(model.nv)
-    tau_fn = (lambda _t: zero) if tau is None else (tau if callable(tau) else (lambda _t: tau))
+    tau_fn: Callable[[float], ArrayLike]
+    if tau is None:
+        tau_fn = lambda _t: zero  # noqa: E731
+    elif callable(tau):
+        tau_fn = tau
+    else:
+        const = tau
+        tau_fn = lambda _t: const  # noqa: E731
     ts = t0 + dt * np.arange(n + 1)
     qs = np.empty((n + 1, model.nq))
     vs = np.empty((n + 1, model.nv))

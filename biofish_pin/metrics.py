@@ -27,11 +27,17 @@ All take the head error in the paper's order (x, y, z [m], φ, θ, ψ [rad]),
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ._validation import check_positive
 from .exceptions import InvalidParameterError
+
+if TYPE_CHECKING:
+    from .simulation import SimulationResult
 
 #: Residual-bound window of a long run [s].
 RESIDUAL_WINDOW = 20.0
@@ -49,7 +55,9 @@ def residual_window(duration: float, window: float = RESIDUAL_WINDOW) -> float:
     return min(check_positive("window", window), check_positive("duration", duration) / 3.0)
 
 
-def residual_bound(t: np.ndarray, err: np.ndarray, cols=LINEAR, window: float = 20.0) -> float:
+def residual_bound(
+    t: np.ndarray, err: np.ndarray, cols: Sequence[int] = LINEAR, window: float = 20.0
+) -> float:
     """Max absolute error over ``cols`` in the last ``window`` seconds."""
     mask = t >= t[-1] - window
     return float(np.abs(err[np.ix_(mask, list(cols))]).max())
@@ -58,7 +66,7 @@ def residual_bound(t: np.ndarray, err: np.ndarray, cols=LINEAR, window: float = 
 def settling_time(
     t: np.ndarray,
     err: np.ndarray,
-    cols=ALL,
+    cols: Sequence[int] = ALL,
     fraction: float = 0.02,
     window: float | None = None,
 ) -> float | None:
@@ -100,7 +108,13 @@ def better_time(a: float | None, b: float | None) -> bool:
     return b is None or a < b
 
 
-def summarize(result, *, window: float | None = None, diverged: bool = False, limits=None) -> dict:
+def summarize(
+    result: SimulationResult,
+    *,
+    window: float | None = None,
+    diverged: bool = False,
+    limits: ArrayLike | None = None,
+) -> dict:
     """Every metric of one run, JSON-ready (keys as in the CLI's ``--json``).
 
     Args:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from ._validation import as_vector, check_finite
 from .exceptions import InvalidParameterError
@@ -56,7 +57,7 @@ class Plant:
 
     def __init__(
         self,
-        robot,
+        robot: pin.RobotWrapper | pin.Model,
         water: ForceModel | None = None,
         *,
         params: HydroParams | None = None,
@@ -132,7 +133,9 @@ class Plant:
         if mf is not None:
             self.data.M += mf
 
-    def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, t: float = 0.0):
+    def forward_dynamics(
+        self, q: ArrayLike, v: ArrayLike, tau: ArrayLike, t: float = 0.0
+    ) -> np.ndarray:
         """Generalized acceleration ``a`` [m/s², rad/s²] under ``tau`` [N, N·m] at time ``t`` [s].
 
         Raises:
@@ -145,7 +148,7 @@ class Plant:
         tau = as_vector("tau", tau, model.nv)
         return self.dynamics(q, v, tau, check_finite("t", t))
 
-    def dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, t: float = 0.0):
+    def dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, t: float = 0.0) -> np.ndarray:
         """:meth:`forward_dynamics` without the input checks: the simulator's hot path.
 
         The caller guarantees float arrays of the right shapes.
@@ -169,7 +172,9 @@ class Plant:
         """:math:`\\mathrm{nle}(q, v) - Q_0(q, v, t)`: so that :math:`(M+M_f)a + b = \\tau`."""
         return self._assemble(q, v, t)
 
-    def inverse_dynamics(self, q, v, a, t: float = 0.0) -> np.ndarray:
+    def inverse_dynamics(
+        self, q: np.ndarray, v: np.ndarray, a: np.ndarray, t: float = 0.0
+    ) -> np.ndarray:
         """Torque ``tau`` [N, N·m] that produces acceleration ``a`` (exact inverse of the plant)."""
         bias = self._assemble(q, v, t)
         return self.data.M @ a + bias

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from .gait import TailGait
 from .model import PAPER_ORDER, head_acceleration, head_configuration, head_velocity
@@ -69,7 +70,14 @@ class SinusoidReference(Reference):
     part, which is what a smooth tracking test needs).
     """
 
-    def __init__(self, model: pin.Model, q0, amplitude, omega, phase=0.0) -> None:
+    def __init__(
+        self,
+        model: pin.Model,
+        q0: ArrayLike,
+        amplitude: ArrayLike,
+        omega: ArrayLike,
+        phase: ArrayLike = 0.0,
+    ) -> None:
         self.model = model
         self.q0 = np.asarray(q0, float)
         self.A = np.broadcast_to(np.asarray(amplitude, float), (model.nv,)).copy()

@@ -21,6 +21,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -140,7 +141,9 @@ def _swap_in(staging: Path, out: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
-def _notes(scenario: PaperScenario, summaries: dict, actuator: str, controllers) -> list[str]:
+def _notes(
+    scenario: PaperScenario, summaries: dict, actuator: str, controllers: Sequence[str]
+) -> list[str]:
     s = scenario
     notes = [
         f"scenario v{s.version}: {s.vehicle} vehicle ({s.length} m), root {s.root}, tail "
@@ -170,7 +173,7 @@ def reproduce(
     controllers: tuple[str, ...] = CONTROLLERS,
     compare_vehicle: str | None = "fish",
     workers: int = 2,
-    log=None,
+    log: Callable[[str], object] | None = None,
     log_every: int = 1,
 ) -> dict:
     """Run the reproduction and write every artefact into ``out``, all or nothing.

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -139,7 +140,7 @@ class PaperScenario:
     version: str = SCENARIO_VERSION
 
     def __post_init__(self) -> None:
-        def store(name, value):
+        def store(name: str, value: object) -> None:
             object.__setattr__(self, name, value)
 
         for name, choices in (
@@ -200,7 +201,7 @@ class PaperScenario:
         """Vehicle length [m]."""
         return scaling.vehicle_length(self.vehicle)
 
-    def replace(self, **changes) -> PaperScenario:
+    def replace(self, **changes: Any) -> PaperScenario:
         """A copy with some settings changed."""
         return dataclasses.replace(self, **changes)
 
@@ -247,7 +248,7 @@ class ScenarioSetup:
             )
         return ComputedTorquePD(model, kp=s.ctc_kp, kv=s.ctc_kv, nominal=self.nominal)
 
-    def simulator(self, name: str, **options) -> Simulator:
+    def simulator(self, name: str, **options: Any) -> Simulator:
         """A simulator of the true plant under controller ``name``.
 
         ``options`` go to :class:`~biofish_pin.simulation.Simulator` (e.g. ``log_every``).
@@ -332,7 +333,7 @@ def run_controller(
         return RunOutcome(name, err.result, True, str(err))
 
 
-def _run_detached(args):
+def _run_detached(args: tuple[PaperScenario, str, int]) -> RunOutcome:
     scenario, name, log_every = args
     out = run_controller(scenario, name, progress=False, log_every=log_every)
     out.result.model = None  # pin.Model is rebuilt in the parent process

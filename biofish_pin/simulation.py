@@ -17,9 +17,11 @@ import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 from tqdm import tqdm
 
 from ._validation import as_vector, check_finite, check_positive
@@ -32,6 +34,9 @@ from .integrators import get_integrator
 from .model import PAPER_ORDER, head_pose, is_euler_root
 from .plant import Plant
 from .reference import Reference, ReferenceSample
+
+if TYPE_CHECKING:
+    import pandas as pd
 from .resources import MAX_LOG_BYTES, human_bytes
 
 
@@ -119,7 +124,7 @@ class SimulationResult:
         np.savez_compressed(path, **{**self.arrays(), **extra})  # type: ignore[arg-type]
         return path
 
-    def to_dataframe(self):
+    def to_dataframe(self) -> pd.DataFrame:
         """A :class:`pandas.DataFrame` indexed by time, one column per array component."""
         import pandas as pd
 
@@ -194,7 +199,7 @@ class Simulator:
         dt_plant: float | None = None,
         integrator: str = "semi_implicit",
         actuator: Actuator | None = None,
-        saturation=None,
+        saturation: ArrayLike | None = None,
         divergence_bound: float = 1e3,
         log_lemma1: bool | None = None,
         log_every: int = 1,
@@ -272,7 +277,15 @@ class Simulator:
         nq, nv = self.plant.nq, self.plant.nv
         return 8 * rows * (2 * nq + 8 * nv + 2)
 
-    def run(self, q0, v0, duration: float, *, t0: float = 0.0, progress: bool | None = None):
+    def run(
+        self,
+        q0: ArrayLike,
+        v0: ArrayLike,
+        duration: float,
+        *,
+        t0: float = 0.0,
+        progress: bool | None = None,
+    ) -> SimulationResult:
         """Simulate ``duration`` [s] from ``(q0, v0)``; return a :class:`SimulationResult`.
 
         Args:

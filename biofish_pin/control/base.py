@@ -51,6 +51,8 @@ class Controller(ABC):
         if v.shape != (self.nv,):
             raise DimensionError("v", np.shape(v), (self.nv,))
 
-    def errors(self, q: np.ndarray, v: np.ndarray, ref: ReferenceSample):
+    def errors(
+        self, q: np.ndarray, v: np.ndarray, ref: ReferenceSample
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Tangent-space position error ``q ⊖ q_ref`` and velocity error ``v - v_ref``."""
         return pin.difference(self.model, ref.q, q), v - ref.v

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from .._validation import as_gain
 from ..exceptions import InvalidParameterError
@@ -32,7 +33,7 @@ class ComputedTorquePD(Controller):
         nominal: the nominal plant (its mass matrix and bias terms).
     """
 
-    def __init__(self, model: pin.Model, *, kp, kv, nominal: Plant) -> None:
+    def __init__(self, model: pin.Model, *, kp: ArrayLike, kv: ArrayLike, nominal: Plant) -> None:
         super().__init__(model)
         self.kp = as_gain("kp", kp, self.nv)
         self.kv = as_gain("kv", kv, self.nv)
@@ -53,7 +54,7 @@ class ComputedTorquePD(Controller):
 class PDController(Controller):
     """Plain PD: :math:`\\tau = -K_p\\tilde q - K_d\\dot{\\tilde q}` [N, N·m]."""
 
-    def __init__(self, model: pin.Model, *, kp, kd) -> None:
+    def __init__(self, model: pin.Model, *, kp: ArrayLike, kd: ArrayLike) -> None:
         super().__init__(model)
         self.kp = as_gain("kp", kp, self.nv)
         self.kd = as_gain("kd", kd, self.nv)

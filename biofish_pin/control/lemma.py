@@ -18,13 +18,18 @@ keep it.)  The error then enters, and stays in, the smallest level set of
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg
+from numpy.typing import ArrayLike
 from scipy.linalg import lapack
 
 from .._validation import as_gain
 from ..exceptions import InvalidParameterError
+
+if TYPE_CHECKING:
+    from ..simulation import SimulationResult
 
 
 def lemma1_margin(M: np.ndarray, Mbar: np.ndarray) -> float:
@@ -66,7 +71,7 @@ def lemma1_margins_from_inverses(Minv: np.ndarray, Mbar: np.ndarray) -> np.ndarr
     return out
 
 
-def closed_loop_matrix(kp, kd, n: int) -> np.ndarray:
+def closed_loop_matrix(kp: ArrayLike, kd: ArrayLike, n: int) -> np.ndarray:
     r""":math:`\mathcal K = [[0, I], [-K_P, -K_D]]`, shape ``(2n, 2n)``."""
     KP, KD = np.diag(as_gain("kp", kp, n)), np.diag(as_gain("kd", kd, n))
     return np.block([[np.zeros((n, n)), np.eye(n)], [-KP, -KD]])
@@ -97,7 +102,14 @@ class Theorem1Report:
     entry_time: float | None
 
 
-def theorem1_report(result, kp, kd, Lambda=None, rho_fraction: float = 0.5, skip: float = 0.0):
+def theorem1_report(
+    result: SimulationResult,
+    kp: ArrayLike,
+    kd: ArrayLike,
+    Lambda: np.ndarray | None = None,
+    rho_fraction: float = 0.5,
+    skip: float = 0.0,
+) -> Theorem1Report:
     """Evaluate Theorem 1 on a :class:`~biofish_pin.simulation.SimulationResult`.
 
     The estimation error is measured as :math:`\\Lambda_{est} = \\ddot{\\tilde q} - u`

@@ -31,6 +31,7 @@ from collections.abc import Callable
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from .. import _kernels
 from .._validation import as_gain, as_matrix, check_positive, check_spd
@@ -75,8 +76,8 @@ class TDEController(Controller):
         self,
         model: pin.Model,
         *,
-        kp,
-        kd,
+        kp: ArrayLike,
+        kd: ArrayLike,
         dt: float,
         inertia: Plant | np.ndarray | Callable[[np.ndarray], np.ndarray],
         delay_steps: int = 1,
@@ -145,14 +146,14 @@ class TDEController(Controller):
         self.last_inertia = None
         self.last_u = np.zeros(n)
 
-    def _measure(self, q, v):
+    def _measure(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self.noise_q > 0.0:
             q = pin.integrate(self.model, q, self._rng.normal(0.0, self.noise_q, self.nv))
         if self.noise_v > 0.0:
             v = v + self._rng.normal(0.0, self.noise_v, self.nv)
         return q, v
 
-    def _acceleration_estimate(self, q, v) -> np.ndarray | None:
+    def _acceleration_estimate(self, q: np.ndarray, v: np.ndarray) -> np.ndarray | None:
         """Estimate of the acceleration over the previous control step, or None."""
         if self._prev is None:
             return None

@@ -76,7 +76,7 @@ class ForceModelSum(ForceModel):
     def models(self) -> list[ForceModel]:
         return list(self._models)
 
-    def __getitem__(self, cls_or_index):
+    def __getitem__(self, cls_or_index: int | type) -> ForceModel:
         """The first leaf of a given class, or the leaf at an index."""
         if isinstance(cls_or_index, int):
             return self._models[cls_or_index]

@@ -116,7 +116,9 @@ class FluidContext:
             for i in range(1, model.njoints)
         )
 
-    def _relative(self, R: np.ndarray, vel: np.ndarray, uw: np.ndarray, duw: np.ndarray):
+    def _relative(
+        self, R: np.ndarray, vel: np.ndarray, uw: np.ndarray, duw: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         ub = R.T @ uw
         vr = vel.copy()
         vr[:3] -= ub

@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._validation import as_vector, check_positive
 
@@ -38,7 +39,7 @@ class Current:
 class UniformCurrent(Current):
     """A constant current of world-frame velocity ``velocity`` [m/s]."""
 
-    def __init__(self, velocity=(0.0, 0.0, 0.0)) -> None:
+    def __init__(self, velocity: ArrayLike = (0.0, 0.0, 0.0)) -> None:
         self._v = as_vector("velocity", velocity, 3)
         self._zero = np.zeros(3)
         self._still = not self._v.any()
@@ -89,7 +90,12 @@ class TimeVaryingCurrent(Current):
 class SinusoidalCurrent(TimeVaryingCurrent):
     """``mean + amplitude · sin(2π f t)`` per axis [m/s] (a tidal or wave-induced flow)."""
 
-    def __init__(self, mean=(0.0, 0.0, 0.0), amplitude=(0.0, 0.0, 0.0), frequency: float = 0.1):
+    def __init__(
+        self,
+        mean: ArrayLike = (0.0, 0.0, 0.0),
+        amplitude: ArrayLike = (0.0, 0.0, 0.0),
+        frequency: float = 0.1,
+    ) -> None:
         mean = as_vector("mean", mean, 3)
         amp = as_vector("amplitude", amplitude, 3)
         w = 2.0 * np.pi * check_positive("frequency", frequency)

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .. import scaling
 from .._validation import check_positive, real_array
@@ -31,7 +32,7 @@ _TRANSLATION = slice(0, 3)
 _ROTATION = slice(3, 6)
 
 
-def _vec(name: str, value, size: int) -> np.ndarray:
+def _vec(name: str, value: ArrayLike, size: int) -> np.ndarray:
     x = real_array(name, value)
     if x.shape != (size,):
         raise DimensionError(name, x.shape, (size,))
@@ -41,7 +42,7 @@ def _vec(name: str, value, size: int) -> np.ndarray:
     return x
 
 
-def check_added_mass(name: str, value) -> np.ndarray:
+def check_added_mass(name: str, value: ArrayLike) -> np.ndarray:
     """Return a read-only 6×6 added-mass matrix after checking it is symmetric PSD.
 
     Accepts a 6-vector (the diagonal) or a 6×6 matrix [kg, kg·m, kg·m²].

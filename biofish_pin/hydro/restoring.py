@@ -52,7 +52,7 @@ class Buoyancy(ForceModel):
                 w[:, :3] = coef[:, None] * np.einsum("kij,i->kj", ctx.R, up)
         return w
 
-    def _buoyancy_model(self, model: pin.Model):
+    def _buoyancy_model(self, model: pin.Model) -> tuple[pin.Model, pin.Data]:
         """A copy of ``model`` whose "weights" are the buoyancies, with gravity pointing up.
 
         Each link gets a point mass :math:`\rho V_k` at its centre of buoyancy, so
