@@ -33,6 +33,9 @@ from numpy.typing import ArrayLike
 from ._validation import as_vector, check_positive, real_array
 from .exceptions import DimensionError, InvalidParameterError
 
+#: Largest number of actuated coordinates accepted (a guard against absurd sizes).
+MAX_NV = 10_000
+
 #: ``model.effortLimit`` entries at or above this mean "no limit in the URDF".
 _NO_LIMIT = 1e300
 
@@ -71,8 +74,8 @@ class Actuator:
         rate_limit: ArrayLike | None = None,
         time_constant: float | None = None,
     ) -> None:
-        if isinstance(nv, bool) or not isinstance(nv, (int, np.integer)) or nv < 1:
-            raise InvalidParameterError("nv", nv, "a positive integer")
+        if isinstance(nv, bool) or not isinstance(nv, (int, np.integer)) or not 1 <= nv <= MAX_NV:
+            raise InvalidParameterError("nv", nv, f"an integer in 1..{MAX_NV}")
         self.nv = int(nv)
         self.limits = np.full(nv, np.inf) if limits is None else _limits("limits", limits, nv)
         self.rate_limit = (

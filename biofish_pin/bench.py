@@ -1,17 +1,17 @@
 """Closed-loop speed benchmark (``biofish bench``): steps per second and pin.aba calls per step.
 
-Two step definitions are timed on the paper scenario (TDE on the 80 % nominal,
-every force model on, Lemma-1 margin logged unless asked not to):
+Every figure is a wall time on the paper scenario (TDE on the 80 % nominal, every force
+model on), also given as a ratio to one :func:`pinocchio.aba` call on the same model timed
+in the same process, which does not depend on the machine:
 
-* ``aba_calls_per_step``: one semi-implicit Euler plant step per 1 ms control
-  step (``plant_substeps=1``, scenario 1.0's plant), the definition the
-  compiled-core targets use;
-* ``aba_calls_per_control_step_default``: the scenario's default plant as
-  shipped (four plant sub-steps per control step), so the cost of the default is
-  visible too.
-
-Both are also given as a ratio to one :func:`pinocchio.aba` call on the same
-model, timed in the same process, which does not depend on the machine.
+* ``aba_calls_per_step``: one semi-implicit Euler plant step per 1 ms control step, the
+  Lemma-1 margin logged at every step; ``..._no_lemma1`` without it; ``..._rk4`` with one
+  RKMK4 step per control step;
+* ``aba_calls_per_control_step_default``: the scenario's plant as shipped (four sub-steps);
+* ``batch_*``: :func:`biofish_pin.compiled.simulate_batch` over ``batch_size`` members on
+  ``threads`` threads, per sample-step;
+* ``python_aba_calls_per_step``: the Python reference backend, same definition as
+  ``aba_calls_per_step``.
 """
 
 from __future__ import annotations
@@ -22,13 +22,16 @@ import timeit
 import numpy as np
 import pinocchio as pin
 
+from . import compiled
 from .scenario import PaperScenario, build
 
 
-def _time_loop(scenario: PaperScenario, duration: float, repeat: int, log_lemma1: bool) -> float:
+def _time_loop(
+    scenario: PaperScenario, duration: float, repeat: int, log_lemma1: bool, backend: str
+) -> float:
     """Best wall time of ``repeat`` runs [s]."""
     setup = build(scenario)
-    sim = setup.simulator("tde")
+    sim = setup.simulator("tde", backend=backend)
     sim.log_lemma1 = log_lemma1
     best = np.inf
     for _ in range(repeat):
@@ -36,6 +39,20 @@ def _time_loop(scenario: PaperScenario, duration: float, repeat: int, log_lemma1
         sim.run(setup.q0, setup.v0, duration, progress=False)
         best = min(best, time.perf_counter() - t0)
     return best
+
+
+def _time_batch(scenario: PaperScenario, duration: float, size: int, threads: int) -> float:
+    setup = build(scenario)
+    sim = setup.simulator("tde", backend="compiled")
+    rng = np.random.default_rng(0)
+    members = []
+    for _ in range(size):
+        q0 = setup.q0.copy()
+        q0[:6] += 0.02 * rng.normal(size=6)
+        members.append(compiled.BatchMember(q0, setup.v0))
+    t0 = time.perf_counter()
+    compiled.simulate_batch(sim, members, duration, threads=threads)
+    return time.perf_counter() - t0
 
 
 def aba_call_seconds(model: pin.Model, repeat: int = 5, number: int = 20000) -> float:
@@ -49,33 +66,46 @@ def aba_call_seconds(model: pin.Model, repeat: int = 5, number: int = 20000) -> 
     )
 
 
-def run_benchmark(duration: float = 3.0, repeat: int = 5, log_lemma1: bool = True) -> dict:
-    """Time the paper scenario's TDE closed loop with every hydrodynamic plug-in on.
-
-    Returns:
-        ``steps_per_second`` and ``us_per_step`` (one plant step per control step, best
-        of ``repeat``), ``aba_call_us``, ``aba_calls_per_step``,
-        ``aba_calls_per_control_step_default`` (the shipped default plant with its
-        sub-steps), ``default_plant_substeps``, ``integrator``, ``steps``,
-        ``lemma1_logged``, ``backend`` and ``pin_version``.
-    """
-    default = PaperScenario(duration=duration)
+def run_benchmark(
+    duration: float = 3.0,
+    repeat: int = 5,
+    log_lemma1: bool = True,
+    batch_size: int = 512,
+    batch_duration: float = 0.5,
+    threads: int = 2,
+) -> dict:
+    """Time the closed loop on both backends and the batch axis; see the module docstring."""
+    default = PaperScenario(duration=max(duration, 1.0))
     single = default.replace(plant_substeps=1)
+    rk4 = single.replace(integrator="rk4")
     n = int(round(duration / default.dt_control)) + 1
-    t_single = _time_loop(single, duration, repeat, log_lemma1)
-    t_default = _time_loop(default, duration, max(1, repeat // 2), log_lemma1)
     aba = aba_call_seconds(build(single).robot.model, repeat)
-    us_step = t_single / n * 1e6
-    return {
-        "backend": "python",
-        "steps_per_second": n / t_single,
-        "us_per_step": us_step,
-        "aba_call_us": aba * 1e6,
-        "aba_calls_per_step": us_step / (aba * 1e6),
-        "aba_calls_per_control_step_default": t_default / n / aba,
-        "default_plant_substeps": default.plant_substeps,
-        "integrator": default.integrator,
-        "steps": n,
-        "lemma1_logged": log_lemma1,
-        "pin_version": pin.__version__,
-    }
+    backend = "compiled" if compiled.available() else "python"
+
+    def per_step(scenario: PaperScenario, lemma: bool, which: str, reps: int = repeat) -> float:
+        return _time_loop(scenario, duration, reps, lemma, which) / n
+
+    out: dict = {"backend": backend, "aba_call_us": aba * 1e6, "steps": n}
+    t1 = per_step(single, log_lemma1, backend)
+    out["steps_per_second"] = 1.0 / t1
+    out["us_per_step"] = t1 * 1e6
+    out["aba_calls_per_step"] = t1 / aba
+    out["aba_calls_per_step_no_lemma1"] = per_step(single, False, backend) / aba
+    out["aba_calls_per_step_rk4"] = per_step(rk4, log_lemma1, backend) / aba
+    out["aba_calls_per_control_step_default"] = per_step(default, log_lemma1, backend) / aba
+    out["default_plant_substeps"] = default.plant_substeps
+    out["python_aba_calls_per_step"] = per_step(single, log_lemma1, "python", 1) / aba
+    if compiled.available():
+        samples = batch_size * (int(round(batch_duration / default.dt_control)) + 1)
+        tb = _time_batch(single, batch_duration, batch_size, threads)
+        tb4 = _time_batch(rk4, batch_duration, batch_size, threads)
+        out.update(
+            batch_size=batch_size,
+            threads=threads,
+            batch_sample_steps_per_second=samples / tb,
+            batch_aba_calls_per_sample_step=tb / samples / aba,
+            batch_aba_calls_per_sample_step_rk4=tb4 / samples / aba,
+        )
+    out["lemma1_logged"] = log_lemma1
+    out["pin_version"] = pin.__version__
+    return out

@@ -119,6 +119,12 @@ def _parser() -> argparse.ArgumentParser:
         default=1,
         help="keep every N-th control step in the results (for long runs)",
     )
+    r.add_argument(
+        "--backend",
+        choices=("auto", "compiled", "python"),
+        default="auto",
+        help="closed loop in C++ (compiled), in Python (the reference), or compiled when built",
+    )
     r.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout")
 
     b = sub.add_parser(
@@ -182,7 +188,13 @@ def _reproduce(args) -> int:
     compare = None if args.compare == "none" else args.compare
     t0 = time.perf_counter()
     res = reproduce(
-        args.out, scenario, controllers, compare, workers=args.workers, log_every=args.log_every
+        args.out,
+        scenario,
+        controllers,
+        compare,
+        workers=args.workers,
+        log_every=args.log_every,
+        backend=args.backend,
     )
     print(f"wrote {args.out}/ in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     if args.json:

@@ -59,6 +59,18 @@ class ModelLoadError(BiofishError, ValueError):
         super().__init__(f"cannot load robot description {str(path)!r}: {reason}")
 
 
+class BackendError(BiofishError, ValueError):
+    """The compiled backend was asked to run something it has no compiled form of.
+
+    Attributes:
+        part: the object without a compiled form (a force model, controller, current, ...).
+    """
+
+    def __init__(self, part: Any, reason: str) -> None:
+        self.part = part
+        super().__init__(f"no compiled form for {part!r}: {reason} (use backend='python')")
+
+
 class SimulationDiverged(BiofishError, RuntimeError):
     """A simulation left its admissible state set (non-finite or out of bounds).
 

@@ -142,7 +142,11 @@ def _swap_in(staging: Path, out: Path) -> None:
 
 
 def _notes(
-    scenario: PaperScenario, summaries: dict, actuator: str, controllers: Sequence[str]
+    scenario: PaperScenario,
+    summaries: dict,
+    actuator: str,
+    controllers: Sequence[str],
+    backends: Sequence[str],
 ) -> list[str]:
     s = scenario
     notes = [
@@ -152,6 +156,7 @@ def _notes(
         f"of {s.dt_plant * 1e3:g} ms, residual bounds and the 2 % band checked over the "
         f"last {s.window:g} s",
         f"actuators: {actuator}",
+        f"backend: {', '.join(backends)}",
         "the plant is ours (docs/physics.md, geometrically scaled), not the paper's ref. [27]",
     ]
     if any(s.current):
@@ -175,6 +180,7 @@ def reproduce(
     workers: int = 2,
     log: Callable[[str], object] | None = None,
     log_every: int = 1,
+    backend: str = "auto",
 ) -> dict:
     """Run the reproduction and write every artefact into ``out``, all or nothing.
 
@@ -187,6 +193,7 @@ def reproduce(
         workers: parallel processes (an integer >= 1).
         log: a callable for progress lines (stderr when omitted).
         log_every: keep every ``log_every``-th control step in the runs (long runs).
+        backend: ``"auto"`` (compiled when built), ``"compiled"`` or ``"python"``.
 
     Returns:
         ``{"tde": metrics, "ctc_pd": metrics, "scenario": ..., "secondary": {...}}``.
@@ -225,7 +232,11 @@ def reproduce(
     for s, c in jobs:
         check_log_size(s, c, log_every)
     log(f"biofish reproduce: {len(jobs)} runs of {scenario.duration:g} s on {workers} workers ...")
-    outcomes = run_many(jobs, workers=workers, log_every=log_every)
+    from .compiled import check_backend
+
+    check_backend(backend)
+    outcomes = run_many(jobs, workers=workers, log_every=log_every, backend=backend)
+    backends = sorted({o.result.info.get("backend", "python") for o in outcomes})
     actuators = {v: build(s).actuator for v, s in scenarios.items()}
     summaries: dict[str, dict] = {v: {} for v in scenarios}
     by_vehicle: dict[str, dict] = {v: {} for v in scenarios}
@@ -239,7 +250,9 @@ def reproduce(
         summaries[s.vehicle][c] = summary
         by_vehicle[s.vehicle][c] = o
     headline = by_vehicle[scenario.vehicle]
-    notes = _notes(scenario, summaries, actuators[scenario.vehicle].describe(), controllers)
+    notes = _notes(
+        scenario, summaries, actuators[scenario.vehicle].describe(), controllers, backends
+    )
     header, rows = report.table3(summaries, scenario.vehicle)
     result = {c: summaries[scenario.vehicle][c] for c in controllers}
     result["scenario"] = scenario.as_dict()
@@ -266,6 +279,7 @@ def reproduce(
             "scenario": scenario.as_dict(),
             "controllers": list(controllers),
             "compare_vehicle": compare_vehicle,
+            "backend": backends,
             "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             "files": {p.name: {"bytes": p.stat().st_size, "sha256": _sha256(p)} for p in files},
         }

@@ -317,15 +317,21 @@ class RunOutcome:
 
 
 def run_controller(
-    scenario: PaperScenario, name: str, *, progress: bool | None = None, log_every: int = 1
+    scenario: PaperScenario,
+    name: str,
+    *,
+    progress: bool | None = None,
+    log_every: int = 1,
+    backend: str = "auto",
 ) -> RunOutcome:
     """Run controller ``name`` on the scenario; divergence is recorded, not raised.
 
     Args:
         log_every: keep every ``log_every``-th control step (long runs).
+        backend: ``"auto"``, ``"compiled"`` or ``"python"`` (:class:`~biofish_pin.Simulator`).
     """
     setup = build(scenario)
-    sim = setup.simulator(controller_name(name), log_every=log_every)
+    sim = setup.simulator(controller_name(name), log_every=log_every, backend=backend)
     try:
         res = sim.run(setup.q0, setup.v0, scenario.duration, progress=progress)
         return RunOutcome(name, res, False)
@@ -333,9 +339,9 @@ def run_controller(
         return RunOutcome(name, err.result, True, str(err))
 
 
-def _run_detached(args: tuple[PaperScenario, str, int]) -> RunOutcome:
-    scenario, name, log_every = args
-    out = run_controller(scenario, name, progress=False, log_every=log_every)
+def _run_detached(args: tuple[PaperScenario, str, int, str]) -> RunOutcome:
+    scenario, name, log_every, backend = args
+    out = run_controller(scenario, name, progress=False, log_every=log_every, backend=backend)
     out.result.model = None  # pin.Model is rebuilt in the parent process
     return out
 
@@ -356,7 +362,10 @@ def check_log_size(scenario: PaperScenario, name: str, log_every: int = 1) -> in
 
 
 def run_many(
-    jobs: list[tuple[PaperScenario, str]], workers: int = 2, log_every: int = 1
+    jobs: list[tuple[PaperScenario, str]],
+    workers: int = 2,
+    log_every: int = 1,
+    backend: str = "auto",
 ) -> list[RunOutcome]:
     """Run ``(scenario, controller)`` jobs, in parallel processes when ``workers > 1``.
 
@@ -367,11 +376,11 @@ def run_many(
     for s, n in jobs:
         check_log_size(s, n, log_every)
     if workers <= 1 or len(jobs) <= 1:
-        return [run_controller(s, n, log_every=log_every) for s, n in jobs]
+        return [run_controller(s, n, log_every=log_every, backend=backend) for s, n in jobs]
     from concurrent.futures import ProcessPoolExecutor
 
     with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
-        outs = list(pool.map(_run_detached, [(s, n, log_every) for s, n in jobs]))
+        outs = list(pool.map(_run_detached, [(s, n, log_every, backend) for s, n in jobs]))
     for (s, _), out in zip(jobs, outs, strict=True):
         out.result.model = load(s.root, length=s.length).model
     return outs

@@ -29,7 +29,7 @@ from .actuator import Actuator
 from .control.base import Controller
 from .control.lemma import lemma1_margin, lemma1_margins_from_inverses
 from .control.tde import TDEController
-from .exceptions import InvalidParameterError, SimulationDiverged
+from .exceptions import BackendError, InvalidParameterError, SimulationDiverged
 from .integrators import get_integrator
 from .model import PAPER_ORDER, head_pose, is_euler_root
 from .plant import Plant
@@ -187,6 +187,9 @@ class Simulator:
         log_lemma1: log the Lemma-1 margin each step (default: for TDE controllers).
         log_every: keep every ``log_every``-th control step in the result (default 1).
         max_log_bytes: refuse runs whose log would exceed this size [bytes].
+        backend: ``"auto"`` (default: the compiled core when every part of the run has a
+            compiled form, else Python), ``"compiled"`` (a typed error naming the part
+            that has none) or ``"python"`` (the readable reference).
     """
 
     def __init__(
@@ -204,6 +207,7 @@ class Simulator:
         log_lemma1: bool | None = None,
         log_every: int = 1,
         max_log_bytes: float = MAX_LOG_BYTES,
+        backend: str = "auto",
     ) -> None:
         if not isinstance(plant, Plant):
             raise InvalidParameterError("plant", type(plant).__name__, "a biofish_pin.Plant")
@@ -264,6 +268,21 @@ class Simulator:
         self.log_lemma1 = (
             isinstance(controller, TDEController) if log_lemma1 is None else bool(log_lemma1)
         )
+        from . import compiled
+
+        self.backend = compiled.check_backend(backend)
+        if self.backend == "compiled":
+            why = compiled.unsupported(self)
+            if why is not None:
+                raise BackendError(type(controller).__name__, why)
+
+    def uses_compiled(self) -> bool:
+        """True when :meth:`run` will run on the compiled core."""
+        from . import compiled
+
+        if self.backend == "python":
+            return False
+        return compiled.unsupported(self) is None
 
     @property
     def saturation(self) -> np.ndarray | None:
@@ -316,6 +335,10 @@ class Simulator:
                 f"{human_bytes(size)} at log_every={self.log_every} "
                 f"(use log_every >= {need}, or raise max_log_bytes)",
             )
+        if self.uses_compiled():
+            from . import compiled
+
+            return compiled.run(self, q, v, duration, t0)
         n = int(math.floor(duration / self.dt_control + 1e-9)) + 1
         every = self.log_every
         rows = (n - 1) // every + 1
@@ -344,6 +367,7 @@ class Simulator:
             "log_every": every,
             "actuator": act.describe(),
             "controller": type(ctrl).__name__,
+            "backend": "python",
         }
         lemma_log = _Lemma1Log(L1, nv)
 

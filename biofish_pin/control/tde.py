@@ -121,6 +121,8 @@ class TDEController(Controller):
             raise InvalidParameterError("seed", seed, "a non-negative integer")
         self.seed = int(seed)
         self._check_callable = False
+        #: what M̄ was given as (a Plant, a matrix or a callable); the compiled backend reads it
+        self.inertia_source: Plant | np.ndarray | Callable[[np.ndarray], np.ndarray] = inertia
         self._inertia: Callable[[np.ndarray], np.ndarray]
         if isinstance(inertia, Plant):
             if inertia.nv != n:
@@ -131,6 +133,7 @@ class TDEController(Controller):
             self._check_callable = True  # its first value is checked like a matrix
         else:
             M = check_spd("inertia", as_matrix("inertia", inertia, (n, n)))
+            self.inertia_source = M
             self._inertia = lambda _q: M
         self.reset()
 

@@ -99,4 +99,5 @@ class SinusoidalCurrent(TimeVaryingCurrent):
         mean = as_vector("mean", mean, 3)
         amp = as_vector("amplitude", amplitude, 3)
         w = 2.0 * np.pi * check_positive("frequency", frequency)
+        self.mean, self.amplitude, self.omega = mean, amp, w  # [m/s], [m/s], [rad/s]
         super().__init__(lambda t: mean + amp * np.sin(w * t), lambda t: amp * w * np.cos(w * t))

@@ -1,0 +1,242 @@
+// Python bindings of the compiled core (module biofish_pin._core), with nanobind.
+//
+// The Python side (biofish_pin/compiled.py) turns plants, controllers and actuators into
+// plain dicts of numbers and arrays; everything here is conversion, and the batch loop,
+// which releases the GIL and runs one member per worker thread.
+#include "core.hpp"
+
+#include <nanobind/eigen/dense.h>
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/shared_ptr.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/tuple.h>
+#include <nanobind/stl/vector.h>
+
+#include <atomic>
+#include <stdexcept>
+#include <thread>
+
+namespace nb = nanobind;
+using namespace biofish;
+
+using Array = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
+
+struct PyPlant {
+  std::shared_ptr<const PlantModel> model;
+};
+
+template <typename T>
+static T get(const nb::dict& d, const char* key) {
+  if (!d.contains(key)) throw std::invalid_argument(std::string("missing key ") + key);
+  return nb::cast<T>(d[key]);
+}
+
+static FrameSpec frame_spec(const nb::dict& d) {
+  FrameSpec f;
+  f.parent = get<int>(d, "parent");
+  f.placement = get<Mat4>(d, "placement");
+  return f;
+}
+
+static PlantSpec plant_spec(const nb::dict& d) {
+  PlantSpec s;
+  for (nb::handle h : get<nb::list>(d, "joints")) {
+    nb::dict j = nb::cast<nb::dict>(h);
+    JointSpec js;
+    js.type = get<int>(j, "type");
+    js.parent = get<int>(j, "parent");
+    js.placement = get<Mat4>(j, "placement");
+    js.mass = get<double>(j, "mass");
+    js.lever = get<Vec3>(j, "lever");
+    js.inertia = get<Eigen::Matrix3d>(j, "inertia");
+    s.joints.push_back(js);
+  }
+  s.gravity = get<Vec3>(d, "gravity");
+  if (d.contains("water") && !d["water"].is_none()) {
+    nb::dict w = nb::cast<nb::dict>(d["water"]);
+    WaterSpec& ws = s.water;
+    ws.present = true;
+    ws.restoring = get<bool>(w, "restoring");
+    ws.added_mass = get<bool>(w, "added_mass");
+    ws.damping = get<bool>(w, "damping");
+    ws.lighthill = get<bool>(w, "lighthill");
+    ws.froude_krylov = get<bool>(w, "froude_krylov");
+    ws.disturbance = get<bool>(w, "disturbance");
+    ws.density = get<double>(w, "density");
+    for (nb::handle h : get<nb::list>(w, "links")) {
+      nb::dict l = nb::cast<nb::dict>(h);
+      LinkSpec ls;
+      ls.frame = frame_spec(get<nb::dict>(l, "frame"));
+      ls.volume = get<double>(l, "volume");
+      ls.added_mass = get<Mat6>(l, "added_mass");
+      ls.linear_damping = get<Vec6>(l, "linear_damping");
+      ls.quadratic_damping = get<Vec6>(l, "quadratic_damping");
+      ws.links.push_back(ls);
+    }
+    ws.fin = frame_spec(get<nb::dict>(w, "fin"));
+    ws.fin_m = get<double>(w, "fin_m");
+    ws.fin_mL = get<double>(w, "fin_mL");
+    ws.disturbance_state = get<int>(w, "disturbance_state");
+    ws.k1 = get<double>(w, "k1");
+    ws.k2 = get<double>(w, "k2");
+    ws.k3 = get<double>(w, "k3");
+    ws.omega = get<double>(w, "omega");
+    ws.current_mean = get<Vec3>(w, "current_mean");
+    ws.current_amp = get<Vec3>(w, "current_amp");
+    ws.current_omega = get<double>(w, "current_omega");
+    if (w.contains("broken_term")) ws.broken_term = get<int>(w, "broken_term");
+  }
+  return s;
+}
+
+static const double* ptr_or_null(const nb::dict& d, const char* key, std::vector<Array>& keep,
+                                 std::size_t size) {
+  if (!d.contains(key) || d[key].is_none()) return nullptr;
+  Array a = nb::cast<Array>(d[key]);
+  if (a.size() < size) throw std::invalid_argument(std::string(key) + " is too short");
+  keep.push_back(a);
+  return a.data();
+}
+
+static double* out_ptr(const nb::dict& d, const char* key, std::vector<Array>& keep,
+                       std::size_t size) {
+  Array a = nb::cast<Array>(d[key]);
+  if (a.size() < size) throw std::invalid_argument(std::string("output ") + key + " is too small");
+  keep.push_back(a);
+  return a.data();
+}
+
+struct Member {
+  ControllerSpec ctrl;
+  ActuatorSpec act;
+  RunSpec run;
+  WaterOverride water;
+  Vec q0, v0;
+  RunOut out;
+};
+
+// simulate_batch(plant, members, threads) -> [(rows, status, step, time, reason)]
+static std::vector<std::tuple<long, int, long, double, std::string>> simulate_batch(
+    const PyPlant& plant, const nb::list& members, int threads) {
+  const int nq = plant_nq(*plant.model), nv = plant_nv(*plant.model);
+  std::vector<Member> ms;
+  std::vector<Array> keep;  // keeps every array alive (and its pointer valid) during the run
+  ms.reserve(members.size());
+  for (nb::handle h : members) {
+    nb::dict d = nb::cast<nb::dict>(h);
+    Member m;
+    nb::dict c = get<nb::dict>(d, "controller");
+    m.ctrl.kind = get<int>(c, "kind");
+    m.ctrl.kp = get<Vec>(c, "kp");
+    m.ctrl.kd = get<Vec>(c, "kd");
+    m.ctrl.dt = get<double>(c, "dt");
+    m.ctrl.delay_steps = get<int>(c, "delay_steps");
+    m.ctrl.estimator = get<int>(c, "estimator");
+    m.ctrl.alpha = get<double>(c, "alpha");
+    m.ctrl.inertia_mode = get<int>(c, "inertia_mode");
+    if (m.ctrl.inertia_mode == 1) m.ctrl.inertia = get<Mat>(c, "inertia");
+    if (c.contains("nominal") && !c["nominal"].is_none())
+      m.ctrl.nominal = nb::cast<const PyPlant&>(c["nominal"]).model;
+    nb::dict r = get<nb::dict>(d, "run");
+    m.run.integrator = get<int>(r, "integrator");
+    m.run.substeps = get<int>(r, "substeps");
+    m.run.dt_control = get<double>(r, "dt_control");
+    m.run.n_steps = get<long>(r, "n_steps");
+    m.run.log_every = get<long>(r, "log_every");
+    m.run.lemma_every = get<long>(r, "lemma_every");
+    m.run.divergence_bound = get<double>(r, "divergence_bound");
+    m.run.t0 = get<double>(r, "t0");
+    const std::size_t n = m.run.n_steps;
+    const std::size_t rows = (n - 1) / m.run.log_every + 1;
+    m.ctrl.noise_q = ptr_or_null(c, "noise_q", keep, n * nv);
+    m.ctrl.noise_v = ptr_or_null(c, "noise_v", keep, n * nv);
+    m.run.q_ref = ptr_or_null(r, "q_ref", keep, n * nq);
+    m.run.v_ref = ptr_or_null(r, "v_ref", keep, n * nv);
+    m.run.a_ref = ptr_or_null(r, "a_ref", keep, n * nv);
+    if (!m.run.q_ref || !m.run.v_ref || !m.run.a_ref)
+      throw std::invalid_argument("q_ref, v_ref and a_ref are required");
+    if (m.ctrl.kind != PD && m.ctrl.inertia_mode == 0 && !m.ctrl.nominal)
+      throw std::invalid_argument("this controller needs a nominal plant");
+    nb::dict a = get<nb::dict>(d, "actuator");
+    m.act.limits = get<Vec>(a, "limits");
+    m.act.rate_limit = get<Vec>(a, "rate_limit");
+    m.act.time_constant = get<double>(a, "time_constant");
+    m.q0 = get<Vec>(d, "q0");
+    m.v0 = get<Vec>(d, "v0");
+    if (m.q0.size() != nq || m.v0.size() != nv || m.ctrl.kp.size() != nv ||
+        m.ctrl.kd.size() != nv || m.act.limits.size() != nv || m.act.rate_limit.size() != nv)
+      throw std::invalid_argument("a member's vectors do not match the plant's sizes");
+    if (d.contains("water") && !d["water"].is_none()) {
+      nb::dict w = nb::cast<nb::dict>(d["water"]);
+      m.water.set = true;
+      m.water.current_mean = get<Vec3>(w, "current_mean");
+      m.water.current_amp = get<Vec3>(w, "current_amp");
+      m.water.current_omega = get<double>(w, "current_omega");
+      m.water.disturbance_scale = get<double>(w, "disturbance_scale");
+    }
+    nb::dict o = get<nb::dict>(d, "out");
+    m.out.Q = out_ptr(o, "q", keep, rows * nq);
+    m.out.V = out_ptr(o, "v", keep, rows * nv);
+    m.out.A = out_ptr(o, "a", keep, rows * nv);
+    m.out.TAU = out_ptr(o, "tau", keep, rows * nv);
+    m.out.TAUC = out_ptr(o, "tau_cmd", keep, rows * nv);
+    m.out.L1 = out_ptr(o, "lemma1", keep, rows);
+    ms.push_back(std::move(m));
+  }
+  {
+    nb::gil_scoped_release release;
+    std::atomic<std::size_t> next{0};
+    auto worker = [&]() {
+      for (std::size_t i = next++; i < ms.size(); i = next++) {
+        Member& m = ms[i];
+        simulate(*plant.model, m.ctrl, m.act, m.run, m.q0, m.v0, m.water, m.out);
+      }
+    };
+    const int nt = std::max(1, std::min<int>(threads, (int)ms.size()));
+    std::vector<std::thread> pool;
+    for (int k = 1; k < nt; ++k) pool.emplace_back(worker);
+    worker();
+    for (auto& th : pool) th.join();
+  }
+  std::vector<std::tuple<long, int, long, double, std::string>> res;
+  for (const Member& m : ms)
+    res.emplace_back(m.out.rows, m.out.status, m.out.step, m.out.time, m.out.reason);
+  return res;
+}
+
+NB_MODULE(_core, mod) {
+  mod.doc() = "biofish_pin's compiled closed-loop core (see cpp/core.hpp)";
+  nb::class_<PyPlant>(mod, "Plant")
+      .def("__init__",
+           [](PyPlant* self, const nb::dict& spec) {
+             new (self) PyPlant{make_plant(plant_spec(spec))};
+           })
+      .def_prop_ro("nq", [](const PyPlant& p) { return plant_nq(*p.model); })
+      .def_prop_ro("nv", [](const PyPlant& p) { return plant_nv(*p.model); })
+      .def("forward_dynamics",
+           [](const PyPlant& p, const Vec& q, const Vec& v, const Vec& tau, double t) {
+             auto ws = make_workspace(*p.model);
+             return forward_dynamics(*p.model, *ws, q, v, tau, t);
+           })
+      .def("forward_dynamics_with",
+           [](const PyPlant& p, const Vec& q, const Vec& v, const Vec& tau, double t,
+              const Vec3& current_mean, const Vec3& current_amp, double current_omega,
+              double disturbance_scale) {
+             auto ws = make_workspace(*p.model);
+             WaterOverride o{true, current_mean, current_amp, current_omega, disturbance_scale};
+             set_override(*ws, o);
+             return forward_dynamics(*p.model, *ws, q, v, tau, t);
+           })
+      .def("mass_matrix",
+           [](const PyPlant& p, const Vec& q) {
+             auto ws = make_workspace(*p.model);
+             return mass_matrix(*p.model, *ws, q);
+           })
+      .def("bias", [](const PyPlant& p, const Vec& q, const Vec& v, double t) {
+        auto ws = make_workspace(*p.model);
+        return bias(*p.model, *ws, q, v, t);
+      });
+  mod.def("simulate_batch", &simulate_batch, nb::arg("plant"), nb::arg("members"),
+          nb::arg("threads") = 1);
+}

@@ -1,0 +1,659 @@
+// The compiled closed-loop core of biofish_pin (see core.hpp).
+//
+// Each block names the Python code it mirrors; that code is the readable reference and the
+// tests hold the two together (tests/test_compiled.py).
+#include "core.hpp"
+
+#include <pinocchio/algorithm/cholesky.hpp>
+#include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/joint-configuration.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
+#include <pinocchio/math/rpy.hpp>
+#include <pinocchio/multibody/data.hpp>
+#include <pinocchio/multibody/model.hpp>
+
+#include <Eigen/Cholesky>
+#include <Eigen/SVD>
+
+#include <cmath>
+#include <limits>
+
+namespace biofish {
+
+namespace pin = pinocchio;
+using Mat6X = Eigen::Matrix<double, 6, Eigen::Dynamic>;
+
+static pin::SE3 to_se3(const Mat4& T) {
+  return pin::SE3(T.topLeftCorner<3, 3>(), T.topRightCorner<3, 1>());
+}
+
+struct LinkModel {
+  pin::FrameIndex frame;
+  double volume;
+  Mat6 MA;
+  Vec6 Dl, Dq;
+};
+
+class PlantModel {
+ public:
+  pin::Model model;
+  pin::Model buoyancy;  // point masses rho V_k at the centres, gravity reversed (restoring.py)
+  WaterSpec water;
+  std::vector<LinkModel> links;
+  pin::FrameIndex fin_frame = 0;
+  bool euler = false;
+};
+
+class PlantWorkspace {
+ public:
+  explicit PlantWorkspace(const PlantModel& p)
+      : data(p.model), bdata(p.buoyancy), nv(p.model.nv) {
+    const std::size_t n = p.links.size();
+    J.assign(n, Mat6X::Zero(6, nv));
+    vel.assign(n, Vec6::Zero());
+    acc.assign(n, Vec6::Zero());
+    vr.assign(n, Vec6::Zero());
+    dnu.assign(n, Vec6::Zero());
+    R.assign(n, Eigen::Matrix3d::Identity());
+    Jf = Mat6X::Zero(6, nv);
+    Mf = Mat::Zero(nv, nv);
+    Q0 = Vec::Zero(nv);
+    a0 = Vec::Zero(nv);
+    current_mean = p.water.current_mean;
+    current_amp = p.water.current_amp;
+    current_omega = p.water.current_omega;
+  }
+  pin::Data data, bdata;
+  int nv;
+  std::vector<Mat6X> J;
+  std::vector<Vec6> vel, acc, vr, dnu;
+  std::vector<Eigen::Matrix3d> R;
+  Mat6X Jf;
+  Vec6 vel_f, acc_f, vr_f, dnu_f;
+  Eigen::Matrix3d R_f;
+  Mat Mf;
+  Vec Q0, a0;
+  Vec3 current_mean, current_amp;
+  double current_omega = 0.0, disturbance_scale = 1.0;
+};
+
+std::shared_ptr<const PlantModel> make_plant(const PlantSpec& spec) {
+  auto p = std::make_shared<PlantModel>();
+  pin::Model& m = p->model;
+  for (std::size_t i = 0; i < spec.joints.size(); ++i) {
+    const JointSpec& js = spec.joints[i];
+    const pin::SE3 M = to_se3(js.placement);
+    const std::string name = "joint_" + std::to_string(i + 1);
+    pin::JointIndex id = 0;
+    switch (js.type) {
+      case EULER_ROOT: {  // model.py: PX PY PZ RZ RY RX
+        pin::JointModelComposite root;
+        root.addJoint(pin::JointModelPX());
+        root.addJoint(pin::JointModelPY());
+        root.addJoint(pin::JointModelPZ());
+        root.addJoint(pin::JointModelRZ());
+        root.addJoint(pin::JointModelRY());
+        root.addJoint(pin::JointModelRX());
+        id = m.addJoint(js.parent, root, M, name);
+        p->euler = true;
+        break;
+      }
+      case FREE_FLYER:
+        id = m.addJoint(js.parent, pin::JointModelFreeFlyer(), M, name);
+        break;
+      case REVOLUTE_X:
+        id = m.addJoint(js.parent, pin::JointModelRX(), M, name);
+        break;
+      case REVOLUTE_Y:
+        id = m.addJoint(js.parent, pin::JointModelRY(), M, name);
+        break;
+      default:
+        id = m.addJoint(js.parent, pin::JointModelRZ(), M, name);
+        break;
+    }
+    m.inertias[id] = pin::Inertia(js.mass, js.lever, js.inertia);
+  }
+  m.gravity = pin::Motion(spec.gravity, Vec3::Zero());
+  p->water = spec.water;
+  const WaterSpec& w = spec.water;
+  if (w.present) {
+    for (std::size_t k = 0; k < w.links.size(); ++k) {
+      const LinkSpec& ls = w.links[k];
+      const pin::Frame f("hydro_" + std::to_string(k), ls.frame.parent,
+                         to_se3(ls.frame.placement), pin::OP_FRAME);
+      const pin::FrameIndex fid = m.addFrame(f, false);
+      p->links.push_back({fid, ls.volume, ls.added_mass, ls.linear_damping, ls.quadratic_damping});
+    }
+    const pin::Frame fin("fin", w.fin.parent, to_se3(w.fin.placement), pin::OP_FRAME);
+    p->fin_frame = m.addFrame(fin, false);
+  }
+  // the buoyancy model (hydro/restoring.py: _buoyancy_model)
+  p->buoyancy = m;
+  for (pin::JointIndex i = 1; i < (pin::JointIndex)p->buoyancy.njoints; ++i)
+    p->buoyancy.inertias[i] = pin::Inertia::Zero();
+  for (const LinkModel& l : p->links) {
+    const pin::Frame& f = m.frames[l.frame];
+    p->buoyancy.inertias[f.parentJoint] +=
+        pin::Inertia(w.density * l.volume, f.placement.translation(), Eigen::Matrix3d::Zero());
+  }
+  p->buoyancy.gravity = pin::Motion(-spec.gravity, Vec3::Zero());
+  return p;
+}
+
+std::shared_ptr<PlantWorkspace> make_workspace(const PlantModel& plant) {
+  return std::make_shared<PlantWorkspace>(plant);
+}
+int plant_nq(const PlantModel& p) { return p.model.nq; }
+int plant_nv(const PlantModel& p) { return p.model.nv; }
+
+void set_override(PlantWorkspace& ws, const WaterOverride& o) {
+  if (!o.set) return;
+  ws.current_mean = o.current_mean;
+  ws.current_amp = o.current_amp;
+  ws.current_omega = o.current_omega;
+  ws.disturbance_scale = o.disturbance_scale;
+}
+
+// ---------------------------------------------------------------- fluid kinematics
+// hydro/context.py: FluidContext.update / update_jacobians
+
+static void relative(const Eigen::Matrix3d& R, const Vec6& vel, const Vec3& uw, const Vec3& duw,
+                     Vec6& vr, Vec6& dnu) {
+  const Vec3 ub = R.transpose() * uw;
+  vr = vel;
+  vr.head<3>() -= ub;
+  dnu.setZero();
+  dnu.head<3>() = R.transpose() * duw - vel.tail<3>().cross(ub);
+}
+
+static void current_at(const PlantWorkspace& ws, double t, Vec3& u, Vec3& du) {
+  const double wt = ws.current_omega * t;
+  u = ws.current_mean + ws.current_amp * std::sin(wt);
+  du = ws.current_amp * (ws.current_omega * std::cos(wt));
+}
+
+static void frame_jacobians(const PlantModel& p, PlantWorkspace& ws) {
+  const pin::Model& m = p.model;
+  for (std::size_t k = 0; k < p.links.size(); ++k) {
+    ws.R[k] = pin::updateFramePlacement(m, ws.data, p.links[k].frame).rotation();
+    ws.J[k].setZero();
+    pin::getFrameJacobian(m, ws.data, p.links[k].frame, pin::LOCAL, ws.J[k]);
+  }
+  ws.R_f = pin::updateFramePlacement(m, ws.data, p.fin_frame).rotation();
+  ws.Jf.setZero();
+  pin::getFrameJacobian(m, ws.data, p.fin_frame, pin::LOCAL, ws.Jf);
+}
+
+// returns true when the water is still at t
+static bool fluid_update(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const Vec& v,
+                         double t) {
+  const pin::Model& m = p.model;
+  pin::forwardKinematics(m, ws.data, q, v, ws.a0);
+  pin::computeJointJacobians(m, ws.data);
+  frame_jacobians(p, ws);
+  Vec3 uw, duw;
+  current_at(ws, t, uw, duw);
+  const bool still = !(uw.any() || duw.any());
+  for (std::size_t k = 0; k < p.links.size(); ++k) {
+    ws.acc[k] = pin::getFrameAcceleration(m, ws.data, p.links[k].frame, pin::LOCAL).toVector();
+    ws.vel[k] = ws.J[k] * v;
+    if (still) {
+      ws.vr[k] = ws.vel[k];
+      ws.dnu[k].setZero();
+    } else {
+      relative(ws.R[k], ws.vel[k], uw, duw, ws.vr[k], ws.dnu[k]);
+    }
+  }
+  ws.vel_f = ws.Jf * v;
+  ws.acc_f = pin::getFrameAcceleration(m, ws.data, p.fin_frame, pin::LOCAL).toVector();
+  if (still) {
+    ws.vr_f = ws.vel_f;
+    ws.dnu_f.setZero();
+  } else {
+    relative(ws.R_f, ws.vel_f, uw, duw, ws.vr_f, ws.dnu_f);
+  }
+  return still;
+}
+
+// ---------------------------------------------------------------- force models
+
+// M_f: added mass (hydro/added_mass.py: mass) and the fin's virtual mass (lighthill.py: mass)
+static void fluid_mass(const PlantModel& p, PlantWorkspace& ws) {
+  const WaterSpec& w = p.water;
+  ws.Mf.setZero();
+  if (w.added_mass)
+    for (std::size_t k = 0; k < p.links.size(); ++k)
+      ws.Mf.noalias() += ws.J[k].transpose() * p.links[k].MA * ws.J[k];
+  if (w.lighthill && w.broken_term != 7) {
+    const auto Jy = ws.Jf.row(1);
+    ws.Mf.noalias() += w.fin_mL * Jy.transpose() * Jy;
+  }
+}
+
+static Vec6 cross_force(const Vec6& nu, const Vec6& f) {  // nu x* f (added_mass.py)
+  Vec6 out;
+  const Vec3 u = nu.head<3>(), w = nu.tail<3>();
+  out.head<3>() = w.cross(f.head<3>());
+  out.tail<3>() = w.cross(f.tail<3>()) + u.cross(f.head<3>());
+  return out;
+}
+
+// Q0: every force at zero generalized acceleration (hydro/base.py: ForceModelSum.force)
+static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const Vec& v,
+                        double t, bool still) {
+  const WaterSpec& w = p.water;
+  const pin::Model& m = p.model;
+  ws.Q0.setZero();
+  const int broken = w.broken_term;
+  if (w.restoring && broken != 4)  // restoring.py
+    ws.Q0 -= pin::computeGeneralizedGravity(p.buoyancy, ws.bdata, q);
+  for (std::size_t k = 0; k < p.links.size(); ++k) {
+    const LinkModel& l = p.links[k];
+    Vec6 f = Vec6::Zero();
+    if (w.added_mass) {  // added_mass.py
+      const Vec6 h = l.MA * ws.vr[k];
+      const double sc = broken == 1 ? -1.0 : 1.0;
+      f -= l.MA * (ws.acc[k] - ws.dnu[k]) + sc * cross_force(ws.vr[k], h);
+    }
+    if (w.damping) {  // damping.py
+      const double qd = broken == 2 ? 0.0 : 1.0;
+      f.array() -=
+          (l.Dl.array() + qd * l.Dq.array() * ws.vr[k].array().abs()) * ws.vr[k].array();
+    }
+    ws.Q0.noalias() += ws.J[k].transpose() * f;
+  }
+  if (w.froude_krylov && !still) {  // froude_krylov.py
+    Vec3 uw, duw;
+    current_at(ws, t, uw, duw);
+    if (duw.any())
+      for (std::size_t k = 0; k < p.links.size(); ++k) {
+        const Vec3 fl = (w.density * p.links[k].volume) *
+                        (broken == 5 ? Vec3(ws.R[k] * duw) : Vec3(ws.R[k].transpose() * duw));
+        ws.Q0.noalias() += ws.J[k].topRows<3>().transpose() * fl;
+      }
+  }
+  if (w.lighthill) {  // lighthill.py (acceleration part in M_f)
+    const double u = ws.vr_f[0], wv = ws.vr_f[1];
+    const Vec3 om = ws.vel_f.tail<3>();
+    const double wdot0 = ws.acc_f[1] - ws.dnu_f[1];
+    Vec3 F;
+    F[0] = 0.5 * w.fin_m * wv * wv + (broken == 3 ? 0.0 : w.fin_mL * wv * om[2]);
+    F[1] = -w.fin_m * u * wv - w.fin_mL * wdot0;
+    F[2] = -w.fin_mL * wv * om[0];
+    ws.Q0.noalias() += ws.Jf.topRows<3>().transpose() * F;
+  }
+  if (w.disturbance) {  // disturbance.py: -d = k1 x + k2 sign(x) - k3 sin(w t)
+    const double s = ws.disturbance_scale;
+    const double k1 = s * w.k1, k2 = s * w.k2, k3 = s * w.k3;
+    const double sn = k3 * std::sin(w.omega * t);
+    const double sg = broken == 6 ? -1.0 : 1.0;
+    auto sign = [sg](double x) { return sg * (x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : 0.0)); };
+    if (p.euler) {
+      const Vec& x = w.disturbance_state == 0 ? q : v;
+      for (int i = 0; i < 6; ++i) ws.Q0[i] += k1 * x[i] + k2 * sign(x[i]) - sn;
+    } else {
+      const Eigen::Quaterniond quat(q[6], q[3], q[4], q[5]);
+      const Eigen::Matrix3d Rh = quat.toRotationMatrix();
+      const Vec3 rpy = pin::rpy::matrixToRpy(Rh);
+      const Eigen::Matrix3d Jinv = pin::rpy::computeRpyJacobianInverse(rpy, pin::LOCAL);
+      Vec6 x;
+      if (w.disturbance_state == 0) {
+        x.head<3>() = q.head<3>();
+        x.tail<3>() = rpy;
+      } else {
+        x.head<3>() = Rh * v.head<3>();
+        x.tail<3>() = Jinv * v.segment<3>(3);
+      }
+      Vec6 Qe;
+      for (int i = 0; i < 6; ++i) Qe[i] = k1 * x[i] + k2 * sign(x[i]) - sn;
+      ws.Q0.head<3>() += Rh.transpose() * Qe.head<3>();
+      ws.Q0.segment<3>(3) += Jinv.transpose() * Qe.tail<3>();
+    }
+  }
+  (void)m;
+}
+
+// data.M := M + M_f (symmetric); returns nle - Q0 (plant.py: _assemble)
+static Vec assemble(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const Vec& v,
+                    double t) {
+  const pin::Model& m = p.model;
+  pin::crba(m, ws.data, q);
+  ws.data.M.triangularView<Eigen::StrictlyLower>() =
+      ws.data.M.transpose().triangularView<Eigen::StrictlyLower>();
+  Vec b = pin::nonLinearEffects(m, ws.data, q, v);
+  if (p.water.present) {
+    const bool still = fluid_update(p, ws, q, v, t);
+    fluid_force(p, ws, q, v, t, still);
+    b -= ws.Q0;
+    fluid_mass(p, ws);
+    ws.data.M += ws.Mf;
+  }
+  return b;
+}
+
+Vec forward_dynamics(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const Vec& v,
+                     const Vec& tau, double t) {
+  Vec rhs = tau - assemble(p, ws, q, v, t);
+  pin::cholesky::decompose(p.model, ws.data);
+  pin::cholesky::solve(p.model, ws.data, rhs);
+  return rhs;
+}
+
+Mat mass_matrix(const PlantModel& p, PlantWorkspace& ws, const Vec& q) {
+  const pin::Model& m = p.model;
+  pin::crba(m, ws.data, q);
+  ws.data.M.triangularView<Eigen::StrictlyLower>() =
+      ws.data.M.transpose().triangularView<Eigen::StrictlyLower>();
+  if (p.water.present) {
+    pin::computeJointJacobians(m, ws.data, q);
+    frame_jacobians(p, ws);
+    fluid_mass(p, ws);
+    ws.data.M += ws.Mf;
+  }
+  return ws.data.M;
+}
+
+Vec bias(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const Vec& v, double t) {
+  return assemble(p, ws, q, v, t);
+}
+
+// ---------------------------------------------------------------- actuator (actuator.py)
+
+struct ActuatorState {
+  const ActuatorSpec* spec;
+  Vec state;
+  bool dynamic, ideal;
+  Vec step(const Vec& cmd, double h) {
+    const ActuatorSpec& a = *spec;
+    if (!dynamic) {
+      state = cmd.cwiseMax(-a.limits).cwiseMin(a.limits);
+      return state;
+    }
+    Vec target = cmd;
+    if (a.time_constant > 0.0) target = state + (1.0 - std::exp(-h / a.time_constant)) * (cmd - state);
+    const Vec dmax = a.rate_limit * h;
+    Vec tau = state + (target - state).cwiseMax(-dmax).cwiseMin(dmax);
+    state = tau.cwiseMax(-a.limits).cwiseMin(a.limits);
+    return state;
+  }
+};
+
+// ---------------------------------------------------------------- controllers (control/)
+
+struct ControllerState {
+  const ControllerSpec* spec;
+  const PlantModel* model;  // the controlled model (sizes, difference)
+  std::shared_ptr<PlantWorkspace> nominal_ws;
+  int nv, nq;
+  // TDE (tde.py)
+  Mat tau_buf, macc_buf;
+  long count = 0;
+  bool has_prev = false, has_prev2 = false, has_filt = false;
+  Vec prev_q, prev_v, prev_aref, prev_tau, prev2_q, acc_filt;
+  Mat prev_Mbar, Mbar;
+  Vec e, de;
+
+  void reset() {
+    const ControllerSpec& c = *spec;
+    tau_buf = Mat::Zero(c.delay_steps, nv);
+    macc_buf = Mat::Zero(c.delay_steps, nv);
+    count = 0;
+    has_prev = has_prev2 = has_filt = false;
+  }
+
+  void errors(const Vec& q, const Vec& v, const double* qr, const double* vr) {
+    const Eigen::Map<const Vec> qref(qr, nq), vref(vr, nv);
+    if (nq == nv) {
+      e = q - qref;
+    } else {
+      e.resize(nv);
+      pin::difference(model->model, qref, q, e);
+    }
+    de = v - vref;
+  }
+
+  Mat inertia(const Vec& q) {
+    const ControllerSpec& c = *spec;
+    if (c.inertia_mode == 1) return c.inertia;
+    return mass_matrix(*c.nominal, *nominal_ws, q);
+  }
+
+  Vec step(Vec q, Vec v, const double* qr, const double* vr, const double* ar, double t,
+           long p) {
+    const ControllerSpec& c = *spec;
+    if (c.kind == PD) {
+      errors(q, v, qr, vr);
+      return -(c.kp.array() * e.array() + c.kd.array() * de.array()).matrix();
+    }
+    if (c.kind == CTC_PD) {  // ctc.py: tau = M (a_r - Kv de - Kp e) + bias
+      errors(q, v, qr, vr);
+      const Vec b = bias(*c.nominal, *nominal_ws, q, v, t);
+      const Eigen::Map<const Vec> aref(ar, nv);
+      const Vec cmd = aref - (c.kd.array() * de.array()).matrix() - (c.kp.array() * e.array()).matrix();
+      Mbar = nominal_ws->data.M;
+      return Mbar * cmd + b;
+    }
+    // TDE
+    if (c.noise_q) {
+      const Eigen::Map<const Vec> dq(c.noise_q + p * nv, nv);
+      Vec qn(nq);
+      pin::integrate(model->model, q, dq, qn);
+      q = qn;
+    }
+    if (c.noise_v) v = v + Eigen::Map<const Vec>(c.noise_v + p * nv, nv);
+    if (has_prev) {
+      bool have = true;
+      Vec acc(nv);
+      if (c.estimator == 0) {
+        acc = (v - prev_v) / c.dt;
+      } else if (!has_prev2) {
+        have = false;
+      } else {
+        Vec d1(nv), d0(nv);
+        if (nq == nv) {
+          d1 = q - prev_q;
+          d0 = prev_q - prev2_q;
+        } else {
+          pin::difference(model->model, prev_q, q, d1);
+          pin::difference(model->model, prev2_q, prev_q, d0);
+        }
+        acc = (d1 - d0) / (c.dt * c.dt);
+      }
+      if (have) {
+        if (c.alpha < 1.0) {
+          if (!has_filt) {
+            acc_filt = acc;
+            has_filt = true;
+          } else {
+            acc_filt = acc_filt + c.alpha * (acc - acc_filt);
+          }
+          acc = acc_filt;
+        }
+        const long slot = count % c.delay_steps;
+        tau_buf.row(slot) = prev_tau.transpose();
+        macc_buf.row(slot) = (prev_Mbar * (acc - prev_aref)).transpose();
+        ++count;
+      }
+    }
+    errors(q, v, qr, vr);
+    Mbar = inertia(q);
+    const Vec u = -(c.kd.array() * de.array() + c.kp.array() * e.array()).matrix();
+    Vec tau = Mbar * u;
+    if (count >= c.delay_steps) {
+      const long slot = ((count - c.delay_steps) % c.delay_steps + c.delay_steps) % c.delay_steps;
+      tau += (tau_buf.row(slot) - macc_buf.row(slot)).transpose();
+    }
+    if (has_prev) {
+      prev2_q = prev_q;
+      has_prev2 = true;
+    }
+    prev_q = q;
+    prev_v = v;
+    prev_aref = Eigen::Map<const Vec>(ar, nv);
+    prev_Mbar = Mbar;
+    prev_tau = tau;
+    has_prev = true;
+    return tau;
+  }
+
+  void applied(const Vec& tau) {
+    if (spec->kind == TDE && has_prev) prev_tau = tau;
+  }
+};
+
+// ---------------------------------------------------------------- the closed loop (simulation.py)
+
+static double lemma1(const Mat& Minv, const Mat& Mbar) {
+  Mat X = Minv * Mbar;
+  X.diagonal().array() -= 1.0;
+  if (!X.allFinite()) return std::numeric_limits<double>::quiet_NaN();
+  Eigen::JacobiSVD<Mat> svd(X);
+  return svd.singularValues()(0);
+}
+
+void simulate(const PlantModel& plant, const ControllerSpec& cspec, const ActuatorSpec& aspec,
+              const RunSpec& run, const Vec& q0, const Vec& v0, const WaterOverride& water,
+              RunOut& out) {
+  const pin::Model& m = plant.model;
+  const int nq = m.nq, nv = m.nv;
+  auto ws = make_workspace(plant);
+  set_override(*ws, water);
+  ControllerState ctrl;
+  ctrl.spec = &cspec;
+  ctrl.model = &plant;
+  ctrl.nq = nq;
+  ctrl.nv = nv;
+  if (cspec.kind != PD && cspec.inertia_mode == 0) ctrl.nominal_ws = make_workspace(*cspec.nominal);
+  ctrl.reset();
+  ActuatorState act{&aspec, Vec::Zero(nv), false, false};
+  const bool limited = aspec.limits.array().isFinite().any();
+  act.dynamic = aspec.time_constant > 0.0 || aspec.rate_limit.array().isFinite().any();
+  act.ideal = !(limited || act.dynamic);
+
+  const int sub = run.substeps;
+  const double dtc = run.dt_control, dtp = dtc / sub;
+  const double bound2 = run.divergence_bound * run.divergence_bound;
+  const long every = run.log_every;
+  Vec q = q0, v = v0, tau_sum(nv), tau(nv), tau_mean(nv), a(nv), qn(nq);
+  Mat Minv(nv, nv), Jd(nv, nv);
+  long row = 0;
+  out.status = 0;
+
+  auto dyn = [&](const Vec& qq, const Vec& vv, const Vec& tt, double ts) {
+    return forward_dynamics(plant, *ws, qq, vv, tt, ts);
+  };
+  auto dexp_inv = [&](const Vec& theta, const Vec& w) -> Vec {
+    if (nq == nv) return w;
+    Jd.setZero();
+    pin::dIntegrate(m, q, theta, Jd, pin::ARG1);
+    return Jd.partialPivLu().solve(w);
+  };
+  // one plant step from (q, v); `log_minv` takes M^-1 at (q_p, v_p) after the first evaluation
+  auto plant_step = [&](const Vec& tq, double ts, bool log_minv) {
+    if (run.integrator == 0) {
+      a = dyn(q, v, tq, ts);
+      if (log_minv) pin::cholesky::computeMinv(m, ws->data, Minv);
+      v = v + dtp * a;
+      pin::integrate(m, q, dtp * v, qn);
+      q = qn;
+      return;
+    }
+    const double h = 0.5 * dtp;
+    const Vec a1 = dyn(q, v, tq, ts);
+    if (log_minv) pin::cholesky::computeMinv(m, ws->data, Minv);
+    const Vec k1 = v;
+    const Vec th2 = h * k1, v2 = v + h * a1;
+    pin::integrate(m, q, th2, qn);
+    const Vec a2 = dyn(qn, v2, tq, ts + h);
+    const Vec k2 = dexp_inv(th2, v2);
+    const Vec th3 = h * k2, v3 = v + h * a2;
+    pin::integrate(m, q, th3, qn);
+    const Vec a3 = dyn(qn, v3, tq, ts + h);
+    const Vec k3 = dexp_inv(th3, v3);
+    const Vec th4 = dtp * k3, v4 = v + dtp * a3;
+    pin::integrate(m, q, th4, qn);
+    const Vec a4 = dyn(qn, v4, tq, ts + dtp);
+    const Vec k4 = dexp_inv(th4, v4);
+    const Vec theta = (k1 + 2.0 * k2 + 2.0 * k3 + k4) * (dtp / 6.0);
+    const Vec am = (a1 + 2.0 * a2 + 2.0 * a3 + a4) / 6.0;
+    pin::integrate(m, q, theta, qn);
+    q = qn;
+    v = v + dtp * am;
+  };
+
+  const long n = run.n_steps;
+  for (long p = 0; p < n; ++p) {
+    const double t = run.t0 + p * dtc;
+    const bool logged = p % every == 0;
+    const double* qr = run.q_ref + p * nq;
+    const double* vr = run.v_ref + p * nv;
+    const double* ar = run.a_ref + p * nv;
+    const Vec cmd = ctrl.step(q, v, qr, vr, ar, t, p);
+    // as the Python simulator: logged for every law that reports an inertia (TDE, CTC-PD)
+    const bool want_l1 = logged && run.lemma_every > 0 && (p % run.lemma_every == 0) &&
+                         cspec.kind != PD;
+    if (!std::isfinite(cmd.squaredNorm())) {
+      out.status = 1;
+      out.step = p;
+      out.time = t;
+      out.reason = "non-finite tau";
+      break;
+    }
+    if (logged) {
+      Eigen::Map<Vec>(out.Q + row * nq, nq) = q;
+      Eigen::Map<Vec>(out.V + row * nv, nv) = v;
+      Eigen::Map<Vec>(out.TAUC + row * nv, nv) = cmd;
+    }
+    if (p == n - 1) {
+      const Vec tl = act.ideal ? cmd : act.step(cmd, dtp);
+      if (logged) {
+        Eigen::Map<Vec>(out.TAU + row * nv, nv) = tl;
+        if (want_l1) {
+          const Mat M = mass_matrix(plant, *ws, q);
+          out.L1[row] = lemma1(M.inverse(), ctrl.Mbar);
+        }
+        ++row;
+      }
+      break;
+    }
+    const Vec v_before = v;
+    if (act.ideal || !act.dynamic) {
+      tau = act.ideal ? cmd : act.step(cmd, dtp);
+      for (int j = 0; j < sub; ++j) {
+        plant_step(tau, t + j * dtp, j == 0 && want_l1);
+        if (j == 0 && want_l1) out.L1[row] = lemma1(Minv, ctrl.Mbar);
+      }
+      tau_mean = tau;
+    } else {
+      tau_sum.setZero();
+      for (int j = 0; j < sub; ++j) {
+        tau = act.step(cmd, dtp);
+        tau_sum += tau;
+        plant_step(tau, t + j * dtp, j == 0 && want_l1);
+        if (j == 0 && want_l1) out.L1[row] = lemma1(Minv, ctrl.Mbar);
+      }
+      tau_mean = tau_sum / sub;
+    }
+    if (!act.ideal) ctrl.applied(tau_mean);
+    if (logged) {
+      Eigen::Map<Vec>(out.TAU + row * nv, nv) = tau_mean;
+      Eigen::Map<Vec>(out.A + row * nv, nv) = (v - v_before) / dtc;
+      ++row;
+    }
+    const double vv = v.squaredNorm(), qq = q.squaredNorm();
+    if (!(vv <= bound2 && qq <= bound2)) {
+      const bool finite = q.allFinite() && v.allFinite();
+      out.status = finite ? 2 : 3;
+      out.step = p + 1;
+      out.time = t + dtc;
+      out.reason = finite ? "above divergence_bound" : "non-finite state";
+      break;
+    }
+  }
+  out.rows = row;
+}
+
+}  // namespace biofish

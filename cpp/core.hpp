@@ -1,0 +1,149 @@
+// The compiled closed-loop core of biofish_pin: the interface seen by the bindings.
+//
+// Only Eigen appears here; Pinocchio stays inside core.cpp, so the binding unit compiles
+// fast and the heavy headers are parsed once.  Every quantity mirrors a Python class of the
+// package, which stays the readable reference (biofish_pin/plant.py, hydro/, control/,
+// simulation.py, integrators.py, actuator.py); the tests compare the two.
+#pragma once
+
+#include <Eigen/Core>
+
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace biofish {
+
+using Vec = Eigen::VectorXd;
+using Mat = Eigen::MatrixXd;
+using Mat4 = Eigen::Matrix4d;
+using Mat6 = Eigen::Matrix<double, 6, 6>;
+using Vec6 = Eigen::Matrix<double, 6, 1>;
+using Vec3 = Eigen::Vector3d;
+
+enum JointType { EULER_ROOT = 0, FREE_FLYER = 1, REVOLUTE_X = 2, REVOLUTE_Y = 3, REVOLUTE_Z = 4 };
+
+struct JointSpec {
+  int type = REVOLUTE_Z;
+  int parent = 0;
+  Mat4 placement = Mat4::Identity();  // parent joint -> this joint [m]
+  double mass = 0.0;                  // [kg]
+  Vec3 lever = Vec3::Zero();          // centre of mass in the joint frame [m]
+  Eigen::Matrix3d inertia = Eigen::Matrix3d::Zero();  // about the centre of mass [kg m^2]
+};
+
+struct FrameSpec {
+  int parent = 0;                     // joint
+  Mat4 placement = Mat4::Identity();  // joint -> frame
+};
+
+struct LinkSpec {
+  FrameSpec frame;  // the link's centre-of-buoyancy frame
+  double volume = 0.0;
+  Mat6 added_mass = Mat6::Zero();
+  Vec6 linear_damping = Vec6::Zero();     // already multiplied by the model's on/off flags
+  Vec6 quadratic_damping = Vec6::Zero();
+};
+
+// The built-in force models of biofish_pin.hydro, as numbers.
+struct WaterSpec {
+  bool present = false;
+  bool restoring = false, added_mass = false, damping = false, lighthill = false;
+  bool froude_krylov = false, disturbance = false;
+  double density = 1000.0;
+  std::vector<LinkSpec> links;
+  FrameSpec fin;
+  double fin_m = 0.0, fin_mL = 0.0;  // Lighthill virtual mass per length [kg/m] and times L_f [kg]
+  int disturbance_state = 0;          // 0: position, 1: velocity
+  double k1 = 0.3, k2 = 0.3, k3 = 0.3, omega = 0.3;
+  // current: mean + amp sin(current_omega t), world frame [m/s]
+  Vec3 current_mean = Vec3::Zero(), current_amp = Vec3::Zero();
+  double current_omega = 0.0;
+  // test hook: a deliberately broken term (0: none), so the tests can show they catch it
+  // 1 added-mass Coriolis sign, 2 quadratic damping, 3 Lighthill w omega x n, 4 buoyancy,
+  // 5 Froude-Krylov frame, 6 disturbance sign(x), 7 fin virtual mass
+  int broken_term = 0;
+};
+
+struct PlantSpec {
+  std::vector<JointSpec> joints;  // joints 1..njoints-1
+  Vec3 gravity = Vec3(0.0, 0.0, -9.81);
+  WaterSpec water;
+};
+
+// Immutable model (Pinocchio model + force-model coefficients) and a per-thread workspace.
+class PlantModel;
+class PlantWorkspace;
+
+std::shared_ptr<const PlantModel> make_plant(const PlantSpec& spec);
+std::shared_ptr<PlantWorkspace> make_workspace(const PlantModel& plant);
+int plant_nq(const PlantModel& plant);
+int plant_nv(const PlantModel& plant);
+
+// Per-member changes of the water (batch axis): current and disturbance scale.
+struct WaterOverride {
+  bool set = false;
+  Vec3 current_mean = Vec3::Zero(), current_amp = Vec3::Zero();
+  double current_omega = 0.0;
+  double disturbance_scale = 1.0;
+};
+void set_override(PlantWorkspace& ws, const WaterOverride& o);
+
+Vec forward_dynamics(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const Vec& v,
+                     const Vec& tau, double t);
+Mat mass_matrix(const PlantModel& p, PlantWorkspace& ws, const Vec& q);
+Vec bias(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const Vec& v, double t);
+
+struct ActuatorSpec {
+  Vec limits;              // inf: none
+  Vec rate_limit;          // inf: none
+  double time_constant = 0.0;  // <= 0: no lag
+};
+
+enum ControllerKind { TDE = 0, CTC_PD = 1, PD = 2 };
+
+struct ControllerSpec {
+  int kind = TDE;
+  Vec kp, kd;  // TDE: K_P, K_D; CTC-PD: K_p, K_v; PD: K_p, K_d
+  double dt = 1e-3;
+  int delay_steps = 1;
+  int estimator = 0;    // 0: velocity, 1: position
+  double alpha = 1.0;   // low-pass coefficient (1: none)
+  int inertia_mode = 0; // 0: nominal plant, 1: constant matrix
+  Mat inertia;          // constant M-bar
+  std::shared_ptr<const PlantModel> nominal;
+  // precomputed measurement noise, one row per control step (or empty)
+  const double* noise_q = nullptr;
+  const double* noise_v = nullptr;
+};
+
+struct RunSpec {
+  int integrator = 0;  // 0: semi-implicit Euler, 1: RKMK4
+  int substeps = 1;
+  double dt_control = 1e-3;
+  long n_steps = 1;
+  long log_every = 1;
+  long lemma_every = 0;  // 0: no Lemma-1 log
+  double divergence_bound = 1e3;
+  double t0 = 0.0;
+  const double* q_ref = nullptr;  // (n_steps, nq) row-major
+  const double* v_ref = nullptr;  // (n_steps, nv)
+  const double* a_ref = nullptr;  // (n_steps, nv)
+};
+
+struct RunOut {
+  double *Q = nullptr, *V = nullptr, *A = nullptr, *TAU = nullptr, *TAUC = nullptr;
+  double* L1 = nullptr;
+  long rows = 0;       // rows written
+  int status = 0;      // 0: finished, 1: non-finite tau, 2: above the bound, 3: non-finite state
+  long step = 0;       // control step of the divergence
+  double time = 0.0;   // its time [s]
+  std::string reason;
+};
+
+// One closed loop; the output arrays are preallocated by the caller (rows x width, row-major).
+void simulate(const PlantModel& plant, const ControllerSpec& ctrl, const ActuatorSpec& act,
+              const RunSpec& run, const Vec& q0, const Vec& v0, const WaterOverride& water,
+              RunOut& out);
+
+}  // namespace biofish

@@ -1,0 +1,303 @@
+"""The compiled core against its readable Python reference, the batch axis, and the backend seam."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import biofish_pin as bf
+from biofish_pin import compiled, hydro
+from biofish_pin.actuator import Actuator
+from biofish_pin.control import ComputedTorquePD, PDController, TDEController
+from biofish_pin.exceptions import BackendError
+from biofish_pin.plant import Plant
+from biofish_pin.reference import PaperReference
+from biofish_pin.scenario import PaperScenario, build
+from biofish_pin.simulation import Simulator
+
+from .conftest import random_state
+
+pytestmark = pytest.mark.skipif(not compiled.available(), reason="compiled core not built")
+
+Q0_PAPER = np.array([0.05, 0.4, 0.1, -0.5, -0.1, -0.4])
+MODELS = ("restoring", "added_mass", "damping", "lighthill", "froude_krylov", "disturbance")
+
+
+def _water(params, only=None, disturbance=True):
+    flags = {k: (only is None or k == only) for k in MODELS[:5]}
+    dist = hydro.PaperDisturbance() if (disturbance and only in (None, "disturbance")) else None
+    return hydro.default_water(params, disturbance=dist, **flags)
+
+
+@pytest.mark.parametrize("root", ["euler", "freeflyer"])
+@pytest.mark.parametrize("only", [None, *MODELS])
+def test_plant_acceleration_matches_python(root, only, rng):
+    """Every force model alone and all together, with and without a current: 1e-12 relative."""
+    robot = bf.load(root, length=1.6)
+    params = hydro.load_hydro_params(length=1.6)
+    currents = [
+        None,
+        hydro.SinusoidalCurrent(mean=[0.2, -0.1, 0.05], amplitude=[0.1, 0.05, 0.0], frequency=0.3),
+    ]
+    for current in currents:
+        plant = Plant(robot, _water(params, only), params=params, current=current)
+        cp = compiled.compiled_plant(plant)
+        for _ in range(100):
+            q, v = random_state(robot.model, rng)
+            tau, t = 10.0 * rng.normal(size=8), float(rng.uniform(0, 10))
+            a_py = plant.forward_dynamics(q, v, tau, t)
+            a_c = cp.forward_dynamics(q, v, tau, t)
+            np.testing.assert_allclose(a_c, a_py, rtol=1e-12, atol=1e-12 * np.abs(a_py).max())
+        np.testing.assert_allclose(cp.mass_matrix(q), plant.mass_matrix(q), rtol=1e-13, atol=1e-13)
+
+
+def test_rigid_plant_matches_aba(rng):
+    robot = bf.load("freeflyer")
+    plant = Plant(robot)
+    cp = compiled.compiled_plant(plant)
+    for _ in range(50):
+        q, v = random_state(robot.model, rng)
+        tau = rng.normal(size=8)
+        a = plant.forward_dynamics(q, v, tau)
+        np.testing.assert_allclose(cp.forward_dynamics(q, v, tau, 0.0), a, rtol=1e-11, atol=1e-11)
+
+
+def _fish(root="euler"):
+    p = hydro.load_hydro_params(length=1.6)
+    robot = bf.load(root, length=1.6)
+    plant = Plant(
+        robot,
+        hydro.default_water(p, disturbance=hydro.PaperDisturbance()),
+        current=hydro.UniformCurrent([0.1, 0.0, 0.0]),
+    )
+    nominal = Plant(bf.load(root, 0.8, length=1.6), hydro.default_water(p.scaled(0.8)))
+    return robot, plant, nominal
+
+
+def _controllers(robot, nominal):
+    m = robot.model
+    yield "tde", TDEController(m, kp=18, kd=12, dt=1e-3, inertia=nominal)
+    yield (
+        "tde_L3_noise",
+        TDEController(
+            m,
+            kp=18,
+            kd=12,
+            dt=1e-3,
+            inertia=nominal,
+            delay_steps=3,
+            noise_v=1e-3,
+            noise_q=1e-5,
+            seed=7,
+        ),
+    )
+    yield (
+        "tde_position_filter",
+        TDEController(
+            m,
+            kp=18,
+            kd=12,
+            dt=1e-3,
+            inertia=nominal,
+            estimator="position",
+            filter_time_constant=0.01,
+        ),
+    )
+    yield (
+        "tde_constant",
+        TDEController(
+            m,
+            kp=18,
+            kd=12,
+            dt=1e-3,
+            inertia=nominal.mass_matrix(bf.head_configuration(m, Q0_PAPER)),
+        ),
+    )
+    yield "ctc_pd", ComputedTorquePD(m, kp=20, kv=30, nominal=nominal)
+    yield "pd", PDController(m, kp=[2000.0] * 6 + [50.0] * 2, kd=[800.0] * 6 + [2.0] * 2)
+
+
+@pytest.mark.parametrize("root", ["euler", "freeflyer"])
+@pytest.mark.parametrize(
+    "integrator, dt_plant, actuator",
+    [
+        ("semi_implicit", 1e-3, None),
+        ("semi_implicit", 2.5e-4, "lag"),
+        ("rk4", 5e-4, "saturation"),
+    ],
+)
+def test_closed_loops_match_python(root, integrator, dt_plant, actuator):
+    """TDE (L = 1 and 3, noise, estimators, constant M̄), CTC-PD and PD over 3 s: 1e-10."""
+    robot, plant, nominal = _fish(root)
+    q0 = bf.head_configuration(robot.model, Q0_PAPER)
+    for name, ctrl in _controllers(robot, nominal):
+        # a constant M̄ = M̄(q₀) breaks Lemma 1 along the path and diverges after ≈ 1 s
+        duration = 0.8 if name == "tde_constant" else 3.0
+        act = {
+            None: None,
+            "lag": Actuator(8, time_constant=0.01, rate_limit=5e4),
+            "saturation": Actuator(8, limits=400.0),
+        }[actuator]
+        runs = {}
+        for backend in ("python", "compiled"):
+            sim = Simulator(
+                plant,
+                ctrl,
+                PaperReference(robot.model),
+                dt_control=1e-3,
+                dt_plant=dt_plant,
+                integrator=integrator,
+                actuator=act,
+                backend=backend,
+                log_lemma1=True,
+            )
+            runs[backend] = sim.run(q0, np.zeros(8), duration)
+        py, cc = runs["python"], runs["compiled"]
+        assert cc.info["backend"] == "compiled" and py.info["backend"] == "python"
+        for field in ("q", "v", "tau", "tau_cmd", "a", "error"):
+            x, y = getattr(py, field), getattr(cc, field)
+            scale = max(1.0, np.abs(x).max())
+            np.testing.assert_allclose(y, x, rtol=0, atol=1e-10 * scale, err_msg=f"{name} {field}")
+        if name != "pd":
+            np.testing.assert_allclose(cc.lemma1, py.lemma1, rtol=0, atol=1e-10, err_msg=name)
+
+
+def test_compiled_divergence_keeps_the_partial_result():
+    robot, plant, nominal = _fish()
+    ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
+    q0 = bf.head_configuration(robot.model, Q0_PAPER)
+    errs = {}
+    for backend in ("python", "compiled"):
+        sim = Simulator(
+            plant, ctrl, PaperReference(robot.model), dt_control=1e-3, backend=backend,
+            divergence_bound=0.9,
+        )  # fmt: skip
+        with pytest.raises(bf.SimulationDiverged) as exc:
+            sim.run(q0, np.zeros(8), 5.0)
+        errs[backend] = exc.value
+    py, cc = errs["python"], errs["compiled"]
+    assert (py.step, py.reason) == (cc.step, cc.reason) and py.time == pytest.approx(cc.time)
+    np.testing.assert_allclose(cc.result.q, py.result.q, atol=1e-10)
+
+
+def _batch_sim():
+    setup = build(PaperScenario(duration=1.0))
+    return setup, setup.simulator("tde", backend="compiled")
+
+
+def test_batch_members_equal_single_runs_bitwise():
+    """Member i of a batch is the single run with the same settings, bit for bit; threads 1 = 2."""
+    setup, sim = _batch_sim()
+    model = setup.robot.model
+    rng = np.random.default_rng(3)
+    members = []
+    for i in range(5):
+        q0 = setup.q0.copy()
+        q0[:6] += 0.05 * rng.normal(size=6)
+        ctrl = TDEController(
+            model, kp=18 + i, kd=12, dt=1e-3, inertia=setup.nominal, delay_steps=1 + i % 2,
+            noise_v=1e-3 * (i % 2), seed=i,
+        )  # fmt: skip
+        members.append(compiled.BatchMember(q0, setup.v0, controller=ctrl))
+    one = compiled.simulate_batch(sim, members, 1.0, threads=1)
+    two = compiled.simulate_batch(sim, members, 1.0, threads=2)
+    assert one.status == two.status == ["finished"] * 5
+    for i, m in enumerate(members):
+        single = Simulator(
+            setup.plant, m.controller, setup.reference, dt_control=1e-3, dt_plant=2.5e-4,
+            actuator=setup.actuator, backend="compiled",
+        ).run(m.q0, m.v0, 1.0)  # fmt: skip
+        for name in ("q", "v", "tau", "lemma1"):
+            np.testing.assert_array_equal(getattr(one.results[i], name), getattr(single, name))
+            np.testing.assert_array_equal(
+                getattr(one.results[i], name), getattr(two.results[i], name)
+            )
+    assert one.stacked("q").shape == (5, 1001, 8)
+
+
+def test_batch_with_a_diverging_member_finishes_the_others():
+    setup, sim = _batch_sim()
+    model = setup.robot.model
+    bad = TDEController(
+        model, kp=18, kd=12, dt=1e-3, inertia=3.0 * setup.nominal.mass_matrix(setup.q0)
+    )
+    members = [
+        compiled.BatchMember(setup.q0, setup.v0),
+        compiled.BatchMember(setup.q0, setup.v0, controller=bad),
+        compiled.BatchMember(setup.q0, setup.v0, current=[0.3, 0.0, 0.0], disturbance_scale=2.0),
+    ]
+    res = compiled.simulate_batch(sim, members, 1.0, threads=2)
+    assert res.status == ["finished", "diverged", "finished"]
+    assert 0 < res.divergence_time[1] < 1.0 and res.reason[1]
+    assert len(res.results[1].t) < len(res.results[0].t)
+    assert not np.allclose(res.results[2].q, res.results[0].q)  # the current and disturbance act
+
+
+class _MyWater(hydro.ForceModel):
+    def force(self, ctx, t):
+        return np.zeros(ctx.model.nv)
+
+    def scaled(self, s):
+        return self
+
+
+def test_backend_seam():
+    """A user's own force model or controller runs on Python; asking for compiled names it."""
+    robot, plant, nominal = _fish()
+    params = hydro.load_hydro_params(length=1.6)
+    mine = Plant(robot, hydro.default_water(params) + _MyWater(), params=params)
+    ref = PaperReference(robot.model)
+    ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
+    assert not Simulator(mine, ctrl, ref, dt_control=1e-3).uses_compiled()
+    with pytest.raises(BackendError, match="_MyWater"):
+        Simulator(mine, ctrl, ref, dt_control=1e-3, backend="compiled")
+
+    class MyTDE(TDEController):
+        pass
+
+    sub = MyTDE(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
+    with pytest.raises(BackendError, match="MyTDE"):
+        Simulator(plant, sub, ref, dt_control=1e-3, backend="compiled")
+    callable_inertia = TDEController(
+        robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal.mass_matrix
+    )
+    with pytest.raises(BackendError, match="callable"):
+        Simulator(plant, callable_inertia, ref, dt_control=1e-3, backend="compiled")
+    with pytest.raises(bf.InvalidParameterError, match="backend"):
+        Simulator(plant, ctrl, ref, dt_control=1e-3, backend="gpu")
+    assert Simulator(plant, ctrl, ref, dt_control=1e-3).uses_compiled()
+
+
+def test_bad_input_gets_the_same_typed_errors_on_both_backends():
+    robot, plant, nominal = _fish()
+    ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
+    q0 = bf.head_configuration(robot.model, Q0_PAPER)
+    for backend in ("python", "compiled"):
+        sim = Simulator(plant, ctrl, PaperReference(robot.model), dt_control=1e-3, backend=backend)
+        with pytest.raises(bf.DimensionError, match="q0"):
+            sim.run(q0[:3], np.zeros(8), 0.1)
+        with pytest.raises(bf.InvalidParameterError, match="t0"):
+            sim.run(q0, np.zeros(8), 0.1, t0=float("nan"))
+        with pytest.raises(bf.InvalidParameterError, match="log_every"):
+            sim.run(q0, np.zeros(8), 7 * 86400.0)
+
+
+@pytest.mark.parametrize("term", sorted(compiled.BROKEN_TERMS))
+def test_a_broken_compiled_term_fails_the_comparison(term, rng):
+    """Each deliberately broken compiled term is caught by the plant comparison above."""
+    robot = bf.load("freeflyer", length=1.6)
+    params = hydro.load_hydro_params(length=1.6)
+    plant = Plant(
+        robot,
+        _water(params),
+        current=hydro.SinusoidalCurrent(mean=[0.2, -0.1, 0.05], amplitude=[0.1, 0.05, 0.0]),
+    )
+    broken = compiled.compiled_plant(plant, broken_term=term)
+    worst = 0.0
+    for _ in range(20):
+        q, v = random_state(robot.model, rng)
+        tau, t = 10.0 * rng.normal(size=8), float(rng.uniform(0, 10))
+        a_py = plant.forward_dynamics(q, v, tau, t)
+        gap = np.abs(broken.forward_dynamics(q, v, tau, t) - a_py).max() / np.abs(a_py).max()
+        worst = max(worst, gap)
+    assert worst > 1e-9, f"breaking {compiled.BROKEN_TERMS[term]} went unnoticed ({worst:.1e})"
