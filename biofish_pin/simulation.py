@@ -9,6 +9,16 @@ state :math:`(q_p, v_p)` and returns :math:`\tau_p`, held constant
 control step ``p``).  A run whose state becomes non-finite or exceeds
 ``divergence_bound`` raises :class:`~biofish_pin.exceptions.SimulationDiverged`
 with the partial result attached.
+
+The torque that reaches the plant is owned by an
+:class:`~biofish_pin.actuator.Actuator` (saturation, rate limit, bandwidth); the
+controller is told the torque actually applied (mean over the control period).
+Long runs can log every ``log_every``-th control step; the log's size is
+estimated before the run and a run whose log would not fit is refused.
+
+``backend="auto"`` (the default) hands the checked run to the compiled core
+(:mod:`biofish_pin.compiled`) when every part of it has a compiled form; the loop
+below is the readable reference it is tested against (``backend="python"``).
 """
 
 from __future__ import annotations

@@ -16,15 +16,17 @@
 #include <pinocchio/multibody/model.hpp>
 
 #include <Eigen/Cholesky>
-#include <Eigen/SVD>
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
 
 #include <cmath>
 #include <limits>
+#include <stdexcept>
 
 namespace biofish {
 
 namespace pin = pinocchio;
-using Mat6X = Eigen::Matrix<double, 6, Eigen::Dynamic>;
+using Mat6X = Eigen::Matrix<double, 6, Eigen::Dynamic, 0, 6, MAX_DOF>;
 
 static pin::SE3 to_se3(const Mat4& T) {
   return pin::SE3(T.topLeftCorner<3, 3>(), T.topRightCorner<3, 1>());
@@ -82,6 +84,9 @@ class PlantWorkspace {
 
 std::shared_ptr<const PlantModel> make_plant(const PlantSpec& spec) {
   auto p = std::make_shared<PlantModel>();
+  int nv = 0;
+  for (const JointSpec& js : spec.joints) nv += js.type == EULER_ROOT || js.type == FREE_FLYER ? 6 : 1;
+  if (nv + 1 > MAX_DOF) throw std::invalid_argument("the compiled core handles at most 31 DOF");
   pin::Model& m = p->model;
   for (std::size_t i = 0; i < spec.joints.size(); ++i) {
     const JointSpec& js = spec.joints[i];
@@ -191,8 +196,8 @@ static void frame_jacobians(const PlantModel& p, PlantWorkspace& ws) {
 static bool fluid_update(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const Vec& v,
                          double t) {
   const pin::Model& m = p.model;
+  // data.J comes from crba (WORLD convention) at the same q, just before: no second pass
   pin::forwardKinematics(m, ws.data, q, v, ws.a0);
-  pin::computeJointJacobians(m, ws.data);
   frame_jacobians(p, ws);
   Vec3 uw, duw;
   current_at(ws, t, uw, duw);
@@ -320,7 +325,7 @@ static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, c
 static Vec assemble(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const Vec& v,
                     double t) {
   const pin::Model& m = p.model;
-  pin::crba(m, ws.data, q);
+  pin::crba(m, ws.data, q, pin::Convention::WORLD);  // also fills oMi and the joint Jacobians
   ws.data.M.triangularView<Eigen::StrictlyLower>() =
       ws.data.M.transpose().triangularView<Eigen::StrictlyLower>();
   Vec b = pin::nonLinearEffects(m, ws.data, q, v);
@@ -344,11 +349,10 @@ Vec forward_dynamics(const PlantModel& p, PlantWorkspace& ws, const Vec& q, cons
 
 Mat mass_matrix(const PlantModel& p, PlantWorkspace& ws, const Vec& q) {
   const pin::Model& m = p.model;
-  pin::crba(m, ws.data, q);
+  pin::crba(m, ws.data, q, pin::Convention::WORLD);  // also fills oMi and the joint Jacobians
   ws.data.M.triangularView<Eigen::StrictlyLower>() =
       ws.data.M.transpose().triangularView<Eigen::StrictlyLower>();
   if (p.water.present) {
-    pin::computeJointJacobians(m, ws.data, q);
     frame_jacobians(p, ws);
     fluid_mass(p, ws);
     ws.data.M += ws.Mf;
@@ -506,12 +510,24 @@ struct ControllerState {
 
 // ---------------------------------------------------------------- the closed loop (simulation.py)
 
+// ||M^-1 Mbar - I||_2 as the square root of the largest eigenvalue of X^T X: the same number
+// as an SVD's largest singular value to rounding, at a third of the cost (measured).
 static double lemma1(const Mat& Minv, const Mat& Mbar) {
+  if (Minv.rows() == 8) {  // the fish: fixed-size 8x8 arithmetic (unrolled by Eigen)
+    using M8 = Eigen::Matrix<double, 8, 8>;
+    M8 X = Minv * Mbar;
+    X.diagonal().array() -= 1.0;
+    if (!X.allFinite()) return std::numeric_limits<double>::quiet_NaN();
+    const M8 XtX = X.transpose() * X;
+    Eigen::SelfAdjointEigenSolver<M8> es(XtX, Eigen::EigenvaluesOnly);
+    return std::sqrt(std::max(0.0, es.eigenvalues().maxCoeff()));
+  }
   Mat X = Minv * Mbar;
   X.diagonal().array() -= 1.0;
   if (!X.allFinite()) return std::numeric_limits<double>::quiet_NaN();
-  Eigen::JacobiSVD<Mat> svd(X);
-  return svd.singularValues()(0);
+  const Mat XtX = X.transpose() * X;
+  Eigen::SelfAdjointEigenSolver<Mat> es(XtX, Eigen::EigenvaluesOnly);
+  return std::sqrt(std::max(0.0, es.eigenvalues().maxCoeff()));
 }
 
 void simulate(const PlantModel& plant, const ControllerSpec& cspec, const ActuatorSpec& aspec,

@@ -14,8 +14,11 @@
 
 namespace biofish {
 
-using Vec = Eigen::VectorXd;
-using Mat = Eigen::MatrixXd;
+// Vectors and matrices of at most MAX_DOF entries per side live on the stack: a closed-loop
+// step makes no heap allocation (measured: they were a quarter of the step).
+constexpr int MAX_DOF = 32;
+using Vec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, MAX_DOF, 1>;
+using Mat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, MAX_DOF, MAX_DOF>;
 using Mat4 = Eigen::Matrix4d;
 using Mat6 = Eigen::Matrix<double, 6, 6>;
 using Vec6 = Eigen::Matrix<double, 6, 1>;

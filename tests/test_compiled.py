@@ -301,3 +301,35 @@ def test_a_broken_compiled_term_fails_the_comparison(term, rng):
         gap = np.abs(broken.forward_dynamics(q, v, tau, t) - a_py).max() / np.abs(a_py).max()
         worst = max(worst, gap)
     assert worst > 1e-9, f"breaking {compiled.BROKEN_TERMS[term]} went unnoticed ({worst:.1e})"
+
+
+@pytest.mark.slow
+def test_table_iii_is_the_same_on_both_backends(tmp_path):
+    """`biofish reproduce --backend python` and `--backend compiled` agree to 8 significant digits."""
+    import json
+
+    from biofish_pin.cli import main
+
+    tables = {}
+    for backend in ("python", "compiled"):
+        out = tmp_path / backend
+        argv = ["reproduce", "--out", str(out), "--duration", "6", "--backend", backend]
+        assert main([*argv, "--workers", "2", "--json"]) == 0
+        tables[backend] = json.loads((out / "summary.json").read_text())
+        assert f"backend: {backend}" in "\n".join(tables[backend]["notes"])
+
+    def numbers(d, path=""):
+        if isinstance(d, dict):
+            for k, v in d.items():
+                if k not in ("notes", "scenario", "divergence"):
+                    yield from numbers(v, f"{path}.{k}")
+        elif isinstance(d, list):
+            for i, v in enumerate(d):
+                yield from numbers(v, f"{path}[{i}]")
+        elif isinstance(d, (int, float)) and not isinstance(d, bool):
+            yield path, float(d)
+
+    py, cc = dict(numbers(tables["python"])), dict(numbers(tables["compiled"]))
+    assert py.keys() == cc.keys() and len(py) > 40
+    for key, x in py.items():
+        assert cc[key] == pytest.approx(x, rel=1e-8, abs=1e-12), key
