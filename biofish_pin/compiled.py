@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import weakref
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -369,7 +370,11 @@ def _run_dict(sim: Simulator, lay: _Layout, t0: float) -> dict:
         "dt_control": sim.dt_control,
         "n_steps": lay.n,
         "log_every": sim.log_every,
-        "lemma_every": 1 if sim.log_lemma1 and not isinstance(sim.controller, PDController) else 0,
+        "lemma_every": (
+            sim.lemma1_every
+            if sim.log_lemma1 and not isinstance(sim.controller, PDController)
+            else 0
+        ),
         "divergence_bound": sim.divergence_bound,
         "t0": t0,
         "q_ref": lay.refs[0],
@@ -507,6 +512,8 @@ def simulate_batch(
     *,
     t0: float = 0.0,
     threads: int = 2,
+    reduce: Callable[[SimulationResult], Any] | None = None,
+    chunk: int = 64,
 ) -> BatchResult:
     """Run B closed loops of ``sim``'s plant and reference over ``threads`` worker threads.
 
@@ -514,10 +521,30 @@ def simulate_batch(
     delay, noise seed), the current and the disturbance scale.  One diverging member
     never stops the others: its status says so, with its partial result.
 
+    Args:
+        reduce: keep ``reduce(result)`` instead of each member's full result (e.g.
+            ``biofish_pin.metrics.summarize``); members then run ``chunk`` at a time and
+            each chunk's logs are dropped once reduced, so a batch of any size needs the
+            memory of one chunk.  ``sim.log_every`` decimates the logs as well.
+
     Raises:
         BackendError: a part of the run has no compiled form.
         InvalidParameterError: bad members or thread count (checked before running).
     """
+    if reduce is not None:
+        if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
+            raise InvalidParameterError("chunk", chunk, "an integer >= 1")
+        kept: list = []
+        status: list[str] = []
+        reasons: list[str] = []
+        chunks: list[np.ndarray] = []
+        for i in range(0, len(members), chunk):
+            part = simulate_batch(sim, members[i : i + chunk], duration, t0=t0, threads=threads)
+            kept += [reduce(r) for r in part.results]  # the chunk's logs are dropped here
+            status += part.status
+            reasons += part.reason
+            chunks.append(part.divergence_time)
+        return BatchResult(kept, status, np.concatenate(chunks), reasons)
     from ._validation import as_vector, check_finite, check_positive
 
     if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:

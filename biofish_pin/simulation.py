@@ -194,7 +194,9 @@ class Simulator:
         saturation: shortcut for ``Actuator(nv, limits=saturation)`` [N, N·m] (not with
             ``actuator``).
         divergence_bound: stop when the Euclidean norm of ``q`` or of ``v`` exceeds this.
-        log_lemma1: log the Lemma-1 margin each step (default: for TDE controllers).
+        log_lemma1: log the Lemma-1 margin (default: for TDE controllers).
+        lemma1_every: log it at every ``lemma1_every``-th control step (default 1: every
+            step; other steps hold NaN). Each margin costs an 8×8 inverse and eigen-solve.
         log_every: keep every ``log_every``-th control step in the result (default 1).
         max_log_bytes: refuse runs whose log would exceed this size [bytes].
         backend: ``"auto"`` (default: the compiled core when every part of the run has a
@@ -218,6 +220,7 @@ class Simulator:
         log_every: int = 1,
         max_log_bytes: float = MAX_LOG_BYTES,
         backend: str = "auto",
+        lemma1_every: int = 1,
     ) -> None:
         if not isinstance(plant, Plant):
             raise InvalidParameterError("plant", type(plant).__name__, "a biofish_pin.Plant")
@@ -274,6 +277,13 @@ class Simulator:
         if log_every < 1:
             raise InvalidParameterError("log_every", log_every, "an integer >= 1")
         self.log_every = int(log_every)
+        if (
+            isinstance(lemma1_every, bool)
+            or not isinstance(lemma1_every, (int, np.integer))
+            or lemma1_every < 1
+        ):
+            raise InvalidParameterError("lemma1_every", lemma1_every, "an integer >= 1")
+        self.lemma1_every = int(lemma1_every)
         self.max_log_bytes = check_positive("max_log_bytes", max_log_bytes)
         self.log_lemma1 = (
             isinstance(controller, TDEController) if log_lemma1 is None else bool(log_lemma1)
@@ -364,6 +374,7 @@ class Simulator:
         cached_mass = self.integrator == "semi_implicit" and plant.water is not None
         step, f, dtp, sub = self._step, plant.dynamics, self.dt_plant, self.substeps
         dtc, bound, log1 = self.dt_control, self.divergence_bound, self.log_lemma1
+        l1_every = self.lemma1_every
         ideal, dynamic = act.ideal, act.dynamic
         bound2 = bound * bound
         if progress is None:
@@ -433,22 +444,23 @@ class Simulator:
                     raise diverged(t, p, why, row)
                 if logged:
                     Q[row], V[row], TAUC[row] = q, v, tau_cmd
+                l1 = log1 and p % l1_every == 0
                 if p == n - 1:
                     tau = act.step(tau_cmd, dtp) if not ideal else tau_cmd
                     if logged:
                         TAU[row] = tau
-                        if log1 and ctrl.last_inertia is not None:
+                        if l1 and ctrl.last_inertia is not None:
                             L1[row] = lemma1_margin(plant.mass_matrix(q), ctrl.last_inertia)
                         row += 1
                     break
-                if logged and log1 and not cached_mass and ctrl.last_inertia is not None:
+                if logged and l1 and not cached_mass and ctrl.last_inertia is not None:
                     L1[row] = lemma1_margin(plant.mass_matrix(q), ctrl.last_inertia)
                 ts = t
                 if ideal or not dynamic:
                     tau = tau_cmd if ideal else act.step(tau_cmd, dtp)
                     for j in range(sub):
                         q, v, _ = step(model, f, q, v, tau, ts, dtp)
-                        if j == 0 and logged and log1 and cached_mass:
+                        if j == 0 and logged and l1 and cached_mass:
                             self._log_margin(lemma_log, row, ctrl)
                         ts = t + (j + 1) * dtp
                     tau_mean = tau
@@ -458,7 +470,7 @@ class Simulator:
                         tau = act.step(tau_cmd, dtp)
                         tau_sum += tau
                         q, v, _ = step(model, f, q, v, tau, ts, dtp)
-                        if j == 0 and logged and log1 and cached_mass:
+                        if j == 0 and logged and l1 and cached_mass:
                             self._log_margin(lemma_log, row, ctrl)
                         ts = t + (j + 1) * dtp
                     tau_mean = tau_sum / sub

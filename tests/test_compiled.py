@@ -333,3 +333,30 @@ def test_table_iii_is_the_same_on_both_backends(tmp_path):
     assert py.keys() == cc.keys() and len(py) > 40
     for key, x in py.items():
         assert cc[key] == pytest.approx(x, rel=1e-8, abs=1e-12), key
+
+
+def test_lemma1_interval_on_both_backends():
+    """`lemma1_every=k` logs the margin at every k-th step (NaN between), the same on both."""
+    setup = build(PaperScenario(duration=1.0))
+    runs = {}
+    for backend in ("python", "compiled"):
+        sim = setup.simulator("tde", backend=backend, lemma1_every=10)
+        runs[backend] = sim.run(setup.q0, setup.v0, 0.2)
+    for r in runs.values():
+        assert np.isfinite(r.lemma1[::10]).all() and np.isnan(r.lemma1[1::10]).all()
+    np.testing.assert_allclose(runs["compiled"].lemma1, runs["python"].lemma1, atol=1e-12)
+    with pytest.raises(bf.InvalidParameterError, match="lemma1_every"):
+        setup.simulator("tde", lemma1_every=0)
+
+
+def test_batch_reduced_to_metrics():
+    """`reduce=` keeps one summary per member and runs in chunks (bounded memory)."""
+    from biofish_pin import metrics
+
+    setup, sim = _batch_sim()
+    members = [compiled.BatchMember(setup.q0, setup.v0) for _ in range(5)]
+    full = compiled.simulate_batch(sim, members, 1.0)
+    red = compiled.simulate_batch(sim, members, 1.0, reduce=metrics.summarize, chunk=2)
+    assert red.status == full.status and len(red.results) == 5
+    for r, s in zip(full.results, red.results, strict=True):
+        assert s == metrics.summarize(r)
