@@ -14,6 +14,8 @@ link :math:`k`), so it is factorised in place with Pinocchio's sparse
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
@@ -93,6 +95,19 @@ class Plant:
             else:
                 centers = np.array([p.center for p in params.links])
                 self.ctx = FluidContext(self.model, centers, current, frames=water.frames)
+
+    def create_data(self) -> Plant:
+        """A plant with this one's model and force models and a workspace of its own.
+
+        Pinocchio's model/data split: the model, its hydrodynamic frames and every
+        force model's coefficients are shared; the Pinocchio data and the fluid
+        kinematics cache are new, so B workspaces of one model can be evaluated
+        independently (the compiled core does the same in C++).
+        """
+        other = copy.copy(self)
+        other.data = self.model.createData()
+        other.ctx = None if self.ctx is None else self.ctx.create_data()
+        return other
 
     @property
     def fluid(self) -> FluidContext:

@@ -182,3 +182,24 @@ def test_nominal_model_does_not_know_the_current():
     still = bf.build_scenario(bf.PaperScenario(duration=1.0))
     np.testing.assert_allclose(setup.nominal.bias(q, v, 0.0), still.nominal.bias(q, v, 0.0))
     assert not np.allclose(setup.plant.bias(q, v, 0.0), still.plant.bias(q, v, 0.0))
+
+
+def test_workspaces_share_one_model(rng):
+    """Plant.create_data(): the model and force models shared, the workspaces independent."""
+    robot = bf.load("freeflyer")
+    params = hydro.load_hydro_params()
+    plant = Plant(
+        robot,
+        hydro.default_water(params, disturbance=hydro.PaperDisturbance()),
+        current=hydro.SinusoidalCurrent(mean=[0.1, 0, 0], amplitude=[0.05, 0.02, 0]),
+    )
+    other = plant.create_data()
+    assert other.model is plant.model and other.water is plant.water
+    assert other.fluid.model is plant.fluid.model and other.fluid.current is plant.fluid.current
+    assert other.data is not plant.data and other.fluid.data is not plant.fluid.data
+    states = [(*random_state(robot.model, rng), rng.normal(size=8)) for _ in range(4)]
+    expected = [plant.forward_dynamics(q, v, tau, 0.3) for q, v, tau in states]
+    for _ in range(2):  # interleaved: neither workspace disturbs the other
+        for k, (q, v, tau) in enumerate(states):
+            ws = plant if k % 2 else other
+            np.testing.assert_array_equal(ws.forward_dynamics(q, v, tau, 0.3), expected[k])

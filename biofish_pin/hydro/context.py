@@ -25,6 +25,8 @@ with :meth:`FluidContext.generalized`, and to Pinocchio ``fext`` (one
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pinocchio as pin
 
@@ -82,6 +84,11 @@ class FluidContext:
             if not model.existFrame(name):
                 raise InvalidParameterError("frame", name, "a frame of the model")
             self.frame_ids[name] = model.getFrameId(name)
+        self._allocate()
+
+    def _allocate(self) -> None:
+        """The per-evaluation workspace: Pinocchio data and every cached array."""
+        model = self.model
         self.data = model.createData()
         nv = model.nv
         self.J = np.zeros((self.n_links, 6, nv))
@@ -105,6 +112,13 @@ class FluidContext:
         self.t = 0.0
         self._key_full: tuple[bytes, bytes, float] | None = None  # (q, v, t) of the last update
         self._key_q: bytes | None = None  # q of the last Jacobian update
+
+    def create_data(self) -> FluidContext:
+        """A context sharing this one's model (with its frames) and current, with its own
+        workspace: Pinocchio's model/data split, so several workspaces share one model."""
+        other = copy.copy(self)
+        other._allocate()
+        return other
 
     def compatible_with(self, model: pin.Model) -> bool:
         """True when ``model`` has this context's kinematics (same joints and placements)."""
