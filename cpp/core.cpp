@@ -510,24 +510,26 @@ struct ControllerState {
 
 // ---------------------------------------------------------------- the closed loop (simulation.py)
 
-// ||M^-1 Mbar - I||_2 as the square root of the largest eigenvalue of X^T X: the same number
-// as an SVD's largest singular value to rounding, at a third of the cost (measured).
+// ||X||_2 as the square root of the largest eigenvalue of X^T X: the same number as an
+// SVD's largest singular value to rounding, at a fraction of the cost (measured).
+template <typename M>
+static double spectral_norm(const M& X) {
+  if (!X.allFinite()) return std::numeric_limits<double>::quiet_NaN();
+  const M XtX = X.transpose() * X;
+  Eigen::SelfAdjointEigenSolver<M> es(XtX, Eigen::EigenvaluesOnly);
+  return std::sqrt(std::max(0.0, es.eigenvalues().maxCoeff()));
+}
+
+// Lemma 1's margin ||M^-1 Mbar - I||_2 (control/lemma.py)
 static double lemma1(const Mat& Minv, const Mat& Mbar) {
   if (Minv.rows() == 8) {  // the fish: fixed-size 8x8 arithmetic (unrolled by Eigen)
-    using M8 = Eigen::Matrix<double, 8, 8>;
-    M8 X = Minv * Mbar;
+    Eigen::Matrix<double, 8, 8> X = Minv * Mbar;
     X.diagonal().array() -= 1.0;
-    if (!X.allFinite()) return std::numeric_limits<double>::quiet_NaN();
-    const M8 XtX = X.transpose() * X;
-    Eigen::SelfAdjointEigenSolver<M8> es(XtX, Eigen::EigenvaluesOnly);
-    return std::sqrt(std::max(0.0, es.eigenvalues().maxCoeff()));
+    return spectral_norm(X);
   }
   Mat X = Minv * Mbar;
   X.diagonal().array() -= 1.0;
-  if (!X.allFinite()) return std::numeric_limits<double>::quiet_NaN();
-  const Mat XtX = X.transpose() * X;
-  Eigen::SelfAdjointEigenSolver<Mat> es(XtX, Eigen::EigenvaluesOnly);
-  return std::sqrt(std::max(0.0, es.eigenvalues().maxCoeff()));
+  return spectral_norm(X);
 }
 
 void simulate(const PlantModel& plant, const ControllerSpec& cspec, const ActuatorSpec& aspec,
