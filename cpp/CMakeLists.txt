@@ -26,7 +26,12 @@ find_package(pinocchio REQUIRED)
 
 # NOMINSIZE: nanobind defaults to -Os, which makes Pinocchio's algorithms ~6x slower.
 # No -march=native: it changes Eigen's alignment and so the layout of Model/Data.
-nanobind_add_module(_core NOMINSIZE NB_STATIC core.cpp bindings.cpp)
+# BIOFISH_NOSTRIP keeps the symbols, for a `perf` profile of the step (build with -g as well)
+option(BIOFISH_NOSTRIP "keep the extension's symbols (profiling)" OFF)
+if(BIOFISH_NOSTRIP)
+  set(BIOFISH_STRIP NOSTRIP)
+endif()
+nanobind_add_module(_core NOMINSIZE NB_STATIC ${BIOFISH_STRIP} core.cpp bindings.cpp)
 target_include_directories(_core PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")
 target_link_libraries(_core PRIVATE pinocchio::pinocchio_default Eigen3::Eigen)
 target_compile_options(_core PRIVATE -O3 -DNDEBUG)
