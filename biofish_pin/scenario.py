@@ -51,7 +51,6 @@ from .integrators import INTEGRATORS
 from .model import ROOTS, TAIL_JOINTS, TRAILING_EDGE, head_configuration, load
 from .plant import Plant
 from .reference import PaperReference
-from .resources import human_bytes
 from .simulation import SimulationResult, Simulator
 
 #: Version of the scenario definition (bump on any change of a default).
@@ -349,16 +348,7 @@ def _run_detached(args: tuple[PaperScenario, str, int, str]) -> RunOutcome:
 def check_log_size(scenario: PaperScenario, name: str, log_every: int = 1) -> int:
     """The log size of a run [bytes]; raises the simulator's error if it would not fit."""
     sim = build(scenario).simulator(controller_name(name), log_every=log_every)
-    size = sim.log_bytes(scenario.duration)
-    if size > sim.max_log_bytes:
-        need = -(-size * sim.log_every // int(sim.max_log_bytes))
-        raise InvalidParameterError(
-            "duration",
-            scenario.duration,
-            f"a run whose log fits in {human_bytes(sim.max_log_bytes)}; this one needs "
-            f"{human_bytes(size)} at log_every={sim.log_every} (use log_every / --log-every {need} or more)",
-        )
-    return size
+    return sim.check_log(scenario.duration)
 
 
 def run_many(

@@ -316,6 +316,25 @@ class Simulator:
         nq, nv = self.plant.nq, self.plant.nv
         return 8 * rows * (2 * nq + 8 * nv + 2)
 
+    def check_log(self, duration: float) -> int:
+        """The log size of a ``duration`` [s] run [bytes]; refuses one that would not fit.
+
+        Raises:
+            InvalidParameterError: the log exceeds ``max_log_bytes``; the message names the
+                size and the ``log_every`` (``--log-every``) that would fit.
+        """
+        size = self.log_bytes(duration)
+        if size > self.max_log_bytes:
+            need = int(math.ceil(size * self.log_every / self.max_log_bytes))
+            raise InvalidParameterError(
+                "duration",
+                duration,
+                f"a run whose log fits in {human_bytes(self.max_log_bytes)}; this one needs "
+                f"{human_bytes(size)} at log_every={self.log_every} "
+                f"(use log_every / --log-every {need} or more, or raise max_log_bytes)",
+            )
+        return size
+
     def run(
         self,
         q0: ArrayLike,
@@ -345,16 +364,7 @@ class Simulator:
             raise InvalidParameterError(
                 "duration", duration, f"at least one control period ({self.dt_control:g} s)"
             )
-        size = self.log_bytes(duration)
-        if size > self.max_log_bytes:
-            need = int(math.ceil(size * self.log_every / self.max_log_bytes))
-            raise InvalidParameterError(
-                "duration",
-                duration,
-                f"a run whose log fits in {human_bytes(self.max_log_bytes)}; this one needs "
-                f"{human_bytes(size)} at log_every={self.log_every} "
-                f"(use log_every >= {need}, or raise max_log_bytes)",
-            )
+        self.check_log(duration)
         if self.uses_compiled():
             from . import compiled
 
