@@ -310,14 +310,19 @@ def actuator_spec(act: Actuator) -> dict:
     }
 
 
+def check_supported(sim: Simulator) -> None:
+    """Raise :class:`BackendError` naming the first part of ``sim`` without a compiled form."""
+    if _core is None:
+        raise BackendError("the compiled core", f"the extension is not built ({_IMPORT_ERROR})")
+    plant_spec(sim.plant)
+    controller_spec(sim.controller, 1)
+    actuator_spec(sim.actuator)
+
+
 def unsupported(sim: Simulator) -> str | None:
     """Why ``sim`` cannot run compiled (None when it can)."""
-    if _core is None:
-        return f"the extension is not built ({_IMPORT_ERROR})"
     try:
-        plant_spec(sim.plant)
-        controller_spec(sim.controller, 1)
-        actuator_spec(sim.actuator)
+        check_supported(sim)
     except BackendError as err:
         return str(err)
     return None

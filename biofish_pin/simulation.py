@@ -39,7 +39,7 @@ from .actuator import Actuator
 from .control.base import Controller
 from .control.lemma import lemma1_margin, lemma1_margins_from_inverses
 from .control.tde import TDEController
-from .exceptions import BackendError, InvalidParameterError, SimulationDiverged
+from .exceptions import InvalidParameterError, SimulationDiverged
 from .integrators import get_integrator
 from .model import PAPER_ORDER, head_pose, is_euler_root
 from .plant import Plant
@@ -292,9 +292,7 @@ class Simulator:
 
         self.backend = compiled.check_backend(backend)
         if self.backend == "compiled":
-            why = compiled.unsupported(self)
-            if why is not None:
-                raise BackendError(type(controller).__name__, why)
+            compiled.check_supported(self)
 
     def uses_compiled(self) -> bool:
         """True when :meth:`run` will run on the compiled core."""
