@@ -62,6 +62,7 @@ class PlantWorkspace {
     R.assign(n, Eigen::Matrix3d::Identity());
     Jf = Mat6X::Zero(6, nv);
     Mf = Mat::Zero(nv, nv);
+    Mrb = Mat::Zero(nv, nv);
     Q0 = Vec::Zero(nv);
     a0 = Vec::Zero(nv);
     current_mean = p.water.current_mean;
@@ -76,8 +77,9 @@ class PlantWorkspace {
   Mat6X Jf;
   Vec6 vel_f, acc_f, vr_f, dnu_f;
   Eigen::Matrix3d R_f;
-  Mat Mf;
+  Mat Mf, Mrb;  // fluid part and rigid-body part of the mass matrix
   Vec Q0, a0;
+  bool kinematics_ready = false;  // crba, frame Jacobians and M_f done at the next q (simulate)
   Vec3 current_mean, current_amp;
   double current_omega = 0.0, disturbance_scale = 1.0;
 };
@@ -196,9 +198,8 @@ static void frame_jacobians(const PlantModel& p, PlantWorkspace& ws) {
 static bool fluid_update(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const Vec& v,
                          double t) {
   const pin::Model& m = p.model;
-  // data.J comes from crba (WORLD convention) at the same q, just before: no second pass
+  // the frame Jacobians come from kinematics() at the same q, just before
   pin::forwardKinematics(m, ws.data, q, v, ws.a0);
-  frame_jacobians(p, ws);
   Vec3 uw, duw;
   current_at(ws, t, uw, duw);
   const bool still = !(uw.any() || duw.any());
@@ -325,20 +326,33 @@ static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, c
   (void)m;
 }
 
-// data.M := M + M_f (symmetric); returns nle - Q0 (plant.py: _assemble)
-static Vec assemble(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const Vec& v,
-                    double t) {
+// The configuration-only part of a plant evaluation: data.M := M_rb + M_f (symmetric), with
+// M_rb kept in ws.Mrb and the link frame Jacobians in ws.J (plant.py: _assemble, first half).
+static void kinematics(const PlantModel& p, PlantWorkspace& ws, const Vec& q) {
   const pin::Model& m = p.model;
   pin::crba(m, ws.data, q, pin::Convention::WORLD);  // also fills oMi and the joint Jacobians
   ws.data.M.triangularView<Eigen::StrictlyLower>() =
       ws.data.M.transpose().triangularView<Eigen::StrictlyLower>();
+  if (p.water.present) {
+    ws.Mrb = ws.data.M;
+    frame_jacobians(p, ws);  // data.J from crba (WORLD convention): no second pass
+    fluid_mass(p, ws);
+    ws.data.M += ws.Mf;
+  }
+}
+
+// data.M := M + M_f; returns nle - Q0 (plant.py: _assemble).  The configuration part is
+// skipped when simulate() has done it at this q already (ws.kinematics_ready).
+static Vec assemble(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const Vec& v,
+                    double t) {
+  const pin::Model& m = p.model;
+  if (!ws.kinematics_ready) kinematics(p, ws, q);
+  ws.kinematics_ready = false;
   Vec b = pin::nonLinearEffects(m, ws.data, q, v);
   if (p.water.present) {
     const bool still = fluid_update(p, ws, q, v, t);
     fluid_force(p, ws, q, v, t, still);
     b -= ws.Q0;
-    fluid_mass(p, ws);
-    ws.data.M += ws.Mf;
   }
   return b;
 }
@@ -352,20 +366,118 @@ Vec forward_dynamics(const PlantModel& p, PlantWorkspace& ws, const Vec& q, cons
 }
 
 Mat mass_matrix(const PlantModel& p, PlantWorkspace& ws, const Vec& q) {
-  const pin::Model& m = p.model;
-  pin::crba(m, ws.data, q, pin::Convention::WORLD);  // also fills oMi and the joint Jacobians
-  ws.data.M.triangularView<Eigen::StrictlyLower>() =
-      ws.data.M.transpose().triangularView<Eigen::StrictlyLower>();
-  if (p.water.present) {
-    frame_jacobians(p, ws);
-    fluid_mass(p, ws);
-    ws.data.M += ws.Mf;
-  }
+  ws.kinematics_ready = false;
+  kinematics(p, ws, q);
   return ws.data.M;
 }
 
 Vec bias(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const Vec& v, double t) {
   return assemble(p, ws, q, v, t);
+}
+
+// ---------------------------------------------------------------- nominal from the true plant
+// A nominal plant with the true plant's kinematics (every nominal family of the package: the
+// parameters change, the geometry does not) has the same frame Jacobians at the same q, and
+// the rigid-body mass matrix is linear in the link inertias.  When every nominal link
+// inertia is k_rb times the true one, M_rb-bar(q) = k_rb M_rb(q), and M-bar follows from the
+// true plant's evaluation at the same q with no second CRBA or Jacobian pass.  The general
+// path (the nominal's own mass_matrix) stays for every other nominal.
+struct NominalRelation {
+  bool shared = false;     // same kinematics, rigid inertias proportional
+  double k_rb = 1.0;
+  bool fluid_scaled = false;  // M_f-bar = k_f M_f (added mass and fin virtual mass)
+  double k_f = 1.0;
+  std::vector<Mat6> MA;    // nominal added mass per link (zero when off)
+  double fin_mL = 0.0;     // nominal fin virtual mass [kg] (zero when off)
+};
+
+static bool same_placement(const pin::SE3& a, const pin::SE3& b) {
+  return a.rotation() == b.rotation() && a.translation() == b.translation();
+}
+
+// k with b = k a exactly to rounding (1e-14 of the largest entry); NaN when there is none
+template <typename A>
+static double proportional(const A& a, const A& b, double k_hint) {
+  const double na = a.cwiseAbs().maxCoeff(), nb = b.cwiseAbs().maxCoeff();
+  if (na == 0.0) return nb == 0.0 ? k_hint : std::numeric_limits<double>::quiet_NaN();
+  Eigen::Index i, j;
+  a.cwiseAbs().maxCoeff(&i, &j);
+  const double k = b(i, j) / a(i, j);
+  return (b - k * a).cwiseAbs().maxCoeff() <= 1e-14 * std::max(na * std::abs(k), nb)
+             ? k
+             : std::numeric_limits<double>::quiet_NaN();
+}
+
+static NominalRelation relate(const PlantModel& truth, const PlantModel& nom) {
+  NominalRelation r;
+  const pin::Model &a = truth.model, &b = nom.model;
+  if (a.njoints != b.njoints || a.nq != b.nq || a.nv != b.nv || truth.euler != nom.euler ||
+      truth.links.size() != nom.links.size() || !truth.water.present)
+    return r;
+  using Col = Eigen::Matrix<double, Eigen::Dynamic, 1>;
+  Col pa(7 * (a.njoints - 1)), pb(pa.size());
+  for (pin::JointIndex i = 1; i < (pin::JointIndex)a.njoints; ++i) {
+    if (a.parents[i] != b.parents[i] || a.joints[i].shortname() != b.joints[i].shortname() ||
+        !same_placement(a.jointPlacements[i], b.jointPlacements[i]))
+      return r;
+    const pin::Inertia &Ia = a.inertias[i], &Ib = b.inertias[i];
+    if (Ia.lever() != Ib.lever()) return r;
+    pa.segment<7>(7 * (i - 1)) << Ia.mass(), Ia.inertia().data();
+    pb.segment<7>(7 * (i - 1)) << Ib.mass(), Ib.inertia().data();
+  }
+  const double k = proportional(pa, pb, 1.0);
+  if (std::isnan(k)) return r;
+  const bool wet = nom.water.present;
+  for (std::size_t l = 0; l < truth.links.size(); ++l) {
+    const pin::Frame &fa = a.frames[truth.links[l].frame];
+    if (wet) {
+      const pin::Frame& fb = b.frames[nom.links[l].frame];
+      if (fa.parentJoint != fb.parentJoint || !same_placement(fa.placement, fb.placement)) return r;
+    }
+    r.MA.push_back(wet && nom.water.added_mass ? nom.links[l].MA : Mat6::Zero());
+  }
+  if (wet) {
+    const pin::Frame &fa = a.frames[truth.fin_frame], &fb = b.frames[nom.fin_frame];
+    if (fa.parentJoint != fb.parentJoint || !same_placement(fa.placement, fb.placement)) return r;
+  }
+  r.fin_mL = wet && nom.water.lighthill ? nom.water.fin_mL : 0.0;
+  r.shared = true;
+  r.k_rb = k;
+  // M_f-bar = k_f M_f when every fluid coefficient of the nominal is k_f times the true one
+  const WaterSpec& w = truth.water;
+  if (w.broken_term == 7) return r;
+  Col ca(6 * 6 * r.MA.size() + 1), cb(ca.size());
+  for (std::size_t l = 0; l < r.MA.size(); ++l) {
+    const Mat6 MAt = w.added_mass ? truth.links[l].MA : Mat6::Zero();
+    ca.segment<36>(36 * l) = Eigen::Map<const Eigen::Matrix<double, 36, 1>>(MAt.data());
+    cb.segment<36>(36 * l) = Eigen::Map<const Eigen::Matrix<double, 36, 1>>(r.MA[l].data());
+  }
+  ca[ca.size() - 1] = w.lighthill ? w.fin_mL : 0.0;
+  cb[cb.size() - 1] = r.fin_mL;
+  const double kf = proportional(ca, cb, 1.0);
+  if (!std::isnan(kf)) {
+    r.fluid_scaled = true;
+    r.k_f = kf;
+  }
+  return r;
+}
+
+// M-bar(q) from the true plant's kinematics() at the same q (requires relate().shared)
+static void nominal_inertia(const NominalRelation& r, const PlantModel& truth,
+                            const PlantWorkspace& ws, Mat& Mbar) {
+  Mbar = r.k_rb * ws.Mrb;
+  if (r.fluid_scaled) {
+    Mbar.noalias() += r.k_f * ws.Mf;
+    return;
+  }
+  for (std::size_t k = 0; k < truth.links.size(); ++k) {
+    const Mat6X MAJ = r.MA[k].lazyProduct(ws.J[k]);
+    Mbar.noalias() += ws.J[k].transpose().lazyProduct(MAJ);
+  }
+  if (r.fin_mL != 0.0) {
+    const auto Jy = ws.Jf.row(1);
+    Mbar.noalias() += r.fin_mL * Jy.transpose() * Jy;
+  }
 }
 
 // ---------------------------------------------------------------- actuator (actuator.py)
@@ -395,6 +507,11 @@ struct ControllerState {
   const ControllerSpec* spec;
   const PlantModel* model;  // the controlled model (sizes, difference)
   std::shared_ptr<PlantWorkspace> nominal_ws;
+  // TDE with a nominal that shares the true plant's kinematics: M-bar from the plant's own
+  // evaluation at the same q (simulate() calls kinematics() before step())
+  NominalRelation relation;
+  const PlantWorkspace* plant_ws = nullptr;
+  bool shared = false;
   int nv, nq;
   // TDE (tde.py)
   Mat tau_buf, macc_buf;
@@ -426,6 +543,11 @@ struct ControllerState {
   Mat inertia(const Vec& q) {
     const ControllerSpec& c = *spec;
     if (c.inertia_mode == 1) return c.inertia;
+    if (shared) {
+      Mat M;
+      nominal_inertia(relation, *model, *plant_ws, M);
+      return M;
+    }
     return mass_matrix(*c.nominal, *nominal_ws, q);
   }
 
@@ -548,7 +670,13 @@ void simulate(const PlantModel& plant, const ControllerSpec& cspec, const Actuat
   ctrl.model = &plant;
   ctrl.nq = nq;
   ctrl.nv = nv;
-  if (cspec.kind != PD && cspec.inertia_mode == 0) ctrl.nominal_ws = make_workspace(*cspec.nominal);
+  if (cspec.kind == TDE && cspec.inertia_mode == 0 && !cspec.noise_q) {
+    ctrl.relation = relate(plant, *cspec.nominal);
+    ctrl.shared = ctrl.relation.shared;
+    ctrl.plant_ws = ws.get();
+  }
+  if (cspec.kind != PD && cspec.inertia_mode == 0 && !ctrl.shared)
+    ctrl.nominal_ws = make_workspace(*cspec.nominal);
   ctrl.reset();
   ActuatorState act{&aspec, Vec::Zero(nv), false, false};
   const bool limited = aspec.limits.array().isFinite().any();
@@ -613,6 +741,10 @@ void simulate(const PlantModel& plant, const ControllerSpec& cspec, const Actuat
     const double* qr = run.q_ref + p * nq;
     const double* vr = run.v_ref + p * nv;
     const double* ar = run.a_ref + p * nv;
+    if (ctrl.shared) {  // the plant's configuration pass at q, used by M-bar and the first step
+      kinematics(plant, *ws, q);
+      ws->kinematics_ready = true;
+    }
     const Vec cmd = ctrl.step(q, v, qr, vr, ar, t, p);
     // as the Python simulator: logged for every law that reports an inertia (TDE, CTC-PD)
     const bool want_l1 = logged && run.lemma_every > 0 && (p % run.lemma_every == 0) &&
