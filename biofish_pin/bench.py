@@ -41,7 +41,10 @@ def _time_loop(
     return best
 
 
-def _time_batch(scenario: PaperScenario, duration: float, size: int, threads: int) -> float:
+def _time_batch(
+    scenario: PaperScenario, duration: float, size: int, threads: int, repeat: int = 3
+) -> float:
+    """Best wall time of ``repeat`` batches, member set-up and results included [s]."""
     setup = build(scenario)
     sim = setup.simulator("tde", backend="compiled")
     rng = np.random.default_rng(0)
@@ -50,9 +53,12 @@ def _time_batch(scenario: PaperScenario, duration: float, size: int, threads: in
         q0 = setup.q0.copy()
         q0[:6] += 0.02 * rng.normal(size=6)
         members.append(compiled.BatchMember(q0, setup.v0))
-    t0 = time.perf_counter()
-    compiled.simulate_batch(sim, members, duration, threads=threads)
-    return time.perf_counter() - t0
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        compiled.simulate_batch(sim, members, duration, threads=threads)
+        best = min(best, time.perf_counter() - t0)
+    return best
 
 
 def aba_call_seconds(model: pin.Model, repeat: int = 5, number: int = 20000) -> float:

@@ -85,11 +85,18 @@ def _parser() -> argparse.ArgumentParser:
         "--controller", choices=(*CLI_CONTROLLERS, "both"), default="both", help="what to run"
     )
     r.add_argument("--tail", choices=TAILS, default=d.tail, help="tail joints: beat or hold at 0")
-    r.add_argument(
+    nom = r.add_mutually_exclusive_group()
+    nom.add_argument(
         "--nominal-scale",
         type=_positive,
-        default=d.nominal_scale,
-        help="nominal/true ratio of every mass, inertia and coefficient",
+        default=None,
+        help="nominal/true ratio of every mass, inertia and coefficient (uniform:S)",
+    )
+    nom.add_argument(
+        "--nominal",
+        default=d.nominal,
+        help="nominal-model family: uniform:S, split:rigid=A,added_mass=B,damping=C,"
+        "restoring=D, constant:S, diagonal:S, rigid_only:S",
     )
     r.add_argument("--root", choices=("euler", "freeflyer"), default=d.root, help="head joint")
     r.add_argument(
@@ -179,7 +186,7 @@ def _reproduce(args) -> int:
         vehicle=args.vehicle,
         root=args.root,
         tail=args.tail,
-        nominal_scale=args.nominal_scale,
+        nominal=args.nominal if args.nominal_scale is None else f"uniform:{args.nominal_scale!r}",
         duration=args.duration,
         plant_substeps=args.plant_substeps,
         actuator_limits=not args.no_actuator_limits,

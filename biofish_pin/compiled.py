@@ -293,7 +293,10 @@ def controller_spec(ctrl: Any, n_steps: int) -> dict:
         spec["noise_q"], spec["noise_v"] = _noise(ctrl, n_steps)
         return spec
     if type(ctrl) is ComputedTorquePD:
-        return dict(base, kind=1, kp=ctrl.kp, kd=ctrl.kv, nominal=compiled_plant(ctrl.nominal))
+        spec = dict(base, kind=1, kp=ctrl.kp, kd=ctrl.kv, nominal=compiled_plant(ctrl.nominal))
+        if ctrl.inertia is not None:
+            spec["inertia_mode"], spec["inertia"] = 1, np.array(ctrl.inertia, dtype=float)
+        return spec
     if type(ctrl) is PDController:
         return dict(base, kind=2, kp=ctrl.kp, kd=ctrl.kd)
     raise BackendError(ctrl, f"{type(ctrl).__name__} is not a built-in controller")

@@ -88,3 +88,10 @@ class SimulationDiverged(BiofishError, RuntimeError):
         self.reason = reason
         self.result = result
         super().__init__(f"simulation diverged at t={time:.6g} s (control step {step}): {reason}")
+
+
+class StudyError(BiofishError, RuntimeError):
+    """A sweep cannot go on: a results folder of another spec, or a task that failed.
+
+    A diverged run is never a StudyError: it is a result (its row says so).
+    """

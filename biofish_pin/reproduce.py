@@ -151,7 +151,7 @@ def _notes(
     s = scenario
     notes = [
         f"scenario v{s.version}: {s.vehicle} vehicle ({s.length} m), root {s.root}, tail "
-        f"{s.tail}, nominal scale {s.nominal_scale}, {s.duration:g} s, γ = Δt = "
+        f"{s.tail}, nominal {s.nominal}, {s.duration:g} s, γ = Δt = "
         f"{s.dt_control * 1e3:g} ms, plant {s.integrator} with {s.plant_substeps} sub-step(s) "
         f"of {s.dt_plant * 1e3:g} ms, residual bounds and the 2 % band checked over the "
         f"last {s.window:g} s",

@@ -7,7 +7,8 @@ r"""The paper's numerical study (§V) as one documented, versioned scenario.
   [m, rad], zero initial velocity, lemniscate reference
   (:class:`~biofish_pin.reference.PaperReference`);
 * Table II: TDE :math:`K_D = 12, K_P = 18, \gamma = 1` ms; CTC-PD :math:`K_v = 30, K_p = 20`;
-* nominal model: masses, inertias and every hydrodynamic coefficient at 80 %;
+* nominal model: masses, inertias and every hydrodynamic coefficient at 80 %
+  (``nominal="uniform:0.8"``; other families in :mod:`biofish_pin.nominal`);
 * the paper's disturbance on the six head coordinates, as given (not rescaled);
 * the plant: our fish (docs/physics.md) scaled geometrically to
   ``vehicle="paper-scale"`` (1.6 m, REMUS-100 length; :mod:`biofish_pin.scaling`),
@@ -49,12 +50,13 @@ from .hydro import PaperDisturbance, UniformCurrent, default_water, load_hydro_p
 from .hydro.disturbance import STATES as DISTURBANCE_STATES
 from .integrators import INTEGRATORS
 from .model import ROOTS, TAIL_JOINTS, TRAILING_EDGE, head_configuration, load
+from .nominal import NominalFamily, parse_nominal
 from .plant import Plant
 from .reference import PaperReference
 from .simulation import SimulationResult, Simulator
 
 #: Version of the scenario definition (bump on any change of a default).
-SCENARIO_VERSION = "2.0"
+SCENARIO_VERSION = "2.1"
 
 #: Table I initial head pose (x, y, z [m], φ, θ, ψ [rad]).
 TABLE_I_Q0 = (0.05, 0.4, 0.1, -0.5, -0.1, -0.4)
@@ -103,7 +105,8 @@ class PaperScenario:
         vehicle: ``"paper-scale"`` (1.6 m) or ``"fish"`` (0.5 m).
         root: ``"euler"`` (paper coordinates) or ``"freeflyer"``.
         tail: ``"beating"`` or ``"locked"``.
-        nominal_scale: nominal/true ratio of every mass, inertia and coefficient (0.8).
+        nominal: the nominal-model family (:mod:`biofish_pin.nominal`): ``"uniform:0.8"``
+            is the paper's (every mass, inertia and coefficient at 80 %).
         duration: simulated time [s].
         dt_control: control period = TDE delay γ [s] (Table II: 1 ms).
         integrator: plant integrator (``"semi_implicit"`` or ``"rk4"``).
@@ -122,7 +125,7 @@ class PaperScenario:
     vehicle: str = "paper-scale"
     root: str = "euler"
     tail: str = "beating"
-    nominal_scale: float = 0.8
+    nominal: str = "uniform:0.8"
     duration: float = 60.0
     dt_control: float = 1e-3
     integrator: str = "semi_implicit"
@@ -151,8 +154,8 @@ class PaperScenario:
         ):
             if getattr(self, name) not in choices:
                 raise InvalidParameterError(name, getattr(self, name), f"one of {choices}")
+        store("nominal", str(parse_nominal(self.nominal)))
         for name in (
-            "nominal_scale",
             "duration",
             "dt_control",
             "residual_window",
@@ -184,6 +187,11 @@ class PaperScenario:
                 f"{MIN_WINDOW_STEPS} control steps of {self.dt_control:g} s, i.e. duration >= "
                 f"{3 * MIN_WINDOW_STEPS * self.dt_control:g} s",
             )
+
+    @property
+    def nominal_family(self) -> NominalFamily:
+        """The parsed :attr:`nominal`."""
+        return parse_nominal(self.nominal)
 
     @property
     def dt_plant(self) -> float:
@@ -221,7 +229,9 @@ class ScenarioSetup:
     Attributes:
         robot: true robot (Pinocchio wrapper).
         plant: true plant with water and the paper's disturbance.
-        nominal: nominal plant (80 % model, nominal water, no disturbance).
+        nominal: nominal plant (80 % model, nominal water, no disturbance): CTC-PD's bias
+            and, unless ``nominal_inertia`` is a constant matrix, both laws' M̄.
+        nominal_inertia: TDE's M̄ source (the nominal plant or a constant matrix).
         reference: the lemniscate + tail reference.
         gait: the tail gait (None when locked).
         q0, v0: initial state.
@@ -231,6 +241,7 @@ class ScenarioSetup:
     robot: pin.RobotWrapper
     plant: Plant
     nominal: Plant
+    nominal_inertia: Plant | np.ndarray
     reference: PaperReference
     gait: TailGait | None
     q0: np.ndarray
@@ -243,9 +254,12 @@ class ScenarioSetup:
         name = controller_name(name)
         if name == "tde":
             return TDEController(
-                model, kp=s.tde_kp, kd=s.tde_kd, dt=s.dt_control, inertia=self.nominal
+                model, kp=s.tde_kp, kd=s.tde_kd, dt=s.dt_control, inertia=self.nominal_inertia
             )
-        return ComputedTorquePD(model, kp=s.ctc_kp, kv=s.ctc_kv, nominal=self.nominal)
+        constant = None if isinstance(self.nominal_inertia, Plant) else self.nominal_inertia
+        return ComputedTorquePD(
+            model, kp=s.ctc_kp, kv=s.ctc_kv, nominal=self.nominal, inertia=constant
+        )
 
     def simulator(self, name: str, **options: Any) -> Simulator:
         """A simulator of the true plant under controller ``name``.
@@ -291,17 +305,23 @@ def build(scenario: PaperScenario | None = None) -> ScenarioSetup:
     disturbance = PaperDisturbance(state=s.disturbance_state)
     current = UniformCurrent(s.current)
     plant = Plant(robot, default_water(params, disturbance=disturbance), current=current)
-    # the nominal fish knows no current: its own fluid context, in still water
-    nominal = Plant(
-        load(s.root, s.nominal_scale, length=L),
-        default_water(params.scaled(s.nominal_scale)),
-    )
     actuator = Actuator.from_model(robot.model) if s.actuator_limits else Actuator(robot.model.nv)
     gait = fit_tail_gait(params.gait, L, tail_stations(robot)) if s.tail == "beating" else None
     reference = PaperReference(robot.model, gait)
     q0 = head_configuration(robot.model, np.array(s.q0))
+    # the nominal fish knows no current: its own fluid context, in still water
+    nominal = s.nominal_family.build(s.root, L, params, plant, q0)
     return ScenarioSetup(
-        s, robot, plant, nominal, reference, gait, q0, np.zeros(robot.model.nv), actuator
+        s,
+        robot,
+        plant,
+        nominal.plant,
+        nominal.inertia,
+        reference,
+        gait,
+        q0,
+        np.zeros(robot.model.nv),
+        actuator,
     )
 
 

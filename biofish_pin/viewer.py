@@ -39,6 +39,7 @@ import pinocchio as pin
 from meshcat.animation import Animation
 from pinocchio.visualize import MeshcatVisualizer
 
+from ._signals import Stop, cleanup_on_signals
 from .exceptions import BiofishError, InvalidParameterError
 
 
@@ -470,29 +471,6 @@ def _check_writable_file(path: Path, what: str) -> None:
         )
 
 
-class _Stop(Exception):
-    """Raised by the signal handlers of :func:`view_command` to unwind and clean up."""
-
-    def __init__(self, signum: int) -> None:
-        self.signum = signum
-        super().__init__(signal.Signals(signum).name)
-
-
-@contextlib.contextmanager
-def _cleanup_on_signals(signals=(signal.SIGTERM, signal.SIGHUP)):
-    """Turn SIGTERM/SIGHUP into an exception so ``finally`` blocks stop the server."""
-
-    def handler(signum, _frame):
-        raise _Stop(signum)
-
-    previous = {s: signal.signal(s, handler) for s in signals}
-    try:
-        yield
-    finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
-
-
 def view_command(args) -> int:
     """``biofish view``: run or load a trajectory, serve it, and/or write an HTML replay.
 
@@ -522,10 +500,10 @@ def view_command(args) -> int:
         root = replay.root or root
     vehicle = vehicle or "paper-scale"
     scenario = PaperScenario(vehicle=vehicle, root=root, duration=args.duration)
-    with _cleanup_on_signals():
+    with cleanup_on_signals():
         try:
             return _serve(args, scenario, build(scenario), replay, port, html)
-        except _Stop as stop:
+        except Stop as stop:
             print(f"biofish view: stopped by {stop}", file=sys.stderr)
             return 128 + stop.signum
 

@@ -156,7 +156,8 @@ static std::vector<std::tuple<long, int, long, double, std::string>> simulate_ba
     m.run.a_ref = ptr_or_null(r, "a_ref", keep, n * nv);
     if (!m.run.q_ref || !m.run.v_ref || !m.run.a_ref)
       throw std::invalid_argument("q_ref, v_ref and a_ref are required");
-    if (m.ctrl.kind != PD && m.ctrl.inertia_mode == 0 && !m.ctrl.nominal)
+    if ((m.ctrl.kind == CTC_PD || (m.ctrl.kind == TDE && m.ctrl.inertia_mode == 0)) &&
+        !m.ctrl.nominal)
       throw std::invalid_argument("this controller needs a nominal plant");
     nb::dict a = get<nb::dict>(d, "actuator");
     m.act.limits = get<Vec>(a, "limits");

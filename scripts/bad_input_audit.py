@@ -50,7 +50,7 @@ def cases():
         "residual_window": [0, -1, "20", float("nan")],
         "tde_kp": ["18", -1, float("inf"), None],
         "ctc_kv": ["30", -2],
-        "nominal_scale": [0, -0.8, "0.8", float("nan")],
+        "nominal": ["uniform:0", "uniform:-0.8", 0.8, "uniform:nan", "split:rigid=x", "cubic:1"],
         "dt_control": [0, -1e-3, "1e-3"],
         "plant_substeps": [0, -1, 2.5, "4", 10**6, True],
         "vehicle": ["whale", 3],

@@ -53,7 +53,10 @@ def fish():
         (dict(current=(1.0, 2.0)), "current"),
         (dict(actuator_limits="yes"), "actuator_limits"),
         (dict(disturbance_state="speed"), "disturbance_state"),
-        (dict(nominal_scale=0.0), "nominal_scale"),
+        (dict(nominal="uniform:0"), "nominal"),
+        (dict(nominal="cubic:0.8"), "nominal"),
+        (dict(nominal="split:rigid=0.8,mass=1"), "nominal"),
+        (dict(nominal=0.8), "nominal"),
     ],
 )
 def test_scenario_bad_settings(kwargs, name):
@@ -262,7 +265,7 @@ FIELDS = [
     "vehicle",
     "root",
     "tail",
-    "nominal_scale",
+    "nominal",
     "duration",
     "dt_control",
     "integrator",
@@ -373,7 +376,11 @@ def test_cli_parsers_never_traceback(option, value, tmp_path_factory):
         if args.command == "reproduce":
             PaperScenario(
                 duration=args.duration,
-                nominal_scale=args.nominal_scale,
+                nominal=(
+                    args.nominal
+                    if args.nominal_scale is None
+                    else f"uniform:{args.nominal_scale!r}"
+                ),
                 plant_substeps=args.plant_substeps,
                 vehicle=args.vehicle,
                 root=args.root,

@@ -22,7 +22,7 @@ def test_scenario_matches_tables_I_and_II():
     assert s.q0 == (0.05, 0.4, 0.1, -0.5, -0.1, -0.4)
     assert (s.tde_kd, s.tde_kp, s.dt_control) == (12.0, 18.0, 1e-3)
     assert (s.ctc_kv, s.ctc_kp) == (30.0, 20.0)
-    assert s.nominal_scale == 0.8 and s.duration == 60.0 and s.vehicle == "paper-scale"
+    assert s.nominal == "uniform:0.8" and s.duration == 60.0 and s.vehicle == "paper-scale"
     np.testing.assert_array_equal(PAPER_AMPLITUDES, [0.4, 0.6, 0.3, 0.2, 0.3, 0.4])
     np.testing.assert_array_equal(PAPER_RATES, [0.3, 0.6, 0.6, 0.5, 0.4, 0.7])
     setup = build(s)
@@ -245,7 +245,7 @@ def test_notes_are_computed_from_what_happened(tmp_path):
 
     res = reproduce(
         tmp_path / "r",
-        PaperScenario(duration=3.0, nominal_scale=3.0),
+        PaperScenario(duration=3.0, nominal="uniform:3"),
         compare_vehicle=None,
         workers=1,
     )

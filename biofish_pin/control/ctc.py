@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from .._validation import as_gain
+from .._validation import as_gain, as_matrix, check_spd
 from ..exceptions import InvalidParameterError
 from ..plant import Plant
 from ..reference import ReferenceSample
@@ -31,22 +31,39 @@ class ComputedTorquePD(Controller):
         kp: :math:`K_p` [1/s²] (paper: 20).
         kv: :math:`K_v` [1/s] (paper: 30).
         nominal: the nominal plant (its mass matrix and bias terms).
+        inertia: a constant ``(nv, nv)`` mass matrix used instead of the nominal plant's
+            (the ``constant`` and ``diagonal`` nominal families) [kg, kg·m²].
     """
 
-    def __init__(self, model: pin.Model, *, kp: ArrayLike, kv: ArrayLike, nominal: Plant) -> None:
+    def __init__(
+        self,
+        model: pin.Model,
+        *,
+        kp: ArrayLike,
+        kv: ArrayLike,
+        nominal: Plant,
+        inertia: ArrayLike | None = None,
+    ) -> None:
         super().__init__(model)
         self.kp = as_gain("kp", kp, self.nv)
         self.kv = as_gain("kv", kv, self.nv)
+        if not isinstance(nominal, Plant):
+            raise InvalidParameterError("nominal", type(nominal).__name__, "a Plant")
         if nominal.nv != self.nv:
             raise InvalidParameterError("nominal", f"Plant with nv={nominal.nv}", f"nv={self.nv}")
         self.nominal = nominal
+        self.inertia = (
+            None
+            if inertia is None
+            else check_spd("inertia", as_matrix("inertia", inertia, (self.nv, self.nv)))
+        )
         self.last_inertia = None
 
     def step(self, q: np.ndarray, v: np.ndarray, ref: ReferenceSample, t: float) -> np.ndarray:
         self._check_state(q, v)
         e, de = self.errors(q, v, ref)
         bias = self.nominal.bias(q, v, t)
-        M = self.nominal.data.M
+        M = self.nominal.data.M if self.inertia is None else self.inertia
         self.last_inertia = M
         return M @ (ref.a - self.kv * de - self.kp * e) + bias
 

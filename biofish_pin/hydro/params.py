@@ -111,12 +111,21 @@ class LinkHydroParams:
     def scaled(self, s: float) -> LinkHydroParams:
         """Every coefficient times ``s`` (geometry unchanged): the nominal variant."""
         s = check_positive("s", s)
+        return self.scaled_parts(added_mass=s, damping=s, restoring=s)
+
+    def scaled_parts(
+        self, *, added_mass: float = 1.0, damping: float = 1.0, restoring: float = 1.0
+    ) -> LinkHydroParams:
+        """Added mass, damping (linear and quadratic) and volume times their own factors."""
+        ka = check_positive("added_mass", added_mass)
+        kd = check_positive("damping", damping)
+        kr = check_positive("restoring", restoring)
         return dataclasses.replace(
             self,
-            volume=s * self.volume,
-            added_mass=s * self.added_mass,
-            linear_damping=s * self.linear_damping,
-            quadratic_damping=s * self.quadratic_damping,
+            volume=kr * self.volume,
+            added_mass=ka * self.added_mass,
+            linear_damping=kd * self.linear_damping,
+            quadratic_damping=kd * self.quadratic_damping,
         )
 
     def resized(self, k: float) -> LinkHydroParams:
@@ -245,6 +254,16 @@ class HydroParams:
         return dataclasses.replace(
             self, links=tuple(p.scaled(s) for p in self.links), fin=self.fin.scaled(s)
         )
+
+    def scaled_parts(
+        self, *, added_mass: float = 1.0, damping: float = 1.0, restoring: float = 1.0
+    ) -> HydroParams:
+        """Separate factors: added mass (the fin's virtual mass too), damping, buoyancy."""
+        links = tuple(
+            p.scaled_parts(added_mass=added_mass, damping=damping, restoring=restoring)
+            for p in self.links
+        )
+        return dataclasses.replace(self, links=links, fin=self.fin.scaled(added_mass))
 
 
 def load_hydro_params(length: float | None = None, path: str | Path | None = None) -> HydroParams:

@@ -1,0 +1,212 @@
+"""One task of a sweep: a chunk of runs → one result row per run.
+
+This is what a Dask worker executes.  It depends only on the library below it (scenario,
+nominal families, controllers, the compiled batch) and returns plain rows, so the same
+function runs in-process, on a :class:`~dask.distributed.LocalCluster` or on a remote
+cluster.  Built scenarios and nominal models are cached per worker process.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from .. import compiled, metrics
+from ..control import ComputedTorquePD, TDEController
+from ..exceptions import BackendError, SimulationDiverged
+from ..hydro import PaperDisturbance, UniformCurrent, default_water, load_hydro_params
+from ..model import head_configuration
+from ..nominal import NominalModel, parse_nominal
+from ..plant import Plant
+from ..scenario import TABLE_I_Q0, PaperScenario, ScenarioSetup, build
+from ..simulation import Simulator
+from .spec import POSE_NAMES
+
+#: The metric columns of a row (names as in ``biofish reproduce --json``), then the
+#: Lemma-1 statistics over the logged steps.
+METRICS = (
+    "diverged",
+    "divergence_time_s",
+    "divergence_reason",
+    "convergence_time_s",
+    "converged",
+    "linear_residual_bound_m",
+    "angular_residual_bound_rad",
+    "rms_error",
+    "control_energy",
+    "peak_head_force",
+    "peak_head_moment",
+    "peak_joint_torque",
+    "lemma1_max",
+    "lemma1_mean",
+    "lemma1_fraction_violated",
+)
+
+
+@functools.lru_cache(maxsize=8)
+def _setup(scenario: PaperScenario) -> ScenarioSetup:
+    return build(scenario)
+
+
+@functools.lru_cache(maxsize=64)
+def _nominal(scenario: PaperScenario, family: str) -> NominalModel:
+    setup = _setup(scenario)
+    params = load_hydro_params(length=scenario.length)
+    return parse_nominal(family).build(
+        scenario.root, scenario.length, params, setup.plant, setup.q0
+    )
+
+
+def _controller(scenario: PaperScenario, run: dict, seed: int) -> Any:
+    setup = _setup(scenario)
+    model = setup.robot.model
+    nom = _nominal(scenario, run["nominal"])
+    if run["controller"] == "tde":
+        tau_f = run["filter_time_constant"]
+        return TDEController(
+            model,
+            kp=scenario.tde_kp if run["kp"] is None else run["kp"],
+            kd=scenario.tde_kd if run["kd"] is None else run["kd"],
+            dt=scenario.dt_control,
+            inertia=nom.inertia,
+            delay_steps=run["delay_steps"],
+            noise_q=run["noise_q"],
+            noise_v=run["noise_v"],
+            filter_time_constant=tau_f if tau_f else None,
+            seed=seed,
+        )
+    return ComputedTorquePD(
+        model,
+        kp=scenario.ctc_kp if run["kp"] is None else run["kp"],
+        kv=scenario.ctc_kv if run["kd"] is None else run["kd"],
+        nominal=nom.plant,
+        inertia=nom.constant,
+    )
+
+
+def initial_state(setup: ScenarioSetup, run: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The run's perturbed Table I state ``(q0, v0)``."""
+    dq = np.array([run[f"dq0_{n}"] for n in POSE_NAMES])
+    q0 = head_configuration(setup.robot.model, np.asarray(TABLE_I_Q0) + dq)
+    return q0, setup.v0.copy()
+
+
+def run_seed(seed: int, run: dict) -> int:
+    """The noise seed of a run: the spec's seed and the run number, hashed together."""
+    return int(np.random.SeedSequence([seed, run["run"]]).generate_state(1)[0])
+
+
+def _python_plant(setup: ScenarioSetup, run: dict) -> Plant:
+    s = run["disturbance_scale"]
+    params = load_hydro_params(length=setup.scenario.length)
+    dist = PaperDisturbance(
+        state=setup.scenario.disturbance_state, linear=0.3 * s, coulomb=0.3 * s, amplitude=0.3 * s
+    )
+    return Plant(
+        setup.robot,
+        default_water(params, disturbance=dist),
+        current=UniformCurrent((run["current_speed"], 0.0, 0.0)),
+    )
+
+
+def row(result: Any, diverged: bool, time_s: float, reason: str, limits: np.ndarray) -> dict:
+    """The metric columns of one finished or diverged run."""
+    out: dict[str, Any] = dict.fromkeys(METRICS)
+    out.update(diverged=diverged, divergence_time_s=time_s if diverged else math.nan)
+    out["divergence_reason"] = reason
+    if len(result.t) >= 2:
+        try:
+            m = metrics.summarize(result, diverged=diverged, limits=limits)
+        except Exception:
+            m = {}
+        for k in METRICS:
+            if k in m:
+                out[k] = m[k]
+    lem = result.lemma1[np.isfinite(result.lemma1)]
+    if lem.size:
+        out["lemma1_max"] = float(lem.max())
+        out["lemma1_mean"] = float(lem.mean())
+        out["lemma1_fraction_violated"] = float(np.mean(lem >= 1.0))
+    out["converged"] = bool(out["converged"]) if out["converged"] is not None else False
+    for k in METRICS:
+        if out[k] is None and k not in ("rms_error", "divergence_reason"):
+            out[k] = math.nan
+    if out["rms_error"] is None:
+        out["rms_error"] = [math.nan] * result.v.shape[1]
+    return out
+
+
+def run_chunk(settings: dict, runs: list[dict]) -> list[dict]:
+    """Run a chunk of runs sharing one actuator setting; one row per run.
+
+    Args:
+        settings: the spec's ``[sweep]`` settings (:attr:`SweepSpec.settings`).
+        runs: rows of :meth:`SweepSpec.runs` (same ``saturation``).
+    """
+    t_start = time.perf_counter()
+    sat = runs[0]["saturation"]
+    scenario = PaperScenario(
+        vehicle=settings["vehicle"],
+        root=settings["root"],
+        tail=settings["tail"],
+        duration=settings["duration"],
+        plant_substeps=settings["plant_substeps"],
+        actuator_limits=sat,
+    )
+    setup = _setup(scenario)
+    duration = settings["duration"]
+    options = dict(log_every=settings["log_every"], lemma1_every=settings["lemma1_every"])
+    limits = setup.actuator.limits
+    ctrls = [_controller(scenario, r, run_seed(settings["seed"], r)) for r in runs]
+    states = [initial_state(setup, r) for r in runs]
+    backend = settings["backend"]
+    rows: list[dict] = []
+    outcomes: list[tuple[Any, bool, float, str]] = []
+    use_compiled = backend == "compiled" or (backend == "auto" and compiled.available())
+    if use_compiled:
+        sim = setup.simulator("tde", backend="compiled", **options)
+        members = [
+            compiled.BatchMember(
+                q0,
+                v0,
+                controller=c,
+                current=(r["current_speed"], 0.0, 0.0) if r["current_speed"] else None,
+                disturbance_scale=r["disturbance_scale"],
+            )
+            for r, c, (q0, v0) in zip(runs, ctrls, states, strict=True)
+        ]
+        try:
+            res = compiled.simulate_batch(sim, members, duration, threads=1)
+        except BackendError:
+            if backend == "compiled":
+                raise
+            use_compiled = False
+        else:
+            for i, r in enumerate(res.results):
+                dv = res.status[i] == "diverged"
+                outcomes.append((r, dv, float(res.divergence_time[i]), res.reason[i]))
+    if not use_compiled:
+        for r, c, (q0, v0) in zip(runs, ctrls, states, strict=True):
+            sim = Simulator(
+                _python_plant(setup, r),
+                c,
+                setup.reference,
+                dt_control=scenario.dt_control,
+                dt_plant=scenario.dt_plant,
+                integrator=scenario.integrator,
+                actuator=setup.actuator,
+                backend="python",
+                **options,
+            )
+            try:
+                outcomes.append((sim.run(q0, v0, duration, progress=False), False, math.nan, ""))
+            except SimulationDiverged as err:
+                outcomes.append((err.result, True, err.time, err.reason))
+    wall = (time.perf_counter() - t_start) / len(runs)
+    for r, (result, dv, t_div, reason) in zip(runs, outcomes, strict=True):
+        rows.append(dict(r, **row(result, dv, t_div, reason, limits), wall_s=wall))
+    return rows

@@ -1,0 +1,332 @@
+"""The sweep specification: a ``[sweep]`` table of settings and an ``[axes]`` table.
+
+The runs are the product of the axes times ``samples`` seeded perturbations of the Table I
+head pose.  Everything is checked here, before anything runs: an unknown axis or setting,
+a wrong type, an empty axis or an impossible value is an
+:class:`~biofish_pin.exceptions.InvalidParameterError` naming it.
+
+Axes that do not apply to a controller (the TDE-only ``delay_steps``, ``noise_q``,
+``noise_v``, ``filter_time_constant``) are recorded as missing for the other controllers
+and their duplicates dropped: a sweep over ``delay_steps = [1, 2, 4]`` and both
+controllers runs CTC-PD once per sample, not three times.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import metrics, scaling
+from ..compiled import BACKENDS
+from ..exceptions import InvalidParameterError, ModelLoadError
+from ..model import ROOTS
+from ..nominal import parse_nominal
+from ..scenario import CONTROLLERS, TABLE_I_Q0, TAILS, PaperScenario, controller_name
+
+#: Half-widths of the default box of initial-pose perturbations around Table I:
+#: x, y, z [m] and the three Euler angles [rad].
+DEFAULT_BOX = (0.1, 0.1, 0.1, 0.1, 0.1, 0.1)
+#: Names of the six perturbed head coordinates (columns ``dq0_<name>`` of the results).
+POSE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
+#: Axes that only the TDE law has.
+TDE_ONLY = ("delay_steps", "noise_q", "noise_v", "filter_time_constant")
+
+
+def _int_at_least(low: int):
+    def check(name: str, x: Any) -> int:
+        if isinstance(x, bool) or not isinstance(x, int) or x < low:
+            raise InvalidParameterError(name, x, f"an integer >= {low}")
+        return int(x)
+
+    return check
+
+
+def _number(name: str, x: Any, *, low: float, strict: bool) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        raise InvalidParameterError(name, x, "a number")
+    x = float(x)
+    if not math.isfinite(x) or x < low or (strict and x == low):
+        relation = ">" if strict else ">="
+        raise InvalidParameterError(name, x, f"a finite number {relation} {low:g}")
+    return x
+
+
+def _positive(name: str, x: Any) -> float:
+    return _number(name, x, low=0.0, strict=True)
+
+
+def _non_negative(name: str, x: Any) -> float:
+    return _number(name, x, low=0.0, strict=False)
+
+
+def _finite(name: str, x: Any) -> float:
+    return _number(name, x, low=-math.inf, strict=False)
+
+
+def _controller(name: str, x: Any) -> str:
+    if not isinstance(x, str):
+        raise InvalidParameterError(name, x, f"one of {CONTROLLERS}")
+    return controller_name(x)
+
+
+def _nominal(name: str, x: Any) -> str:
+    if not isinstance(x, str):
+        raise InvalidParameterError(name, x, "a family string such as 'uniform:0.8'")
+    return str(parse_nominal(x))
+
+
+def _boolean(name: str, x: Any) -> bool:
+    if not isinstance(x, bool):
+        raise InvalidParameterError(name, x, "true or false")
+    return x
+
+
+#: Every axis: its check and its value when the spec does not sweep it.
+AXES: dict[str, tuple[Any, Any]] = {
+    "controller": (_controller, "tde"),
+    "nominal": (_nominal, "uniform:0.8"),
+    "delay_steps": (_int_at_least(1), 1),
+    "kp": (_positive, None),  # None: the scenario's gain of that controller
+    "kd": (_positive, None),
+    "noise_q": (_non_negative, 0.0),
+    "noise_v": (_non_negative, 0.0),
+    "filter_time_constant": (_non_negative, 0.0),
+    "disturbance_scale": (_non_negative, 1.0),
+    "current_speed": (_finite, 0.0),
+    "saturation": (_boolean, True),
+}
+
+
+def _choice(choices: tuple) -> Any:
+    def check(name: str, x: Any) -> str:
+        if x not in choices:
+            raise InvalidParameterError(name, x, f"one of {choices}")
+        return str(x)
+
+    return check
+
+
+#: Every setting of the ``[sweep]`` table: its check and default.
+SETTINGS: dict[str, tuple[Any, Any]] = {
+    "duration": (_positive, 10.0),
+    "vehicle": (_choice(tuple(scaling.VEHICLE_LENGTHS)), "paper-scale"),
+    "root": (_choice(ROOTS), "euler"),
+    "tail": (_choice(TAILS), "beating"),
+    "plant_substeps": (_int_at_least(1), 4),
+    "samples": (_int_at_least(1), 1),
+    "seed": (_int_at_least(0), 0),
+    "log_every": (_int_at_least(1), 10),
+    "lemma1_every": (_int_at_least(1), 1),
+    "chunk_size": (_int_at_least(1), 25),
+    "backend": (_choice(BACKENDS), "auto"),
+    "box": (None, None),  # checked by _box
+}
+
+EXAMPLE = """\
+# A biofish sweep (`biofish sweep THIS.toml --out DIR`).  The runs are the product of the
+# [axes] values times `samples` perturbed initial head poses.
+
+[sweep]
+duration = 10.0          # simulated time of each run [s]
+vehicle = "paper-scale"  # "paper-scale" (1.6 m) or "fish" (0.5 m)
+root = "euler"           # head joint: "euler" or "freeflyer"
+tail = "beating"         # "beating" or "locked"
+plant_substeps = 4       # plant steps per 1 ms control step
+samples = 4              # initial poses per axis combination (1 and no box: Table I exactly)
+seed = 0                 # of the perturbations and of the sensor noise
+log_every = 10           # keep every 10th control step (metrics use the kept samples)
+lemma1_every = 1         # Lemma-1 margin at every kept step
+chunk_size = 25          # runs per task handed to the compiled batch
+backend = "auto"         # "auto", "compiled" or "python"
+# half-widths of the uniform box around Table I: x, y, z [m], roll, pitch, yaw [rad]
+box = [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]
+
+[axes]                   # each key an axis, each value the list of its values
+controller = ["tde", "ctc_pd"]
+nominal = ["uniform:0.8", "split:rigid=0.8,added_mass=0.5", "constant:0.8"]
+delay_steps = [1, 2]     # TDE only: gamma = L * 1 ms
+# kp = [18.0]            # TDE: K_P, CTC-PD: K_p (default: Table II)
+# kd = [12.0]            # TDE: K_D, CTC-PD: K_v
+# noise_q = [0.0]        # TDE only: measurement noise std [m, rad]
+# noise_v = [0.0]        # TDE only: [m/s, rad/s]
+# filter_time_constant = [0.0]  # TDE only: low-pass on the acceleration estimate [s]
+disturbance_scale = [1.0]       # factor on the paper disturbance
+current_speed = [0.0]    # uniform current along world x [m/s] (the nominal never sees it)
+saturation = [true]      # tail joints limited to their URDF efforts
+"""
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A checked sweep specification (build with :meth:`from_dict` or :meth:`load`).
+
+    Attributes:
+        settings: the ``[sweep]`` table, every setting present.
+        axes: the ``[axes]`` table, axis → tuple of checked values (only the swept ones).
+        text: the TOML text it came from (written to ``DIR/spec.toml``), if any.
+    """
+
+    settings: dict
+    axes: dict
+    text: str = field(default="", compare=False)
+
+    @classmethod
+    def from_dict(cls, raw: Any, text: str = "") -> SweepSpec:
+        """Check a parsed spec (``{"sweep": {...}, "axes": {...}}``)."""
+        if not isinstance(raw, dict):
+            raise InvalidParameterError("spec", type(raw).__name__, "a table")
+        unknown = sorted(set(raw) - {"sweep", "axes"})
+        if unknown:
+            raise InvalidParameterError("spec", unknown[0], "the tables [sweep] and [axes]")
+        sweep, axes = raw.get("sweep", {}), raw.get("axes", {})
+        for name, table in (("[sweep]", sweep), ("[axes]", axes)):
+            if not isinstance(table, dict):
+                raise InvalidParameterError(name, table, "a table")
+        settings: dict[str, Any] = {}
+        for key in sweep:
+            if key not in SETTINGS:
+                raise InvalidParameterError(
+                    f"sweep.{key}", sweep[key], f"a setting in {list(SETTINGS)}"
+                )
+        for key, (check, default) in SETTINGS.items():
+            if key == "box":
+                continue
+            settings[key] = check(f"sweep.{key}", sweep[key]) if key in sweep else default
+        settings["box"] = _box(sweep.get("box"), settings["samples"])
+        checked: dict[str, tuple] = {}
+        for key, values in axes.items():
+            if key not in AXES:
+                raise InvalidParameterError(f"axes.{key}", values, f"an axis in {list(AXES)}")
+            if not isinstance(values, list):
+                raise InvalidParameterError(f"axes.{key}", values, "a list of values")
+            if not values:
+                raise InvalidParameterError(f"axes.{key}", values, "at least one value")
+            check = AXES[key][0]
+            vals = tuple(check(f"axes.{key}[{i}]", v) for i, v in enumerate(values))
+            if len(set(vals)) != len(vals):
+                raise InvalidParameterError(f"axes.{key}", values, "each value once")
+            checked[key] = vals
+        spec = cls(settings, checked, text)
+        spec.scenario()  # the scenario of the spec is valid (e.g. duration long enough)
+        window = metrics.residual_window(settings["duration"])
+        kept = window / (settings["log_every"] * 1e-3)
+        if kept < metrics.MIN_WINDOW_SAMPLES:
+            raise InvalidParameterError(
+                "sweep.log_every",
+                settings["log_every"],
+                f"a decimation that keeps at least {metrics.MIN_WINDOW_SAMPLES} samples in the "
+                f"residual window of {window:g} s",
+            )
+        return spec
+
+    @classmethod
+    def load(cls, path: str | Path) -> SweepSpec:
+        """Read and check a TOML spec file.
+
+        Raises:
+            ModelLoadError: the file is missing or is not TOML.
+            InvalidParameterError: a bad setting or axis.
+        """
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except OSError as err:
+            raise ModelLoadError(path, f"file not readable ({err.strerror})") from err
+        return cls.loads(text, path)
+
+    @classmethod
+    def loads(cls, text: str, path: str | Path = "<spec>") -> SweepSpec:
+        """Check a spec given as TOML text."""
+        try:
+            raw = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as err:
+            raise ModelLoadError(Path(path), f"malformed TOML ({err})") from err
+        return cls.from_dict(raw, text)
+
+    def canonical(self) -> dict:
+        """The checked spec as plain JSON data (what the hash covers)."""
+        return {"sweep": dict(self.settings), "axes": {k: list(v) for k, v in self.axes.items()}}
+
+    @property
+    def digest(self) -> str:
+        """SHA-256 of the canonical spec: a resumed sweep must have the same one."""
+        blob = json.dumps(self.canonical(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(blob.encode()).hexdigest()
+
+    def scenario(self, saturation: bool = True) -> PaperScenario:
+        """The shared scenario of the runs (vehicle, root, tail, duration, sub-steps)."""
+        s = self.settings
+        return PaperScenario(
+            vehicle=s["vehicle"],
+            root=s["root"],
+            tail=s["tail"],
+            duration=s["duration"],
+            plant_substeps=s["plant_substeps"],
+            actuator_limits=saturation,
+        )
+
+    def perturbations(self) -> np.ndarray:
+        """``(samples, 6)`` offsets of the Table I pose [m, rad], seeded."""
+        s = self.settings
+        box = s["box"]
+        if box is None:
+            return np.zeros((1, 6))
+        rng = np.random.default_rng(s["seed"])
+        return rng.uniform(-1.0, 1.0, size=(s["samples"], 6)) * np.asarray(box)
+
+    def runs(self) -> list[dict]:
+        """Every run: its axis values (None where an axis does not apply), sample index and
+        initial-pose offset, in a fixed order; ``run`` numbers them."""
+        names = list(AXES)
+        values = [self.axes.get(k, (AXES[k][1],)) for k in names]
+        combos: list[dict] = []
+        seen: set = set()
+        for combo in itertools.product(*values):
+            c = dict(zip(names, combo, strict=True))
+            if c["controller"] != "tde":
+                for k in TDE_ONLY:
+                    c[k] = None
+            key = tuple(c.values())
+            if key not in seen:
+                seen.add(key)
+                combos.append(c)
+        dq = self.perturbations()
+        out = []
+        for c in combos:
+            for k in range(len(dq)):
+                row = dict(c, sample=k)
+                row.update({f"dq0_{n}": float(x) for n, x in zip(POSE_NAMES, dq[k], strict=True)})
+                out.append(row)
+        for i, r in enumerate(out):
+            r["run"] = i
+        return out
+
+    def chunks(self) -> list[list[dict]]:
+        """The runs cut into tasks of ``chunk_size`` runs sharing one actuator setting."""
+        size = self.settings["chunk_size"]
+        groups: dict[bool, list[dict]] = {}
+        for r in self.runs():
+            groups.setdefault(r["saturation"], []).append(r)
+        return [g[i : i + size] for g in groups.values() for i in range(0, len(g), size)]
+
+
+def _box(value: Any, samples: int) -> tuple | None:
+    if value is None:
+        return None if samples == 1 else DEFAULT_BOX
+    if not isinstance(value, list) or len(value) != 6:
+        raise InvalidParameterError(
+            "sweep.box", value, "six half-widths [x, y, z, roll, pitch, yaw] [m, rad]"
+        )
+    box = tuple(_non_negative(f"sweep.box[{i}]", x) for i, x in enumerate(value))
+    q0 = np.asarray(TABLE_I_Q0)
+    if abs(q0[4]) + box[4] >= 0.5 * np.pi - 1e-3:
+        raise InvalidParameterError("sweep.box", value, "a pitch half-width keeping |θ| < π/2")
+    return box
