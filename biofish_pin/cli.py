@@ -174,6 +174,36 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--html", default=None, help="write a self-contained animated replay here")
     v.add_argument("--no-serve", action="store_true", help="with --html: write the file and exit")
     v.add_argument("--fps", type=_positive, default=30.0, help="animation frames per second")
+
+    w = sub.add_parser(
+        "sweep",
+        help="robustness study on Dask (runs.parquet, Lemma-1 map, Table III with CIs)",
+        description="Run the product of a spec's axes times its perturbed initial poses, in "
+        "chunks on a Dask cluster (an own LocalCluster on loopback unless --scheduler), "
+        "writing each finished chunk as it lands; --resume finishes a cut-short sweep.",
+        formatter_class=_Formatter,
+    )
+    w.add_argument("spec", nargs="?", default=None, help="the sweep spec (TOML)")
+    w.add_argument("--out", default=None, help="sweep folder (new, or the one to --resume)")
+    w.add_argument(
+        "--scheduler", default=None, help="address of a running Dask scheduler (tcp://HOST:PORT)"
+    )
+    w.add_argument(
+        "--workers", type=_positive_int, default=None, help="LocalCluster workers (default: cores)"
+    )
+    w.add_argument("--resume", action="store_true", help="run only the chunks not yet written")
+    w.add_argument("--example", action="store_true", help="print a documented example spec")
+    w.add_argument("--no-progress", action="store_true", help="no progress bar")
+    w.add_argument("--json", action="store_true", help="print the outcome as JSON")
+
+    sr = sub.add_parser(
+        "sweep-report",
+        help="figures and tables of a finished sweep",
+        description="Write DIR/report/: the Lemma-1 map, the Lemma-1 × bounded table, heat "
+        "maps over pairs of axes and Table III with 95 % confidence intervals.",
+        formatter_class=_Formatter,
+    )
+    sr.add_argument("dir", help="the sweep folder")
     return p
 
 
@@ -240,11 +270,96 @@ def _view(args) -> int:
     return view_command(args)
 
 
+def _sweep(args) -> int:
+    import json
+
+    from ._signals import Stop, cleanup_on_signals
+    from .study import EXAMPLE, SweepSpec, run_sweep
+
+    if args.example:
+        print(EXAMPLE, end="")
+        return 0
+    if args.spec is None or args.out is None:
+        print("biofish sweep: error: give SPEC.toml and --out DIR (or --example)", file=sys.stderr)
+        return 2
+    spec = SweepSpec.load(args.spec)
+    chunks = spec.chunks()
+
+    try:
+        with cleanup_on_signals():
+            from .study.sweep import done_chunks, prepare
+
+            if args.resume:
+                out = prepare(spec, args.out, True)
+                have = len(done_chunks(out, len(chunks)))
+                print(
+                    f"biofish sweep: resuming: {len(chunks) - have} of {len(chunks)} chunks to "
+                    f"run ({have} already written)",
+                    file=sys.stderr,
+                )
+            res = run_sweep(
+                spec,
+                args.out,
+                scheduler=args.scheduler,
+                workers=args.workers,
+                resume=args.resume,
+                progress=not args.no_progress,
+            )
+    except KeyboardInterrupt:
+        print("biofish sweep: interrupted; finish with --resume", file=sys.stderr)
+        return 130
+    except Stop as stop:
+        print(f"biofish sweep: stopped by {stop}; finish with --resume", file=sys.stderr)
+        return 128 + stop.signum
+    t = res.table
+    summary = {
+        "out": str(res.out),
+        "runs": res.runs,
+        "chunks": res.chunks,
+        "chunks_skipped": res.skipped,
+        "chunks_computed": res.computed,
+        "wall_s": res.wall_s,
+        "sample_steps_per_second": res.sample_steps_per_second,
+        "diverged": int(t["diverged"].sum()),
+        "lemma1_held": int((t["lemma1_max"] < 1.0).sum()),
+    }
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(
+            f"{res.runs} runs ({res.computed} chunks computed, {res.skipped} already there) in "
+            f"{res.wall_s:.1f} s, {summary['sample_steps_per_second']:.3g} sample-steps/s; "
+            f"{summary['diverged']} diverged; Lemma 1 held along {summary['lemma1_held']} runs; "
+            f"{res.out / 'runs.parquet'}, report in {res.out / 'report'}"
+        )
+    return 0
+
+
+def _sweep_report(args) -> int:
+    import json
+    from pathlib import Path
+
+    from .exceptions import InvalidParameterError
+    from .study import write_report
+
+    if not (Path(args.dir) / "runs.parquet").is_file():
+        raise InvalidParameterError("dir", args.dir, "a finished sweep folder (with runs.parquet)")
+    print(json.dumps(write_report(args.dir), indent=2))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``biofish`` console script."""
     args = _parser().parse_args(argv)
     try:
-        return {"reproduce": _reproduce, "bench": _bench, "view": _view}[args.command](args)
+        commands = {
+            "reproduce": _reproduce,
+            "bench": _bench,
+            "view": _view,
+            "sweep": _sweep,
+            "sweep-report": _sweep_report,
+        }
+        return commands[args.command](args)
     except BiofishError as err:
         print(f"biofish {args.command}: error: {err}", file=sys.stderr)
         return 2

@@ -1,0 +1,223 @@
+"""Figures and tables of a sweep (``biofish sweep-report DIR``).
+
+Written to ``DIR/report/``:
+
+* ``lemma1_map.png``: the largest Lemma-1 margin along each run against its steady linear
+  residual, diverged runs marked, the margin = 1 line drawn;
+* ``lemma1_table.md`` / ``.csv``: how often "Lemma 1 held along the whole run" meets "the
+  run stayed bounded" (Lemma 1 is sufficient, not necessary: all four cells can occur);
+* ``heatmap_<a>__<b>.png``: the mean linear residual (and the share of diverged runs) over
+  every pair of swept axes;
+* ``table3_ci.md`` / ``.csv``: Table III with the mean and the 95 % confidence interval
+  (Student t) over the perturbed initial poses, for every combination of the swept axes.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .spec import AXES
+
+#: The Table III measures of the confidence-interval table.
+TABLE_METRICS = (
+    ("convergence_time_s", "convergence time [s]"),
+    ("linear_residual_bound_m", "linear residual [m]"),
+    ("angular_residual_bound_rad", "angular residual [rad]"),
+    ("control_energy", "control energy"),
+    ("lemma1_max", "max Lemma-1 margin"),
+)
+
+
+def swept_axes(table: Any) -> list[str]:
+    """The axes that take more than one value in ``table``."""
+    return [a for a in AXES if a in table and table[a].nunique(dropna=False) > 1]
+
+
+def mean_ci(values: Any, level: float = 0.95) -> tuple[float, float, int]:
+    """Mean, half-width of its ``level`` confidence interval (Student t) and count of the
+    finite values (NaN half-width below two values)."""
+    from scipy import stats
+
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    n = int(x.size)
+    if n == 0:
+        return math.nan, math.nan, 0
+    if n == 1:
+        return float(x[0]), math.nan, 1
+    half = float(stats.t.ppf(0.5 + level / 2, n - 1) * x.std(ddof=1) / math.sqrt(n))
+    return float(x.mean()), half, n
+
+
+def lemma1_table(table: Any) -> Any:
+    """Counts of (Lemma 1 held along the whole run) × (run stayed bounded)."""
+    import pandas as pd
+
+    held = table["lemma1_max"] < 1.0
+    bounded = ~table["diverged"].astype(bool)
+    out = pd.crosstab(
+        held.map({True: "Lemma 1 held", False: "Lemma 1 violated"}),
+        bounded.map({True: "bounded", False: "diverged"}),
+    )
+    out = out.reindex(
+        index=["Lemma 1 held", "Lemma 1 violated"], columns=["bounded", "diverged"], fill_value=0
+    )
+    out.index.name, out.columns.name = "", ""
+    return out
+
+
+def table3_ci(table: Any) -> Any:
+    """Table III per combination of the swept axes: mean ± 95 % CI over the samples."""
+    import pandas as pd
+
+    keys = [a for a in swept_axes(table)] or ["controller"]
+    rows = []
+    for combo, g in table.groupby(keys, dropna=False, sort=False):
+        combo = combo if isinstance(combo, tuple) else (combo,)
+        row: dict[str, Any] = dict(zip(keys, combo, strict=True))
+        row["runs"] = len(g)
+        row["diverged"] = int(g["diverged"].sum())
+        ok = g[~g["diverged"].astype(bool)]
+        for col, _ in TABLE_METRICS:
+            src = g if col == "lemma1_max" else ok
+            m, h, n = mean_ci(src[col])
+            row[f"{col}_mean"], row[f"{col}_ci95"] = m, h
+            row[f"{col}_n"] = n
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _markdown(frame: Any) -> str:
+    cols = [str(c) for c in frame.columns]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for _, r in frame.iterrows():
+        cells = []
+        for v in r.tolist():
+            if isinstance(v, float):
+                cells.append("—" if math.isnan(v) else f"{v:.4g}")
+            else:
+                cells.append(str(v))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _ci_markdown(ci: Any, keys: list[str]) -> str:
+    import pandas as pd
+
+    show = ci[keys + ["runs", "diverged"]].copy()
+    for col, label in TABLE_METRICS:
+        show[label] = [
+            "—" if math.isnan(m) else (f"{m:.4g}" if math.isnan(h) else f"{m:.4g} ± {h:.2g}")
+            for m, h in zip(ci[f"{col}_mean"], ci[f"{col}_ci95"], strict=True)
+        ]
+    return _markdown(pd.DataFrame(show))
+
+
+def lemma1_map(table: Any, path: Path) -> None:
+    """The Lemma-1 map (see the module docstring)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    ok = table[~table["diverged"].astype(bool)]
+    bad = table[table["diverged"].astype(bool)]
+    groups = ok.groupby("nominal") if "nominal" in ok else [("runs", ok)]
+    for name, g in groups:
+        ax.scatter(g["lemma1_max"], g["linear_residual_bound_m"], s=14, label=str(name))
+    finite = table["linear_residual_bound_m"].replace([np.inf], np.nan)
+    top = float(np.nanmax(finite)) if np.isfinite(finite).any() else 1.0
+    if len(bad):
+        ax.scatter(
+            bad["lemma1_max"].fillna(1.0),
+            np.full(len(bad), top * 3),
+            marker="x",
+            color="red",
+            s=30,
+            label=f"diverged ({len(bad)})",
+        )
+    ax.axvline(1.0, color="k", ls="--", lw=1, label="margin = 1")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel(r"max along the run of $\|M^{-1}\bar M - I\|_2$")
+    ax.set_ylabel("steady linear residual [m]")
+    ax.set_title("Lemma 1 along the trajectory (diverged runs on top)")
+    ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def heatmaps(table: Any, folder: Path, limit: int = 6) -> list[Path]:
+    """Mean linear residual over each pair of swept axes (diverged share annotated)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    axes = [a for a in swept_axes(table) if a != "controller"]
+    for a, b in list(itertools.combinations(axes, 2))[:limit]:
+        t = table.assign(
+            _res=table["linear_residual_bound_m"].where(~table["diverged"].astype(bool)),
+            _div=table["diverged"].astype(float),
+        )
+        res = t.pivot_table(index=a, columns=b, values="_res", aggfunc="mean", dropna=False)
+        div = t.pivot_table(index=a, columns=b, values="_div", aggfunc="mean", dropna=False)
+        fig, ax = plt.subplots(figsize=(1.4 * res.shape[1] + 3, 0.8 * res.shape[0] + 2))
+        with np.errstate(divide="ignore"):
+            im = ax.imshow(np.log10(res.to_numpy(dtype=float)), cmap="viridis", aspect="auto")
+        fig.colorbar(im, ax=ax, label="log10 mean linear residual [m]")
+        for i, j in itertools.product(range(res.shape[0]), range(res.shape[1])):
+            d = div.to_numpy()[i, j]
+            if np.isfinite(d) and d > 0:
+                ax.text(j, i, f"{100 * d:.0f}% div.", ha="center", va="center", color="w", fontsize=8)
+        ax.set_xticks(range(res.shape[1]), [str(c) for c in res.columns], rotation=30, ha="right")
+        ax.set_yticks(range(res.shape[0]), [str(c) for c in res.index])
+        ax.set_xlabel(b)
+        ax.set_ylabel(a)
+        fig.tight_layout()
+        p = folder / f"heatmap_{a}__{b}.png"
+        fig.savefig(p, dpi=100)
+        plt.close(fig)
+        paths.append(p)
+    return paths
+
+
+def write_report(out: str | Path, table: Any = None) -> dict:
+    """Write every figure and table of the sweep in ``out`` to ``out/report``; returns a
+    summary (counts and paths)."""
+    import pandas as pd
+
+    out = Path(out)
+    if table is None:
+        table = pd.read_parquet(out / "runs.parquet")
+    folder = out / "report"
+    folder.mkdir(exist_ok=True)
+    lemma1_map(table, folder / "lemma1_map.png")
+    lt = lemma1_table(table)
+    lt.to_csv(folder / "lemma1_table.csv")
+    (folder / "lemma1_table.md").write_text(_markdown(lt.reset_index()))
+    ci = table3_ci(table)
+    ci.to_csv(folder / "table3_ci.csv", index=False)
+    keys = swept_axes(table) or ["controller"]
+    (folder / "table3_ci.md").write_text(_ci_markdown(ci, keys))
+    maps = heatmaps(table, folder)
+    summary = {
+        "runs": len(table),
+        "diverged": int(table["diverged"].sum()),
+        "lemma1_table": {
+            f"{i} / {c}": int(lt.loc[i, c]) for i in lt.index for c in lt.columns
+        },
+        "files": sorted(p.name for p in folder.iterdir()),
+        "heatmaps": [p.name for p in maps],
+    }
+    (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
