@@ -21,6 +21,7 @@ from .exceptions import (
     InvalidParameterError,
     ModelLoadError,
     SimulationDiverged,
+    StudyError,
 )
 from .hydro import default_water, load_hydro_params
 from .model import (
@@ -34,6 +35,7 @@ from .model import (
     scale_inertias,
     scaled_urdf_xml,
 )
+from .nominal import NominalFamily, NominalModel, parse_nominal
 from .plant import Plant
 from .reference import PaperReference, Reference, ReferenceSample, SinusoidReference
 from .scenario import PaperScenario, build_scenario
@@ -49,6 +51,8 @@ __all__ = [
     "DimensionError",
     "InvalidParameterError",
     "ModelLoadError",
+    "NominalFamily",
+    "NominalModel",
     "PDController",
     "PaperReference",
     "PaperScenario",
@@ -59,6 +63,7 @@ __all__ = [
     "SimulationResult",
     "Simulator",
     "SinusoidReference",
+    "StudyError",
     "TDEController",
     "__version__",
     "build_scenario",
@@ -79,6 +84,7 @@ __all__ = [
     "metrics",
     "model",
     "nle",
+    "parse_nominal",
     "scale_inertias",
     "scaled_urdf_xml",
     "scaling",

@@ -230,19 +230,25 @@ BROKEN_TERMS = {
     6: "disturbance sign(x)",
     7: "fin virtual mass",
 }
+#: Test hooks that break the controller side of the core (the plant is unchanged).
+BROKEN_CONTROL_TERMS = {
+    8: "fluid part of a TDE nominal M̄ taken from the plant's own pass",
+}
 
 
 def compiled_plant(plant: Plant, *, broken_term: int = 0) -> Any:
     """The compiled twin of ``plant`` (built once per plant and cached).
 
     Args:
-        broken_term: a key of :data:`BROKEN_TERMS` (tests only; 0: the real plant).
+        broken_term: a key of :data:`BROKEN_TERMS` or :data:`BROKEN_CONTROL_TERMS`
+            (tests only; 0: the real plant).
     """
     if broken_term:
         if _core is None:
             raise BackendError("the compiled core", f"the extension is not built ({_IMPORT_ERROR})")
-        if broken_term not in BROKEN_TERMS:
-            raise InvalidParameterError("broken_term", broken_term, f"one of {list(BROKEN_TERMS)}")
+        known = [*BROKEN_TERMS, *BROKEN_CONTROL_TERMS]
+        if broken_term not in known:
+            raise InvalidParameterError("broken_term", broken_term, f"one of {known}")
         spec = plant_spec(plant)
         if spec["water"] is not None:
             spec["water"]["broken_term"] = int(broken_term)
@@ -458,10 +464,21 @@ def _finish(sim: Simulator, lay: _Layout, status: tuple) -> SimulationResult:
 
 
 def run(
-    sim: Simulator, q0: np.ndarray, v0: np.ndarray, duration: float, t0: float
+    sim: Simulator,
+    q0: np.ndarray,
+    v0: np.ndarray,
+    duration: float,
+    t0: float,
+    *,
+    core_plant: Any = None,
 ) -> SimulationResult:
-    """Run ``sim`` on the compiled core (inputs already checked by the simulator)."""
-    cp = compiled_plant(sim.plant)
+    """Run ``sim`` on the compiled core (inputs already checked by the simulator).
+
+    Args:
+        core_plant: a compiled plant to run instead of ``sim.plant``'s twin (tests: a
+            :func:`compiled_plant` with a ``broken_term``).
+    """
+    cp = compiled_plant(sim.plant) if core_plant is None else core_plant
     lay = _layout(sim, duration, t0, cp.nq, cp.nv)
     status = _core.simulate_batch(cp, [_member(sim, lay, q0, v0, t0)], 1)[0]
     return _finish(sim, lay, status)

@@ -466,6 +466,7 @@ static NominalRelation relate(const PlantModel& truth, const PlantModel& nom) {
 static void nominal_inertia(const NominalRelation& r, const PlantModel& truth,
                             const PlantWorkspace& ws, Mat& Mbar) {
   Mbar = r.k_rb * ws.Mrb;
+  if (truth.water.broken_term == 8) return;  // test hook: the nominal fluid part left out
   if (r.fluid_scaled) {
     Mbar.noalias() += r.k_f * ws.Mf;
     return;

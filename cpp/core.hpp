@@ -65,6 +65,7 @@ struct WaterSpec {
   // test hook: a deliberately broken term (0: none), so the tests can show they catch it
   // 1 added-mass Coriolis sign, 2 quadratic damping, 3 Lighthill w omega x n, 4 buoyancy,
   // 5 Froude-Krylov frame, 6 disturbance sign(x), 7 fin virtual mass
+  // 8 (controller) the fluid part of a TDE nominal M-bar taken from the plant's own pass
   int broken_term = 0;
 };
 

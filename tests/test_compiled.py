@@ -114,6 +114,22 @@ def _controllers(robot, nominal):
         ),
     )
     yield "ctc_pd", ComputedTorquePD(m, kp=20, kv=30, nominal=nominal)
+    # the nominal families: M̄ from the plant's own pass (split: fluid not proportional,
+    # rigid_only: no water), a nominal of another geometry (its own pass), constant M̄ in CTC-PD
+    root = "euler" if m.nq == 8 else "freeflyer"
+    p = hydro.load_hydro_params(length=1.6)
+    split = bf.parse_nominal("split:rigid=0.8,added_mass=0.6,damping=1.2,restoring=0.9")
+    q0 = bf.head_configuration(m, Q0_PAPER)
+    for fam in (split, bf.parse_nominal("rigid_only:0.8")):
+        nm = fam.build(root, 1.6, p, nominal, q0)
+        yield f"tde_{fam.kind}", TDEController(m, kp=18, kd=12, dt=1e-3, inertia=nm.plant)
+    other = Plant(bf.load(root, 0.8, length=1.5), hydro.default_water(p.scaled(0.8)))
+    yield "tde_other_geometry", TDEController(m, kp=18, kd=12, dt=1e-3, inertia=other)
+    const = bf.parse_nominal("constant:0.8").build(root, 1.6, p, nominal, q0)
+    yield (
+        "ctc_constant",
+        ComputedTorquePD(m, kp=20, kv=30, nominal=const.plant, inertia=const.constant),
+    )
     yield "pd", PDController(m, kp=[2000.0] * 6 + [50.0] * 2, kd=[800.0] * 6 + [2.0] * 2)
 
 
@@ -301,6 +317,25 @@ def test_a_broken_compiled_term_fails_the_comparison(term, rng):
         gap = np.abs(broken.forward_dynamics(q, v, tau, t) - a_py).max() / np.abs(a_py).max()
         worst = max(worst, gap)
     assert worst > 1e-9, f"breaking {compiled.BROKEN_TERMS[term]} went unnoticed ({worst:.1e})"
+
+
+def test_a_broken_shared_nominal_term_fails_the_closed_loop():
+    """M̄ of a split nominal comes from the plant's own pass: breaking it is caught."""
+    robot, plant, _nominal = _fish("euler")
+    m = robot.model
+    p = hydro.load_hydro_params(length=1.6)
+    q0 = bf.head_configuration(m, Q0_PAPER)
+    split = bf.parse_nominal("split:rigid=0.8,added_mass=0.6").build("euler", 1.6, p, plant, q0)
+    ctrl = TDEController(m, kp=18, kd=12, dt=1e-3, inertia=split.plant)
+    runs = {}
+    for backend in ("python", "compiled"):
+        sim = Simulator(plant, ctrl, PaperReference(m), dt_control=1e-3, backend=backend)
+        runs[backend] = sim.run(q0, np.zeros(8), 1.0)
+    broken = compiled.compiled_plant(plant, broken_term=8)
+    bad = compiled.run(sim, q0, np.zeros(8), 1.0, 0.0, core_plant=broken)
+    ref = runs["python"].q
+    assert np.abs(runs["compiled"].q - ref).max() < 1e-10
+    assert np.abs(bad.q - ref).max() > 1e-6, "a broken shared-pass M̄ went unnoticed"
 
 
 @pytest.mark.slow

@@ -110,7 +110,7 @@ def _markdown(frame: Any) -> str:
 def _ci_markdown(ci: Any, keys: list[str]) -> str:
     import pandas as pd
 
-    show = ci[keys + ["runs", "diverged"]].copy()
+    show = ci[[*keys, "runs", "diverged"]].copy()
     for col, label in TABLE_METRICS:
         show[label] = [
             "—" if math.isnan(m) else (f"{m:.4g}" if math.isnan(h) else f"{m:.4g} ± {h:.2g}")
@@ -178,7 +178,9 @@ def heatmaps(table: Any, folder: Path, limit: int = 6) -> list[Path]:
         for i, j in itertools.product(range(res.shape[0]), range(res.shape[1])):
             d = div.to_numpy()[i, j]
             if np.isfinite(d) and d > 0:
-                ax.text(j, i, f"{100 * d:.0f}% div.", ha="center", va="center", color="w", fontsize=8)
+                ax.text(
+                    j, i, f"{100 * d:.0f}% div.", ha="center", va="center", color="w", fontsize=8
+                )
         ax.set_xticks(range(res.shape[1]), [str(c) for c in res.columns], rotation=30, ha="right")
         ax.set_yticks(range(res.shape[0]), [str(c) for c in res.index])
         ax.set_xlabel(b)
@@ -213,9 +215,7 @@ def write_report(out: str | Path, table: Any = None) -> dict:
     summary = {
         "runs": len(table),
         "diverged": int(table["diverged"].sum()),
-        "lemma1_table": {
-            f"{i} / {c}": int(lt.loc[i, c]) for i in lt.index for c in lt.columns
-        },
+        "lemma1_table": {f"{i} / {c}": int(lt.loc[i, c]) for i in lt.index for c in lt.columns},
         "files": sorted(p.name for p in folder.iterdir()),
         "heatmaps": [p.name for p in maps],
     }

@@ -40,7 +40,7 @@ POSE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
 TDE_ONLY = ("delay_steps", "noise_q", "noise_v", "filter_time_constant")
 
 
-def _int_at_least(low: int):
+def _int_at_least(low: int) -> Any:
     def check(name: str, x: Any) -> int:
         if isinstance(x, bool) or not isinstance(x, int) or x < low:
             raise InvalidParameterError(name, x, f"an integer >= {low}")
@@ -290,10 +290,10 @@ class SweepSpec:
         combos: list[dict] = []
         seen: set = set()
         for combo in itertools.product(*values):
-            c = dict(zip(names, combo, strict=True))
+            c: dict[str, Any] = dict(zip(names, combo, strict=True))
             if c["controller"] != "tde":
-                for k in TDE_ONLY:
-                    c[k] = None
+                for axis in TDE_ONLY:
+                    c[axis] = None
             key = tuple(c.values())
             if key not in seen:
                 seen.add(key)
@@ -302,7 +302,7 @@ class SweepSpec:
         out = []
         for c in combos:
             for k in range(len(dq)):
-                row = dict(c, sample=k)
+                row: dict[str, Any] = dict(c, sample=k)
                 row.update({f"dq0_{n}": float(x) for n, x in zip(POSE_NAMES, dq[k], strict=True)})
                 out.append(row)
         for i, r in enumerate(out):

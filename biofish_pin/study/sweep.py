@@ -156,7 +156,10 @@ class _Cluster:
                     threads_per_worker=1,
                     processes=True,
                     host=LOOPBACK,
-                    dashboard_address=None,
+                    # the scheduler's HTTP server (health, metrics) on a free loopback port:
+                    # Dask's default ":8787" would listen on every interface
+                    dashboard_address=f"{LOOPBACK}:0",
+                    scheduler_kwargs={"dashboard": False},
                     silence_logs=logging.ERROR,
                 )
                 self.client = Client(self.cluster)
