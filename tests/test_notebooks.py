@@ -14,9 +14,14 @@ pytestmark = pytest.mark.notebook
 
 
 def test_notebooks_exist_and_are_stripped():
-    """The three notebooks are there and stored without outputs."""
+    """The notebooks are there and stored without outputs."""
     names = {p.stem for p in NOTEBOOKS}
-    assert {"00_hydrodynamics", "01_reproduce_paper", "02_lemma1_boundary"} <= names
+    assert {
+        "00_hydrodynamics",
+        "01_reproduce_paper",
+        "02_lemma1_boundary",
+        "03_robustness",
+    } <= names
     for path in NOTEBOOKS:
         nb = nbformat.read(path, as_version=4)
         assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code"), path.name

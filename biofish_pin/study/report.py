@@ -17,6 +17,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -35,8 +36,9 @@ TABLE_METRICS = (
 
 
 def swept_axes(table: Any) -> list[str]:
-    """The axes that take more than one value in ``table``."""
-    return [a for a in AXES if a in table and table[a].nunique(dropna=False) > 1]
+    """The axes that take more than one value in ``table`` (missing values, e.g. a TDE-only
+    axis on CTC-PD rows, do not count)."""
+    return [a for a in AXES if a in table and table[a].nunique(dropna=True) > 1]
 
 
 def mean_ci(values: Any, level: float = 0.95) -> tuple[float, float, int]:
@@ -119,19 +121,27 @@ def _ci_markdown(ci: Any, keys: list[str]) -> str:
     return _markdown(pd.DataFrame(show))
 
 
-def lemma1_map(table: Any, path: Path) -> None:
-    """The Lemma-1 map (see the module docstring)."""
-    import matplotlib
+def lemma1_map(table: Any, path: Path | None = None) -> Any:
+    """The Lemma-1 map (see the module docstring) as a :class:`matplotlib.figure.Figure`,
+    saved to ``path`` when given (no pyplot: the caller's backend is left alone)."""
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig = Figure(figsize=(10, 5))
+    ax = fig.subplots()
     ok = table[~table["diverged"].astype(bool)]
     bad = table[table["diverged"].astype(bool)]
-    groups = ok.groupby("nominal") if "nominal" in ok else [("runs", ok)]
-    for name, g in groups:
-        ax.scatter(g["lemma1_max"], g["linear_residual_bound_m"], s=14, label=str(name))
+    markers = {"tde": "o", "ctc_pd": "^"}
+    colors: dict[str, Any] = {}
+    for (ctrl, nom), g in ok.groupby(["controller", "nominal"], sort=True):
+        color = colors.setdefault(nom, f"C{len(colors) % 10}")
+        ax.scatter(
+            g["lemma1_max"],
+            g["linear_residual_bound_m"],
+            s=16,
+            marker=markers.get(ctrl, "s"),
+            color=color,
+            label=f"{ctrl} · {nom}",
+        )
     finite = table["linear_residual_bound_m"].replace([np.inf], np.nan)
     top = float(np.nanmax(finite)) if np.isfinite(finite).any() else 1.0
     if len(bad):
@@ -149,18 +159,16 @@ def lemma1_map(table: Any, path: Path) -> None:
     ax.set_xlabel(r"max along the run of $\|M^{-1}\bar M - I\|_2$")
     ax.set_ylabel("steady linear residual [m]")
     ax.set_title("Lemma 1 along the trajectory (diverged runs on top)")
-    ax.legend(fontsize=7, loc="best")
+    ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    if path is not None:
+        fig.savefig(path, dpi=110, bbox_inches="tight")
+    return fig
 
 
 def heatmaps(table: Any, folder: Path, limit: int = 6) -> list[Path]:
     """Mean linear residual over each pair of swept axes (diverged share annotated)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     paths = []
     axes = [a for a in swept_axes(table) if a != "controller"]
@@ -171,7 +179,8 @@ def heatmaps(table: Any, folder: Path, limit: int = 6) -> list[Path]:
         )
         res = t.pivot_table(index=a, columns=b, values="_res", aggfunc="mean", dropna=False)
         div = t.pivot_table(index=a, columns=b, values="_div", aggfunc="mean", dropna=False)
-        fig, ax = plt.subplots(figsize=(1.4 * res.shape[1] + 3, 0.8 * res.shape[0] + 2))
+        fig = Figure(figsize=(1.4 * res.shape[1] + 3, 0.8 * res.shape[0] + 2))
+        ax = fig.subplots()
         with np.errstate(divide="ignore"):
             im = ax.imshow(np.log10(res.to_numpy(dtype=float)), cmap="viridis", aspect="auto")
         fig.colorbar(im, ax=ax, label="log10 mean linear residual [m]")
@@ -188,7 +197,6 @@ def heatmaps(table: Any, folder: Path, limit: int = 6) -> list[Path]:
         fig.tight_layout()
         p = folder / f"heatmap_{a}__{b}.png"
         fig.savefig(p, dpi=100)
-        plt.close(fig)
         paths.append(p)
     return paths
 
@@ -201,8 +209,11 @@ def write_report(out: str | Path, table: Any = None) -> dict:
     out = Path(out)
     if table is None:
         table = pd.read_parquet(out / "runs.parquet")
-    folder = out / "report"
-    folder.mkdir(exist_ok=True)
+    final = out / "report"
+    folder = out / ".report.tmp"  # built aside, then swapped in: never old and new files mixed
+    if folder.exists():
+        shutil.rmtree(folder)
+    folder.mkdir()
     lemma1_map(table, folder / "lemma1_map.png")
     lt = lemma1_table(table)
     lt.to_csv(folder / "lemma1_table.csv")
@@ -220,4 +231,13 @@ def write_report(out: str | Path, table: Any = None) -> dict:
         "heatmaps": [p.name for p in maps],
     }
     (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if final.exists():
+        old = out / ".report.old"
+        if old.exists():
+            shutil.rmtree(old)
+        final.rename(old)
+        folder.rename(final)
+        shutil.rmtree(old)
+    else:
+        folder.rename(final)
     return summary
