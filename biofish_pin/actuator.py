@@ -60,9 +60,12 @@ class Actuator:
         limits: :math:`\\tau_{max}` ``(nv,)`` or a scalar [N, N·m]; None or ``inf``: unlimited.
         rate_limit: :math:`\\dot\\tau_{max}` ``(nv,)`` or a scalar [N/s, N·m/s]; None: none.
         time_constant: first-order lag :math:`T` [s]; None: no lag.
+        passive: coordinates with no actuator at all (e.g. the six head coordinates of a
+            free-swimming fish): their torque is exactly zero whatever the command.
 
     Attributes:
         limits, rate_limit: the per-coordinate arrays (``inf`` where unlimited).
+        passive: boolean mask ``(nv,)`` of the unactuated coordinates.
         state: the torque currently applied [N, N·m] (``(nv,)``).
     """
 
@@ -73,6 +76,7 @@ class Actuator:
         limits: ArrayLike | None = None,
         rate_limit: ArrayLike | None = None,
         time_constant: float | None = None,
+        passive: ArrayLike | None = None,
     ) -> None:
         if isinstance(nv, bool) or not isinstance(nv, (int, np.integer)) or not 1 <= nv <= MAX_NV:
             raise InvalidParameterError("nv", nv, f"an integer in 1..{MAX_NV}")
@@ -84,7 +88,15 @@ class Actuator:
         self.time_constant = (
             None if time_constant is None else check_positive("time_constant", time_constant)
         )
-        self.saturates = bool(np.isfinite(self.limits).any())
+        self.passive = np.zeros(nv, dtype=bool)
+        if passive is not None:
+            idx = np.asarray(passive)
+            if idx.dtype.kind not in "iu" or idx.ndim != 1 or not np.all((idx >= 0) & (idx < nv)):
+                raise InvalidParameterError(
+                    "passive", passive, f"a list of coordinate indices in 0..{nv - 1}"
+                )
+            self.passive[idx] = True
+        self.saturates = bool(np.isfinite(self.limits).any() or self.passive.any())
         self.dynamic = self.time_constant is not None or bool(np.isfinite(self.rate_limit).any())
         self.state = np.zeros(nv)
 
@@ -123,6 +135,8 @@ class Actuator:
         """The torque applied over the next plant step of ``h`` [s] under command ``tau_cmd``."""
         if not self.dynamic:
             tau = np.minimum(np.maximum(tau_cmd, -self.limits), self.limits)
+            if self.passive.any():
+                tau[self.passive] = 0.0
             self.state = tau
             return tau
         prev = self.state
@@ -132,13 +146,15 @@ class Actuator:
         dmax = self.rate_limit * h
         tau = prev + np.minimum(np.maximum(target - prev, -dmax), dmax)
         tau = np.minimum(np.maximum(tau, -self.limits), self.limits)
+        if self.passive.any():
+            tau[self.passive] = 0.0
         self.state = tau
         return tau
 
     def describe(self) -> str:
         """One line saying which limits are enforced."""
         parts = []
-        if self.saturates:
+        if np.isfinite(self.limits).any():
             limited = np.flatnonzero(np.isfinite(self.limits))
             values = sorted({f"{self.limits[i]:.4g}" for i in limited})
             free = self.nv - limited.size
@@ -146,6 +162,11 @@ class Actuator:
                 f"|τ| ≤ {' / '.join(values)} [N, N·m] on coordinate(s) "
                 + ", ".join(str(i) for i in limited)
                 + (f"; {free} coordinate(s) unlimited" if free else "")
+            )
+        if self.passive.any():
+            parts.append(
+                "τ = 0 exactly on the unactuated coordinate(s) "
+                + ", ".join(str(i) for i in np.flatnonzero(self.passive))
             )
         if np.isfinite(self.rate_limit).any():
             parts.append("rate-limited")

@@ -286,6 +286,8 @@ def controller_spec(ctrl: Any, n_steps: int) -> dict:
     """The numbers that define a built-in controller for the compiled core."""
     base = {"delay_steps": 1, "estimator": 0, "alpha": 1.0, "inertia_mode": 0, "dt": 1.0}
     if type(ctrl) is TDEController:
+        if ctrl.actuated is not None:
+            raise BackendError(ctrl, "joint-space TDE (actuated=) runs only on the Python backend")
         src = ctrl.inertia_source
         spec = dict(base, kind=0, kp=ctrl.kp, kd=ctrl.kd, dt=ctrl.dt, delay_steps=ctrl.L)
         spec["estimator"] = 0 if ctrl.estimator == "velocity" else 1
@@ -312,6 +314,8 @@ def actuator_spec(act: Actuator) -> dict:
     """The numbers that define an actuator for the compiled core."""
     if type(act) is not Actuator:
         raise BackendError(act, "a subclass of Actuator")
+    if act.passive.any():
+        raise BackendError(act, "passive (unactuated) coordinates run only on the Python backend")
     return {
         "limits": np.array(act.limits, dtype=float),
         "rate_limit": np.array(act.rate_limit, dtype=float),
@@ -326,6 +330,10 @@ def check_supported(sim: Simulator) -> None:
     plant_spec(sim.plant)
     controller_spec(sim.controller, 1)
     actuator_spec(sim.actuator)
+    if getattr(sim.reference, "stateful", False):
+        raise BackendError(
+            sim.reference, "a state-dependent (closed-loop) reference runs only on the Python backend"
+        )
 
 
 def unsupported(sim: Simulator) -> str | None:

@@ -52,6 +52,29 @@ class Reference:
         )
 
 
+
+class StatefulReference(Reference):
+    """A reference that depends on the measured state (guidance, a gait generator).
+
+    The simulator calls :meth:`reset` before a run and :meth:`update` once per control
+    step, in order; such a reference cannot be precomputed, so it runs on the Python
+    backend only.
+    """
+
+    stateful = True
+
+    def reset(self) -> None:
+        """Return to the initial state of a run."""
+
+    def update(self, t: float, q: np.ndarray, v: np.ndarray) -> ReferenceSample:
+        """Advance to control step time ``t`` [s] with the measured ``q``, ``v``; the sample."""
+        raise NotImplementedError
+
+    def sample(self, t: float) -> ReferenceSample:
+        raise NotImplementedError(
+            f"{type(self).__name__} depends on the state: the simulator calls update()"
+        )
+
 class ConstantReference(Reference):
     """Hold a configuration ``q`` with zero velocity."""
 

@@ -431,14 +431,22 @@ class Simulator:
         def diverged(t: float, p: int, why: str, rows_done: int) -> SimulationDiverged:
             return SimulationDiverged(t, p, why, result(rows_done))
 
-        QR[:], VR[:], AR[:] = self.reference.sample_many(T)
+        stateful = getattr(self.reference, "stateful", False)
+        if stateful:
+            self.reference.reset()
+        else:
+            QR[:], VR[:], AR[:] = self.reference.sample_many(T)
         tau_sum = np.empty(nv)
         row = 0
         try:
             for p in range(n):
                 t = t0 + p * dtc
                 logged = p % every == 0
-                if logged:
+                if stateful:
+                    ref = self.reference.update(t, q, v)
+                    if logged:
+                        QR[row], VR[row], AR[row] = ref.q, ref.v, ref.a
+                elif logged:
                     ref = ReferenceSample(QR[row], VR[row], AR[row])
                 else:
                     ref = self.reference.sample(t)

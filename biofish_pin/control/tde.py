@@ -23,6 +23,13 @@ read.  Until the buffer is full, :math:`\tau = \bar M u` (no estimate yet).
 :math:`\bar M` is the nominal model's mass matrix at the measured configuration
 (a :class:`~biofish_pin.plant.Plant`: the 80 % model plus nominal added mass),
 a constant matrix, or a callable ``q -> (nv, nv)``.
+
+**Joint space** (``actuated=[6, 7]``: the two tail joints of a free-swimming fish): the law
+runs on the actuated coordinates S only and the others get exactly zero.  A joint of a
+floating body feels the *effective* inertia, the Schur complement
+:math:`\bar M_{SS} - \bar M_{SH}\bar M_{HH}^{-1}\bar M_{HS}` of the unactuated block H, so
+that is the :math:`\bar M` used (the joint acceleration of a free body under joint torques
+is :math:`\ddot q_S = M_{eff}^{-1}(\tau_S - h_{eff})`).
 """
 
 from __future__ import annotations
@@ -61,6 +68,8 @@ class TDEController(Controller):
         filter_time_constant: time constant of a first-order low-pass on the
             acceleration estimate [s] (None: no filter).
         seed: seed of the noise generator (a non-negative integer).
+        actuated: run in joint space on these coordinate indices (see the module
+            docstring); None: every coordinate.
 
     Raises:
         InvalidParameterError: a gain, period, delay, estimator or noise level out of
@@ -86,9 +95,25 @@ class TDEController(Controller):
         noise_v: float = 0.0,
         filter_time_constant: float | None = None,
         seed: int = 0,
+        actuated: ArrayLike | None = None,
     ) -> None:
         super().__init__(model)
         n = self.nv
+        self.actuated: np.ndarray | None = None
+        if actuated is not None:
+            sel = np.asarray(actuated)
+            if (
+                sel.ndim != 1
+                or sel.size == 0
+                or sel.dtype.kind not in "iu"
+                or len(set(sel.tolist())) != sel.size
+                or not np.all((sel >= 0) & (sel < n))
+            ):
+                raise InvalidParameterError(
+                    "actuated", actuated, f"distinct coordinate indices in 0..{n - 1}"
+                )
+            self.actuated = np.sort(sel)
+            self._passive = np.setdiff1d(np.arange(n), self.actuated)
         self.kp = as_gain("kp", kp, n)
         self.kd = as_gain("kd", kd, n)
         self.dt = check_positive("dt", dt)
@@ -138,7 +163,7 @@ class TDEController(Controller):
         self.reset()
 
     def reset(self) -> None:
-        n = self.nv
+        n = self.nv if self.actuated is None else self.actuated.size
         self._tau_buf = np.zeros((self.L, n))
         self._macc_buf = np.zeros((self.L, n))
         self._count = 0  # number of entries pushed
@@ -147,7 +172,17 @@ class TDEController(Controller):
         self._acc_filt: np.ndarray | None = None
         self._rng = np.random.default_rng(self.seed)
         self.last_inertia = None
+        self.last_joint_inertia: np.ndarray | None = None
         self.last_u = np.zeros(n)
+
+    def effective_inertia(self, M: np.ndarray) -> np.ndarray:
+        """``M`` seen at the actuated coordinates (the Schur complement; ``M`` itself when
+        every coordinate is actuated) [kg, kg·m²]."""
+        if self.actuated is None:
+            return M
+        S, H = self.actuated, self._passive
+        MSS, MSH, MHH = M[np.ix_(S, S)], M[np.ix_(S, H)], M[np.ix_(H, H)]
+        return MSS - MSH @ np.linalg.solve(MHH, MSH.T)
 
     def _measure(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self.noise_q > 0.0:
@@ -180,8 +215,11 @@ class TDEController(Controller):
     def step(self, q: np.ndarray, v: np.ndarray, ref: ReferenceSample, t: float) -> np.ndarray:
         self._check_state(q, v)
         q, v = self._measure(q, v)
+        S = self.actuated
         if self._prev is not None:
             acc = self._acceleration_estimate(q, v)
+            if acc is not None and S is not None:
+                acc = acc[S]
             if acc is not None:
                 _, _, a_ref1, M1, tau1 = self._prev
                 slot = self._count % self.L
@@ -193,30 +231,41 @@ class TDEController(Controller):
         if self._check_callable:
             Mbar = check_spd("inertia(q)", as_matrix("inertia(q)", Mbar, (self.nv, self.nv)))
             self._check_callable = False
+        kp, kd, a_ref = self.kp, self.kd, ref.a
+        if S is not None:
+            Mbar = self.effective_inertia(Mbar)
+            e, de, kp, kd, a_ref = e[S], de[S], kp[S], kd[S], a_ref[S]
         # entry of step p-L: pushed L pushes ago (read only once the buffer is full)
         slot = (self._count - self.L) % self.L
         tau, u = _kernels.tde_law(
             Mbar,
             e,
             de,
-            self.kp,
-            self.kd,
+            kp,
+            kd,
             self._tau_buf[slot],
             self._macc_buf[slot],
             self._count >= self.L,
         )  # τ = M̄u + τ(p−L) − M̄q̈̃(p−L), u = −K_D ė − K_P e
         if self._prev is not None:
             self._prev2_q = self._prev[0]
-        self._prev = (q, v, ref.a, Mbar, tau)
-        self.last_inertia = Mbar
+        self._prev = (q, v, a_ref, Mbar, tau)
         self.last_u = u
-        return tau
+        if S is None:
+            self.last_inertia = Mbar
+            return tau
+        self.last_inertia = None  # Lemma 1 of the full M does not apply to a subset
+        self.last_joint_inertia = Mbar
+        full = np.zeros(self.nv)
+        full[S] = tau
+        return full
 
     def applied(self, tau: np.ndarray) -> None:
         """Keep the torque the plant actually received as :math:`\tau(p)` for the delayed term."""
         if self._prev is not None:
             q, v, a_ref, Mbar, _ = self._prev
-            self._prev = (q, v, a_ref, Mbar, np.array(tau, dtype=float))
+            tau = np.array(tau, dtype=float)
+            self._prev = (q, v, a_ref, Mbar, tau if self.actuated is None else tau[self.actuated])
 
     def delayed_entry(self, steps_back: int) -> tuple[np.ndarray, np.ndarray]:
         """The buffered ``(tau, Mbar·acc_error)`` of ``steps_back`` steps ago (1 ≤ steps_back ≤ L).

@@ -1,0 +1,188 @@
+r"""A central-pattern generator for the two tail joints.
+
+Three commands drive it: the tail-beat frequency :math:`f` [Hz], the trailing-edge amplitude
+:math:`A` [m] (half peak-to-peak) and the bias :math:`b` [rad] (turning).  Each command goes
+through a critically damped third-order filter (triple pole at :math:`-\lambda`),
+
+.. math::  \dddot x = \lambda^3 (X - x) - 3\lambda^2 \dot x - 3\lambda \ddot x,
+
+so a step in any command leaves the filtered value, its rate and its acceleration
+continuous.  The phase integrates the filtered frequency, :math:`\dot\phi = 2\pi f`, and the
+joint references are
+
+.. math::  \theta_i = \beta_i\, b + \frac{A}{A_0}\, a_i \sin(\phi + \psi_i),
+
+where :math:`a_i, \psi_i` are the joint amplitudes and phases of the tail gait fitted to the
+Lighthill body wave (:func:`biofish_pin.gait.fit_tail_gait`) at the reference trailing-edge
+amplitude :math:`A_0`, and :math:`\beta` splits the bias between the joints.  At zero bias and
+constant commands it *is* the fitted body wave.  Angle, rate and acceleration of every joint
+are therefore continuous through any command step (tests check it).
+
+The linear filter and phase are advanced exactly over a step :math:`h` (zero-order hold of
+the commands) with the matrix exponential of the augmented system (:func:`scipy.linalg.expm`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.linalg import expm
+
+from .._validation import as_vector, check_finite, check_positive
+from ..exceptions import InvalidParameterError
+from ..gait import TailGait
+
+
+@dataclass(frozen=True)
+class GaitCommand:
+    """The three commands of the CPG.
+
+    Attributes:
+        frequency: tail-beat frequency [Hz] (> 0).
+        amplitude: trailing-edge amplitude, half peak-to-peak [m] (≥ 0).
+        bias: tail bias (sum over the joints) [rad]; positive bends the tail to +y.
+    """
+
+    frequency: float
+    amplitude: float
+    bias: float = 0.0
+
+    def as_array(self) -> np.ndarray:
+        return np.array([self.frequency, self.amplitude, self.bias])
+
+
+def _filter_matrix(rate: float) -> np.ndarray:
+    """Continuous-time matrix of the third-order filter, input in the last column."""
+    lam = rate
+    F = np.zeros((4, 4))
+    F[0, 1] = F[1, 2] = 1.0
+    F[2, :] = [-(lam**3), -3 * lam**2, -3 * lam, lam**3]
+    return F
+
+
+class TailCPG:
+    """Phase oscillator with filtered frequency, amplitude and bias (module docstring).
+
+    Args:
+        gait: the fitted tail gait at the reference amplitude ``tip_amplitude``.
+        tip_amplitude: the trailing-edge amplitude ``gait`` was fitted at [m].
+        joint_limits: ``(2,)`` joint angle limits [rad] (symmetric); commands that would
+            exceed them are refused.
+        rate: filter pole λ [1/s] (4: settles in about 1.5 s).
+        bias_split: share of the bias on each joint (sums to 1).
+        max_frequency: largest accepted frequency command [Hz].
+        command: the initial command (the filter starts at rest on it).
+    """
+
+    def __init__(
+        self,
+        gait: TailGait,
+        tip_amplitude: float,
+        joint_limits: ArrayLike,
+        *,
+        rate: float = 4.0,
+        bias_split: ArrayLike = (0.5, 0.5),
+        max_frequency: float = 5.0,
+        command: GaitCommand | None = None,
+    ) -> None:
+        self.a = np.asarray(gait.amplitudes, float)
+        self.psi = np.asarray(gait.phases, float)
+        self.A0 = check_positive("tip_amplitude", tip_amplitude)
+        self.limits = as_vector("joint_limits", joint_limits, 2)
+        if not np.all(self.limits > 0):
+            raise InvalidParameterError("joint_limits", joint_limits, "positive angles [rad]")
+        self.rate = check_positive("rate", rate)
+        self.beta = as_vector("bias_split", bias_split, 2)
+        if not math.isclose(self.beta.sum(), 1.0) or np.any(self.beta < 0):
+            raise InvalidParameterError("bias_split", bias_split, "non-negative shares summing to 1")
+        self.max_frequency = check_positive("max_frequency", max_frequency)
+        self._F = _filter_matrix(self.rate)
+        self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        first = command or GaitCommand(gait.frequency, tip_amplitude, 0.0)
+        self.check(first)
+        self._initial = first
+        self.reset()
+
+    # ---------------------------------------------------------------- commands
+    def check(self, command: GaitCommand) -> GaitCommand:
+        """Raise :class:`InvalidParameterError` for a command out of range; return it."""
+        f = check_finite("frequency", command.frequency)
+        if not 0.0 < f <= self.max_frequency:
+            raise InvalidParameterError(
+                "frequency", command.frequency, f"a tail-beat frequency in (0, {self.max_frequency:g}] Hz"
+            )
+        A = check_finite("amplitude", command.amplitude)
+        if A < 0.0:
+            raise InvalidParameterError("amplitude", A, "a trailing-edge amplitude >= 0 [m]")
+        b = check_finite("bias", command.bias)
+        peak = np.abs(self.beta * b) + (A / self.A0) * self.a
+        if np.any(peak > self.limits):
+            i = int(np.argmax(peak / self.limits))
+            raise InvalidParameterError(
+                "amplitude" if abs(b) < 1e-12 else "amplitude/bias",
+                (A, b),
+                f"tail angles within the joint limits ±{self.limits[i]:.3g} rad (joint {i + 1} "
+                f"would reach {peak[i]:.3g} rad)",
+            )
+        return command
+
+    def command(self, command: GaitCommand) -> None:
+        """Set new targets (checked); the filters move the actual values smoothly."""
+        self.target = self.check(command).as_array()
+
+    # ---------------------------------------------------------------- dynamics
+    def reset(self, command: GaitCommand | None = None) -> None:
+        """At rest on ``command`` (default: the initial one), phase 0."""
+        c = self.check(command or self._initial).as_array()
+        self.target = c.copy()
+        self.x = np.zeros((3, 3))  # rows: frequency, amplitude, bias; columns: x, x', x''
+        self.x[:, 0] = c
+        self.phase = 0.0
+
+    def _discrete(self, h: float) -> tuple[np.ndarray, np.ndarray]:
+        """Exact step of (x, x', x'') and of the phase increment for a held input."""
+        if h not in self._cache:
+            # filter: z' = F z (+ input); phase: phi' = 2 pi x  -> augmented 5x5 system
+            G = np.zeros((5, 5))
+            G[:3, :3] = self._F[:3, :3]
+            G[:3, 4] = self._F[:3, 3]
+            G[3, 0] = 2.0 * np.pi  # phase row
+            E = expm(G * h)
+            self._cache[h] = (E[:3, :], E[3, :])
+        return self._cache[h]
+
+    def step(self, h: float) -> None:
+        """Advance the filters and the phase by ``h`` [s] (commands held)."""
+        Ez, Ep = self._discrete(float(h))
+        # state (x, x', x'', phase, held input); the phase only on the frequency channel
+        for k in range(3):
+            z = np.array([*self.x[k], self.phase if k == 0 else 0.0, self.target[k]])
+            if k == 0:
+                self.phase = float(Ep @ z) % (2.0 * np.pi)
+            self.x[k] = Ez @ z
+
+    @property
+    def current(self) -> GaitCommand:
+        """The filtered (actual) frequency [Hz], amplitude [m] and bias [rad]."""
+        return GaitCommand(*self.x[:, 0])
+
+    def sample(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Joint angles [rad], rates [rad/s] and accelerations [rad/s²] now."""
+        (f, df, _), (A, dA, ddA), (b, db, ddb) = self.x
+        w, dw = 2.0 * np.pi * f, 2.0 * np.pi * df
+        arg = self.phase + self.psi
+        s, c = np.sin(arg), np.cos(arg)
+        k = self.a / self.A0
+        th = self.beta * b + A * k * s
+        dth = self.beta * db + dA * k * s + A * k * w * c
+        ddth = (
+            self.beta * ddb
+            + ddA * k * s
+            + 2.0 * dA * k * w * c
+            + A * k * dw * c
+            - A * k * w * w * s
+        )
+        return th, dth, ddth

@@ -1,0 +1,379 @@
+r"""Free swimming: the tail drives the fish along a planar path.
+
+The head is unactuated (the :class:`~biofish_pin.actuator.Actuator` forces its six
+generalized forces to exactly zero); the two tail joints are torque-driven within their URDF
+effort limits.  A :class:`~biofish_pin.swim.cpg.TailCPG` makes the joint references from three
+commands, joint-level control (TDE in joint space, or PD) tracks them while the free head
+recoils, and line-of-sight guidance closes the loop:
+
+* **heading through the bias**: :math:`b = \mathrm{sat}_{b_{max}}\big(k_\psi\,
+  \mathrm{wrap}(\chi_d - \psi) - k_r\, r\big)`, with :math:`\psi` the head yaw and :math:`r`
+  its rate;
+* **speed through the frequency**: :math:`f = \mathrm{sat}_{[f_{min}, f_{max}]}\big(f_0 +
+  k_u (U_d - \bar u) + k_i \int (U_d - \bar u)\,dt\big)`, :math:`\bar u` the surge speed
+  averaged over one tail-beat period (the speed oscillates at twice the beat frequency),
+  the integral clamped while the frequency saturates.
+
+Depth and attitude are passive (neutral buoyancy, the centre of gravity below the centre of
+buoyancy); the run reports them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from .. import scaling
+from .._validation import check_positive
+from ..actuator import Actuator
+from ..control import PDController, TDEController
+from ..exceptions import InvalidParameterError, SimulationDiverged
+from ..gait import TailGait
+from ..hydro import default_water, load_hydro_params
+from ..model import TAIL_JOINTS, TRAILING_EDGE, load
+from ..plant import Plant
+from ..reference import ReferenceSample, StatefulReference
+from ..scenario import tail_stations
+from ..gait import fit_tail_gait
+from ..simulation import SimulationResult, Simulator
+from .cpg import GaitCommand, TailCPG
+from .guidance import PATHS, Circle, Lemniscate, LOSGuidance, Path, StraightLine, wrap
+
+SWIM_SCENARIO_VERSION = "1.0"
+SWIM_CONTROLLERS = ("tde", "pd")
+#: indices of the two tail joints in v (free-flyer root)
+TAIL = np.array([6, 7])
+
+
+@dataclass(frozen=True)
+class SwimScenario:
+    """Every setting of a free-swimming run.
+
+    Attributes:
+        vehicle: ``"fish"`` (0.5 m) or ``"paper-scale"`` (1.6 m).
+        path: ``"line"``, ``"circle"`` or ``"lemniscate"``.
+        controller: joint-level law, ``"tde"`` or ``"pd"``.
+        duration: simulated time [s].
+        dt_control: control period = TDE delay γ [s].
+        plant_substeps: plant steps per control period.
+        amplitude: trailing-edge amplitude command, half peak-to-peak [m] (default: the
+            vehicle's gait, 0.05 m for the fish).
+        speed: desired surge speed [body lengths/s].
+        radius: circle radius [body lengths]; lemniscate half-width is ``lemniscate_width``.
+        lemniscate_width: half-width of the lemniscate [body lengths].
+        lookahead: LOS lookahead Δ [body lengths].
+        joint_bandwidth: natural frequency of the joint loops [rad/s] (TDE: K_P = ω², K_D = 2ω;
+            PD: the same on the nominal effective inertia at rest).
+        heading_gain, yaw_rate_gain: k_ψ [rad/rad], k_r [rad·s/rad] of the bias law.
+        bias_max: largest bias command [rad].
+        speed_gain, speed_integral: k_u [Hz per m/s], k_i [Hz per m].
+        frequency_range: [f_min, f_max] of the speed law [Hz].
+        guidance_period: how often guidance updates the commands [s].
+        nominal_scale: the joint-TDE nominal (every parameter × s, as the paper's 0.8).
+    """
+
+    vehicle: str = "fish"
+    path: str = "line"
+    controller: str = "tde"
+    duration: float = 30.0
+    dt_control: float = 1e-3
+    plant_substeps: int = 2
+    amplitude: float | None = None
+    speed: float = 0.4
+    radius: float = 4.0
+    lemniscate_width: float = 6.0
+    lookahead: float = 2.0
+    joint_bandwidth: float = 40.0
+    heading_gain: float = 0.6
+    yaw_rate_gain: float = 0.15
+    bias_max: float = 0.5
+    speed_gain: float = 4.0
+    speed_integral: float = 2.0
+    frequency_range: tuple[float, float] = (0.6, 3.0)
+    guidance_period: float = 0.02
+    nominal_scale: float = 0.8
+    version: str = SWIM_SCENARIO_VERSION
+
+    def __post_init__(self) -> None:
+        for name, choices in (
+            ("vehicle", tuple(scaling.VEHICLE_LENGTHS)),
+            ("path", PATHS),
+            ("controller", SWIM_CONTROLLERS),
+        ):
+            if getattr(self, name) not in choices:
+                raise InvalidParameterError(name, getattr(self, name), f"one of {choices}")
+        for name in (
+            "duration",
+            "dt_control",
+            "speed",
+            "radius",
+            "lemniscate_width",
+            "lookahead",
+            "joint_bandwidth",
+            "heading_gain",
+            "bias_max",
+            "guidance_period",
+            "nominal_scale",
+        ):
+            object.__setattr__(self, name, check_positive(name, getattr(self, name)))
+        for name in ("yaw_rate_gain", "speed_gain", "speed_integral"):
+            object.__setattr__(self, name, check_positive(name, getattr(self, name), allow_zero=True))
+        if self.amplitude is not None:
+            object.__setattr__(self, "amplitude", check_positive("amplitude", self.amplitude))
+        n = self.plant_substeps
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= 100:
+            raise InvalidParameterError("plant_substeps", n, "an integer in 1..100")
+        lo, hi = (float(x) for x in self.frequency_range)
+        if not 0.0 < lo < hi:
+            raise InvalidParameterError("frequency_range", self.frequency_range, "0 < f_min < f_max [Hz]")
+        object.__setattr__(self, "frequency_range", (lo, hi))
+        if self.guidance_period < self.dt_control:
+            raise InvalidParameterError(
+                "guidance_period", self.guidance_period, f"at least dt_control ({self.dt_control:g} s)"
+            )
+
+    @property
+    def length(self) -> float:
+        return scaling.vehicle_length(self.vehicle)
+
+    def replace(self, **changes: Any) -> SwimScenario:
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["frequency_range"] = list(self.frequency_range)
+        d["length_m"] = self.length
+        return d
+
+
+def make_path(s: SwimScenario) -> Path:
+    """The scenario's path, in metres, starting where the fish starts (the origin, heading +x)."""
+    L = s.length
+    if s.path == "line":
+        return StraightLine((0.0, 0.5 * L), 0.0)  # half a body length to the side: a real approach
+    if s.path == "circle":
+        return Circle((0.0, s.radius * L), s.radius * L)  # through the origin, tangent to +x
+    return Lemniscate((0.0, 0.0), s.lemniscate_width * L)
+
+
+class SwimReference(StatefulReference):
+    """Joint references from the CPG, commanded by LOS guidance (module docstring).
+
+    The head part of each sample is the measured head state (the head is not tracked: it is
+    unactuated); the tail part is the CPG's.
+    """
+
+    def __init__(self, s: SwimScenario, model: pin.Model, cpg: TailCPG, path: Path, f0: float) -> None:
+        self.s, self.model, self.cpg, self.path, self.f0 = s, model, cpg, path, f0
+        self.every = max(1, round(s.guidance_period / s.dt_control))
+        self.amplitude = cpg._initial.amplitude
+        self.reset()
+
+    def reset(self) -> None:
+        self.cpg.reset()
+        self.guidance = LOSGuidance(self.path, self.s.lookahead * self.s.length)
+        self.p = 0
+        self.integral = 0.0
+        self.u_bar = 0.0
+        self.log: dict[str, list] = {k: [] for k in ("t", "e", "chi_d", "psi", "u", "f", "A", "b", "s")}
+
+    def update(self, t: float, q: np.ndarray, v: np.ndarray) -> ReferenceSample:
+        s, cpg = self.s, self.cpg
+        R = pin.Quaternion(q[3:7]).toRotationMatrix()
+        u = float(v[0])  # surge speed in the head frame [m/s]
+        f_now = cpg.current.frequency
+        # period-mean surge speed: first-order average over one tail-beat period
+        tau_avg = 1.0 / max(f_now, 1e-3)
+        self.u_bar += (s.dt_control / tau_avg) * (u - self.u_bar)
+        if self.p % self.every == 0:
+            psi = math.atan2(R[1, 0], R[0, 0])
+            r = float((R @ v[3:6])[2])
+            chi_d, pp = self.guidance.update(q[:2])
+            bias = float(np.clip(s.heading_gain * wrap(chi_d - psi) - s.yaw_rate_gain * r, -s.bias_max, s.bias_max))
+            lo, hi = s.frequency_range
+            err = s.speed * s.length - self.u_bar
+            f = self.f0 + s.speed_gain * err + s.speed_integral * self.integral
+            if lo < f < hi or (f <= lo and err > 0) or (f >= hi and err < 0):
+                self.integral += err * s.guidance_period  # anti-windup: no integration into a limit
+            f = float(np.clip(f, lo, hi))
+            cpg.command(GaitCommand(f, self.amplitude, bias))
+            for k, x in zip(self.log, (t, pp.e, chi_d, psi, u, f, self.amplitude, bias, pp.s), strict=True):
+                self.log[k].append(x)
+        th, dth, ddth = cpg.sample()
+        cpg.step(s.dt_control)
+        self.p += 1
+        qr, vr, ar = q.copy(), v.copy(), np.zeros_like(v)
+        qr[7:9], vr[6:8], ar[6:8] = th, dth, ddth
+        return ReferenceSample(qr, vr, ar)
+
+
+@dataclass
+class SwimSetup:
+    """Everything built from a :class:`SwimScenario`."""
+
+    scenario: SwimScenario
+    robot: pin.RobotWrapper
+    plant: Plant
+    nominal: Plant
+    gait: TailGait
+    cpg: TailCPG
+    path: Path
+    reference: SwimReference
+    actuator: Actuator
+    q0: np.ndarray
+    v0: np.ndarray
+
+    def controller(self, name: str | None = None) -> Any:
+        s, m = self.scenario, self.robot.model
+        name = name or s.controller
+        w = s.joint_bandwidth
+        if name == "tde":
+            kp = np.r_[np.zeros(6), np.full(2, w * w)]
+            kd = np.r_[np.zeros(6), np.full(2, 2.0 * w)]
+            return TDEController(
+                m, kp=kp, kd=kd, dt=s.dt_control, inertia=self.nominal, actuated=TAIL
+            )
+        if name != "pd":
+            raise InvalidParameterError("controller", name, f"one of {SWIM_CONTROLLERS}")
+        # the same nominal bandwidth on the nominal effective joint inertia at rest
+        probe = TDEController(m, kp=1.0, kd=1.0, dt=s.dt_control, inertia=self.nominal, actuated=TAIL)
+        Meff = probe.effective_inertia(self.nominal.mass_matrix(self.q0))
+        d = np.diag(Meff)
+        return PDController(m, kp=np.r_[np.zeros(6), w * w * d], kd=np.r_[np.zeros(6), 2.0 * w * d])
+
+    def simulator(self, name: str | None = None, **options: Any) -> Simulator:
+        s = self.scenario
+        return Simulator(
+            self.plant,
+            self.controller(name),
+            self.reference,
+            dt_control=s.dt_control,
+            dt_plant=s.dt_control / s.plant_substeps,
+            actuator=self.actuator,
+            backend="python",
+            log_lemma1=False,
+            **options,
+        )
+
+
+def build_swim(s: SwimScenario | None = None) -> SwimSetup:
+    """Build the plant, nominal, CPG, path and guidance of a swim scenario."""
+    s = s or SwimScenario()
+    if not isinstance(s, SwimScenario):
+        raise InvalidParameterError("scenario", type(s).__name__, "a SwimScenario")
+    L = s.length
+    params = load_hydro_params(length=L)
+    robot = load("freeflyer", length=L)
+    model = robot.model
+    plant = Plant(robot, default_water(params))
+    nominal = Plant(load("freeflyer", s.nominal_scale, length=L), default_water(params.scaled(s.nominal_scale)))
+    gait = fit_tail_gait(params.gait, L, tail_stations(robot))
+    limits = np.array([model.upperPositionLimit[model.joints[model.getJointId(j)].idx_q] for j in TAIL_JOINTS])
+    A = s.amplitude if s.amplitude is not None else params.gait.tip_amplitude
+    cpg = TailCPG(
+        gait,
+        params.gait.tip_amplitude,
+        limits,
+        max_frequency=s.frequency_range[1],
+        command=GaitCommand(gait.frequency, A, 0.0),
+    )
+    actuator = Actuator.from_model(model, head_limit=np.inf)
+    actuator = Actuator(model.nv, limits=actuator.limits, passive=np.arange(6))
+    path = make_path(s)
+    ref = SwimReference(s, model, cpg, path, gait.frequency)
+    q0 = pin.neutral(model)
+    return SwimSetup(s, robot, plant, nominal, gait, cpg, path, ref, actuator, q0, np.zeros(model.nv))
+
+
+@dataclass
+class SwimOutcome:
+    """A swim run: its result, guidance log, metrics, and whether it diverged."""
+
+    setup: SwimSetup
+    result: SimulationResult
+    log: dict
+    metrics: dict
+    diverged: bool = False
+    divergence: str | None = None
+
+
+def trailing_edge_positions(model: pin.Model, Q: np.ndarray) -> np.ndarray:
+    """World positions of the trailing edge along a trajectory ``(N, 3)`` [m]."""
+    data = model.createData()
+    fid = model.getFrameId(TRAILING_EDGE)
+    out = np.empty((len(Q), 3))
+    for i, q in enumerate(Q):
+        pin.framesForwardKinematics(model, data, q)
+        out[i] = data.oMf[fid].translation
+    return out
+
+
+def swim_metrics(setup: SwimSetup, result: SimulationResult, log: dict) -> dict:
+    """The JSON figures of ``biofish swim`` (keys of the issue; module docstring of cli)."""
+    s, model = setup.scenario, setup.robot.model
+    L = s.length
+    t = result.t
+    steady = t >= t[-1] - max(t[-1] / 3.0, 2.0)  # the last third (at least 2 s)
+    e = np.asarray(log["e"])
+    te = np.asarray(log["t"])
+    e_st = e[te >= te[-1] - max(te[-1] / 3.0, 2.0)]
+    xy = result.q[:, :2]
+    dist = np.sum(np.linalg.norm(np.diff(xy[steady], axis=0), axis=1))
+    U = float(dist / (t[steady][-1] - t[steady][0]))
+    f_mean = float(np.mean(np.asarray(log["f"])[te >= te[-1] - max(te[-1] / 3.0, 2.0)]))
+    # peak-to-peak trailing-edge excursion across the mean swimming direction, per beat
+    P = trailing_edge_positions(model, result.q[steady])
+    d = xy[steady][-1] - xy[steady][0]
+    n = np.array([-d[1], d[0]]) / max(np.linalg.norm(d), 1e-12)
+    head = xy[steady]
+    lateral = (P[:, :2] - head) @ n
+    period = 1.0 / f_mean
+    ts = t[steady]
+    beats = int((ts[-1] - ts[0]) // period)
+    pp = [np.ptp(lateral[(ts >= ts[0] + k * period) & (ts < ts[0] + (k + 1) * period)]) for k in range(beats)]
+    A_pp = float(np.mean(pp)) if pp else math.nan
+    tau = result.tau
+    power = np.sum(np.abs(tau[:, 6:8] * result.v[:, 6:8]), axis=1)  # mechanical, no regeneration
+    mass = sum(i.mass for i in model.inertias)
+    energy = float(np.trapezoid(power[steady], t[steady]))
+    cot = energy / (mass * 9.81 * dist) if dist > 0 else math.nan
+    limit = float(np.min(setup.actuator.limits[TAIL]))
+    laps = 0
+    if setup.path.period is not None:
+        laps = int(abs(log["s"][-1] - log["s"][0]) // setup.path.period)
+    z = result.q[:, 2]
+    rpy = np.array([pin.rpy.matrixToRpy(pin.Quaternion(q[3:7]).toRotationMatrix()) for q in result.q[steady]])
+    return {
+        "cross_track_rms_m": float(np.sqrt(np.mean(e_st**2))),
+        "cross_track_max_m": float(np.max(np.abs(e_st))),
+        "mean_speed_m_s": U,
+        "mean_speed_body_lengths_s": U / L,
+        "tail_beat_frequency_hz": f_mean,
+        "trailing_edge_excursion_pp_m": A_pp,
+        "strouhal": f_mean * A_pp / U if U > 0 else math.nan,
+        "cost_of_transport": cot,
+        "peak_tail_torque_nm": float(np.max(np.abs(tau[:, 6:8]))),
+        "torque_limit_nm": limit,
+        "head_tau_max_abs": float(np.max(np.abs(tau[:, :6]))),
+        "completed_laps": laps,
+        "depth_excursion_m": float(np.ptp(z)),
+        "max_roll_rad": float(np.max(np.abs(rpy[:, 0]))),
+        "max_pitch_rad": float(np.max(np.abs(rpy[:, 1]))),
+        "steady_window_s": float(ts[-1] - ts[0]),
+    }
+
+
+def run_swim(s: SwimScenario | None = None, *, log_every: int = 10) -> SwimOutcome:
+    """Run a swim scenario; divergence is recorded, not raised."""
+    setup = build_swim(s)
+    sim = setup.simulator(log_every=log_every)
+    try:
+        res = sim.run(setup.q0, setup.v0, setup.scenario.duration, progress=False)
+        return SwimOutcome(setup, res, setup.reference.log, swim_metrics(setup, res, setup.reference.log))
+    except SimulationDiverged as err:
+        return SwimOutcome(setup, err.result, setup.reference.log, {}, True, str(err))
