@@ -196,6 +196,29 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
     w.add_argument("--json", action="store_true", help="print the outcome as JSON")
 
+    sw = sub.add_parser(
+        "swim",
+        help="free swimming: the tail drives the fish along a path (head unactuated)",
+        description="A CPG makes the tail-joint references, TDE (or PD) at the joints tracks "
+        "them while the free head recoils, and line-of-sight guidance steers through the "
+        "tail bias and the speed through the tail-beat frequency.  Writes the figures, "
+        "swim.npz (biofish view --from) and summary.json to --out.",
+        formatter_class=_Formatter,
+    )
+    sw.add_argument("--path", choices=("line", "circle", "lemniscate"), default="line", help="path")
+    sw.add_argument("--controller", choices=("tde", "pd"), default="tde", help="joint-level law")
+    sw.add_argument(
+        "--vehicle", choices=("fish", "paper-scale"), default="fish", help="0.5 m or 1.6 m"
+    )
+    sw.add_argument(
+        "--duration",
+        type=_positive,
+        default=None,
+        help="simulated time [s] (default: 30 line, 80 circle, 150 lemniscate)",
+    )
+    sw.add_argument("--out", default="swim", help="output folder")
+    sw.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout")
+
     sr = sub.add_parser(
         "sweep-report",
         help="figures and tables of a finished sweep",
@@ -335,6 +358,36 @@ def _sweep(args) -> int:
     return 0
 
 
+def _swim(args) -> int:
+    import json
+
+    from .swim import DEFAULT_DURATIONS, SwimScenario, run_swim
+    from .swim.report import write_swim
+
+    s = SwimScenario(
+        vehicle=args.vehicle,
+        path=args.path,
+        controller=args.controller,
+        duration=args.duration or DEFAULT_DURATIONS[args.path],
+    )
+    out = run_swim(s)
+    summary = write_swim(out, args.out)
+    if args.json:
+        print(json.dumps(summary["metrics"] if not out.diverged else summary, indent=2))
+    elif out.diverged:
+        print(f"biofish swim: diverged: {out.divergence}; partial results in {args.out}")
+    else:
+        m = out.metrics
+        print(
+            f"{s.path}, {s.controller.upper()} at the joints: {m['mean_speed_m_s']:.3f} m/s "
+            f"({m['mean_speed_body_lengths_s']:.2f} L/s), cross-track rms "
+            f"{m['cross_track_rms_m']:.3f} m (max {m['cross_track_max_m']:.3f}), St "
+            f"{m['strouhal']:.2f}, {m['completed_laps']} lap(s), peak tail torque "
+            f"{m['peak_tail_torque_nm']:.3g} / {m['torque_limit_nm']:.3g} N·m; files in {args.out}"
+        )
+    return 1 if out.diverged else 0
+
+
 def _sweep_report(args) -> int:
     import json
     from pathlib import Path
@@ -358,6 +411,7 @@ def main(argv: list[str] | None = None) -> int:
             "view": _view,
             "sweep": _sweep,
             "sweep-report": _sweep_report,
+            "swim": _swim,
         }
         return commands[args.command](args)
     except BiofishError as err:

@@ -332,7 +332,8 @@ def check_supported(sim: Simulator) -> None:
     actuator_spec(sim.actuator)
     if getattr(sim.reference, "stateful", False):
         raise BackendError(
-            sim.reference, "a state-dependent (closed-loop) reference runs only on the Python backend"
+            sim.reference,
+            "a state-dependent (closed-loop) reference runs only on the Python backend",
         )
 
 

@@ -52,7 +52,6 @@ class Reference:
         )
 
 
-
 class StatefulReference(Reference):
     """A reference that depends on the measured state (guidance, a gait generator).
 
@@ -74,6 +73,7 @@ class StatefulReference(Reference):
         raise NotImplementedError(
             f"{type(self).__name__} depends on the state: the simulator calls update()"
         )
+
 
 class ConstantReference(Reference):
     """Hold a configuration ``q`` with zero velocity."""

@@ -97,7 +97,9 @@ class TailCPG:
         self.rate = check_positive("rate", rate)
         self.beta = as_vector("bias_split", bias_split, 2)
         if not math.isclose(self.beta.sum(), 1.0) or np.any(self.beta < 0):
-            raise InvalidParameterError("bias_split", bias_split, "non-negative shares summing to 1")
+            raise InvalidParameterError(
+                "bias_split", bias_split, "non-negative shares summing to 1"
+            )
         self.max_frequency = check_positive("max_frequency", max_frequency)
         self._F = _filter_matrix(self.rate)
         self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
@@ -112,7 +114,9 @@ class TailCPG:
         f = check_finite("frequency", command.frequency)
         if not 0.0 < f <= self.max_frequency:
             raise InvalidParameterError(
-                "frequency", command.frequency, f"a tail-beat frequency in (0, {self.max_frequency:g}] Hz"
+                "frequency",
+                command.frequency,
+                f"a tail-beat frequency in (0, {self.max_frequency:g}] Hz",
             )
         A = check_finite("amplitude", command.amplitude)
         if A < 0.0:

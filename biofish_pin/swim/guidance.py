@@ -76,6 +76,16 @@ class Path:
         e = -(xy[0] - p[0]) * math.sin(chi) + (xy[1] - p[1]) * math.cos(chi)
         return PathPoint(s, p, chi, e)
 
+    def second(self, s: float) -> np.ndarray:
+        """d²p/ds² (numerical unless a subclass knows it)."""
+        h = 1e-5
+        return (self.tangent(s + h) - self.tangent(s - h)) / (2 * h)
+
+    def curvature(self, s: float) -> float:
+        """Signed curvature at ``s`` [1/m] (positive: turning left, counter-clockwise)."""
+        t, a = self.tangent(s), self.second(s)
+        return float((t[0] * a[1] - t[1] * a[0]) / max(np.linalg.norm(t) ** 3, 1e-300))
+
     def length(self) -> float:
         """Length of one lap (closed) [m], or inf."""
         if self.period is None:
@@ -101,6 +111,9 @@ class StraightLine(Path):
     def tangent(self, s: float) -> np.ndarray:
         return self._t
 
+    def curvature(self, s: float) -> float:
+        return 0.0
+
     def closest(self, xy: np.ndarray, s_guess: float) -> PathPoint:
         return self._at(xy, float((xy - self.start) @ self._t))
 
@@ -121,6 +134,9 @@ class Circle(Path):
     def tangent(self, s: float) -> np.ndarray:
         return self.radius * np.array([-math.sin(s), math.cos(s)])
 
+    def curvature(self, s: float) -> float:
+        return 1.0 / self.radius
+
     def closest(self, xy: np.ndarray, s_guess: float) -> PathPoint:
         d = xy - self.center
         s = math.atan2(d[1], d[0])
@@ -129,30 +145,37 @@ class Circle(Path):
 
 
 class Lemniscate(Path):
-    r"""The paper's lemniscate projected on the horizontal plane and scaled:
-    :math:`x = a \sin s`, :math:`y = a \sin s \cos s` (Gerono) with half-width ``a`` [m]
-    about ``center``; :meth:`min_radius` gives its tightest turn."""
+    r"""The paper's lemniscate (Table I: :math:`x = 0.4 \sin 0.3t`, :math:`y = 0.6 \sin 0.6t`
+    [m]) projected on the horizontal plane and scaled by ``scale``:
+    :math:`p(s) = c + k\,(0.4 \sin s,\; 0.6 \sin 2s)`.  :meth:`for_turn_radius` picks the
+    scale whose tightest turn is a given radius (what the fish can turn)."""
 
     name = "lemniscate"
+    X, Y = 0.4, 0.6  # Table I amplitudes of x and y [m]
 
-    def __init__(self, center: tuple[float, float] = (0.0, 0.0), half_width: float = 4.0) -> None:
+    def __init__(self, center: tuple[float, float] = (0.0, 0.0), scale: float = 1.0) -> None:
         self.center = as_vector("center", center, 2)
-        self.a = check_positive("half_width", half_width)
+        self.k = check_positive("scale", scale)
         self.period = 2.0 * math.pi
 
+    @classmethod
+    def for_turn_radius(cls, radius: float, center: tuple[float, float] = (0.0, 0.0)) -> Lemniscate:
+        """The lemniscate whose smallest radius of curvature is ``radius`` [m]."""
+        return cls(center, check_positive("radius", radius) / cls(center, 1.0).min_radius())
+
     def point(self, s: float) -> np.ndarray:
-        return self.center + self.a * np.array([math.sin(s), math.sin(s) * math.cos(s)])
+        return self.center + self.k * np.array([self.X * math.sin(s), self.Y * math.sin(2.0 * s)])
 
     def tangent(self, s: float) -> np.ndarray:
-        return self.a * np.array([math.cos(s), math.cos(2.0 * s)])
+        return self.k * np.array([self.X * math.cos(s), 2.0 * self.Y * math.cos(2.0 * s)])
+
+    def second(self, s: float) -> np.ndarray:
+        return self.k * np.array([-self.X * math.sin(s), -4.0 * self.Y * math.sin(2.0 * s)])
 
     def min_radius(self) -> float:
         """Smallest radius of curvature along the curve [m]."""
         ss = np.linspace(0.0, 2.0 * math.pi, 4001)
-        x1, y1 = self.a * np.cos(ss), self.a * np.cos(2 * ss)
-        x2, y2 = -self.a * np.sin(ss), -2 * self.a * np.sin(2 * ss)
-        k = np.abs(x1 * y2 - y1 * x2) / np.power(x1**2 + y1**2, 1.5)
-        return float(1.0 / k.max())
+        return float(1.0 / np.max(np.abs([self.curvature(x) for x in ss])))
 
 
 PATHS = ("line", "circle", "lemniscate")

@@ -6,9 +6,15 @@ effort limits.  A :class:`~biofish_pin.swim.cpg.TailCPG` makes the joint referen
 commands, joint-level control (TDE in joint space, or PD) tracks them while the free head
 recoils, and line-of-sight guidance closes the loop:
 
-* **heading through the bias**: :math:`b = \mathrm{sat}_{b_{max}}\big(k_\psi\,
-  \mathrm{wrap}(\chi_d - \psi) - k_r\, r\big)`, with :math:`\psi` the head yaw and :math:`r`
-  its rate;
+* **heading through the bias**: :math:`b = -\mathrm{sat}_{b_{max}}\big(k_\psi\,
+  \tilde\psi + k_{i\psi}\int\tilde\psi\,dt - k_r (\bar r - \bar u\kappa_p)\big)`,
+  :math:`\tilde\psi = \mathrm{wrap}(\chi_d - \bar\psi)`, with
+  :math:`\bar\psi` the head yaw and :math:`\bar r` its rate, both averaged over one tail-beat
+  period (the head yaws at the beat frequency), and :math:`\bar u\kappa_p` the yaw rate the
+  path's curvature asks for.  The minus sign is measured, not assumed: a tail bent to +y (positive bias)
+  turns this fish to −ψ, because the mean reactive (Lighthill) force at the tilted fin and
+  the recoil of the bent tail both yaw the head away from the bend
+  (``tests/test_swim.py`` checks the sign);
 * **speed through the frequency**: :math:`f = \mathrm{sat}_{[f_{min}, f_{max}]}\big(f_0 +
   k_u (U_d - \bar u) + k_i \int (U_d - \bar u)\,dt\big)`, :math:`\bar u` the surge speed
   averaged over one tail-beat period (the speed oscillates at twice the beat frequency),
@@ -33,19 +39,24 @@ from .._validation import check_positive
 from ..actuator import Actuator
 from ..control import PDController, TDEController
 from ..exceptions import InvalidParameterError, SimulationDiverged
-from ..gait import TailGait
-from ..hydro import default_water, load_hydro_params
+from ..gait import TailGait, fit_tail_gait
+from ..hydro import HydroParams, default_water, load_hydro_params
 from ..model import TAIL_JOINTS, TRAILING_EDGE, load
 from ..plant import Plant
 from ..reference import ReferenceSample, StatefulReference
 from ..scenario import tail_stations
-from ..gait import fit_tail_gait
 from ..simulation import SimulationResult, Simulator
 from .cpg import GaitCommand, TailCPG
 from .guidance import PATHS, Circle, Lemniscate, LOSGuidance, Path, StraightLine, wrap
 
 SWIM_SCENARIO_VERSION = "1.0"
+#: The tightest steady turn of the 0.5 m fish at the default bias limit (0.5 rad), measured
+#: by a constant-bias run (tests/test_swim.py) [body lengths]: paths tighter than this are
+#: refused.
+MIN_TURN_RADIUS = 2.1
 SWIM_CONTROLLERS = ("tde", "pd")
+#: Default simulated time per path [s]: long enough for a lap of the circle and the lemniscate.
+DEFAULT_DURATIONS = {"line": 30.0, "circle": 80.0, "lemniscate": 150.0}
 #: indices of the two tail joints in v (free-flyer root)
 TAIL = np.array([6, 7])
 
@@ -64,12 +75,18 @@ class SwimScenario:
         amplitude: trailing-edge amplitude command, half peak-to-peak [m] (default: the
             vehicle's gait, 0.05 m for the fish).
         speed: desired surge speed [body lengths/s].
-        radius: circle radius [body lengths]; lemniscate half-width is ``lemniscate_width``.
-        lemniscate_width: half-width of the lemniscate [body lengths].
+        radius: circle radius [body lengths] (at least :data:`MIN_TURN_RADIUS`).
+        lemniscate_scale: the paper's lemniscate (x = 0.4 sin s, y = 0.6 sin 2s [m]) scaled by
+            this many body lengths per paper metre (12: a figure eight 9.6 by 14.4 body lengths
+            across).
+            Its two loop tips turn tighter (0.39 body lengths at 12) than the fish can
+            (:data:`MIN_TURN_RADIUS`): guidance cuts them, which the cross-track maximum shows.
         lookahead: LOS lookahead Δ [body lengths].
         joint_bandwidth: natural frequency of the joint loops [rad/s] (TDE: K_P = ω², K_D = 2ω;
             PD: the same on the nominal effective inertia at rest).
-        heading_gain, yaw_rate_gain: k_ψ [rad/rad], k_r [rad·s/rad] of the bias law.
+        heading_gain, heading_integral, yaw_rate_gain: k_ψ [rad/rad], k_iψ [1/s], k_r
+            [rad·s/rad] of the bias law (the integral removes the steady heading lag of a
+            curved path; it is clamped while the bias saturates).
         bias_max: largest bias command [rad].
         speed_gain, speed_integral: k_u [Hz per m/s], k_i [Hz per m].
         frequency_range: [f_min, f_max] of the speed law [Hz].
@@ -86,10 +103,11 @@ class SwimScenario:
     amplitude: float | None = None
     speed: float = 0.4
     radius: float = 4.0
-    lemniscate_width: float = 6.0
+    lemniscate_scale: float = 12.0
     lookahead: float = 2.0
     joint_bandwidth: float = 40.0
     heading_gain: float = 0.6
+    heading_integral: float = 0.15
     yaw_rate_gain: float = 0.15
     bias_max: float = 0.5
     speed_gain: float = 4.0
@@ -112,7 +130,7 @@ class SwimScenario:
             "dt_control",
             "speed",
             "radius",
-            "lemniscate_width",
+            "lemniscate_scale",
             "lookahead",
             "joint_bandwidth",
             "heading_gain",
@@ -121,8 +139,10 @@ class SwimScenario:
             "nominal_scale",
         ):
             object.__setattr__(self, name, check_positive(name, getattr(self, name)))
-        for name in ("yaw_rate_gain", "speed_gain", "speed_integral"):
-            object.__setattr__(self, name, check_positive(name, getattr(self, name), allow_zero=True))
+        for name in ("yaw_rate_gain", "heading_integral", "speed_gain", "speed_integral"):
+            object.__setattr__(
+                self, name, check_positive(name, getattr(self, name), allow_zero=True)
+            )
         if self.amplitude is not None:
             object.__setattr__(self, "amplitude", check_positive("amplitude", self.amplitude))
         n = self.plant_substeps
@@ -130,11 +150,28 @@ class SwimScenario:
             raise InvalidParameterError("plant_substeps", n, "an integer in 1..100")
         lo, hi = (float(x) for x in self.frequency_range)
         if not 0.0 < lo < hi:
-            raise InvalidParameterError("frequency_range", self.frequency_range, "0 < f_min < f_max [Hz]")
+            raise InvalidParameterError(
+                "frequency_range", self.frequency_range, "0 < f_min < f_max [Hz]"
+            )
         object.__setattr__(self, "frequency_range", (lo, hi))
+        if self.path == "circle" and self.radius < MIN_TURN_RADIUS:
+            raise InvalidParameterError(
+                "radius",
+                self.radius,
+                f"a circle the fish can turn: radius >= {MIN_TURN_RADIUS} body lengths",
+            )
+        if self.path == "lemniscate" and 0.4 * self.lemniscate_scale < 2 * MIN_TURN_RADIUS:
+            raise InvalidParameterError(
+                "lemniscate_scale",
+                self.lemniscate_scale,
+                f"loops wider than the fish's tightest turn: scale >= "
+                f"{2 * MIN_TURN_RADIUS / 0.4:g} body lengths per paper metre",
+            )
         if self.guidance_period < self.dt_control:
             raise InvalidParameterError(
-                "guidance_period", self.guidance_period, f"at least dt_control ({self.dt_control:g} s)"
+                "guidance_period",
+                self.guidance_period,
+                f"at least dt_control ({self.dt_control:g} s)",
             )
 
     @property
@@ -158,7 +195,7 @@ def make_path(s: SwimScenario) -> Path:
         return StraightLine((0.0, 0.5 * L), 0.0)  # half a body length to the side: a real approach
     if s.path == "circle":
         return Circle((0.0, s.radius * L), s.radius * L)  # through the origin, tangent to +x
-    return Lemniscate((0.0, 0.0), s.lemniscate_width * L)
+    return Lemniscate((0.0, 0.0), s.lemniscate_scale * L)
 
 
 class SwimReference(StatefulReference):
@@ -168,33 +205,51 @@ class SwimReference(StatefulReference):
     unactuated); the tail part is the CPG's.
     """
 
-    def __init__(self, s: SwimScenario, model: pin.Model, cpg: TailCPG, path: Path, f0: float) -> None:
+    def __init__(
+        self, s: SwimScenario, model: pin.Model, cpg: TailCPG, path: Path, f0: float
+    ) -> None:
         self.s, self.model, self.cpg, self.path, self.f0 = s, model, cpg, path, f0
         self.every = max(1, round(s.guidance_period / s.dt_control))
         self.amplitude = cpg._initial.amplitude
         self.reset()
 
     def reset(self) -> None:
-        self.cpg.reset()
+        # start from a straight tail at rest: the amplitude filter ramps the beat up smoothly
+        self.cpg.reset(GaitCommand(self.f0, 0.0, 0.0))
+        self.cpg.command(GaitCommand(self.f0, self.amplitude, 0.0))
         self.guidance = LOSGuidance(self.path, self.s.lookahead * self.s.length)
         self.p = 0
-        self.integral = 0.0
-        self.u_bar = 0.0
-        self.log: dict[str, list] = {k: [] for k in ("t", "e", "chi_d", "psi", "u", "f", "A", "b", "s")}
+        self.integral = self.psi_integral = 0.0
+        self.u_bar = self.r_bar = 0.0
+        self.heading = np.array([1.0, 0.0])
+        self.log: dict[str, list] = {
+            k: [] for k in ("t", "e", "chi_d", "psi", "u", "f", "A", "b", "s")
+        }
 
     def update(self, t: float, q: np.ndarray, v: np.ndarray) -> ReferenceSample:
         s, cpg = self.s, self.cpg
         R = pin.Quaternion(q[3:7]).toRotationMatrix()
         u = float(v[0])  # surge speed in the head frame [m/s]
-        f_now = cpg.current.frequency
-        # period-mean surge speed: first-order average over one tail-beat period
-        tau_avg = 1.0 / max(f_now, 1e-3)
-        self.u_bar += (s.dt_control / tau_avg) * (u - self.u_bar)
+        psi = math.atan2(R[1, 0], R[0, 0])
+        r = float((R @ v[3:6])[2])
+        # period means: first-order averages over one tail-beat period
+        alpha = s.dt_control * max(cpg.current.frequency, 1e-3)
+        self.u_bar += alpha * (u - self.u_bar)
+        self.r_bar += alpha * (r - self.r_bar)
+        self.heading += alpha * (np.array([math.cos(psi), math.sin(psi)]) - self.heading)
         if self.p % self.every == 0:
-            psi = math.atan2(R[1, 0], R[0, 0])
-            r = float((R @ v[3:6])[2])
+            psi_bar = math.atan2(self.heading[1], self.heading[0])
             chi_d, pp = self.guidance.update(q[:2])
-            bias = float(np.clip(s.heading_gain * wrap(chi_d - psi) - s.yaw_rate_gain * r, -s.bias_max, s.bias_max))
+            r_d = self.u_bar * self.path.curvature(pp.s)
+            e_psi = wrap(chi_d - psi_bar)
+            turn = (
+                s.heading_gain * e_psi
+                + s.heading_integral * self.psi_integral
+                - s.yaw_rate_gain * (self.r_bar - r_d)
+            )
+            if abs(turn) < s.bias_max or turn * e_psi < 0:
+                self.psi_integral += e_psi * s.guidance_period  # anti-windup
+            bias = -float(np.clip(turn, -s.bias_max, s.bias_max))  # + bias turns to -psi
             lo, hi = s.frequency_range
             err = s.speed * s.length - self.u_bar
             f = self.f0 + s.speed_gain * err + s.speed_integral * self.integral
@@ -202,7 +257,8 @@ class SwimReference(StatefulReference):
                 self.integral += err * s.guidance_period  # anti-windup: no integration into a limit
             f = float(np.clip(f, lo, hi))
             cpg.command(GaitCommand(f, self.amplitude, bias))
-            for k, x in zip(self.log, (t, pp.e, chi_d, psi, u, f, self.amplitude, bias, pp.s), strict=True):
+            row = (t, pp.e, chi_d, psi_bar, self.u_bar, f, self.amplitude, bias, pp.s)
+            for k, x in zip(self.log, row, strict=True):
                 self.log[k].append(x)
         th, dth, ddth = cpg.sample()
         cpg.step(s.dt_control)
@@ -241,7 +297,9 @@ class SwimSetup:
         if name != "pd":
             raise InvalidParameterError("controller", name, f"one of {SWIM_CONTROLLERS}")
         # the same nominal bandwidth on the nominal effective joint inertia at rest
-        probe = TDEController(m, kp=1.0, kd=1.0, dt=s.dt_control, inertia=self.nominal, actuated=TAIL)
+        probe = TDEController(
+            m, kp=1.0, kd=1.0, dt=s.dt_control, inertia=self.nominal, actuated=TAIL
+        )
         Meff = probe.effective_inertia(self.nominal.mass_matrix(self.q0))
         d = np.diag(Meff)
         return PDController(m, kp=np.r_[np.zeros(6), w * w * d], kd=np.r_[np.zeros(6), 2.0 * w * d])
@@ -261,19 +319,28 @@ class SwimSetup:
         )
 
 
-def build_swim(s: SwimScenario | None = None) -> SwimSetup:
-    """Build the plant, nominal, CPG, path and guidance of a swim scenario."""
+def build_swim(s: SwimScenario | None = None, params: HydroParams | None = None) -> SwimSetup:
+    """Build the plant, nominal, CPG, path and guidance of a swim scenario.
+
+    Args:
+        params: hydrodynamic parameters of the true fish (default: the vehicle's own);
+            the nominal is ``nominal_scale`` times them.
+    """
     s = s or SwimScenario()
     if not isinstance(s, SwimScenario):
         raise InvalidParameterError("scenario", type(s).__name__, "a SwimScenario")
     L = s.length
-    params = load_hydro_params(length=L)
+    params = params or load_hydro_params(length=L)
     robot = load("freeflyer", length=L)
     model = robot.model
     plant = Plant(robot, default_water(params))
-    nominal = Plant(load("freeflyer", s.nominal_scale, length=L), default_water(params.scaled(s.nominal_scale)))
+    nominal = Plant(
+        load("freeflyer", s.nominal_scale, length=L), default_water(params.scaled(s.nominal_scale))
+    )
     gait = fit_tail_gait(params.gait, L, tail_stations(robot))
-    limits = np.array([model.upperPositionLimit[model.joints[model.getJointId(j)].idx_q] for j in TAIL_JOINTS])
+    limits = np.array(
+        [model.upperPositionLimit[model.joints[model.getJointId(j)].idx_q] for j in TAIL_JOINTS]
+    )
     A = s.amplitude if s.amplitude is not None else params.gait.tip_amplitude
     cpg = TailCPG(
         gait,
@@ -287,7 +354,9 @@ def build_swim(s: SwimScenario | None = None) -> SwimSetup:
     path = make_path(s)
     ref = SwimReference(s, model, cpg, path, gait.frequency)
     q0 = pin.neutral(model)
-    return SwimSetup(s, robot, plant, nominal, gait, cpg, path, ref, actuator, q0, np.zeros(model.nv))
+    return SwimSetup(
+        s, robot, plant, nominal, gait, cpg, path, ref, actuator, q0, np.zeros(model.nv)
+    )
 
 
 @dataclass
@@ -313,6 +382,31 @@ def trailing_edge_positions(model: pin.Model, Q: np.ndarray) -> np.ndarray:
     return out
 
 
+def trailing_edge_excursion(model: pin.Model, t: np.ndarray, Q: np.ndarray, f: float) -> float:
+    """Mean peak-to-peak lateral excursion of the trailing edge per tail beat [m].
+
+    In the world frame, across each beat's mean swimming direction (the head's displacement
+    over the beat), with the beat's drift removed by a linear fit: the wake width that the
+    Strouhal number St = f·A/U uses (head recoil included, as in a real fish).
+    """
+    P = trailing_edge_positions(model, Q)[:, :2]
+    period = 1.0 / f
+    out = []
+    k = 0
+    while t[0] + (k + 1) * period <= t[-1] + 1e-12:
+        w = (t >= t[0] + k * period) & (t < t[0] + (k + 1) * period)
+        k += 1
+        if w.sum() < 8:
+            continue
+        d = Q[w][-1, :2] - Q[w][0, :2]
+        n = np.array([-d[1], d[0]]) / max(float(np.linalg.norm(d)), 1e-12)
+        lat = P[w] @ n
+        tw = t[w]
+        lat = lat - np.polyval(np.polyfit(tw, lat, 1), tw)
+        out.append(float(np.ptp(lat)))
+    return float(np.mean(out)) if out else math.nan
+
+
 def swim_metrics(setup: SwimSetup, result: SimulationResult, log: dict) -> dict:
     """The JSON figures of ``biofish swim`` (keys of the issue; module docstring of cli)."""
     s, model = setup.scenario, setup.robot.model
@@ -326,17 +420,7 @@ def swim_metrics(setup: SwimSetup, result: SimulationResult, log: dict) -> dict:
     dist = np.sum(np.linalg.norm(np.diff(xy[steady], axis=0), axis=1))
     U = float(dist / (t[steady][-1] - t[steady][0]))
     f_mean = float(np.mean(np.asarray(log["f"])[te >= te[-1] - max(te[-1] / 3.0, 2.0)]))
-    # peak-to-peak trailing-edge excursion across the mean swimming direction, per beat
-    P = trailing_edge_positions(model, result.q[steady])
-    d = xy[steady][-1] - xy[steady][0]
-    n = np.array([-d[1], d[0]]) / max(np.linalg.norm(d), 1e-12)
-    head = xy[steady]
-    lateral = (P[:, :2] - head) @ n
-    period = 1.0 / f_mean
-    ts = t[steady]
-    beats = int((ts[-1] - ts[0]) // period)
-    pp = [np.ptp(lateral[(ts >= ts[0] + k * period) & (ts < ts[0] + (k + 1) * period)]) for k in range(beats)]
-    A_pp = float(np.mean(pp)) if pp else math.nan
+    A_pp = trailing_edge_excursion(model, result.t[steady], result.q[steady], f_mean)
     tau = result.tau
     power = np.sum(np.abs(tau[:, 6:8] * result.v[:, 6:8]), axis=1)  # mechanical, no regeneration
     mass = sum(i.mass for i in model.inertias)
@@ -347,7 +431,9 @@ def swim_metrics(setup: SwimSetup, result: SimulationResult, log: dict) -> dict:
     if setup.path.period is not None:
         laps = int(abs(log["s"][-1] - log["s"][0]) // setup.path.period)
     z = result.q[:, 2]
-    rpy = np.array([pin.rpy.matrixToRpy(pin.Quaternion(q[3:7]).toRotationMatrix()) for q in result.q[steady]])
+    rpy = np.array(
+        [pin.rpy.matrixToRpy(pin.Quaternion(q[3:7]).toRotationMatrix()) for q in result.q[steady]]
+    )
     return {
         "cross_track_rms_m": float(np.sqrt(np.mean(e_st**2))),
         "cross_track_max_m": float(np.max(np.abs(e_st))),
@@ -357,6 +443,7 @@ def swim_metrics(setup: SwimSetup, result: SimulationResult, log: dict) -> dict:
         "trailing_edge_excursion_pp_m": A_pp,
         "strouhal": f_mean * A_pp / U if U > 0 else math.nan,
         "cost_of_transport": cot,
+        "joint_tracking_rms_rad": float(np.sqrt(np.mean(result.error[steady][:, TAIL] ** 2))),
         "peak_tail_torque_nm": float(np.max(np.abs(tau[:, 6:8]))),
         "torque_limit_nm": limit,
         "head_tau_max_abs": float(np.max(np.abs(tau[:, :6]))),
@@ -364,7 +451,7 @@ def swim_metrics(setup: SwimSetup, result: SimulationResult, log: dict) -> dict:
         "depth_excursion_m": float(np.ptp(z)),
         "max_roll_rad": float(np.max(np.abs(rpy[:, 0]))),
         "max_pitch_rad": float(np.max(np.abs(rpy[:, 1]))),
-        "steady_window_s": float(ts[-1] - ts[0]),
+        "steady_window_s": float(t[steady][-1] - t[steady][0]),
     }
 
 
@@ -374,6 +461,8 @@ def run_swim(s: SwimScenario | None = None, *, log_every: int = 10) -> SwimOutco
     sim = setup.simulator(log_every=log_every)
     try:
         res = sim.run(setup.q0, setup.v0, setup.scenario.duration, progress=False)
-        return SwimOutcome(setup, res, setup.reference.log, swim_metrics(setup, res, setup.reference.log))
+        return SwimOutcome(
+            setup, res, setup.reference.log, swim_metrics(setup, res, setup.reference.log)
+        )
     except SimulationDiverged as err:
         return SwimOutcome(setup, err.result, setup.reference.log, {}, True, str(err))

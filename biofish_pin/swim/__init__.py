@@ -1,0 +1,44 @@
+"""Free swimming: the tail drives the fish (head unactuated) along a planar path.
+
+Floors: :mod:`.cpg` (gait generator) and :mod:`.guidance` (paths, line of sight) →
+:mod:`.scenario` (plant, joint-level TDE/PD, the closed loop, metrics) → :mod:`.analysis`
+(steady straight swimming, Strouhal number) and :mod:`.report` (figures, replay file).
+The Gymnasium environment is :mod:`biofish_pin.envs`.
+"""
+
+from .analysis import SteadySwim, steady_swim
+from .cpg import GaitCommand, TailCPG
+from .guidance import PATHS, Circle, Lemniscate, LOSGuidance, Path, StraightLine
+from .scenario import (
+    DEFAULT_DURATIONS,
+    MIN_TURN_RADIUS,
+    SWIM_CONTROLLERS,
+    SWIM_SCENARIO_VERSION,
+    SwimOutcome,
+    SwimScenario,
+    SwimSetup,
+    build_swim,
+    run_swim,
+)
+
+__all__ = [
+    "DEFAULT_DURATIONS",
+    "MIN_TURN_RADIUS",
+    "PATHS",
+    "SWIM_CONTROLLERS",
+    "SWIM_SCENARIO_VERSION",
+    "Circle",
+    "GaitCommand",
+    "LOSGuidance",
+    "Lemniscate",
+    "Path",
+    "SteadySwim",
+    "StraightLine",
+    "SwimOutcome",
+    "SwimScenario",
+    "SwimSetup",
+    "TailCPG",
+    "build_swim",
+    "run_swim",
+    "steady_swim",
+]
