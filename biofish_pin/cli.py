@@ -214,7 +214,7 @@ def _parser() -> argparse.ArgumentParser:
         "--duration",
         type=_positive,
         default=None,
-        help="simulated time [s] (default: 30 line, 80 circle, 150 lemniscate)",
+        help="simulated time [s] (default: 30 line, 80 circle, 200 lemniscate)",
     )
     sw.add_argument("--out", default="swim", help="output folder")
     sw.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout")

@@ -133,6 +133,12 @@ class TailCPG:
             )
         return command
 
+    def max_amplitude(self, bias: float = 0.0) -> float:
+        """The largest trailing-edge amplitude [m] whose tail angles stay within the joint
+        limits at ``bias`` [rad] (0 when the bias alone reaches a limit)."""
+        room = self.limits - np.abs(self.beta * bias)
+        return float(max(0.0, np.min(room / (self.a / self.A0))))
+
     def command(self, command: GaitCommand) -> None:
         """Set new targets (checked); the filters move the actual values smoothly."""
         self.target = self.check(command).as_array()

@@ -56,7 +56,7 @@ SWIM_SCENARIO_VERSION = "1.0"
 MIN_TURN_RADIUS = 2.1
 SWIM_CONTROLLERS = ("tde", "pd")
 #: Default simulated time per path [s]: long enough for a lap of the circle and the lemniscate.
-DEFAULT_DURATIONS = {"line": 30.0, "circle": 80.0, "lemniscate": 150.0}
+DEFAULT_DURATIONS = {"line": 30.0, "circle": 80.0, "lemniscate": 200.0}
 #: indices of the two tail joints in v (free-flyer root)
 TAIL = np.array([6, 7])
 

@@ -1,0 +1,180 @@
+r"""A Gymnasium environment: swim along a path with the tail (head unactuated).
+
+Each environment step holds an action for ``action_period`` [s] (100 control steps of 1 ms by
+default) of the same closed loop as :mod:`biofish_pin.swim.scenario`: the CPG, joint-level TDE
+on the two tail joints, the passive head, the full water model.
+
+* **Observation** (``float32``, 12): body-frame linear velocity (3) [m/s] and angular velocity
+  (3) [rad/s] of the head, heading error :math:`\mathrm{wrap}(\chi_p - \psi)` [rad] to the
+  path tangent, cross-track error :math:`e` [body lengths], tail angles (2) [rad] and tail
+  rates (2) [rad/s].
+* **Action**: ``action="gait"`` (default) the three CPG commands, frequency [Hz], trailing-edge
+  amplitude [m] and bias [rad] (clipped into the joint limits); ``action="torque"`` the two
+  tail torques [N·m] within the URDF efforts, held over the step (the CPG and TDE are then
+  not used).
+* **Reward**: progress along the path over the step in body lengths, minus
+  :math:`(e/L)^2\,\Delta t` and minus ``energy_weight`` times the tail's mechanical work over
+  the step [J] (no regeneration): swim along the path, close to it, cheaply.
+* **Termination**: the run diverges or :math:`|e| > 5 L`; **truncation** after
+  ``episode_seconds``.
+
+``reset(seed=)`` draws the start (a lateral offset within ±0.5 L and a heading within
+±0.3 rad) from the environment's generator: the same seed gives the same episode.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pinocchio as pin
+from gymnasium import spaces
+
+from ..exceptions import InvalidParameterError
+from ..integrators import get_integrator
+from ..reference import ReferenceSample
+from ..swim.cpg import GaitCommand
+from ..swim.guidance import wrap
+from ..swim.scenario import TAIL, SwimScenario, build_swim
+
+ACTIONS = ("gait", "torque")
+
+
+class SwimEnv(gym.Env):
+    """See the module docstring.
+
+    Args:
+        path: ``"line"``, ``"circle"`` or ``"lemniscate"``.
+        action: ``"gait"`` or ``"torque"``.
+        vehicle: ``"fish"`` or ``"paper-scale"``.
+        episode_seconds: episode length [s].
+        action_period: how long an action is held [s].
+        energy_weight: weight of the tail work in the reward [1/J].
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        path: str = "line",
+        action: str = "gait",
+        vehicle: str = "fish",
+        episode_seconds: float = 20.0,
+        action_period: float = 0.1,
+        energy_weight: float = 0.1,
+    ) -> None:
+        if action not in ACTIONS:
+            raise InvalidParameterError("action", action, f"one of {ACTIONS}")
+        self.scenario = SwimScenario(path=path, vehicle=vehicle, duration=episode_seconds)
+        self.setup = build_swim(self.scenario)
+        s = self.scenario
+        if not action_period >= s.dt_control or not math.isfinite(action_period):
+            raise InvalidParameterError("action_period", action_period, f">= {s.dt_control:g} s")
+        self.action_mode = action
+        self.n_inner = max(1, round(action_period / s.dt_control))
+        self.dt = self.n_inner * s.dt_control
+        self.max_steps = max(1, round(episode_seconds / self.dt))
+        self.energy_weight = float(energy_weight)
+        self.L = s.length
+        self._step_fn = get_integrator("semi_implicit")
+        cpg = self.setup.cpg
+        lim = self.setup.actuator.limits[TAIL]
+        a_max = 0.95 * cpg.max_amplitude(0.0)
+        if action == "gait":
+            lo, hi = s.frequency_range
+            self.action_space = spaces.Box(
+                np.array([lo, 0.0, -s.bias_max], np.float32),
+                np.array([hi, a_max, s.bias_max], np.float32),
+                dtype=np.float32,
+            )
+        else:
+            self.action_space = spaces.Box(-lim.astype(np.float32), lim.astype(np.float32), dtype=np.float32)
+        big = np.float32(np.inf)
+        self.observation_space = spaces.Box(-big, big, shape=(12,), dtype=np.float32)
+        self._model = self.setup.robot.model
+        self._ctrl = self.setup.controller("tde")
+
+    # ---------------------------------------------------------------- helpers
+    def _obs(self) -> np.ndarray:
+        q, v = self.q, self.v
+        R = pin.Quaternion(q[3:7]).toRotationMatrix()
+        psi = math.atan2(R[1, 0], R[0, 0])
+        pp = self.setup.path.closest(q[:2], self.s_path)
+        self.s_path, self.e = pp.s, pp.e
+        return np.concatenate(
+            [v[:6], [wrap(pp.chi - psi), pp.e / self.L], q[7:9], v[6:8]]
+        ).astype(np.float32)
+
+    def _arc(self, s0: float, s1: float) -> float:
+        path = self.setup.path
+        if path.period is None:
+            return s1 - s0
+        ss = np.linspace(s0, s1, 9)
+        pts = np.array([path.point(x) for x in ss])
+        d = np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1))
+        return float(math.copysign(d, s1 - s0))
+
+    # ---------------------------------------------------------------- gym API
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        L = self.L
+        q = pin.neutral(self._model)
+        start = self.setup.path.point(0.0)
+        q[:2] = start + np.array([0.0, self.np_random.uniform(-0.5, 0.5) * L])
+        yaw = self.np_random.uniform(-0.3, 0.3)
+        t = self.setup.path.tangent(0.0)
+        yaw += math.atan2(t[1], t[0])
+        q[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(0.0, 0.0, yaw)).coeffs()
+        self.q, self.v = q, np.zeros(self._model.nv)
+        self.t, self.k = 0.0, 0
+        self.s_path = 0.0
+        self.setup.cpg.reset(GaitCommand(self.setup.gait.frequency, 0.0, 0.0))
+        self._ctrl.reset()
+        self.setup.actuator.reset()
+        return self._obs(), {"cross_track_m": self.e}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        a = np.asarray(action, dtype=float)
+        if a.shape != self.action_space.shape or not np.isfinite(a).all():
+            raise InvalidParameterError("action", action, f"a finite array of shape {self.action_space.shape}")
+        a = np.clip(a, self.action_space.low, self.action_space.high)
+        s, setup = self.scenario, self.setup
+        plant, act, model = setup.plant, setup.actuator, self._model
+        if self.action_mode == "gait":  # the amplitude is clipped into the joint limits
+            amp = min(float(a[1]), 0.999 * setup.cpg.max_amplitude(float(a[2])))
+            setup.cpg.command(GaitCommand(float(a[0]), amp, float(a[2])))
+        s0, work = self.s_path, 0.0
+        dtp = s.dt_control / s.plant_substeps
+        terminated = False
+        for _ in range(self.n_inner):
+            if self.action_mode == "gait":
+                th, dth, ddth = setup.cpg.sample()
+                setup.cpg.step(s.dt_control)
+                qr, vr, ar = self.q.copy(), self.v.copy(), np.zeros(model.nv)
+                qr[7:9], vr[6:8], ar[6:8] = th, dth, ddth
+                cmd = self._ctrl.step(self.q, self.v, ReferenceSample(qr, vr, ar), self.t)
+            else:
+                cmd = np.zeros(model.nv)
+                cmd[TAIL] = a
+            tau = act.step(cmd, dtp)
+            if self.action_mode == "gait":
+                self._ctrl.applied(tau)
+            for _j in range(s.plant_substeps):
+                self.q, self.v, _ = self._step_fn(model, plant.dynamics, self.q, self.v, tau, self.t, dtp)
+            work += float(np.abs(tau[TAIL] * self.v[TAIL]).sum()) * s.dt_control
+            self.t += s.dt_control
+            if not (np.isfinite(self.q).all() and np.isfinite(self.v).all()) or self.v @ self.v > 1e6:
+                terminated = True
+                break
+        self.k += 1
+        if terminated:
+            return np.zeros(12, np.float32), -100.0, True, False, {"diverged": True}
+        obs = self._obs()
+        progress = self._arc(s0, self.s_path) / self.L
+        reward = progress - (self.e / self.L) ** 2 * self.dt - self.energy_weight * work
+        terminated = abs(self.e) > 5.0 * self.L
+        truncated = self.k >= self.max_steps
+        info = {"cross_track_m": self.e, "tail_work_j": work, "progress_bl": progress}
+        return obs, float(reward), bool(terminated), bool(truncated), info

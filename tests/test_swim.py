@@ -1,0 +1,221 @@
+"""Free swimming: the CPG, an unactuated head, guidance along paths, joint-level TDE against
+PD, the momentum balance of steady swimming, and bad input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import biofish_pin as bf
+from biofish_pin.actuator import Actuator
+from biofish_pin.control import TDEController
+from biofish_pin.gait import TailGait
+from biofish_pin.swim import (
+    DEFAULT_DURATIONS,
+    MIN_TURN_RADIUS,
+    Circle,
+    GaitCommand,
+    Lemniscate,
+    StraightLine,
+    SwimScenario,
+    TailCPG,
+    build_swim,
+    run_swim,
+    steady_swim,
+)
+from biofish_pin.swim.guidance import LOSGuidance
+
+
+@pytest.fixture
+def cpg():
+    gait = TailGait(np.array([0.15, 0.35]), np.array([0.0, -1.2]), 2 * np.pi * 1.5)
+    return TailCPG(gait, 0.05, [0.6, 0.9])
+
+
+def test_cpg_is_the_fitted_gait_at_zero_bias(cpg):
+    """At rest on its command the CPG reproduces the fitted gait exactly (phase from 0)."""
+    gait = TailGait(np.array([0.15, 0.35]), np.array([0.0, -1.2]), 2 * np.pi * 1.5)
+    for p in range(500):
+        th, dth, ddth = cpg.sample()
+        g = gait.sample(p * 1e-3)
+        np.testing.assert_allclose(th, g[0], atol=1e-9)
+        np.testing.assert_allclose(dth, g[1], atol=1e-8)
+        np.testing.assert_allclose(ddth, g[2], atol=1e-6)
+        cpg.step(1e-3)
+
+
+@pytest.mark.parametrize(
+    "new",
+    [GaitCommand(2.5, 0.05, 0.0), GaitCommand(1.5, 0.08, 0.0), GaitCommand(1.5, 0.05, 0.4)],
+    ids=["frequency", "amplitude", "bias"],
+)
+def test_a_command_step_keeps_angle_rate_and_acceleration_continuous(cpg, new):
+    h = 2e-4
+    rows = []
+    for p in range(20000):
+        if p == 3000:
+            cpg.command(new)
+        rows.append(np.concatenate(cpg.sample()))
+        cpg.step(h)
+    x = np.array(rows)
+    jumps = np.abs(np.diff(x, axis=0))
+    at = jumps[2999]  # across the command step
+    typical = jumps[2900:2999].max(axis=0)  # the largest increments just before it
+    assert np.all(at <= 1.5 * typical + 1e-12), (at, typical)
+    # the derivatives are those of the angle (finite differences, away from the step too)
+    np.testing.assert_allclose(np.gradient(x[:, 0:2], h, axis=0)[5:-5], x[5:-5, 2:4], atol=1e-3)
+    np.testing.assert_allclose(np.gradient(x[:, 2:4], h, axis=0)[5:-5], x[5:-5, 4:6], atol=2e-2)
+    np.testing.assert_allclose(cpg.current.as_array(), new.as_array(), rtol=0.02, atol=1e-3)
+
+
+@pytest.mark.parametrize(
+    "command, name",
+    [
+        (GaitCommand(-1.0, 0.05, 0.0), "frequency"),
+        (GaitCommand(0.0, 0.05, 0.0), "frequency"),
+        (GaitCommand(9.0, 0.05, 0.0), "frequency"),
+        (GaitCommand(1.5, -0.01, 0.0), "amplitude"),
+        (GaitCommand(1.5, 0.5, 0.0), "amplitude"),
+        (GaitCommand(1.5, 0.05, 1.5), "bias"),
+        (GaitCommand(math.nan, 0.05, 0.0), "frequency"),
+    ],
+)
+def test_bad_gait_commands_are_typed_errors(cpg, command, name):
+    with pytest.raises(bf.InvalidParameterError, match=name):
+        cpg.command(command)
+
+
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        (dict(path="spiral"), "path"),
+        (dict(controller="mpc"), "controller"),
+        (dict(path="circle", radius=1.0), "radius"),
+        (dict(path="lemniscate", lemniscate_scale=5.0), "lemniscate_scale"),
+        (dict(speed=-0.1), "speed"),
+        (dict(frequency_range=(2.0, 1.0)), "frequency_range"),
+        (dict(guidance_period=1e-4), "guidance_period"),
+        (dict(amplitude=0.5), "amplitude"),
+    ],
+)
+def test_bad_swim_scenarios_are_typed_errors(kwargs, name):
+    with pytest.raises(bf.InvalidParameterError, match=name):
+        build_swim(SwimScenario(**kwargs))
+
+
+def test_paths_geometry():
+    line = StraightLine((0.0, 1.0), 0.0)
+    pp = line.closest(np.array([3.0, 0.2]), 0.0)
+    assert pp.e == pytest.approx(-0.8) and pp.chi == 0.0
+    circle = Circle((0.0, 2.0), 2.0)
+    pp = circle.closest(np.array([0.0, -0.5]), 0.0)
+    assert pp.e == pytest.approx(-0.5) and circle.curvature(0.0) == pytest.approx(0.5)
+    lem = Lemniscate.for_turn_radius(1.25)
+    assert lem.min_radius() == pytest.approx(1.25, rel=1e-3)
+    # LOS: on the path, the course is the path's; off it, it points back
+    los = LOSGuidance(line, 1.0)
+    chi, _ = los.update(np.array([0.0, 0.0]))
+    assert chi == pytest.approx(math.atan(1.0))
+
+
+def test_passive_actuator_gives_exact_zeros():
+    act = Actuator(8, limits=5.0, passive=np.arange(6))
+    tau = act.step(np.arange(1.0, 9.0), 1e-3)
+    assert np.all(tau[:6] == 0.0) and np.all(tau[6:] == 5.0)
+    with pytest.raises(bf.InvalidParameterError, match="passive"):
+        Actuator(8, passive=[9])
+
+
+def test_joint_space_tde_outputs_only_tail_torques():
+    setup = build_swim(SwimScenario(duration=1.0))
+    ctrl = setup.controller("tde")
+    assert isinstance(ctrl, TDEController) and list(ctrl.actuated) == [6, 7]
+    M = setup.plant.mass_matrix(setup.q0)
+    Meff = ctrl.effective_inertia(M)
+    H = [0, 1, 2, 3, 4, 5]
+    expect = M[6:, 6:] - M[6:, H] @ np.linalg.solve(M[np.ix_(H, H)], M[H, 6:])
+    np.testing.assert_allclose(Meff, expect, rtol=1e-12)
+    with pytest.raises(bf.InvalidParameterError, match="actuated"):
+        TDEController(setup.robot.model, kp=1, kd=1, dt=1e-3, inertia=M, actuated=[6, 6])
+
+
+@pytest.fixture(scope="module")
+def line_runs():
+    return {c: run_swim(SwimScenario(path="line", controller=c, duration=30.0)) for c in ("tde", "pd")}
+
+
+def test_head_is_unactuated_and_tail_within_limits(line_runs):
+    for o in line_runs.values():
+        assert not o.diverged
+        assert np.all(o.result.tau[:, :6] == 0.0), "τ on the head must be exactly zero"
+        lim = o.setup.actuator.limits[6:]
+        assert np.all(np.abs(o.result.tau[:, 6:]) <= lim)
+        assert o.metrics["head_tau_max_abs"] == 0.0
+
+
+def test_line_following_converges(line_runs):
+    """From half a body length off the line, the cross-track error settles below 0.25 body
+    lengths (the tail-beat sway of the head is about 0.05 L and the path approach is
+    still finishing at 30 s) and keeps shrinking."""
+    for o in line_runs.values():
+        e = np.abs(np.asarray(o.log["e"]))
+        t = np.asarray(o.log["t"])
+        L = o.setup.scenario.length
+        assert e[0] == pytest.approx(0.5 * L, rel=1e-6)
+        assert o.metrics["cross_track_max_m"] < 0.25 * L
+        assert e[t > 25].mean() < e[(t > 10) & (t < 15)].mean()
+
+
+def test_tde_tracks_the_gait_better_than_pd(line_runs):
+    """With the same torque limit, the joint tracking error of TDE is smaller."""
+    tde, pd = (line_runs[c].metrics["joint_tracking_rms_rad"] for c in ("tde", "pd"))
+    assert tde < 0.5 * pd, (tde, pd)
+
+
+def test_swimming_figures_are_physical(line_runs):
+    m = line_runs["tde"].metrics
+    assert 0.2 <= m["strouhal"] <= 0.45  # cruising fish: 0.2–0.4
+    assert m["mean_speed_body_lengths_s"] > 0.2
+    assert m["depth_excursion_m"] < 0.1 and m["max_roll_rad"] < 0.1
+
+
+def test_steady_straight_swimming_balances_thrust_and_drag():
+    """Over whole beats of steady swimming, mean Lighthill thrust = mean drag within 5 %."""
+    r = steady_swim(2.0, 0.05, duration=25.0)
+    assert r.thrust_n > 0 and r.drag_n < 0
+    assert r.balance_error < 0.05, r.as_dict()
+    assert r.wake_width_m < r.body_frame_excursion_m  # the head's recoil narrows the wake
+
+
+@pytest.mark.slow
+def test_circle_reaches_its_radius():
+    o = run_swim(SwimScenario(path="circle", duration=80.0))
+    R = o.setup.path.radius
+    xy = o.result.q[o.result.t > 40, :2]
+    r = np.linalg.norm(xy - o.setup.path.center, axis=1)
+    assert abs(r.mean() - R) < 0.1 * R, (r.mean(), R)
+    assert o.metrics["completed_laps"] >= 1
+
+
+@pytest.mark.slow
+def test_lemniscate_lap_completes():
+    o = run_swim(SwimScenario(path="lemniscate", duration=DEFAULT_DURATIONS["lemniscate"]))
+    assert not o.diverged and o.metrics["completed_laps"] >= 1
+
+
+def test_min_turn_radius_is_what_the_fish_turns():
+    """A constant bias at the limit turns the fish on a circle of about MIN_TURN_RADIUS."""
+    from biofish_pin.swim.analysis import OpenLoopGait
+
+    setup = build_swim(SwimScenario(duration=30.0))
+    f = setup.gait.frequency
+    setup.reference = OpenLoopGait(setup.cpg, GaitCommand(f, 0.05, 0.5), 1e-3)
+    r = setup.simulator(log_every=10).run(setup.q0, setup.v0, 30.0)
+    xy = r.q[r.t > 15, :2]
+    A = np.c_[2 * xy, np.ones(len(xy))]
+    c = np.linalg.lstsq(A, (xy**2).sum(1), rcond=None)[0]
+    radius = math.sqrt(c[2] + c[0] ** 2 + c[1] ** 2) / setup.scenario.length
+    assert radius == pytest.approx(MIN_TURN_RADIUS, rel=0.1)
+    assert c[1] < 0, "a positive bias turns this fish to −ψ (clockwise)"
