@@ -112,6 +112,48 @@ def run_benchmark(
             batch_aba_calls_per_sample_step=tb / samples / aba,
             batch_aba_calls_per_sample_step_rk4=tb4 / samples / aba,
         )
+    out["swim"] = swim_benchmark(aba)
     out["lemma1_logged"] = log_lemma1
     out["pin_version"] = pin.__version__
     return out
+
+
+def swim_benchmark(aba: float, duration: float = 5.0, env_steps: int = 20) -> dict:
+    """The free-swimming loop (Python backend: state-dependent guidance, joint-space TDE) and
+    the Gymnasium environment, single and vectorised (2 environments in worker processes)."""
+    import gymnasium as gym
+
+    from . import envs  # noqa: F401  (registers the environments)
+    from .swim import SwimScenario, build_swim
+
+    setup = build_swim(SwimScenario(duration=duration))
+    sim = setup.simulator(log_every=10)
+    t0 = time.perf_counter()
+    sim.run(setup.q0, setup.v0, duration, progress=False)
+    wall = time.perf_counter() - t0
+    steps = int(round(duration / setup.scenario.dt_control)) + 1
+    env = gym.make("biofish/Swim-v0")
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    acts = [env.action_space.sample() for _ in range(env_steps)]
+    t0 = time.perf_counter()
+    for a in acts:
+        env.step(a)
+    env_rate = env_steps / (time.perf_counter() - t0)
+    vec = gym.make_vec("biofish/Swim-v0", num_envs=2, vectorization_mode="async")
+    vec.reset(seed=0)
+    t0 = time.perf_counter()
+    for _ in range(env_steps):
+        vec.step(vec.action_space.sample())
+    vec_rate = 2 * env_steps / (time.perf_counter() - t0)
+    vec.close()
+    inner = getattr(env.unwrapped, "n_inner", 1)
+    return {
+        "backend": "python",
+        "plant_substeps": setup.scenario.plant_substeps,
+        "control_steps_per_second": steps / wall,
+        "aba_calls_per_control_step": wall / steps / aba,
+        "env_steps_per_second": env_rate,
+        "env_control_steps_per_env_step": inner,
+        "vector_env_steps_per_second_2_async": vec_rate,
+    }

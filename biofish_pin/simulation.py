@@ -43,7 +43,7 @@ from .exceptions import InvalidParameterError, SimulationDiverged
 from .integrators import get_integrator
 from .model import PAPER_ORDER, head_pose, is_euler_root
 from .plant import Plant
-from .reference import Reference, ReferenceSample
+from .reference import Reference, ReferenceSample, StatefulReference
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -431,8 +431,7 @@ class Simulator:
         def diverged(t: float, p: int, why: str, rows_done: int) -> SimulationDiverged:
             return SimulationDiverged(t, p, why, result(rows_done))
 
-        stateful = getattr(self.reference, "stateful", False)
-        if stateful:
+        if isinstance(self.reference, StatefulReference):
             self.reference.reset()
         else:
             QR[:], VR[:], AR[:] = self.reference.sample_many(T)
@@ -442,7 +441,7 @@ class Simulator:
             for p in range(n):
                 t = t0 + p * dtc
                 logged = p % every == 0
-                if stateful:
+                if isinstance(self.reference, StatefulReference):
                     ref = self.reference.update(t, q, v)
                     if logged:
                         QR[row], VR[row], AR[row] = ref.q, ref.v, ref.a

@@ -8,7 +8,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import biofish_pin as bf
-import biofish_pin.envs  # noqa: F401  (registers the environments)
+import biofish_pin.envs
 
 
 @pytest.mark.parametrize("env_id", ["biofish/Swim-v0", "biofish/SwimTorque-v0"])
@@ -53,9 +53,11 @@ def test_head_gets_no_torque_and_bad_actions_are_refused():
 
 
 def test_vectorised_environments_step():
-    envs = gym.make_vec("biofish/Swim-v0", num_envs=2, vectorization_mode="sync", episode_seconds=1.0)
+    envs = gym.make_vec(
+        "biofish/Swim-v0", num_envs=2, vectorization_mode="sync", episode_seconds=1.0
+    )
     obs, _ = envs.reset(seed=[1, 2])
     assert obs.shape == (2, 12)
-    obs, rew, term, trunc, _ = envs.step(envs.action_space.sample())
+    obs, rew, *_ = envs.step(envs.action_space.sample())
     assert obs.shape == (2, 12) and rew.shape == (2,)
     envs.close()

@@ -21,6 +21,7 @@ def test_notebooks_exist_and_are_stripped():
         "01_reproduce_paper",
         "02_lemma1_boundary",
         "03_robustness",
+        "04_free_swimming",
     } <= names
     for path in NOTEBOOKS:
         nb = nbformat.read(path, as_version=4)

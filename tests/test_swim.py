@@ -143,7 +143,9 @@ def test_joint_space_tde_outputs_only_tail_torques():
 
 @pytest.fixture(scope="module")
 def line_runs():
-    return {c: run_swim(SwimScenario(path="line", controller=c, duration=30.0)) for c in ("tde", "pd")}
+    return {
+        c: run_swim(SwimScenario(path="line", controller=c, duration=30.0)) for c in ("tde", "pd")
+    }
 
 
 def test_head_is_unactuated_and_tail_within_limits(line_runs):

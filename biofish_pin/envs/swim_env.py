@@ -54,7 +54,7 @@ class SwimEnv(gym.Env):
         energy_weight: weight of the tail work in the reward [1/J].
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": []}  # noqa: RUF012 (gymnasium declares it so)
 
     def __init__(
         self,
@@ -90,11 +90,15 @@ class SwimEnv(gym.Env):
                 dtype=np.float32,
             )
         else:
-            self.action_space = spaces.Box(-lim.astype(np.float32), lim.astype(np.float32), dtype=np.float32)
+            self.action_space = spaces.Box(
+                -lim.astype(np.float32), lim.astype(np.float32), dtype=np.float32
+            )
         big = np.float32(np.inf)
         self.observation_space = spaces.Box(-big, big, shape=(12,), dtype=np.float32)
         self._model = self.setup.robot.model
         self._ctrl = self.setup.controller("tde")
+        self.s_path: float = 0.0  # path parameter of the closest point
+        self.e = 0.0  # cross-track error [m]
 
     # ---------------------------------------------------------------- helpers
     def _obs(self) -> np.ndarray:
@@ -103,9 +107,9 @@ class SwimEnv(gym.Env):
         psi = math.atan2(R[1, 0], R[0, 0])
         pp = self.setup.path.closest(q[:2], self.s_path)
         self.s_path, self.e = pp.s, pp.e
-        return np.concatenate(
-            [v[:6], [wrap(pp.chi - psi), pp.e / self.L], q[7:9], v[6:8]]
-        ).astype(np.float32)
+        return np.concatenate([v[:6], [wrap(pp.chi - psi), pp.e / self.L], q[7:9], v[6:8]]).astype(
+            np.float32
+        )
 
     def _arc(self, s0: float, s1: float) -> float:
         path = self.setup.path
@@ -117,7 +121,9 @@ class SwimEnv(gym.Env):
         return float(math.copysign(d, s1 - s0))
 
     # ---------------------------------------------------------------- gym API
-    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+    def reset(
+        self, *, seed: int | None = None, options: dict | None = None
+    ) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
         L = self.L
         q = pin.neutral(self._model)
@@ -138,8 +144,12 @@ class SwimEnv(gym.Env):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         a = np.asarray(action, dtype=float)
         if a.shape != self.action_space.shape or not np.isfinite(a).all():
-            raise InvalidParameterError("action", action, f"a finite array of shape {self.action_space.shape}")
-        a = np.clip(a, self.action_space.low, self.action_space.high)
+            raise InvalidParameterError(
+                "action", action, f"a finite array of shape {self.action_space.shape}"
+            )
+        box = self.action_space
+        assert isinstance(box, spaces.Box)  # set in __init__
+        a = np.clip(a, box.low, box.high)
         s, setup = self.scenario, self.setup
         plant, act, model = setup.plant, setup.actuator, self._model
         if self.action_mode == "gait":  # the amplitude is clipped into the joint limits
@@ -162,10 +172,15 @@ class SwimEnv(gym.Env):
             if self.action_mode == "gait":
                 self._ctrl.applied(tau)
             for _j in range(s.plant_substeps):
-                self.q, self.v, _ = self._step_fn(model, plant.dynamics, self.q, self.v, tau, self.t, dtp)
+                self.q, self.v, _ = self._step_fn(
+                    model, plant.dynamics, self.q, self.v, tau, self.t, dtp
+                )
             work += float(np.abs(tau[TAIL] * self.v[TAIL]).sum()) * s.dt_control
             self.t += s.dt_control
-            if not (np.isfinite(self.q).all() and np.isfinite(self.v).all()) or self.v @ self.v > 1e6:
+            if (
+                not (np.isfinite(self.q).all() and np.isfinite(self.v).all())
+                or self.v @ self.v > 1e6
+            ):
                 terminated = True
                 break
         self.k += 1

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -66,7 +67,9 @@ class SteadySwim:
         return {k: v for k, v in self.__dict__.items() if k != "result"}
 
 
-def _world_x_force(plant, model, fm, result: SimulationResult, idx: np.ndarray) -> np.ndarray:
+def _world_x_force(
+    plant: Any, model: Any, fm: Any, result: SimulationResult, idx: np.ndarray
+) -> np.ndarray:
     """World-x component of one force model's resultant on the body at the logged rows."""
     ctx = plant.fluid
     out = np.empty(len(idx))
@@ -122,6 +125,7 @@ def steady_swim(
     )
     A_b = float(np.ptp(lat_body))
     plant = setup.plant
+    assert plant.water is not None  # build_swim gives the fish its water
     lh = next(m for m in plant.water.models() if isinstance(m, LighthillThrust))
     dm = next(m for m in plant.water.models() if isinstance(m, Damping))
     thrust = float(np.mean(_world_x_force(plant, model, lh, res, idx)))

@@ -106,7 +106,7 @@ def write_swim(o: SwimOutcome, out: str | Path) -> dict:
         p = out / f"{name}.png"
         make(o).savefig(p, dpi=100)
         files[name] = p.name
-    np.savez_compressed(out / "swim.npz", **replay_arrays(o))
+    np.savez_compressed(out / "swim.npz", **replay_arrays(o))  # type: ignore[arg-type]
     summary = {
         "scenario": o.setup.scenario.as_dict(),
         "diverged": o.diverged,

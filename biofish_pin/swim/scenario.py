@@ -279,7 +279,7 @@ class SwimSetup:
     gait: TailGait
     cpg: TailCPG
     path: Path
-    reference: SwimReference
+    reference: StatefulReference
     actuator: Actuator
     q0: np.ndarray
     v0: np.ndarray
@@ -458,11 +458,11 @@ def swim_metrics(setup: SwimSetup, result: SimulationResult, log: dict) -> dict:
 def run_swim(s: SwimScenario | None = None, *, log_every: int = 10) -> SwimOutcome:
     """Run a swim scenario; divergence is recorded, not raised."""
     setup = build_swim(s)
+    ref = setup.reference
+    assert isinstance(ref, SwimReference)  # build_swim's own
     sim = setup.simulator(log_every=log_every)
     try:
         res = sim.run(setup.q0, setup.v0, setup.scenario.duration, progress=False)
-        return SwimOutcome(
-            setup, res, setup.reference.log, swim_metrics(setup, res, setup.reference.log)
-        )
+        return SwimOutcome(setup, res, ref.log, swim_metrics(setup, res, ref.log))
     except SimulationDiverged as err:
-        return SwimOutcome(setup, err.result, setup.reference.log, {}, True, str(err))
+        return SwimOutcome(setup, err.result, ref.log, {}, True, str(err))
