@@ -186,6 +186,16 @@ def test_swimming_figures_are_physical(line_runs):
 def test_steady_straight_swimming_balances_thrust_and_drag():
     """Over whole beats of steady swimming, mean Lighthill thrust = mean drag within 5 %."""
     r = steady_swim(2.0, 0.05, duration=25.0)
+    # from rest to a steady speed: the last two 3-s windows move at the same mean speed
+    res = r.result
+    xy, t = res.q[:, :2], res.t
+
+    def speed(a, b):
+        w = (t >= a) & (t <= b)
+        return np.linalg.norm(xy[w][-1] - xy[w][0]) / (t[w][-1] - t[w][0])
+
+    assert speed(0.0, 3.0) < 0.8 * speed(22.0, 25.0)  # it accelerated from rest
+    assert speed(19.0, 22.0) == pytest.approx(speed(22.0, 25.0), rel=0.02)  # and settled
     assert r.thrust_n > 0 and r.drag_n < 0
     assert r.balance_error < 0.05, r.as_dict()
     assert r.wake_width_m < r.body_frame_excursion_m  # the head's recoil narrows the wake
@@ -221,3 +231,16 @@ def test_min_turn_radius_is_what_the_fish_turns():
     radius = math.sqrt(c[2] + c[0] ** 2 + c[1] ** 2) / setup.scenario.length
     assert radius == pytest.approx(MIN_TURN_RADIUS, rel=0.1)
     assert c[1] < 0, "a positive bias turns this fish to −ψ (clockwise)"
+
+
+def test_swim_cli_writes_a_replay_the_viewer_reads(tmp_path):
+    from biofish_pin import cli
+    from biofish_pin.viewer import load_replay
+
+    out = tmp_path / "swim"
+    assert cli.main(["swim", "--duration", "4", "--out", str(out), "--json"]) == 0
+    for name in ("top_view.png", "time_histories.png", "tail.png", "summary.json"):
+        assert (out / name).stat().st_size > 0
+    rep = load_replay(out / "swim.npz")
+    assert rep.root == "freeflyer" and rep.vehicle == "fish" and len(rep.t) > 10
+    assert rep.q_ref is not None and rep.q_ref.shape == rep.q.shape

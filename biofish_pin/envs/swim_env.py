@@ -34,10 +34,9 @@ from gymnasium import spaces
 
 from ..exceptions import InvalidParameterError
 from ..integrators import get_integrator
-from ..reference import ReferenceSample
 from ..swim.cpg import GaitCommand
 from ..swim.guidance import wrap
-from ..swim.scenario import TAIL, SwimScenario, build_swim
+from ..swim.scenario import TAIL, SwimScenario, build_swim, tail_reference
 
 ACTIONS = ("gait", "torque")
 
@@ -160,11 +159,8 @@ class SwimEnv(gym.Env):
         terminated = False
         for _ in range(self.n_inner):
             if self.action_mode == "gait":
-                th, dth, ddth = setup.cpg.sample()
-                setup.cpg.step(s.dt_control)
-                qr, vr, ar = self.q.copy(), self.v.copy(), np.zeros(model.nv)
-                qr[7:9], vr[6:8], ar[6:8] = th, dth, ddth
-                cmd = self._ctrl.step(self.q, self.v, ReferenceSample(qr, vr, ar), self.t)
+                ref = tail_reference(setup.cpg, self.q, self.v, s.dt_control)
+                cmd = self._ctrl.step(self.q, self.v, ref, self.t)
             else:
                 cmd = np.zeros(model.nv)
                 cmd[TAIL] = a

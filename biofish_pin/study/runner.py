@@ -24,7 +24,7 @@ from ..nominal import NominalModel, parse_nominal
 from ..plant import Plant
 from ..scenario import TABLE_I_Q0, PaperScenario, ScenarioSetup, build
 from ..simulation import Simulator
-from .spec import POSE_NAMES
+from .spec import POSE_NAMES, scenario_of
 
 #: The metric columns of a row (names as in ``biofish reproduce --json``), then the
 #: Lemma-1 statistics over the logged steps.
@@ -148,15 +148,7 @@ def run_chunk(settings: dict, runs: list[dict]) -> list[dict]:
         runs: rows of :meth:`SweepSpec.runs` (same ``saturation``).
     """
     t_start = time.perf_counter()
-    sat = runs[0]["saturation"]
-    scenario = PaperScenario(
-        vehicle=settings["vehicle"],
-        root=settings["root"],
-        tail=settings["tail"],
-        duration=settings["duration"],
-        plant_substeps=settings["plant_substeps"],
-        actuator_limits=sat,
-    )
+    scenario = scenario_of(settings, runs[0]["saturation"])
     setup = _setup(scenario)
     duration = settings["duration"]
     options = dict(log_every=settings["log_every"], lemma1_every=settings["lemma1_every"])

@@ -263,15 +263,7 @@ class SweepSpec:
 
     def scenario(self, saturation: bool = True) -> PaperScenario:
         """The shared scenario of the runs (vehicle, root, tail, duration, sub-steps)."""
-        s = self.settings
-        return PaperScenario(
-            vehicle=s["vehicle"],
-            root=s["root"],
-            tail=s["tail"],
-            duration=s["duration"],
-            plant_substeps=s["plant_substeps"],
-            actuator_limits=saturation,
-        )
+        return scenario_of(self.settings, saturation)
 
     def perturbations(self) -> np.ndarray:
         """``(samples, 6)`` offsets of the Table I pose [m, rad], seeded."""
@@ -316,6 +308,18 @@ class SweepSpec:
         for r in self.runs():
             groups.setdefault(r["saturation"], []).append(r)
         return [g[i : i + size] for g in groups.values() for i in range(0, len(g), size)]
+
+
+def scenario_of(settings: dict, saturation: bool = True) -> PaperScenario:
+    """The :class:`PaperScenario` of a spec's ``[sweep]`` settings and one actuator setting."""
+    return PaperScenario(
+        vehicle=settings["vehicle"],
+        root=settings["root"],
+        tail=settings["tail"],
+        duration=settings["duration"],
+        plant_substeps=settings["plant_substeps"],
+        actuator_limits=saturation,
+    )
 
 
 def _box(value: Any, samples: int) -> tuple | None:

@@ -26,7 +26,13 @@ from ..hydro import Damping, HydroParams, LighthillThrust
 from ..reference import ReferenceSample, StatefulReference
 from ..simulation import SimulationResult
 from .cpg import GaitCommand, TailCPG
-from .scenario import SwimScenario, build_swim, trailing_edge_excursion, trailing_edge_positions
+from .scenario import (
+    SwimScenario,
+    build_swim,
+    tail_reference,
+    trailing_edge_excursion,
+    trailing_edge_positions,
+)
 
 
 class OpenLoopGait(StatefulReference):
@@ -40,11 +46,7 @@ class OpenLoopGait(StatefulReference):
         self.cpg.command(self.cmd)
 
     def update(self, t: float, q: np.ndarray, v: np.ndarray) -> ReferenceSample:
-        th, dth, ddth = self.cpg.sample()
-        self.cpg.step(self.dt)
-        qr, vr, ar = q.copy(), v.copy(), np.zeros_like(v)
-        qr[7:9], vr[6:8], ar[6:8] = th, dth, ddth
-        return ReferenceSample(qr, vr, ar)
+        return tail_reference(self.cpg, q, v, self.dt)
 
 
 @dataclass

@@ -198,6 +198,16 @@ def make_path(s: SwimScenario) -> Path:
     return Lemniscate((0.0, 0.0), s.lemniscate_scale * L)
 
 
+def tail_reference(cpg: TailCPG, q: np.ndarray, v: np.ndarray, dt: float) -> ReferenceSample:
+    """The CPG's tail sample now (then advanced by ``dt`` [s]), with the measured head state
+    as the head part (the head is not tracked: it is unactuated)."""
+    th, dth, ddth = cpg.sample()
+    cpg.step(dt)
+    qr, vr, ar = q.copy(), v.copy(), np.zeros_like(v)
+    qr[7:9], vr[6:8], ar[6:8] = th, dth, ddth
+    return ReferenceSample(qr, vr, ar)
+
+
 class SwimReference(StatefulReference):
     """Joint references from the CPG, commanded by LOS guidance (module docstring).
 
@@ -260,12 +270,8 @@ class SwimReference(StatefulReference):
             row = (t, pp.e, chi_d, psi_bar, self.u_bar, f, self.amplitude, bias, pp.s)
             for k, x in zip(self.log, row, strict=True):
                 self.log[k].append(x)
-        th, dth, ddth = cpg.sample()
-        cpg.step(s.dt_control)
         self.p += 1
-        qr, vr, ar = q.copy(), v.copy(), np.zeros_like(v)
-        qr[7:9], vr[6:8], ar[6:8] = th, dth, ddth
-        return ReferenceSample(qr, vr, ar)
+        return tail_reference(cpg, q, v, s.dt_control)
 
 
 @dataclass
