@@ -147,6 +147,19 @@ def swim_benchmark(aba: float, duration: float = 5.0, env_steps: int = 20) -> di
         vec.step(vec.action_space.sample())
     vec_rate = 2 * env_steps / (time.perf_counter() - t0)
     vec.close()
+    fast = None
+    if compiled.available():  # the same environments stepped together on the compiled batch
+        cv = gym.make_vec(
+            "biofish/SwimVector-v0", num_envs=8, vectorization_mode="vector_entry_point"
+        )
+        cv.reset(seed=0)
+        cv.action_space.seed(0)
+        batch = [cv.action_space.sample() for _ in range(env_steps)]
+        t0 = time.perf_counter()
+        for a in batch:
+            cv.step(a)
+        fast = 8 * env_steps / (time.perf_counter() - t0)
+        cv.close()
     inner = getattr(env.unwrapped, "n_inner", 1)
     return {
         "backend": "python",
@@ -156,4 +169,5 @@ def swim_benchmark(aba: float, duration: float = 5.0, env_steps: int = 20) -> di
         "env_steps_per_second": env_rate,
         "env_control_steps_per_env_step": inner,
         "vector_env_steps_per_second_2_async": vec_rate,
+        "vector_env_steps_per_second_8_compiled": fast,
     }

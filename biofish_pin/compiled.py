@@ -286,8 +286,6 @@ def controller_spec(ctrl: Any, n_steps: int) -> dict:
     """The numbers that define a built-in controller for the compiled core."""
     base = {"delay_steps": 1, "estimator": 0, "alpha": 1.0, "inertia_mode": 0, "dt": 1.0}
     if type(ctrl) is TDEController:
-        if ctrl.actuated is not None:
-            raise BackendError(ctrl, "joint-space TDE (actuated=) runs only on the Python backend")
         src = ctrl.inertia_source
         spec = dict(base, kind=0, kp=ctrl.kp, kd=ctrl.kd, dt=ctrl.dt, delay_steps=ctrl.L)
         spec["estimator"] = 0 if ctrl.estimator == "velocity" else 1
@@ -299,6 +297,8 @@ def controller_spec(ctrl: Any, n_steps: int) -> dict:
         else:
             raise BackendError(src, "a callable inertia runs only on the Python backend")
         spec["noise_q"], spec["noise_v"] = _noise(ctrl, n_steps)
+        if ctrl.actuated is not None:
+            spec["actuated"] = [int(i) for i in ctrl.actuated]
         return spec
     if type(ctrl) is ComputedTorquePD:
         spec = dict(base, kind=1, kp=ctrl.kp, kd=ctrl.kv, nominal=compiled_plant(ctrl.nominal))
@@ -314,12 +314,11 @@ def actuator_spec(act: Actuator) -> dict:
     """The numbers that define an actuator for the compiled core."""
     if type(act) is not Actuator:
         raise BackendError(act, "a subclass of Actuator")
-    if act.passive.any():
-        raise BackendError(act, "passive (unactuated) coordinates run only on the Python backend")
     return {
         "limits": np.array(act.limits, dtype=float),
         "rate_limit": np.array(act.rate_limit, dtype=float),
         "time_constant": float(act.time_constant or 0.0),
+        "passive": act.passive.astype(float),
     }
 
 
@@ -631,3 +630,110 @@ def simulate_batch(
             times[i] = err.time
             reasons.append(err.reason)
     return BatchResult(results, status, times, reasons)
+
+
+# ---------------------------------------------------------------- sessions (segment by segment)
+
+
+class Session:
+    """A closed loop of ``sim``'s plant, controller and actuator on the compiled core,
+    advanced segment by segment with references given per segment (e.g. a Gymnasium step:
+    a CPG segment computed in Python, then its control steps in C++).
+
+    The controller's memory (the TDE ring buffer, the previous step), the actuator's state
+    and ``(q, v)`` persist between segments, exactly as in one long run.  Advance many
+    sessions at once, over threads, with :func:`advance_batch`.
+
+    Raises:
+        BackendError: a part without a compiled form, or measurement noise (its draws are
+            indexed by the step of one run).
+    """
+
+    def __init__(self, sim: Simulator, q0: np.ndarray, v0: np.ndarray) -> None:
+        if _core is None:
+            raise BackendError("the compiled core", f"the extension is not built ({_IMPORT_ERROR})")
+        ctrl = sim.controller
+        if getattr(ctrl, "noise_q", 0.0) or getattr(ctrl, "noise_v", 0.0):
+            raise BackendError(
+                ctrl, "measurement noise runs in sessions only on the Python backend"
+            )
+        self.sim = sim
+        self.plant = compiled_plant(sim.plant)
+        self.nq, self.nv = self.plant.nq, self.plant.nv
+        spec = {
+            "controller": controller_spec(ctrl, 1),
+            "actuator": actuator_spec(sim.actuator),
+            "run": {
+                "integrator": _INTEGRATORS[sim.integrator],
+                "substeps": sim.substeps,
+                "dt_control": sim.dt_control,
+                "n_steps": 1,
+                "log_every": 1,
+                "lemma_every": 0,
+                "divergence_bound": sim.divergence_bound,
+                "t0": 0.0,
+            },
+            "q0": np.asarray(q0, dtype=float),
+            "v0": np.asarray(v0, dtype=float),
+            "water": None,
+        }
+        self._core = _core.Session(self.plant, spec)
+
+    @property
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, v)`` after the last segment (the initial state before the first)."""
+        q, v = self._core.state()
+        return np.array(q), np.array(v)
+
+
+def advance_batch(
+    sessions: list[Session],
+    q_ref: list[np.ndarray],
+    v_ref: list[np.ndarray],
+    a_ref: list[np.ndarray],
+    t0: list[float],
+    *,
+    threads: int = 2,
+) -> list[dict]:
+    """Advance each session by ``len(q_ref[i])`` control steps (every one integrated).
+
+    Returns, per session: ``q``, ``v`` (the state at the start of each step), ``tau`` (applied,
+    mean over the plant sub-steps), ``tau_cmd``, and ``status`` (``"finished"`` or the reason of
+    a divergence, after which the session should be reset).
+    """
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise InvalidParameterError("threads", threads, "an integer >= 1")
+    segments, outs = [], []
+    for s, qr, vr, ar, t in zip(sessions, q_ref, v_ref, a_ref, t0, strict=True):
+        n = len(qr)
+        out = {
+            "q": np.zeros((n, s.nq)),
+            "v": np.zeros((n, s.nv)),
+            "a": np.zeros((n, s.nv)),
+            "tau": np.zeros((n, s.nv)),
+            "tau_cmd": np.zeros((n, s.nv)),
+            "lemma1": np.full(n, np.nan),
+        }
+        segments.append(
+            {
+                "q_ref": np.ascontiguousarray(qr, dtype=float),
+                "v_ref": np.ascontiguousarray(vr, dtype=float),
+                "a_ref": np.ascontiguousarray(ar, dtype=float),
+                "t0": float(t),
+                "out": out,
+            }
+        )
+        outs.append(out)
+    statuses = _core.advance_batch([s._core for s in sessions], segments, threads)
+    res = []
+    for out, (rows, code, _step, _time, reason) in zip(outs, statuses, strict=True):
+        res.append(
+            {
+                "q": out["q"][:rows],
+                "v": out["v"][:rows],
+                "tau": out["tau"][:rows],
+                "tau_cmd": out["tau_cmd"][:rows],
+                "status": "finished" if code == 0 else (reason or "diverged"),
+            }
+        )
+    return res

@@ -116,66 +116,68 @@ struct Member {
   RunOut out;
 };
 
-// simulate_batch(plant, members, threads) -> [(rows, status, step, time, reason)]
-static std::vector<std::tuple<long, int, long, double, std::string>> simulate_batch(
-    const PyPlant& plant, const nb::list& members, int threads) {
-  const int nq = plant_nq(*plant.model), nv = plant_nv(*plant.model);
-  std::vector<Member> ms;
-  std::vector<Array> keep;  // keeps every array alive (and its pointer valid) during the run
-  ms.reserve(members.size());
-  for (nb::handle h : members) {
-    nb::dict d = nb::cast<nb::dict>(h);
-    Member m;
-    nb::dict c = get<nb::dict>(d, "controller");
-    m.ctrl.kind = get<int>(c, "kind");
-    m.ctrl.kp = get<Vec>(c, "kp");
-    m.ctrl.kd = get<Vec>(c, "kd");
-    m.ctrl.dt = get<double>(c, "dt");
-    m.ctrl.delay_steps = get<int>(c, "delay_steps");
-    m.ctrl.estimator = get<int>(c, "estimator");
-    m.ctrl.alpha = get<double>(c, "alpha");
-    m.ctrl.inertia_mode = get<int>(c, "inertia_mode");
-    if (m.ctrl.inertia_mode == 1) m.ctrl.inertia = get<Mat>(c, "inertia");
-    if (c.contains("nominal") && !c["nominal"].is_none())
-      m.ctrl.nominal = nb::cast<const PyPlant&>(c["nominal"]).model;
-    nb::dict r = get<nb::dict>(d, "run");
-    m.run.integrator = get<int>(r, "integrator");
-    m.run.substeps = get<int>(r, "substeps");
-    m.run.dt_control = get<double>(r, "dt_control");
-    m.run.n_steps = get<long>(r, "n_steps");
-    m.run.log_every = get<long>(r, "log_every");
-    m.run.lemma_every = get<long>(r, "lemma_every");
-    m.run.divergence_bound = get<double>(r, "divergence_bound");
-    m.run.t0 = get<double>(r, "t0");
-    const std::size_t n = m.run.n_steps;
-    const std::size_t rows = (n - 1) / m.run.log_every + 1;
-    m.ctrl.noise_q = ptr_or_null(c, "noise_q", keep, n * nv);
-    m.ctrl.noise_v = ptr_or_null(c, "noise_v", keep, n * nv);
+// The specs of one member from its dict; with `segment`, also its references and outputs.
+static Member parse_member(const nb::dict& d, std::vector<Array>& keep, int nq, int nv,
+                           bool segment) {
+  Member m;
+  nb::dict c = get<nb::dict>(d, "controller");
+  m.ctrl.kind = get<int>(c, "kind");
+  m.ctrl.kp = get<Vec>(c, "kp");
+  m.ctrl.kd = get<Vec>(c, "kd");
+  m.ctrl.dt = get<double>(c, "dt");
+  m.ctrl.delay_steps = get<int>(c, "delay_steps");
+  m.ctrl.estimator = get<int>(c, "estimator");
+  m.ctrl.alpha = get<double>(c, "alpha");
+  m.ctrl.inertia_mode = get<int>(c, "inertia_mode");
+  if (m.ctrl.inertia_mode == 1) m.ctrl.inertia = get<Mat>(c, "inertia");
+  if (c.contains("nominal") && !c["nominal"].is_none())
+    m.ctrl.nominal = nb::cast<const PyPlant&>(c["nominal"]).model;
+  if (c.contains("actuated") && !c["actuated"].is_none())
+    m.ctrl.actuated = nb::cast<std::vector<int>>(c["actuated"]);
+  for (int i : m.ctrl.actuated)
+    if (i < 0 || i >= nv) throw std::invalid_argument("actuated index out of range");
+  nb::dict r = get<nb::dict>(d, "run");
+  m.run.integrator = get<int>(r, "integrator");
+  m.run.substeps = get<int>(r, "substeps");
+  m.run.dt_control = get<double>(r, "dt_control");
+  m.run.n_steps = get<long>(r, "n_steps");
+  m.run.log_every = get<long>(r, "log_every");
+  m.run.lemma_every = get<long>(r, "lemma_every");
+  m.run.divergence_bound = get<double>(r, "divergence_bound");
+  m.run.t0 = get<double>(r, "t0");
+  if (m.run.n_steps < 1 || m.run.log_every < 1) throw std::invalid_argument("n_steps >= 1");
+  const std::size_t n = m.run.n_steps;
+  const std::size_t rows = (n - 1) / m.run.log_every + 1;
+  m.ctrl.noise_q = ptr_or_null(c, "noise_q", keep, n * nv);
+  m.ctrl.noise_v = ptr_or_null(c, "noise_v", keep, n * nv);
+  if ((m.ctrl.kind == CTC_PD || (m.ctrl.kind == TDE && m.ctrl.inertia_mode == 0)) &&
+      !m.ctrl.nominal)
+    throw std::invalid_argument("this controller needs a nominal plant");
+  nb::dict a = get<nb::dict>(d, "actuator");
+  m.act.limits = get<Vec>(a, "limits");
+  m.act.rate_limit = get<Vec>(a, "rate_limit");
+  m.act.time_constant = get<double>(a, "time_constant");
+  if (a.contains("passive") && !a["passive"].is_none()) m.act.passive = get<Vec>(a, "passive");
+  m.q0 = get<Vec>(d, "q0");
+  m.v0 = get<Vec>(d, "v0");
+  if (m.q0.size() != nq || m.v0.size() != nv || m.ctrl.kp.size() != nv ||
+      m.ctrl.kd.size() != nv || m.act.limits.size() != nv || m.act.rate_limit.size() != nv ||
+      (m.act.passive.size() != 0 && m.act.passive.size() != nv))
+    throw std::invalid_argument("a member's vectors do not match the plant's sizes");
+  if (d.contains("water") && !d["water"].is_none()) {
+    nb::dict w = nb::cast<nb::dict>(d["water"]);
+    m.water.set = true;
+    m.water.current_mean = get<Vec3>(w, "current_mean");
+    m.water.current_amp = get<Vec3>(w, "current_amp");
+    m.water.current_omega = get<double>(w, "current_omega");
+    m.water.disturbance_scale = get<double>(w, "disturbance_scale");
+  }
+  if (segment) {
     m.run.q_ref = ptr_or_null(r, "q_ref", keep, n * nq);
     m.run.v_ref = ptr_or_null(r, "v_ref", keep, n * nv);
     m.run.a_ref = ptr_or_null(r, "a_ref", keep, n * nv);
     if (!m.run.q_ref || !m.run.v_ref || !m.run.a_ref)
       throw std::invalid_argument("q_ref, v_ref and a_ref are required");
-    if ((m.ctrl.kind == CTC_PD || (m.ctrl.kind == TDE && m.ctrl.inertia_mode == 0)) &&
-        !m.ctrl.nominal)
-      throw std::invalid_argument("this controller needs a nominal plant");
-    nb::dict a = get<nb::dict>(d, "actuator");
-    m.act.limits = get<Vec>(a, "limits");
-    m.act.rate_limit = get<Vec>(a, "rate_limit");
-    m.act.time_constant = get<double>(a, "time_constant");
-    m.q0 = get<Vec>(d, "q0");
-    m.v0 = get<Vec>(d, "v0");
-    if (m.q0.size() != nq || m.v0.size() != nv || m.ctrl.kp.size() != nv ||
-        m.ctrl.kd.size() != nv || m.act.limits.size() != nv || m.act.rate_limit.size() != nv)
-      throw std::invalid_argument("a member's vectors do not match the plant's sizes");
-    if (d.contains("water") && !d["water"].is_none()) {
-      nb::dict w = nb::cast<nb::dict>(d["water"]);
-      m.water.set = true;
-      m.water.current_mean = get<Vec3>(w, "current_mean");
-      m.water.current_amp = get<Vec3>(w, "current_amp");
-      m.water.current_omega = get<double>(w, "current_omega");
-      m.water.disturbance_scale = get<double>(w, "disturbance_scale");
-    }
     nb::dict o = get<nb::dict>(d, "out");
     m.out.Q = out_ptr(o, "q", keep, rows * nq);
     m.out.V = out_ptr(o, "v", keep, rows * nv);
@@ -183,26 +185,97 @@ static std::vector<std::tuple<long, int, long, double, std::string>> simulate_ba
     m.out.TAU = out_ptr(o, "tau", keep, rows * nv);
     m.out.TAUC = out_ptr(o, "tau_cmd", keep, rows * nv);
     m.out.L1 = out_ptr(o, "lemma1", keep, rows);
-    ms.push_back(std::move(m));
   }
-  {
-    nb::gil_scoped_release release;
-    std::atomic<std::size_t> next{0};
-    auto worker = [&]() {
-      for (std::size_t i = next++; i < ms.size(); i = next++) {
-        Member& m = ms[i];
-        simulate(*plant.model, m.ctrl, m.act, m.run, m.q0, m.v0, m.water, m.out);
-      }
-    };
-    const int nt = std::max(1, std::min<int>(threads, (int)ms.size()));
-    std::vector<std::thread> pool;
-    for (int k = 1; k < nt; ++k) pool.emplace_back(worker);
-    worker();
-    for (auto& th : pool) th.join();
-  }
-  std::vector<std::tuple<long, int, long, double, std::string>> res;
+  return m;
+}
+
+template <typename F>
+static void run_pool(std::size_t count, int threads, F&& job) {
+  nb::gil_scoped_release release;
+  std::atomic<std::size_t> next{0};
+  auto worker = [&]() {
+    for (std::size_t i = next++; i < count; i = next++) job(i);
+  };
+  const int nt = std::max(1, std::min<int>(threads, (int)count));
+  std::vector<std::thread> pool;
+  for (int k = 1; k < nt; ++k) pool.emplace_back(worker);
+  worker();
+  for (auto& th : pool) th.join();
+}
+
+using Status = std::tuple<long, int, long, double, std::string>;
+
+// simulate_batch(plant, members, threads) -> [(rows, status, step, time, reason)]
+static std::vector<Status> simulate_batch(const PyPlant& plant, const nb::list& members,
+                                          int threads) {
+  const int nq = plant_nq(*plant.model), nv = plant_nv(*plant.model);
+  std::vector<Member> ms;
+  std::vector<Array> keep;  // keeps every array alive (and its pointer valid) during the run
+  ms.reserve(members.size());
+  for (nb::handle h : members) ms.push_back(parse_member(nb::cast<nb::dict>(h), keep, nq, nv, true));
+  run_pool(ms.size(), threads, [&](std::size_t i) {
+    Member& m = ms[i];
+    simulate(*plant.model, m.ctrl, m.act, m.run, m.q0, m.v0, m.water, m.out);
+  });
+  std::vector<Status> res;
   for (const Member& m : ms)
     res.emplace_back(m.out.rows, m.out.status, m.out.step, m.out.time, m.out.reason);
+  return res;
+}
+
+// A closed loop advanced segment by segment (a Gymnasium environment's steps): the specs and
+// the loop state (workspace, controller memory, actuator, q, v) persist between segments.
+struct Session {
+  std::shared_ptr<const PlantModel> plant;
+  Member spec;
+  std::vector<Array> keep;
+  std::shared_ptr<LoopState> state = make_loop_state();
+};
+
+// advance_batch(sessions, segments, threads): segment i (q_ref, v_ref, a_ref, t0, out) advances
+// session i by len(q_ref) control steps, every one integrated.
+static std::vector<Status> advance_batch(const nb::list& sessions, const nb::list& segments,
+                                         int threads) {
+  if (sessions.size() != segments.size())
+    throw std::invalid_argument("one segment per session");
+  std::vector<Session*> ss;
+  std::vector<RunSpec> runs;
+  std::vector<RunOut> outs(sessions.size());
+  std::vector<Array> keep;
+  for (std::size_t i = 0; i < sessions.size(); ++i) {
+    Session* s = nb::cast<Session*>(sessions[i]);
+    for (Session* o : ss)
+      if (o == s) throw std::invalid_argument("a session twice in one batch");
+    ss.push_back(s);
+    nb::dict g = nb::cast<nb::dict>(segments[i]);
+    const int nq = plant_nq(*s->plant), nv = plant_nv(*s->plant);
+    RunSpec r = s->spec.run;
+    Array qr = nb::cast<Array>(g["q_ref"]), vr = nb::cast<Array>(g["v_ref"]),
+          ar = nb::cast<Array>(g["a_ref"]);
+    const long n = static_cast<long>(qr.shape(0));
+    if (qr.ndim() != 2 || qr.shape(1) != (std::size_t)nq || vr.size() != n * nv ||
+        ar.size() != n * nv || n < 1)
+      throw std::invalid_argument("segment references of shape (n, nq), (n, nv), (n, nv)");
+    keep.insert(keep.end(), {qr, vr, ar});
+    r.q_ref = qr.data(), r.v_ref = vr.data(), r.a_ref = ar.data();
+    r.n_steps = n, r.log_every = 1, r.lemma_every = 0, r.advance_only = true;
+    r.t0 = get<double>(g, "t0");
+    nb::dict o = get<nb::dict>(g, "out");
+    outs[i].Q = out_ptr(o, "q", keep, n * nq);
+    outs[i].V = out_ptr(o, "v", keep, n * nv);
+    outs[i].A = out_ptr(o, "a", keep, n * nv);
+    outs[i].TAU = out_ptr(o, "tau", keep, n * nv);
+    outs[i].TAUC = out_ptr(o, "tau_cmd", keep, n * nv);
+    outs[i].L1 = out_ptr(o, "lemma1", keep, n);
+    runs.push_back(r);
+  }
+  run_pool(ss.size(), threads, [&](std::size_t i) {
+    Session& s = *ss[i];
+    simulate(*s.plant, s.spec.ctrl, s.spec.act, runs[i], s.spec.q0, s.spec.v0, s.spec.water,
+             outs[i], s.state.get());
+  });
+  std::vector<Status> res;
+  for (const RunOut& o : outs) res.emplace_back(o.rows, o.status, o.step, o.time, o.reason);
   return res;
 }
 
@@ -239,5 +312,17 @@ NB_MODULE(_core, mod) {
         return bias(*p.model, *ws, q, v, t);
       });
   mod.def("simulate_batch", &simulate_batch, nb::arg("plant"), nb::arg("members"),
+          nb::arg("threads") = 1);
+  nb::class_<Session>(mod, "Session")
+      .def("__init__",
+           [](Session* self, const PyPlant& plant, const nb::dict& spec) {
+             new (self) Session();
+             self->plant = plant.model;
+             self->spec = parse_member(spec, self->keep, plant_nq(*plant.model),
+                                       plant_nv(*plant.model), false);
+           })
+      .def("reset", [](Session& s) { s.state = make_loop_state(); })
+      .def("state", [](const Session& s) { return loop_state_qv(*s.state); });
+  mod.def("advance_batch", &advance_batch, nb::arg("sessions"), nb::arg("segments"),
           nb::arg("threads") = 1);
 }

@@ -19,6 +19,7 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -491,6 +492,7 @@ struct ActuatorState {
     const ActuatorSpec& a = *spec;
     if (!dynamic) {
       state = cmd.cwiseMax(-a.limits).cwiseMin(a.limits);
+      zero_passive();
       return state;
     }
     Vec target = cmd;
@@ -498,7 +500,13 @@ struct ActuatorState {
     const Vec dmax = a.rate_limit * h;
     Vec tau = state + (target - state).cwiseMax(-dmax).cwiseMin(dmax);
     state = tau.cwiseMax(-a.limits).cwiseMin(a.limits);
+    zero_passive();
     return state;
+  }
+  void zero_passive() {  // actuator.py: tau[passive] = 0.0
+    const Vec& p = spec->passive;
+    for (int i = 0; i < p.size(); ++i)
+      if (p[i] != 0.0) state[i] = 0.0;
   }
 };
 
@@ -522,10 +530,19 @@ struct ControllerState {
   Mat prev_Mbar, Mbar;
   Vec e, de;
 
+  // joint space (tde.py: actuated): S the actuated, H the other coordinates
+  std::vector<int> S, H;
+  int m = 0;  // size of the law's coordinates (nv, or |S|)
+
   void reset() {
     const ControllerSpec& c = *spec;
-    tau_buf = Mat::Zero(c.delay_steps, nv);
-    macc_buf = Mat::Zero(c.delay_steps, nv);
+    S = c.actuated;
+    H.clear();
+    for (int i = 0; i < nv; ++i)
+      if (std::find(S.begin(), S.end(), i) == S.end()) H.push_back(i);
+    m = S.empty() ? nv : static_cast<int>(S.size());
+    tau_buf = Mat::Zero(c.delay_steps, m);
+    macc_buf = Mat::Zero(c.delay_steps, m);
     count = 0;
     has_prev = has_prev2 = has_filt = false;
   }
@@ -578,6 +595,7 @@ struct ControllerState {
     if (has_prev) {
       bool have = true;
       Vec acc(nv);
+      Vec acc_s(m);
       if (c.estimator == 0) {
         acc = (v - prev_v) / c.dt;
       } else if (!has_prev2) {
@@ -592,6 +610,10 @@ struct ControllerState {
           pin::difference(model->model, prev2_q, prev_q, d0);
         }
         acc = (d1 - d0) / (c.dt * c.dt);
+      }
+      if (have && !S.empty()) {
+        for (int i = 0; i < m; ++i) acc_s[i] = acc[S[i]];
+        acc = acc_s;
       }
       if (have) {
         if (c.alpha < 1.0) {
@@ -611,7 +633,17 @@ struct ControllerState {
     }
     errors(q, v, qr, vr);
     Mbar = inertia(q);
-    const Vec u = -(c.kd.array() * de.array() + c.kp.array() * e.array()).matrix();
+    Vec kp = c.kp, kd = c.kd, aref = Eigen::Map<const Vec>(ar, nv);
+    if (!S.empty()) {
+      Mbar = effective(Mbar);
+      Vec es(m), des(m), kps(m), kds(m), as(m);
+      for (int i = 0; i < m; ++i) {
+        es[i] = e[S[i]], des[i] = de[S[i]], kps[i] = kp[S[i]], kds[i] = kd[S[i]];
+        as[i] = aref[S[i]];
+      }
+      e = es, de = des, kp = kps, kd = kds, aref = as;
+    }
+    const Vec u = -(kd.array() * de.array() + kp.array() * e.array()).matrix();
     Vec tau = Mbar * u;
     if (count >= c.delay_steps) {
       const long slot = ((count - c.delay_steps) % c.delay_steps + c.delay_steps) % c.delay_steps;
@@ -623,15 +655,37 @@ struct ControllerState {
     }
     prev_q = q;
     prev_v = v;
-    prev_aref = Eigen::Map<const Vec>(ar, nv);
+    prev_aref = aref;
     prev_Mbar = Mbar;
     prev_tau = tau;
     has_prev = true;
-    return tau;
+    if (S.empty()) return tau;
+    Vec full = Vec::Zero(nv);
+    for (int i = 0; i < m; ++i) full[S[i]] = tau[i];
+    return full;
+  }
+
+  // M seen at the actuated coordinates: M_SS - M_SH M_HH^-1 M_HS (tde.py: effective_inertia)
+  Mat effective(const Mat& M) const {
+    const int h = static_cast<int>(H.size());
+    Mat MSS(m, m), MSH(m, h), MHH(h, h);
+    for (int i = 0; i < m; ++i) {
+      for (int j = 0; j < m; ++j) MSS(i, j) = M(S[i], S[j]);
+      for (int j = 0; j < h; ++j) MSH(i, j) = M(S[i], H[j]);
+    }
+    for (int i = 0; i < h; ++i)
+      for (int j = 0; j < h; ++j) MHH(i, j) = M(H[i], H[j]);
+    const Mat X = MHH.partialPivLu().solve(Mat(MSH.transpose()));
+    return MSS - MSH * X;
   }
 
   void applied(const Vec& tau) {
-    if (spec->kind == TDE && has_prev) prev_tau = tau;
+    if (spec->kind != TDE || !has_prev) return;
+    if (S.empty()) {
+      prev_tau = tau;
+      return;
+    }
+    for (int i = 0; i < m; ++i) prev_tau[i] = tau[S[i]];
   }
 };
 
@@ -709,18 +763,36 @@ static double lemma1(const Mat& Minv, const Mat& Mbar) {
   return spectral_norm(X);
 }
 
+struct LoopState {
+  bool started = false;
+  std::shared_ptr<PlantWorkspace> ws;
+  ControllerState ctrl;
+  ActuatorState act;
+  Vec q, v;
+};
+
+std::shared_ptr<LoopState> make_loop_state() { return std::make_shared<LoopState>(); }
+std::tuple<Vec, Vec> loop_state_qv(const LoopState& s) { return {s.q, s.v}; }
+
 void simulate(const PlantModel& plant, const ControllerSpec& cspec, const ActuatorSpec& aspec,
               const RunSpec& run, const Vec& q0, const Vec& v0, const WaterOverride& water,
-              RunOut& out) {
+              RunOut& out, LoopState* state) {
+  LoopState local;
+  LoopState& st = state ? *state : local;
+  const bool resume = st.started;
   const pin::Model& m = plant.model;
   const int nq = m.nq, nv = m.nv;
-  auto ws = make_workspace(plant);
-  set_override(*ws, water);
-  ControllerState ctrl;
+  if (!resume) {
+    st.ws = make_workspace(plant);
+    set_override(*st.ws, water);
+  }
+  auto& ws = st.ws;
+  ControllerState& ctrl = st.ctrl;
   ctrl.spec = &cspec;
   ctrl.model = &plant;
   ctrl.nq = nq;
   ctrl.nv = nv;
+  if (!resume) {
   if (cspec.kind == TDE && cspec.inertia_mode == 0 && !cspec.noise_q) {
     ctrl.relation = relate(plant, *cspec.nominal);
     ctrl.shared = ctrl.relation.shared;
@@ -729,16 +801,22 @@ void simulate(const PlantModel& plant, const ControllerSpec& cspec, const Actuat
   if (cspec.kind == CTC_PD || (cspec.kind == TDE && cspec.inertia_mode == 0 && !ctrl.shared))
     ctrl.nominal_ws = make_workspace(*cspec.nominal);
   ctrl.reset();
-  ActuatorState act{&aspec, Vec::Zero(nv), false, false};
-  const bool limited = aspec.limits.array().isFinite().any();
+  st.act = ActuatorState{&aspec, Vec::Zero(nv), false, false};
+  }
+  ActuatorState& act = st.act;
+  act.spec = &aspec;
+  const bool limited =
+      aspec.limits.array().isFinite().any() || (aspec.passive.array() != 0.0).any();
   act.dynamic = aspec.time_constant > 0.0 || aspec.rate_limit.array().isFinite().any();
   act.ideal = !(limited || act.dynamic);
+  st.started = true;
 
   const int sub = run.substeps;
   const double dtc = run.dt_control, dtp = dtc / sub;
   const double bound2 = run.divergence_bound * run.divergence_bound;
   const long every = run.log_every;
-  Vec q = q0, v = v0, tau_sum(nv), tau(nv), tau_mean(nv), a(nv), qn(nq);
+  Vec q = resume ? st.q : q0, v = resume ? st.v : v0;
+  Vec tau_sum(nv), tau(nv), tau_mean(nv), a(nv), qn(nq);
   Mat Minv(nv, nv), Jd(nv, nv);
   long row = 0;
   out.status = 0;
@@ -799,7 +877,7 @@ void simulate(const PlantModel& plant, const ControllerSpec& cspec, const Actuat
     const Vec cmd = ctrl.step(q, v, qr, vr, ar, t, p);
     // as the Python simulator: logged for every law that reports an inertia (TDE, CTC-PD)
     const bool want_l1 = logged && run.lemma_every > 0 && (p % run.lemma_every == 0) &&
-                         cspec.kind != PD;
+                         cspec.kind != PD && cspec.actuated.empty();
     if (!std::isfinite(cmd.squaredNorm())) {
       out.status = 1;
       out.step = p;
@@ -812,7 +890,7 @@ void simulate(const PlantModel& plant, const ControllerSpec& cspec, const Actuat
       Eigen::Map<Vec>(out.V + row * nv, nv) = v;
       Eigen::Map<Vec>(out.TAUC + row * nv, nv) = cmd;
     }
-    if (p == n - 1) {
+    if (p == n - 1 && !run.advance_only) {
       const Vec tl = act.ideal ? cmd : act.step(cmd, dtp);
       if (logged) {
         Eigen::Map<Vec>(out.TAU + row * nv, nv) = tl;
@@ -859,6 +937,8 @@ void simulate(const PlantModel& plant, const ControllerSpec& cspec, const Actuat
     }
   }
   out.rows = row;
+  st.q = q;
+  st.v = v;
 }
 
 }  // namespace biofish

@@ -10,6 +10,7 @@
 
 #include <memory>
 #include <string>
+#include <tuple>
 #include <vector>
 
 namespace biofish {
@@ -102,6 +103,7 @@ struct ActuatorSpec {
   Vec limits;              // inf: none
   Vec rate_limit;          // inf: none
   double time_constant = 0.0;  // <= 0: no lag
+  Vec passive;                 // 1: unactuated coordinate, torque exactly 0 (empty: none)
 };
 
 enum ControllerKind { TDE = 0, CTC_PD = 1, PD = 2 };
@@ -119,6 +121,9 @@ struct ControllerSpec {
   // precomputed measurement noise, one row per control step (or empty)
   const double* noise_q = nullptr;
   const double* noise_v = nullptr;
+  // TDE in joint space on these coordinates (empty: all); M-bar is then the Schur complement
+  // of the others (control/tde.py: effective_inertia)
+  std::vector<int> actuated;
 };
 
 struct RunSpec {
@@ -133,6 +138,7 @@ struct RunSpec {
   const double* q_ref = nullptr;  // (n_steps, nq) row-major
   const double* v_ref = nullptr;  // (n_steps, nv)
   const double* a_ref = nullptr;  // (n_steps, nv)
+  bool advance_only = false;  // every step integrates (a session's segment; no final sample)
 };
 
 struct RunOut {
@@ -145,9 +151,18 @@ struct RunOut {
   std::string reason;
 };
 
+// The state a closed loop carries from one call to the next (workspace, controller memory,
+// actuator state, q, v): a session advances segment by segment (a Gymnasium step).
+struct LoopState;
+std::shared_ptr<LoopState> make_loop_state();
+// (q, v) where the last segment left the loop (the initial state before the first)
+std::tuple<Vec, Vec> loop_state_qv(const LoopState& state);
+
 // One closed loop; the output arrays are preallocated by the caller (rows x width, row-major).
+// With `state`, the loop starts from it (after its first call) and leaves its end there; the
+// specs must then outlive the state.
 void simulate(const PlantModel& plant, const ControllerSpec& ctrl, const ActuatorSpec& act,
               const RunSpec& run, const Vec& q0, const Vec& v0, const WaterOverride& water,
-              RunOut& out);
+              RunOut& out, LoopState* state = nullptr);
 
 }  // namespace biofish

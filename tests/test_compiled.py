@@ -395,3 +395,52 @@ def test_batch_reduced_to_metrics():
     assert red.status == full.status and len(red.results) == 5
     for r, s in zip(full.results, red.results, strict=True):
         assert s == metrics.summarize(r)
+
+
+def test_joint_space_tde_and_passive_head_match_python():
+    """TDE on the two tail joints (Schur-complement M̄) with an unactuated head, both backends."""
+    robot, plant, nominal = _fish("freeflyer")
+    m = robot.model
+    gait = bf.gait.TailGait(np.array([0.2, 0.4]), np.array([0.0, -1.0]), 2 * np.pi * 1.5)
+    ref = PaperReference(m, gait, amplitudes=np.zeros(6), rates=np.ones(6))
+    kp = np.r_[np.zeros(6), 900.0, 900.0]
+    kd = np.r_[np.zeros(6), 60.0, 60.0]
+    ctrl = TDEController(m, kp=kp, kd=kd, dt=1e-3, inertia=nominal, actuated=[6, 7])
+    act = Actuator(8, limits=np.r_[np.full(6, np.inf), 40.0, 40.0], passive=range(6))
+    runs = {}
+    for backend in ("python", "compiled"):
+        sim = Simulator(
+            plant, ctrl, ref, dt_control=1e-3, dt_plant=5e-4, actuator=act, backend=backend
+        )
+        runs[backend] = sim.run(bf.head_configuration(m, np.zeros(6)), np.zeros(8), 2.0)
+    py, cc = runs["python"], runs["compiled"]
+    assert cc.info["backend"] == "compiled"
+    assert np.all(cc.tau[:, :6] == 0.0) and np.all(py.tau[:, :6] == 0.0)
+    for field in ("q", "v", "tau", "tau_cmd"):
+        x, y = getattr(py, field), getattr(cc, field)
+        np.testing.assert_allclose(
+            y, x, rtol=0, atol=1e-10 * max(1.0, np.abs(x).max()), err_msg=field
+        )
+
+
+def test_a_session_in_segments_equals_one_run():
+    """Advancing a session segment by segment is the same closed loop as one long run."""
+    robot, plant, nominal = _fish("euler")
+    m = robot.model
+    ctrl = TDEController(m, kp=18, kd=12, dt=1e-3, inertia=nominal, delay_steps=3)
+    sim = Simulator(plant, ctrl, PaperReference(m), dt_control=1e-3, backend="compiled")
+    q0 = bf.head_configuration(m, Q0_PAPER)
+    whole = sim.run(q0, np.zeros(8), 0.6)  # 601 samples: 600 integrated steps
+    n = 600
+    qr, vr, ar = PaperReference(m).sample_many(1e-3 * np.arange(n))
+    sessions = [compiled.Session(sim, q0, np.zeros(8)) for _ in range(2)]
+    for a, b in ((0, 150), (150, 400), (400, 600)):
+        outs = compiled.advance_batch(
+            sessions, [qr[a:b]] * 2, [vr[a:b]] * 2, [ar[a:b]] * 2, [a * 1e-3] * 2, threads=2
+        )
+        for out in outs:
+            assert out["status"] == "finished"
+            np.testing.assert_array_equal(out["q"], whole.q[a:b])
+            np.testing.assert_array_equal(out["tau"], whole.tau[a:b])
+    for s in sessions:
+        np.testing.assert_array_equal(s.state[0], whole.q[n])

@@ -61,3 +61,34 @@ def test_vectorised_environments_step():
     obs, rew, *_ = envs.step(envs.action_space.sample())
     assert obs.shape == (2, 12) and rew.shape == (2,)
     envs.close()
+
+
+def test_vector_env_on_the_compiled_core_equals_the_single_env():
+    from biofish_pin import compiled
+
+    if not compiled.available():
+        pytest.skip("compiled core not built")
+    single = gym.make("biofish/Swim-v0", episode_seconds=1.0).unwrapped
+    vec = gym.make_vec(
+        "biofish/SwimVector-v0",
+        num_envs=2,
+        vectorization_mode="vector_entry_point",
+        episode_seconds=1.0,
+    )
+    rng = np.random.default_rng(3)
+    actions = [np.stack([single.action_space.sample() for _ in range(2)]) for _ in range(6)]
+    for a in actions:
+        a[:, 0] = rng.uniform(1.2, 2.5, 2)
+    obs_v, _ = vec.reset(seed=[7, 8])
+    traj_v = [obs_v]
+    for a in actions:
+        traj_v.append(vec.step(a)[0])
+    for i, seed in enumerate((7, 8)):
+        obs, _ = single.reset(seed=seed)
+        traj = [obs]
+        for a in actions:
+            traj.append(single.step(a[i])[0])
+        np.testing.assert_allclose(
+            np.array([t[i] for t in traj_v]), np.array(traj), rtol=1e-6, atol=1e-6
+        )
+    vec.close()

@@ -244,3 +244,20 @@ def test_swim_cli_writes_a_replay_the_viewer_reads(tmp_path):
     rep = load_replay(out / "swim.npz")
     assert rep.root == "freeflyer" and rep.vehicle == "fish" and len(rep.t) > 10
     assert rep.q_ref is not None and rep.q_ref.shape == rep.q.shape
+
+
+def test_cpg_segment_equals_step_by_step(cpg):
+    import copy
+
+    other = copy.deepcopy(cpg)
+    for command in (GaitCommand(2.0, 0.07, 0.2), GaitCommand(1.0, 0.03, -0.3)):
+        cpg.command(command)
+        other.command(command)
+        th, dth, ddth = cpg.segment(150, 1e-3)
+        for j in range(150):
+            a, b, c = other.sample()
+            other.step(1e-3)
+            np.testing.assert_allclose(th[j], a, atol=1e-12)
+            np.testing.assert_allclose(dth[j], b, atol=1e-11)
+            np.testing.assert_allclose(ddth[j], c, atol=1e-9)
+    np.testing.assert_allclose(cpg.x, other.x, atol=1e-12)

@@ -140,7 +140,8 @@ class SwimEnv(gym.Env):
         self.setup.actuator.reset()
         return self._obs(), {"cross_track_m": self.e}
 
-    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+    def command(self, action: Any) -> np.ndarray:
+        """Check and clip an action; in gait mode, command the CPG with it."""
         a = np.asarray(action, dtype=float)
         if a.shape != self.action_space.shape or not np.isfinite(a).all():
             raise InvalidParameterError(
@@ -149,11 +150,31 @@ class SwimEnv(gym.Env):
         box = self.action_space
         assert isinstance(box, spaces.Box)  # set in __init__
         a = np.clip(a, box.low, box.high)
+        if self.action_mode == "gait":  # the amplitude is clipped into the joint limits
+            cpg = self.setup.cpg
+            amp = min(float(a[1]), 0.999 * cpg.max_amplitude(float(a[2])))
+            cpg.command(GaitCommand(float(a[0]), amp, float(a[2])))
+        return a
+
+    def outcome(
+        self, s0: float, work: float, diverged: bool
+    ) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """Observation, reward, flags and info after the step's control steps."""
+        self.k += 1
+        if diverged:
+            return np.zeros(12, np.float32), -100.0, True, False, {"diverged": True}
+        obs = self._obs()
+        progress = self._arc(s0, self.s_path) / self.L
+        reward = progress - (self.e / self.L) ** 2 * self.dt - self.energy_weight * work
+        terminated = abs(self.e) > 5.0 * self.L
+        truncated = self.k >= self.max_steps
+        info = {"cross_track_m": self.e, "tail_work_j": work, "progress_bl": progress}
+        return obs, float(reward), bool(terminated), bool(truncated), info
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        a = self.command(action)
         s, setup = self.scenario, self.setup
         plant, act, model = setup.plant, setup.actuator, self._model
-        if self.action_mode == "gait":  # the amplitude is clipped into the joint limits
-            amp = min(float(a[1]), 0.999 * setup.cpg.max_amplitude(float(a[2])))
-            setup.cpg.command(GaitCommand(float(a[0]), amp, float(a[2])))
         s0, work = self.s_path, 0.0
         dtp = s.dt_control / s.plant_substeps
         terminated = False
@@ -179,13 +200,4 @@ class SwimEnv(gym.Env):
             ):
                 terminated = True
                 break
-        self.k += 1
-        if terminated:
-            return np.zeros(12, np.float32), -100.0, True, False, {"diverged": True}
-        obs = self._obs()
-        progress = self._arc(s0, self.s_path) / self.L
-        reward = progress - (self.e / self.L) ** 2 * self.dt - self.energy_weight * work
-        terminated = abs(self.e) > 5.0 * self.L
-        truncated = self.k >= self.max_steps
-        info = {"cross_track_m": self.e, "tail_work_j": work, "progress_bl": progress}
-        return obs, float(reward), bool(terminated), bool(truncated), info
+        return self.outcome(s0, work, terminated)

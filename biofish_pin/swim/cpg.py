@@ -103,6 +103,7 @@ class TailCPG:
         self.max_frequency = check_positive("max_frequency", max_frequency)
         self._F = _filter_matrix(self.rate)
         self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._powers: dict[tuple[int, float], np.ndarray] = {}
         first = command or GaitCommand(gait.frequency, tip_amplitude, 0.0)
         self.check(first)
         self._initial = first
@@ -173,6 +174,49 @@ class TailCPG:
             if k == 0:
                 self.phase = float(Ep @ z) % (2.0 * np.pi)
             self.x[k] = Ez @ z
+
+    def segment(self, n: int, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The next ``n`` samples, one every ``h`` [s] (commands held), as ``(n, 2)`` arrays of
+        angles, rates and accelerations; the CPG ends ``n`` steps later.  The same numbers as
+        ``n`` calls of :meth:`sample` then :meth:`step`, vectorised (powers of the exact step)."""
+        key = (int(n), float(h))
+        if key not in self._powers:
+            Ez, Ep = self._discrete(float(h))
+            E = np.zeros((5, 5))
+            E[:3], E[3], E[4, 4] = Ez, Ep, 1.0
+            P = np.empty((n + 1, 5, 5))
+            P[0] = np.eye(5)
+            for k in range(n):
+                P[k + 1] = E @ P[k]
+            self._powers[key] = P
+        P = self._powers[key]
+        Z = np.empty((3, 5))
+        Z[:, :3] = self.x
+        Z[:, 3] = 0.0
+        Z[0, 3] = self.phase
+        Z[:, 4] = self.target
+        traj = np.einsum("kij,cj->kci", P, Z)  # (n+1, channel, state)
+        f, df = traj[:-1, 0, 0], traj[:-1, 0, 1]
+        A, dA, ddA = traj[:-1, 1, 0], traj[:-1, 1, 1], traj[:-1, 1, 2]
+        b, db, ddb = traj[:-1, 2, 0], traj[:-1, 2, 1], traj[:-1, 2, 2]
+        phase = traj[:-1, 0, 3]
+        w, dw = 2.0 * np.pi * f, 2.0 * np.pi * df
+        arg = phase[:, None] + self.psi[None, :]
+        sn, cs = np.sin(arg), np.cos(arg)
+        gain = (self.a / self.A0)[None, :]
+        beta = self.beta[None, :]
+        th = beta * b[:, None] + A[:, None] * gain * sn
+        dth = beta * db[:, None] + dA[:, None] * gain * sn + A[:, None] * gain * w[:, None] * cs
+        ddth = (
+            beta * ddb[:, None]
+            + ddA[:, None] * gain * sn
+            + 2.0 * dA[:, None] * gain * w[:, None] * cs
+            + A[:, None] * gain * dw[:, None] * cs
+            - A[:, None] * gain * (w * w)[:, None] * sn
+        )
+        self.x = traj[-1, :, :3].copy()
+        self.phase = float(traj[-1, 0, 3]) % (2.0 * np.pi)
+        return th, dth, ddth
 
     @property
     def current(self) -> GaitCommand:
