@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import time
 import timeit
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -118,6 +119,20 @@ def run_benchmark(
     return out
 
 
+def _env_rate(env: Any, n_envs: int, steps: int) -> float:
+    """Environment steps per second over ``steps`` seeded random actions (closes ``env``)."""
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(steps)]
+    t0 = time.perf_counter()
+    for a in actions:
+        env.step(a)
+    rate = n_envs * steps / (time.perf_counter() - t0)
+    if n_envs > 1:
+        env.close()
+    return rate
+
+
 def swim_benchmark(aba: float, duration: float = 5.0, env_steps: int = 20) -> dict:
     """The free-swimming loop (Python backend: state-dependent guidance, joint-space TDE) and
     the Gymnasium environment, single and vectorised (2 environments in worker processes)."""
@@ -133,34 +148,17 @@ def swim_benchmark(aba: float, duration: float = 5.0, env_steps: int = 20) -> di
     wall = time.perf_counter() - t0
     steps = int(round(duration / setup.scenario.dt_control)) + 1
     env = gym.make("biofish/Swim-v0")
-    env.reset(seed=0)
-    env.action_space.seed(0)
-    acts = [env.action_space.sample() for _ in range(env_steps)]
-    t0 = time.perf_counter()
-    for a in acts:
-        env.step(a)
-    env_rate = env_steps / (time.perf_counter() - t0)
+    env_rate = _env_rate(env, 1, env_steps)
     vec = gym.make_vec("biofish/Swim-v0", num_envs=2, vectorization_mode="async")
-    vec.reset(seed=0)
-    t0 = time.perf_counter()
-    for _ in range(env_steps):
-        vec.step(vec.action_space.sample())
-    vec_rate = 2 * env_steps / (time.perf_counter() - t0)
-    vec.close()
+    vec_rate = _env_rate(vec, 2, env_steps)
     fast = None
     if compiled.available():  # the same environments stepped together on the compiled batch
         cv = gym.make_vec(
             "biofish/SwimVector-v0", num_envs=8, vectorization_mode="vector_entry_point"
         )
-        cv.reset(seed=0)
-        cv.action_space.seed(0)
-        batch = [cv.action_space.sample() for _ in range(env_steps)]
-        t0 = time.perf_counter()
-        for a in batch:
-            cv.step(a)
-        fast = 8 * env_steps / (time.perf_counter() - t0)
-        cv.close()
+        fast = _env_rate(cv, 8, env_steps)
     inner = getattr(env.unwrapped, "n_inner", 1)
+    env.close()
     return {
         "backend": "python",
         "plant_substeps": setup.scenario.plant_substeps,
