@@ -1,6 +1,6 @@
 // The compiled closed-loop core of biofish_pin: the interface seen by the bindings.
 //
-// Only Eigen appears here; Pinocchio stays inside core.cpp, so the binding unit compiles
+// Only Eigen appears here; Pinocchio stays inside plant.cpp and loop.cpp, so the binding unit compiles
 // fast and the heavy headers are parsed once.  Every quantity mirrors a Python class of the
 // package, which stays the readable reference (biofish_pin/plant.py, hydro/, control/,
 // simulation.py, integrators.py, actuator.py); the tests compare the two.

@@ -1,0 +1,98 @@
+// Internal to the compiled core: the plant's model/workspace classes and what the closed loop
+// (loop.cpp) needs of the plant (plant.cpp).  Two translation units compile in parallel.
+#pragma once
+
+#include "core.hpp"
+
+#include <pinocchio/multibody/data.hpp>
+#include <pinocchio/multibody/model.hpp>
+
+#include <memory>
+#include <vector>
+
+namespace biofish {
+
+namespace pin = pinocchio;
+using Mat6X = Eigen::Matrix<double, 6, Eigen::Dynamic, 0, 6, MAX_DOF>;
+
+inline pin::SE3 to_se3(const Mat4& T) {
+  return pin::SE3(T.topLeftCorner<3, 3>(), T.topRightCorner<3, 1>());
+}
+
+struct LinkModel {
+  pin::FrameIndex frame;
+  double volume;
+  Mat6 MA;
+  Vec6 Dl, Dq;
+};
+
+class PlantModel {
+ public:
+  pin::Model model;
+  pin::Model buoyancy;  // point masses rho V_k at the centres, gravity reversed (restoring.py)
+  WaterSpec water;
+  std::vector<LinkModel> links;
+  pin::FrameIndex fin_frame = 0;
+  bool euler = false;
+};
+
+class PlantWorkspace {
+ public:
+  explicit PlantWorkspace(const PlantModel& p)
+      : data(p.model), bdata(p.buoyancy), nv(p.model.nv) {
+    const std::size_t n = p.links.size();
+    J.assign(n, Mat6X::Zero(6, nv));
+    vel.assign(n, Vec6::Zero());
+    acc.assign(n, Vec6::Zero());
+    vr.assign(n, Vec6::Zero());
+    dnu.assign(n, Vec6::Zero());
+    R.assign(n, Eigen::Matrix3d::Identity());
+    Jf = Mat6X::Zero(6, nv);
+    Mf = Mat::Zero(nv, nv);
+    Mrb = Mat::Zero(nv, nv);
+    Q0 = Vec::Zero(nv);
+    a0 = Vec::Zero(nv);
+    current_mean = p.water.current_mean;
+    current_amp = p.water.current_amp;
+    current_omega = p.water.current_omega;
+  }
+  pin::Data data, bdata;
+  int nv;
+  std::vector<Mat6X> J;
+  std::vector<Vec6> vel, acc, vr, dnu;
+  std::vector<Eigen::Matrix3d> R;
+  Mat6X Jf;
+  Vec6 vel_f, acc_f, vr_f, dnu_f;
+  Eigen::Matrix3d R_f;
+  Mat Mf, Mrb;  // fluid part and rigid-body part of the mass matrix
+  Vec Q0, a0;
+  bool kinematics_ready = false;  // crba, frame Jacobians and M_f done at the next q (simulate)
+  Vec3 current_mean, current_amp;
+  double current_omega = 0.0, disturbance_scale = 1.0;
+};
+
+// ---------------------------------------------------------------- nominal from the true plant
+// A nominal plant with the true plant's kinematics (every nominal family of the package: the
+// parameters change, the geometry does not) has the same frame Jacobians at the same q, and
+// the rigid-body mass matrix is linear in the link inertias.  When every nominal link
+// inertia is k_rb times the true one, M_rb-bar(q) = k_rb M_rb(q), and M-bar follows from the
+// true plant's evaluation at the same q with no second CRBA or Jacobian pass.  The general
+// path (the nominal's own mass_matrix) stays for every other nominal.
+struct NominalRelation {
+  bool shared = false;     // same kinematics, rigid inertias proportional
+  double k_rb = 1.0;
+  bool fluid_scaled = false;  // M_f-bar = k_f M_f (added mass and fin virtual mass)
+  double k_f = 1.0;
+  std::vector<Mat6> MA;    // nominal added mass per link (zero when off)
+  double fin_mL = 0.0;     // nominal fin virtual mass [kg] (zero when off)
+};
+
+
+// The configuration-only part of a plant evaluation (crba, frame Jacobians, M_f) at q.
+void kinematics(const PlantModel& p, PlantWorkspace& ws, const Vec& q);
+NominalRelation relate(const PlantModel& truth, const PlantModel& nom);
+// M-bar(q) from the true plant's kinematics() at the same q (requires relate().shared)
+void nominal_inertia(const NominalRelation& r, const PlantModel& truth, const PlantWorkspace& ws,
+                     Mat& Mbar);
+
+}  // namespace biofish

@@ -1,0 +1,478 @@
+// The compiled closed loop (see core.hpp): actuator, controllers (TDE, CTC-PD, PD), the
+// Lemma-1 margin and the loop with its sub-steps, integrators and divergence guard.  Each
+// block names the Python code it mirrors (tests/test_compiled.py holds them together).
+#include "core_internal.hpp"
+
+#include <pinocchio/algorithm/cholesky.hpp>
+#include <pinocchio/algorithm/joint-configuration.hpp>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace biofish {
+
+// ---------------------------------------------------------------- actuator (actuator.py)
+
+struct ActuatorState {
+  const ActuatorSpec* spec;
+  Vec state;
+  bool dynamic, ideal;
+  Vec step(const Vec& cmd, double h) {
+    const ActuatorSpec& a = *spec;
+    if (!dynamic) {
+      state = cmd.cwiseMax(-a.limits).cwiseMin(a.limits);
+      zero_passive();
+      return state;
+    }
+    Vec target = cmd;
+    if (a.time_constant > 0.0) target = state + (1.0 - std::exp(-h / a.time_constant)) * (cmd - state);
+    const Vec dmax = a.rate_limit * h;
+    Vec tau = state + (target - state).cwiseMax(-dmax).cwiseMin(dmax);
+    state = tau.cwiseMax(-a.limits).cwiseMin(a.limits);
+    zero_passive();
+    return state;
+  }
+  void zero_passive() {  // actuator.py: tau[passive] = 0.0
+    const Vec& p = spec->passive;
+    for (int i = 0; i < p.size(); ++i)
+      if (p[i] != 0.0) state[i] = 0.0;
+  }
+};
+
+// ---------------------------------------------------------------- controllers (control/)
+
+struct ControllerState {
+  const ControllerSpec* spec;
+  const PlantModel* model;  // the controlled model (sizes, difference)
+  std::shared_ptr<PlantWorkspace> nominal_ws;
+  // TDE with a nominal that shares the true plant's kinematics: M-bar from the plant's own
+  // evaluation at the same q (simulate() calls kinematics() before step())
+  NominalRelation relation;
+  const PlantWorkspace* plant_ws = nullptr;
+  bool shared = false;
+  int nv, nq;
+  // TDE (tde.py)
+  Mat tau_buf, macc_buf;
+  long count = 0;
+  bool has_prev = false, has_prev2 = false, has_filt = false;
+  Vec prev_q, prev_v, prev_aref, prev_tau, prev2_q, acc_filt;
+  Mat prev_Mbar, Mbar;
+  Vec e, de;
+
+  // joint space (tde.py: actuated): S the actuated, H the other coordinates
+  std::vector<int> S, H;
+  int m = 0;  // size of the law's coordinates (nv, or |S|)
+
+  void reset() {
+    const ControllerSpec& c = *spec;
+    S = c.actuated;
+    H.clear();
+    for (int i = 0; i < nv; ++i)
+      if (std::find(S.begin(), S.end(), i) == S.end()) H.push_back(i);
+    m = S.empty() ? nv : static_cast<int>(S.size());
+    tau_buf = Mat::Zero(c.delay_steps, m);
+    macc_buf = Mat::Zero(c.delay_steps, m);
+    count = 0;
+    has_prev = has_prev2 = has_filt = false;
+  }
+
+  void errors(const Vec& q, const Vec& v, const double* qr, const double* vr) {
+    const Eigen::Map<const Vec> qref(qr, nq), vref(vr, nv);
+    if (nq == nv) {
+      e = q - qref;
+    } else {
+      e.resize(nv);
+      pin::difference(model->model, qref, q, e);
+    }
+    de = v - vref;
+  }
+
+  Mat inertia(const Vec& q) {
+    const ControllerSpec& c = *spec;
+    if (c.inertia_mode == 1) return c.inertia;
+    if (shared) {
+      Mat M;
+      nominal_inertia(relation, *model, *plant_ws, M);
+      return M;
+    }
+    return mass_matrix(*c.nominal, *nominal_ws, q);
+  }
+
+  Vec step(Vec q, Vec v, const double* qr, const double* vr, const double* ar, double t,
+           long p) {
+    const ControllerSpec& c = *spec;
+    if (c.kind == PD) {
+      errors(q, v, qr, vr);
+      return -(c.kp.array() * e.array() + c.kd.array() * de.array()).matrix();
+    }
+    if (c.kind == CTC_PD) {  // ctc.py: tau = M (a_r - Kv de - Kp e) + bias
+      errors(q, v, qr, vr);
+      const Vec b = bias(*c.nominal, *nominal_ws, q, v, t);
+      const Eigen::Map<const Vec> aref(ar, nv);
+      const Vec cmd = aref - (c.kd.array() * de.array()).matrix() - (c.kp.array() * e.array()).matrix();
+      Mbar = c.inertia_mode == 1 ? c.inertia : Mat(nominal_ws->data.M);
+      return Mbar * cmd + b;
+    }
+    // TDE
+    if (c.noise_q) {
+      const Eigen::Map<const Vec> dq(c.noise_q + p * nv, nv);
+      Vec qn(nq);
+      pin::integrate(model->model, q, dq, qn);
+      q = qn;
+    }
+    if (c.noise_v) v = v + Eigen::Map<const Vec>(c.noise_v + p * nv, nv);
+    if (has_prev) {
+      bool have = true;
+      Vec acc(nv);
+      Vec acc_s(m);
+      if (c.estimator == 0) {
+        acc = (v - prev_v) / c.dt;
+      } else if (!has_prev2) {
+        have = false;
+      } else {
+        Vec d1(nv), d0(nv);
+        if (nq == nv) {
+          d1 = q - prev_q;
+          d0 = prev_q - prev2_q;
+        } else {
+          pin::difference(model->model, prev_q, q, d1);
+          pin::difference(model->model, prev2_q, prev_q, d0);
+        }
+        acc = (d1 - d0) / (c.dt * c.dt);
+      }
+      if (have && !S.empty()) {
+        for (int i = 0; i < m; ++i) acc_s[i] = acc[S[i]];
+        acc = acc_s;
+      }
+      if (have) {
+        if (c.alpha < 1.0) {
+          if (!has_filt) {
+            acc_filt = acc;
+            has_filt = true;
+          } else {
+            acc_filt = acc_filt + c.alpha * (acc - acc_filt);
+          }
+          acc = acc_filt;
+        }
+        const long slot = count % c.delay_steps;
+        tau_buf.row(slot) = prev_tau.transpose();
+        macc_buf.row(slot) = (prev_Mbar * (acc - prev_aref)).transpose();
+        ++count;
+      }
+    }
+    errors(q, v, qr, vr);
+    Mbar = inertia(q);
+    Vec kp = c.kp, kd = c.kd, aref = Eigen::Map<const Vec>(ar, nv);
+    if (!S.empty()) {
+      Mbar = effective(Mbar);
+      Vec es(m), des(m), kps(m), kds(m), as(m);
+      for (int i = 0; i < m; ++i) {
+        es[i] = e[S[i]], des[i] = de[S[i]], kps[i] = kp[S[i]], kds[i] = kd[S[i]];
+        as[i] = aref[S[i]];
+      }
+      e = es, de = des, kp = kps, kd = kds, aref = as;
+    }
+    const Vec u = -(kd.array() * de.array() + kp.array() * e.array()).matrix();
+    Vec tau = Mbar * u;
+    if (count >= c.delay_steps) {
+      const long slot = ((count - c.delay_steps) % c.delay_steps + c.delay_steps) % c.delay_steps;
+      tau += (tau_buf.row(slot) - macc_buf.row(slot)).transpose();
+    }
+    if (has_prev) {
+      prev2_q = prev_q;
+      has_prev2 = true;
+    }
+    prev_q = q;
+    prev_v = v;
+    prev_aref = aref;
+    prev_Mbar = Mbar;
+    prev_tau = tau;
+    has_prev = true;
+    if (S.empty()) return tau;
+    Vec full = Vec::Zero(nv);
+    for (int i = 0; i < m; ++i) full[S[i]] = tau[i];
+    return full;
+  }
+
+  // M seen at the actuated coordinates: M_SS - M_SH M_HH^-1 M_HS (tde.py: effective_inertia)
+  Mat effective(const Mat& M) const {
+    const int h = static_cast<int>(H.size());
+    Mat MSS(m, m), MSH(m, h), MHH(h, h);
+    for (int i = 0; i < m; ++i) {
+      for (int j = 0; j < m; ++j) MSS(i, j) = M(S[i], S[j]);
+      for (int j = 0; j < h; ++j) MSH(i, j) = M(S[i], H[j]);
+    }
+    for (int i = 0; i < h; ++i)
+      for (int j = 0; j < h; ++j) MHH(i, j) = M(H[i], H[j]);
+    const Mat X = MHH.partialPivLu().solve(Mat(MSH.transpose()));
+    return MSS - MSH * X;
+  }
+
+  void applied(const Vec& tau) {
+    if (spec->kind != TDE || !has_prev) return;
+    if (S.empty()) {
+      prev_tau = tau;
+      return;
+    }
+    for (int i = 0; i < m; ++i) prev_tau[i] = tau[S[i]];
+  }
+};
+
+// ---------------------------------------------------------------- the closed loop (simulation.py)
+
+// Largest eigenvalue of the symmetric tridiagonal matrix (d, e) of size n, by Newton's method
+// on the characteristic polynomial of each unreduced block, started at the block's
+// Gershgorin upper bound: for a polynomial with only real roots Newton's iterates from the
+// right of the largest root decrease monotonically to it.  Returns false when an iteration
+// does not settle (the caller then uses the full eigensolver).
+static bool tridiagonal_max(const double* d, const double* e, int n, double& out) {
+  constexpr double eps = std::numeric_limits<double>::epsilon();
+  double best = -std::numeric_limits<double>::infinity();
+  int start = 0;
+  for (int i = 0; i < n; ++i) {
+    if (i < n - 1 && std::abs(e[i]) > eps * (std::abs(d[i]) + std::abs(d[i + 1]))) continue;
+    double lam = -std::numeric_limits<double>::infinity();  // block start..i
+    for (int k = start; k <= i; ++k)
+      lam = std::max(lam, d[k] + (k > start ? std::abs(e[k - 1]) : 0.0) +
+                              (k < i ? std::abs(e[k]) : 0.0));
+    if (i > start) {
+      int it = 0;
+      for (; it < 200; ++it) {
+        double p0 = 1.0, p1 = d[start] - lam, dp0 = 0.0, dp1 = -1.0;
+        for (int k = start + 1; k <= i; ++k) {
+          const double e2 = e[k - 1] * e[k - 1];
+          const double p2 = (d[k] - lam) * p1 - e2 * p0;
+          const double dp2 = -p1 + (d[k] - lam) * dp1 - e2 * dp0;
+          p0 = p1, p1 = p2, dp0 = dp1, dp1 = dp2;
+        }
+        if (dp1 == 0.0 || p1 == 0.0) break;
+        const double step = p1 / dp1, next = lam - step;
+        if (!(next < lam)) break;
+        lam = next;
+        if (step <= 4.0 * eps * std::abs(lam)) break;
+      }
+      if (it == 200) return false;
+    }
+    best = std::max(best, lam);
+    start = i + 1;
+  }
+  out = best;
+  return true;
+}
+
+// ||X||_2 as the square root of the largest eigenvalue of X^T X: Householder
+// tridiagonalization and Newton on the largest root (tridiagonal_max), the same number as an
+// SVD's largest singular value to rounding at a third of a full eigensolver's cost (measured
+// on 8x8: 0.9 us against 2.6 us; worst relative difference 2e-15 over 2e5 random and
+// clustered spectra).
+template <typename M>
+static double spectral_norm(const M& X) {
+  if (!X.allFinite()) return std::numeric_limits<double>::quiet_NaN();
+  const M XtX = X.transpose().lazyProduct(X);
+  const Eigen::Tridiagonalization<M> tri(XtX);
+  const Vec d = tri.diagonal();  // copies: the diagonals of the packed matrix are strided
+  const Vec e = tri.subDiagonal();
+  double lmax;
+  if (!tridiagonal_max(d.data(), e.data(), static_cast<int>(d.size()), lmax)) {
+    Eigen::SelfAdjointEigenSolver<M> es(XtX, Eigen::EigenvaluesOnly);
+    lmax = es.eigenvalues().maxCoeff();
+  }
+  return std::sqrt(std::max(0.0, lmax));
+}
+
+// Lemma 1's margin ||M^-1 Mbar - I||_2 (control/lemma.py)
+static double lemma1(const Mat& Minv, const Mat& Mbar) {
+  if (Minv.rows() == 8) {  // the fish: fixed-size 8x8 arithmetic (unrolled by Eigen)
+    Eigen::Matrix<double, 8, 8> X = Minv * Mbar;
+    X.diagonal().array() -= 1.0;
+    return spectral_norm(X);
+  }
+  Mat X = Minv * Mbar;
+  X.diagonal().array() -= 1.0;
+  return spectral_norm(X);
+}
+
+struct LoopState {
+  bool started = false;
+  std::shared_ptr<PlantWorkspace> ws;
+  ControllerState ctrl;
+  ActuatorState act;
+  Vec q, v;
+};
+
+std::shared_ptr<LoopState> make_loop_state() { return std::make_shared<LoopState>(); }
+std::tuple<Vec, Vec> loop_state_qv(const LoopState& s) { return {s.q, s.v}; }
+
+void simulate(const PlantModel& plant, const ControllerSpec& cspec, const ActuatorSpec& aspec,
+              const RunSpec& run, const Vec& q0, const Vec& v0, const WaterOverride& water,
+              RunOut& out, LoopState* state) {
+  LoopState local;
+  LoopState& st = state ? *state : local;
+  const bool resume = st.started;
+  const pin::Model& m = plant.model;
+  const int nq = m.nq, nv = m.nv;
+  if (!resume) {
+    st.ws = make_workspace(plant);
+    set_override(*st.ws, water);
+  }
+  auto& ws = st.ws;
+  ControllerState& ctrl = st.ctrl;
+  ctrl.spec = &cspec;
+  ctrl.model = &plant;
+  ctrl.nq = nq;
+  ctrl.nv = nv;
+  if (!resume) {
+  if (cspec.kind == TDE && cspec.inertia_mode == 0 && !cspec.noise_q) {
+    ctrl.relation = relate(plant, *cspec.nominal);
+    ctrl.shared = ctrl.relation.shared;
+    ctrl.plant_ws = ws.get();
+  }
+  if (cspec.kind == CTC_PD || (cspec.kind == TDE && cspec.inertia_mode == 0 && !ctrl.shared))
+    ctrl.nominal_ws = make_workspace(*cspec.nominal);
+  ctrl.reset();
+  st.act = ActuatorState{&aspec, Vec::Zero(nv), false, false};
+  }
+  ActuatorState& act = st.act;
+  act.spec = &aspec;
+  const bool limited =
+      aspec.limits.array().isFinite().any() || (aspec.passive.array() != 0.0).any();
+  act.dynamic = aspec.time_constant > 0.0 || aspec.rate_limit.array().isFinite().any();
+  act.ideal = !(limited || act.dynamic);
+  st.started = true;
+
+  const int sub = run.substeps;
+  const double dtc = run.dt_control, dtp = dtc / sub;
+  const double bound2 = run.divergence_bound * run.divergence_bound;
+  const long every = run.log_every;
+  Vec q = resume ? st.q : q0, v = resume ? st.v : v0;
+  Vec tau_sum(nv), tau(nv), tau_mean(nv), a(nv), qn(nq);
+  Mat Minv(nv, nv), Jd(nv, nv);
+  long row = 0;
+  out.status = 0;
+
+  auto dyn = [&](const Vec& qq, const Vec& vv, const Vec& tt, double ts) {
+    return forward_dynamics(plant, *ws, qq, vv, tt, ts);
+  };
+  auto dexp_inv = [&](const Vec& theta, const Vec& w) -> Vec {
+    if (nq == nv) return w;
+    Jd.setZero();
+    pin::dIntegrate(m, q, theta, Jd, pin::ARG1);
+    return Jd.partialPivLu().solve(w);
+  };
+  // one plant step from (q, v); `log_minv` takes M^-1 at (q_p, v_p) after the first evaluation
+  auto plant_step = [&](const Vec& tq, double ts, bool log_minv) {
+    if (run.integrator == 0) {
+      a = dyn(q, v, tq, ts);
+      if (log_minv) pin::cholesky::computeMinv(m, ws->data, Minv);
+      v = v + dtp * a;
+      pin::integrate(m, q, dtp * v, qn);
+      q = qn;
+      return;
+    }
+    const double h = 0.5 * dtp;
+    const Vec a1 = dyn(q, v, tq, ts);
+    if (log_minv) pin::cholesky::computeMinv(m, ws->data, Minv);
+    const Vec k1 = v;
+    const Vec th2 = h * k1, v2 = v + h * a1;
+    pin::integrate(m, q, th2, qn);
+    const Vec a2 = dyn(qn, v2, tq, ts + h);
+    const Vec k2 = dexp_inv(th2, v2);
+    const Vec th3 = h * k2, v3 = v + h * a2;
+    pin::integrate(m, q, th3, qn);
+    const Vec a3 = dyn(qn, v3, tq, ts + h);
+    const Vec k3 = dexp_inv(th3, v3);
+    const Vec th4 = dtp * k3, v4 = v + dtp * a3;
+    pin::integrate(m, q, th4, qn);
+    const Vec a4 = dyn(qn, v4, tq, ts + dtp);
+    const Vec k4 = dexp_inv(th4, v4);
+    const Vec theta = (k1 + 2.0 * k2 + 2.0 * k3 + k4) * (dtp / 6.0);
+    const Vec am = (a1 + 2.0 * a2 + 2.0 * a3 + a4) / 6.0;
+    pin::integrate(m, q, theta, qn);
+    q = qn;
+    v = v + dtp * am;
+  };
+
+  const long n = run.n_steps;
+  for (long p = 0; p < n; ++p) {
+    const double t = run.t0 + p * dtc;
+    const bool logged = p % every == 0;
+    const double* qr = run.q_ref + p * nq;
+    const double* vr = run.v_ref + p * nv;
+    const double* ar = run.a_ref + p * nv;
+    if (ctrl.shared) {  // the plant's configuration pass at q, used by M-bar and the first step
+      kinematics(plant, *ws, q);
+      ws->kinematics_ready = true;
+    }
+    const Vec cmd = ctrl.step(q, v, qr, vr, ar, t, p);
+    // as the Python simulator: logged for every law that reports an inertia (TDE, CTC-PD)
+    const bool want_l1 = logged && run.lemma_every > 0 && (p % run.lemma_every == 0) &&
+                         cspec.kind != PD && cspec.actuated.empty();
+    if (!std::isfinite(cmd.squaredNorm())) {
+      out.status = 1;
+      out.step = p;
+      out.time = t;
+      out.reason = "non-finite tau";
+      break;
+    }
+    if (logged) {
+      Eigen::Map<Vec>(out.Q + row * nq, nq) = q;
+      Eigen::Map<Vec>(out.V + row * nv, nv) = v;
+      Eigen::Map<Vec>(out.TAUC + row * nv, nv) = cmd;
+    }
+    if (p == n - 1 && !run.advance_only) {
+      const Vec tl = act.ideal ? cmd : act.step(cmd, dtp);
+      if (logged) {
+        Eigen::Map<Vec>(out.TAU + row * nv, nv) = tl;
+        if (want_l1) {
+          const Mat M = mass_matrix(plant, *ws, q);
+          out.L1[row] = lemma1(M.inverse(), ctrl.Mbar);
+        }
+        ++row;
+      }
+      break;
+    }
+    const Vec v_before = v;
+    if (act.ideal || !act.dynamic) {
+      tau = act.ideal ? cmd : act.step(cmd, dtp);
+      for (int j = 0; j < sub; ++j) {
+        plant_step(tau, t + j * dtp, j == 0 && want_l1);
+        if (j == 0 && want_l1) out.L1[row] = lemma1(Minv, ctrl.Mbar);
+      }
+      tau_mean = tau;
+    } else {
+      tau_sum.setZero();
+      for (int j = 0; j < sub; ++j) {
+        tau = act.step(cmd, dtp);
+        tau_sum += tau;
+        plant_step(tau, t + j * dtp, j == 0 && want_l1);
+        if (j == 0 && want_l1) out.L1[row] = lemma1(Minv, ctrl.Mbar);
+      }
+      tau_mean = tau_sum / sub;
+    }
+    if (!act.ideal) ctrl.applied(tau_mean);
+    if (logged) {
+      Eigen::Map<Vec>(out.TAU + row * nv, nv) = tau_mean;
+      Eigen::Map<Vec>(out.A + row * nv, nv) = (v - v_before) / dtc;
+      ++row;
+    }
+    const double vv = v.squaredNorm(), qq = q.squaredNorm();
+    if (!(vv <= bound2 && qq <= bound2)) {
+      const bool finite = q.allFinite() && v.allFinite();
+      out.status = finite ? 2 : 3;
+      out.step = p + 1;
+      out.time = t + dtc;
+      out.reason = finite ? "above divergence_bound" : "non-finite state";
+      break;
+    }
+  }
+  out.rows = row;
+  st.q = q;
+  st.v = v;
+}
+
+}  // namespace biofish

@@ -1,0 +1,401 @@
+// The compiled plant (see core.hpp): model, workspace, fluid kinematics, every built-in force
+// model, forward dynamics, and the nominal-from-plant relation.  Each block names the Python
+// code it mirrors; that code is the readable reference (tests/test_compiled.py).
+#include "core_internal.hpp"
+
+#include <pinocchio/algorithm/cholesky.hpp>
+#include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
+#include <pinocchio/math/rpy.hpp>
+
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+namespace biofish {
+
+std::shared_ptr<const PlantModel> make_plant(const PlantSpec& spec) {
+  auto p = std::make_shared<PlantModel>();
+  int nv = 0;
+  for (const JointSpec& js : spec.joints) nv += js.type == EULER_ROOT || js.type == FREE_FLYER ? 6 : 1;
+  if (nv + 1 > MAX_DOF) throw std::invalid_argument("the compiled core handles at most 31 DOF");
+  pin::Model& m = p->model;
+  for (std::size_t i = 0; i < spec.joints.size(); ++i) {
+    const JointSpec& js = spec.joints[i];
+    const pin::SE3 M = to_se3(js.placement);
+    const std::string name = "joint_" + std::to_string(i + 1);
+    pin::JointIndex id = 0;
+    switch (js.type) {
+      case EULER_ROOT: {  // model.py: PX PY PZ RZ RY RX
+        pin::JointModelComposite root;
+        root.addJoint(pin::JointModelPX());
+        root.addJoint(pin::JointModelPY());
+        root.addJoint(pin::JointModelPZ());
+        root.addJoint(pin::JointModelRZ());
+        root.addJoint(pin::JointModelRY());
+        root.addJoint(pin::JointModelRX());
+        id = m.addJoint(js.parent, root, M, name);
+        p->euler = true;
+        break;
+      }
+      case FREE_FLYER:
+        id = m.addJoint(js.parent, pin::JointModelFreeFlyer(), M, name);
+        break;
+      case REVOLUTE_X:
+        id = m.addJoint(js.parent, pin::JointModelRX(), M, name);
+        break;
+      case REVOLUTE_Y:
+        id = m.addJoint(js.parent, pin::JointModelRY(), M, name);
+        break;
+      default:
+        id = m.addJoint(js.parent, pin::JointModelRZ(), M, name);
+        break;
+    }
+    m.inertias[id] = pin::Inertia(js.mass, js.lever, js.inertia);
+  }
+  m.gravity = pin::Motion(spec.gravity, Vec3::Zero());
+  p->water = spec.water;
+  const WaterSpec& w = spec.water;
+  if (w.present) {
+    for (std::size_t k = 0; k < w.links.size(); ++k) {
+      const LinkSpec& ls = w.links[k];
+      const pin::Frame f("hydro_" + std::to_string(k), ls.frame.parent,
+                         to_se3(ls.frame.placement), pin::OP_FRAME);
+      const pin::FrameIndex fid = m.addFrame(f, false);
+      p->links.push_back({fid, ls.volume, ls.added_mass, ls.linear_damping, ls.quadratic_damping});
+    }
+    const pin::Frame fin("fin", w.fin.parent, to_se3(w.fin.placement), pin::OP_FRAME);
+    p->fin_frame = m.addFrame(fin, false);
+  }
+  // the buoyancy model (hydro/restoring.py: _buoyancy_model)
+  p->buoyancy = m;
+  for (pin::JointIndex i = 1; i < (pin::JointIndex)p->buoyancy.njoints; ++i)
+    p->buoyancy.inertias[i] = pin::Inertia::Zero();
+  for (const LinkModel& l : p->links) {
+    const pin::Frame& f = m.frames[l.frame];
+    p->buoyancy.inertias[f.parentJoint] +=
+        pin::Inertia(w.density * l.volume, f.placement.translation(), Eigen::Matrix3d::Zero());
+  }
+  p->buoyancy.gravity = pin::Motion(-spec.gravity, Vec3::Zero());
+  return p;
+}
+
+std::shared_ptr<PlantWorkspace> make_workspace(const PlantModel& plant) {
+  return std::make_shared<PlantWorkspace>(plant);
+}
+int plant_nq(const PlantModel& p) { return p.model.nq; }
+int plant_nv(const PlantModel& p) { return p.model.nv; }
+
+void set_override(PlantWorkspace& ws, const WaterOverride& o) {
+  if (!o.set) return;
+  ws.current_mean = o.current_mean;
+  ws.current_amp = o.current_amp;
+  ws.current_omega = o.current_omega;
+  ws.disturbance_scale = o.disturbance_scale;
+}
+
+// ---------------------------------------------------------------- fluid kinematics
+// hydro/context.py: FluidContext.update / update_jacobians
+
+static void relative(const Eigen::Matrix3d& R, const Vec6& vel, const Vec3& uw, const Vec3& duw,
+                     Vec6& vr, Vec6& dnu) {
+  const Vec3 ub = R.transpose() * uw;
+  vr = vel;
+  vr.head<3>() -= ub;
+  dnu.setZero();
+  dnu.head<3>() = R.transpose() * duw - vel.tail<3>().cross(ub);
+}
+
+static void current_at(const PlantWorkspace& ws, double t, Vec3& u, Vec3& du) {
+  const double wt = ws.current_omega * t;
+  u = ws.current_mean + ws.current_amp * std::sin(wt);
+  du = ws.current_amp * (ws.current_omega * std::cos(wt));
+}
+
+static void frame_jacobians(const PlantModel& p, PlantWorkspace& ws) {
+  const pin::Model& m = p.model;
+  for (std::size_t k = 0; k < p.links.size(); ++k) {
+    ws.R[k] = pin::updateFramePlacement(m, ws.data, p.links[k].frame).rotation();
+    ws.J[k].setZero();
+    pin::getFrameJacobian(m, ws.data, p.links[k].frame, pin::LOCAL, ws.J[k]);
+  }
+  ws.R_f = pin::updateFramePlacement(m, ws.data, p.fin_frame).rotation();
+  ws.Jf.setZero();
+  pin::getFrameJacobian(m, ws.data, p.fin_frame, pin::LOCAL, ws.Jf);
+}
+
+// returns true when the water is still at t
+static bool fluid_update(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const Vec& v,
+                         double t) {
+  const pin::Model& m = p.model;
+  // the frame Jacobians come from kinematics() at the same q, just before
+  pin::forwardKinematics(m, ws.data, q, v, ws.a0);
+  Vec3 uw, duw;
+  current_at(ws, t, uw, duw);
+  const bool still = !(uw.any() || duw.any());
+  for (std::size_t k = 0; k < p.links.size(); ++k) {
+    ws.acc[k] = pin::getFrameAcceleration(m, ws.data, p.links[k].frame, pin::LOCAL).toVector();
+    ws.vel[k] = ws.J[k] * v;
+    if (still) {
+      ws.vr[k] = ws.vel[k];
+      ws.dnu[k].setZero();
+    } else {
+      relative(ws.R[k], ws.vel[k], uw, duw, ws.vr[k], ws.dnu[k]);
+    }
+  }
+  ws.vel_f = ws.Jf * v;
+  ws.acc_f = pin::getFrameAcceleration(m, ws.data, p.fin_frame, pin::LOCAL).toVector();
+  if (still) {
+    ws.vr_f = ws.vel_f;
+    ws.dnu_f.setZero();
+  } else {
+    relative(ws.R_f, ws.vel_f, uw, duw, ws.vr_f, ws.dnu_f);
+  }
+  return still;
+}
+
+// ---------------------------------------------------------------- force models
+
+// M_f: added mass (hydro/added_mass.py: mass) and the fin's virtual mass (lighthill.py: mass)
+static void fluid_mass(const PlantModel& p, PlantWorkspace& ws) {
+  const WaterSpec& w = p.water;
+  ws.Mf.setZero();
+  // lazyProduct: coefficient-based products, which beat Eigen's GEMM kernel at these sizes
+  // (the GEMM path was 7 % of the step in a perf profile)
+  if (w.added_mass)
+    for (std::size_t k = 0; k < p.links.size(); ++k) {
+      const Mat6X MAJ = p.links[k].MA.lazyProduct(ws.J[k]);
+      ws.Mf.noalias() += ws.J[k].transpose().lazyProduct(MAJ);
+    }
+  if (w.lighthill && w.broken_term != 7) {
+    const auto Jy = ws.Jf.row(1);
+    ws.Mf.noalias() += w.fin_mL * Jy.transpose() * Jy;
+  }
+}
+
+static Vec6 cross_force(const Vec6& nu, const Vec6& f) {  // nu x* f (added_mass.py)
+  Vec6 out;
+  const Vec3 u = nu.head<3>(), w = nu.tail<3>();
+  out.head<3>() = w.cross(f.head<3>());
+  out.tail<3>() = w.cross(f.tail<3>()) + u.cross(f.head<3>());
+  return out;
+}
+
+// Q0: every force at zero generalized acceleration (hydro/base.py: ForceModelSum.force)
+static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const Vec& v,
+                        double t, bool still) {
+  const WaterSpec& w = p.water;
+  const pin::Model& m = p.model;
+  ws.Q0.setZero();
+  const int broken = w.broken_term;
+  if (w.restoring && broken != 4)  // restoring.py
+    ws.Q0 -= pin::computeGeneralizedGravity(p.buoyancy, ws.bdata, q);
+  for (std::size_t k = 0; k < p.links.size(); ++k) {
+    const LinkModel& l = p.links[k];
+    Vec6 f = Vec6::Zero();
+    if (w.added_mass) {  // added_mass.py
+      const Vec6 h = l.MA * ws.vr[k];
+      const double sc = broken == 1 ? -1.0 : 1.0;
+      f -= l.MA * (ws.acc[k] - ws.dnu[k]) + sc * cross_force(ws.vr[k], h);
+    }
+    if (w.damping) {  // damping.py
+      const double qd = broken == 2 ? 0.0 : 1.0;
+      f.array() -=
+          (l.Dl.array() + qd * l.Dq.array() * ws.vr[k].array().abs()) * ws.vr[k].array();
+    }
+    ws.Q0.noalias() += ws.J[k].transpose() * f;
+  }
+  if (w.froude_krylov && !still) {  // froude_krylov.py
+    Vec3 uw, duw;
+    current_at(ws, t, uw, duw);
+    if (duw.any())
+      for (std::size_t k = 0; k < p.links.size(); ++k) {
+        const Vec3 fl = (w.density * p.links[k].volume) *
+                        (broken == 5 ? Vec3(ws.R[k] * duw) : Vec3(ws.R[k].transpose() * duw));
+        ws.Q0.noalias() += ws.J[k].topRows<3>().transpose() * fl;
+      }
+  }
+  if (w.lighthill) {  // lighthill.py (acceleration part in M_f)
+    const double u = ws.vr_f[0], wv = ws.vr_f[1];
+    const Vec3 om = ws.vel_f.tail<3>();
+    const double wdot0 = ws.acc_f[1] - ws.dnu_f[1];
+    Vec3 F;
+    F[0] = 0.5 * w.fin_m * wv * wv + (broken == 3 ? 0.0 : w.fin_mL * wv * om[2]);
+    F[1] = -w.fin_m * u * wv - w.fin_mL * wdot0;
+    F[2] = -w.fin_mL * wv * om[0];
+    ws.Q0.noalias() += ws.Jf.topRows<3>().transpose() * F;
+  }
+  if (w.disturbance) {  // disturbance.py: -d = k1 x + k2 sign(x) - k3 sin(w t)
+    const double s = ws.disturbance_scale;
+    const double k1 = s * w.k1, k2 = s * w.k2, k3 = s * w.k3;
+    const double sn = k3 * std::sin(w.omega * t);
+    const double sg = broken == 6 ? -1.0 : 1.0;
+    auto sign = [sg](double x) { return sg * (x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : 0.0)); };
+    if (p.euler) {
+      const Vec& x = w.disturbance_state == 0 ? q : v;
+      for (int i = 0; i < 6; ++i) ws.Q0[i] += k1 * x[i] + k2 * sign(x[i]) - sn;
+    } else {
+      const Eigen::Quaterniond quat(q[6], q[3], q[4], q[5]);
+      const Eigen::Matrix3d Rh = quat.toRotationMatrix();
+      const Vec3 rpy = pin::rpy::matrixToRpy(Rh);
+      const Eigen::Matrix3d Jinv = pin::rpy::computeRpyJacobianInverse(rpy, pin::LOCAL);
+      Vec6 x;
+      if (w.disturbance_state == 0) {
+        x.head<3>() = q.head<3>();
+        x.tail<3>() = rpy;
+      } else {
+        x.head<3>() = Rh * v.head<3>();
+        x.tail<3>() = Jinv * v.segment<3>(3);
+      }
+      Vec6 Qe;
+      for (int i = 0; i < 6; ++i) Qe[i] = k1 * x[i] + k2 * sign(x[i]) - sn;
+      ws.Q0.head<3>() += Rh.transpose() * Qe.head<3>();
+      ws.Q0.segment<3>(3) += Jinv.transpose() * Qe.tail<3>();
+    }
+  }
+  (void)m;
+}
+
+// The configuration-only part of a plant evaluation: data.M := M_rb + M_f (symmetric), with
+// M_rb kept in ws.Mrb and the link frame Jacobians in ws.J (plant.py: _assemble, first half).
+void kinematics(const PlantModel& p, PlantWorkspace& ws, const Vec& q) {
+  const pin::Model& m = p.model;
+  pin::crba(m, ws.data, q, pin::Convention::WORLD);  // also fills oMi and the joint Jacobians
+  ws.data.M.triangularView<Eigen::StrictlyLower>() =
+      ws.data.M.transpose().triangularView<Eigen::StrictlyLower>();
+  if (p.water.present) {
+    ws.Mrb = ws.data.M;
+    frame_jacobians(p, ws);  // data.J from crba (WORLD convention): no second pass
+    fluid_mass(p, ws);
+    ws.data.M += ws.Mf;
+  }
+}
+
+// data.M := M + M_f; returns nle - Q0 (plant.py: _assemble).  The configuration part is
+// skipped when simulate() has done it at this q already (ws.kinematics_ready).
+static Vec assemble(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const Vec& v,
+                    double t) {
+  const pin::Model& m = p.model;
+  if (!ws.kinematics_ready) kinematics(p, ws, q);
+  ws.kinematics_ready = false;
+  Vec b = pin::nonLinearEffects(m, ws.data, q, v);
+  if (p.water.present) {
+    const bool still = fluid_update(p, ws, q, v, t);
+    fluid_force(p, ws, q, v, t, still);
+    b -= ws.Q0;
+  }
+  return b;
+}
+
+Vec forward_dynamics(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const Vec& v,
+                     const Vec& tau, double t) {
+  Vec rhs = tau - assemble(p, ws, q, v, t);
+  pin::cholesky::decompose(p.model, ws.data);
+  pin::cholesky::solve(p.model, ws.data, rhs);
+  return rhs;
+}
+
+Mat mass_matrix(const PlantModel& p, PlantWorkspace& ws, const Vec& q) {
+  ws.kinematics_ready = false;
+  kinematics(p, ws, q);
+  return ws.data.M;
+}
+
+Vec bias(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const Vec& v, double t) {
+  return assemble(p, ws, q, v, t);
+}
+
+static bool same_placement(const pin::SE3& a, const pin::SE3& b) {
+  return a.rotation() == b.rotation() && a.translation() == b.translation();
+}
+
+// k with b = k a exactly to rounding (1e-14 of the largest entry); NaN when there is none
+template <typename A>
+static double proportional(const A& a, const A& b, double k_hint) {
+  const double na = a.cwiseAbs().maxCoeff(), nb = b.cwiseAbs().maxCoeff();
+  if (na == 0.0) return nb == 0.0 ? k_hint : std::numeric_limits<double>::quiet_NaN();
+  Eigen::Index i, j;
+  a.cwiseAbs().maxCoeff(&i, &j);
+  const double k = b(i, j) / a(i, j);
+  return (b - k * a).cwiseAbs().maxCoeff() <= 1e-14 * std::max(na * std::abs(k), nb)
+             ? k
+             : std::numeric_limits<double>::quiet_NaN();
+}
+
+NominalRelation relate(const PlantModel& truth, const PlantModel& nom) {
+  NominalRelation r;
+  const pin::Model &a = truth.model, &b = nom.model;
+  if (a.njoints != b.njoints || a.nq != b.nq || a.nv != b.nv || truth.euler != nom.euler ||
+      truth.links.size() != nom.links.size() || !truth.water.present)
+    return r;
+  using Col = Eigen::Matrix<double, Eigen::Dynamic, 1>;
+  Col pa(7 * (a.njoints - 1)), pb(pa.size());
+  for (pin::JointIndex i = 1; i < (pin::JointIndex)a.njoints; ++i) {
+    if (a.parents[i] != b.parents[i] || a.joints[i].shortname() != b.joints[i].shortname() ||
+        !same_placement(a.jointPlacements[i], b.jointPlacements[i]))
+      return r;
+    const pin::Inertia &Ia = a.inertias[i], &Ib = b.inertias[i];
+    if (Ia.lever() != Ib.lever()) return r;
+    pa.segment<7>(7 * (i - 1)) << Ia.mass(), Ia.inertia().data();
+    pb.segment<7>(7 * (i - 1)) << Ib.mass(), Ib.inertia().data();
+  }
+  const double k = proportional(pa, pb, 1.0);
+  if (std::isnan(k)) return r;
+  const bool wet = nom.water.present;
+  for (std::size_t l = 0; l < truth.links.size(); ++l) {
+    const pin::Frame &fa = a.frames[truth.links[l].frame];
+    if (wet) {
+      const pin::Frame& fb = b.frames[nom.links[l].frame];
+      if (fa.parentJoint != fb.parentJoint || !same_placement(fa.placement, fb.placement)) return r;
+    }
+    r.MA.push_back(wet && nom.water.added_mass ? nom.links[l].MA : Mat6::Zero());
+  }
+  if (wet) {
+    const pin::Frame &fa = a.frames[truth.fin_frame], &fb = b.frames[nom.fin_frame];
+    if (fa.parentJoint != fb.parentJoint || !same_placement(fa.placement, fb.placement)) return r;
+  }
+  r.fin_mL = wet && nom.water.lighthill ? nom.water.fin_mL : 0.0;
+  r.shared = true;
+  r.k_rb = k;
+  // M_f-bar = k_f M_f when every fluid coefficient of the nominal is k_f times the true one
+  const WaterSpec& w = truth.water;
+  if (w.broken_term == 7) return r;
+  Col ca(6 * 6 * r.MA.size() + 1), cb(ca.size());
+  for (std::size_t l = 0; l < r.MA.size(); ++l) {
+    const Mat6 MAt = w.added_mass ? truth.links[l].MA : Mat6::Zero();
+    ca.segment<36>(36 * l) = Eigen::Map<const Eigen::Matrix<double, 36, 1>>(MAt.data());
+    cb.segment<36>(36 * l) = Eigen::Map<const Eigen::Matrix<double, 36, 1>>(r.MA[l].data());
+  }
+  ca[ca.size() - 1] = w.lighthill ? w.fin_mL : 0.0;
+  cb[cb.size() - 1] = r.fin_mL;
+  const double kf = proportional(ca, cb, 1.0);
+  if (!std::isnan(kf)) {
+    r.fluid_scaled = true;
+    r.k_f = kf;
+  }
+  return r;
+}
+
+// M-bar(q) from the true plant's kinematics() at the same q (requires relate().shared)
+void nominal_inertia(const NominalRelation& r, const PlantModel& truth,
+                            const PlantWorkspace& ws, Mat& Mbar) {
+  Mbar = r.k_rb * ws.Mrb;
+  if (truth.water.broken_term == 8) return;  // test hook: the nominal fluid part left out
+  if (r.fluid_scaled) {
+    Mbar.noalias() += r.k_f * ws.Mf;
+    return;
+  }
+  for (std::size_t k = 0; k < truth.links.size(); ++k) {
+    const Mat6X MAJ = r.MA[k].lazyProduct(ws.J[k]);
+    Mbar.noalias() += ws.J[k].transpose().lazyProduct(MAJ);
+  }
+  if (r.fin_mL != 0.0) {
+    const auto Jy = ws.Jf.row(1);
+    Mbar.noalias() += r.fin_mL * Jy.transpose() * Jy;
+  }
+}
+
+}  // namespace biofish
