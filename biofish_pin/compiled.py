@@ -48,6 +48,7 @@ from .hydro import (
     UniformCurrent,
 )
 from .plant import Plant
+from .reference import StatefulReference
 
 if TYPE_CHECKING:
     from .simulation import SimulationResult, Simulator
@@ -329,7 +330,7 @@ def check_supported(sim: Simulator) -> None:
     plant_spec(sim.plant)
     controller_spec(sim.controller, 1)
     actuator_spec(sim.actuator)
-    if getattr(sim.reference, "stateful", False):
+    if isinstance(sim.reference, StatefulReference):
         raise BackendError(
             sim.reference,
             "a state-dependent (closed-loop) reference runs only on the Python backend",

@@ -60,8 +60,6 @@ class StatefulReference(Reference):
     backend only.
     """
 
-    stateful = True
-
     def reset(self) -> None:
         """Return to the initial state of a run."""
 

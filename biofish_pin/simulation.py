@@ -431,8 +431,10 @@ class Simulator:
         def diverged(t: float, p: int, why: str, rows_done: int) -> SimulationDiverged:
             return SimulationDiverged(t, p, why, result(rows_done))
 
-        if isinstance(self.reference, StatefulReference):
-            self.reference.reset()
+        # a state-dependent reference is updated step by step; any other is precomputed
+        live = self.reference if isinstance(self.reference, StatefulReference) else None
+        if live is not None:
+            live.reset()
         else:
             QR[:], VR[:], AR[:] = self.reference.sample_many(T)
         tau_sum = np.empty(nv)
@@ -441,8 +443,8 @@ class Simulator:
             for p in range(n):
                 t = t0 + p * dtc
                 logged = p % every == 0
-                if isinstance(self.reference, StatefulReference):
-                    ref = self.reference.update(t, q, v)
+                if live is not None:
+                    ref = live.update(t, q, v)
                     if logged:
                         QR[row], VR[row], AR[row] = ref.q, ref.v, ref.a
                 elif logged:

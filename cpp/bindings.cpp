@@ -116,6 +116,17 @@ struct Member {
   RunOut out;
 };
 
+// The caller's preallocated output arrays (rows x width, row-major) of one run.
+static void bind_outputs(const nb::dict& o, std::vector<Array>& keep, std::size_t rows, int nq,
+                         int nv, RunOut& out) {
+  out.Q = out_ptr(o, "q", keep, rows * nq);
+  out.V = out_ptr(o, "v", keep, rows * nv);
+  out.A = out_ptr(o, "a", keep, rows * nv);
+  out.TAU = out_ptr(o, "tau", keep, rows * nv);
+  out.TAUC = out_ptr(o, "tau_cmd", keep, rows * nv);
+  out.L1 = out_ptr(o, "lemma1", keep, rows);
+}
+
 // The specs of one member from its dict; with `segment`, also its references and outputs.
 static Member parse_member(const nb::dict& d, std::vector<Array>& keep, int nq, int nv,
                            bool segment) {
@@ -178,13 +189,7 @@ static Member parse_member(const nb::dict& d, std::vector<Array>& keep, int nq, 
     m.run.a_ref = ptr_or_null(r, "a_ref", keep, n * nv);
     if (!m.run.q_ref || !m.run.v_ref || !m.run.a_ref)
       throw std::invalid_argument("q_ref, v_ref and a_ref are required");
-    nb::dict o = get<nb::dict>(d, "out");
-    m.out.Q = out_ptr(o, "q", keep, rows * nq);
-    m.out.V = out_ptr(o, "v", keep, rows * nv);
-    m.out.A = out_ptr(o, "a", keep, rows * nv);
-    m.out.TAU = out_ptr(o, "tau", keep, rows * nv);
-    m.out.TAUC = out_ptr(o, "tau_cmd", keep, rows * nv);
-    m.out.L1 = out_ptr(o, "lemma1", keep, rows);
+    bind_outputs(get<nb::dict>(d, "out"), keep, rows, nq, nv, m.out);
   }
   return m;
 }
@@ -260,13 +265,7 @@ static std::vector<Status> advance_batch(const nb::list& sessions, const nb::lis
     r.q_ref = qr.data(), r.v_ref = vr.data(), r.a_ref = ar.data();
     r.n_steps = n, r.log_every = 1, r.lemma_every = 0, r.advance_only = true;
     r.t0 = get<double>(g, "t0");
-    nb::dict o = get<nb::dict>(g, "out");
-    outs[i].Q = out_ptr(o, "q", keep, n * nq);
-    outs[i].V = out_ptr(o, "v", keep, n * nv);
-    outs[i].A = out_ptr(o, "a", keep, n * nv);
-    outs[i].TAU = out_ptr(o, "tau", keep, n * nv);
-    outs[i].TAUC = out_ptr(o, "tau_cmd", keep, n * nv);
-    outs[i].L1 = out_ptr(o, "lemma1", keep, n);
+    bind_outputs(get<nb::dict>(g, "out"), keep, n, nq, nv, outs[i]);
     runs.push_back(r);
   }
   run_pool(ss.size(), threads, [&](std::size_t i) {

@@ -172,7 +172,6 @@ class TDEController(Controller):
         self._acc_filt: np.ndarray | None = None
         self._rng = np.random.default_rng(self.seed)
         self.last_inertia = None
-        self.last_joint_inertia: np.ndarray | None = None
         self.last_u = np.zeros(n)
 
     def effective_inertia(self, M: np.ndarray) -> np.ndarray:
@@ -255,7 +254,6 @@ class TDEController(Controller):
             self.last_inertia = Mbar
             return tau
         self.last_inertia = None  # Lemma 1 of the full M does not apply to a subset
-        self.last_joint_inertia = Mbar
         full = np.zeros(self.nv)
         full[S] = tau
         return full

@@ -95,7 +95,7 @@ class SwimEnv(gym.Env):
         big = np.float32(np.inf)
         self.observation_space = spaces.Box(-big, big, shape=(12,), dtype=np.float32)
         self._model = self.setup.robot.model
-        self._ctrl = self.setup.controller("tde")
+        self.controller = self.setup.controller("tde")
         self.s_path: float = 0.0  # path parameter of the closest point
         self.e = 0.0  # cross-track error [m]
 
@@ -136,7 +136,7 @@ class SwimEnv(gym.Env):
         self.t, self.k = 0.0, 0
         self.s_path = 0.0
         self.setup.cpg.reset(GaitCommand(self.setup.gait.frequency, 0.0, 0.0))
-        self._ctrl.reset()
+        self.controller.reset()
         self.setup.actuator.reset()
         return self._obs(), {"cross_track_m": self.e}
 
@@ -181,13 +181,13 @@ class SwimEnv(gym.Env):
         for _ in range(self.n_inner):
             if self.action_mode == "gait":
                 ref = tail_reference(setup.cpg, self.q, self.v, s.dt_control)
-                cmd = self._ctrl.step(self.q, self.v, ref, self.t)
+                cmd = self.controller.step(self.q, self.v, ref, self.t)
             else:
                 cmd = np.zeros(model.nv)
                 cmd[TAIL] = a
             tau = act.step(cmd, dtp)
             if self.action_mode == "gait":
-                self._ctrl.applied(tau)
+                self.controller.applied(tau)
             for _j in range(s.plant_substeps):
                 self.q, self.v, _ = self._step_fn(
                     model, plant.dynamics, self.q, self.v, tau, self.t, dtp

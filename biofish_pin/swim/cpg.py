@@ -106,7 +106,7 @@ class TailCPG:
         self._powers: dict[tuple[int, float], np.ndarray] = {}
         first = command or GaitCommand(gait.frequency, tip_amplitude, 0.0)
         self.check(first)
-        self._initial = first
+        self.initial = first  #: the command the CPG starts at rest on (reset's default)
         self.reset()
 
     # ---------------------------------------------------------------- commands
@@ -147,7 +147,7 @@ class TailCPG:
     # ---------------------------------------------------------------- dynamics
     def reset(self, command: GaitCommand | None = None) -> None:
         """At rest on ``command`` (default: the initial one), phase 0."""
-        c = self.check(command or self._initial).as_array()
+        c = self.check(command or self.initial).as_array()
         self.target = c.copy()
         self.x = np.zeros((3, 3))  # rows: frequency, amplitude, bias; columns: x, x', x''
         self.x[:, 0] = c

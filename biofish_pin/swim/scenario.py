@@ -220,7 +220,7 @@ class SwimReference(StatefulReference):
     ) -> None:
         self.s, self.model, self.cpg, self.path, self.f0 = s, model, cpg, path, f0
         self.every = max(1, round(s.guidance_period / s.dt_control))
-        self.amplitude = cpg._initial.amplitude
+        self.amplitude = cpg.initial.amplitude
         self.reset()
 
     def reset(self) -> None:
