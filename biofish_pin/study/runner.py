@@ -17,7 +17,7 @@ import numpy as np
 
 from .. import compiled, metrics
 from ..control import ComputedTorquePD, TDEController
-from ..exceptions import BackendError, SimulationDiverged
+from ..exceptions import BackendError, InvalidParameterError, SimulationDiverged
 from ..hydro import PaperDisturbance, UniformCurrent, default_water, load_hydro_params
 from ..model import head_configuration
 from ..nominal import NominalModel, parse_nominal
@@ -121,7 +121,7 @@ def row(result: Any, diverged: bool, time_s: float, reason: str, limits: np.ndar
     if len(result.t) >= 2:
         try:
             m = metrics.summarize(result, diverged=diverged, limits=limits)
-        except Exception:
+        except InvalidParameterError:  # a run too short for the metrics keeps NaN
             m = {}
         for k in METRICS:
             if k in m:

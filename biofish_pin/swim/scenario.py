@@ -310,11 +310,14 @@ class SwimSetup:
         d = np.diag(Meff)
         return PDController(m, kp=np.r_[np.zeros(6), w * w * d], kd=np.r_[np.zeros(6), 2.0 * w * d])
 
-    def simulator(self, name: str | None = None, **options: Any) -> Simulator:
+    def simulator(
+        self, name: str | None = None, *, controller: Any = None, **options: Any
+    ) -> Simulator:
+        """The swim loop under the joint law ``name`` (or a given ``controller``)."""
         s = self.scenario
         return Simulator(
             self.plant,
-            self.controller(name),
+            controller if controller is not None else self.controller(name),
             self.reference,
             dt_control=s.dt_control,
             dt_plant=s.dt_control / s.plant_substeps,
