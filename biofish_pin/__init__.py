@@ -3,15 +3,32 @@
 The plant is ours (``docs/physics.md``), not the paper's exact one: the
 paper's ref. [27] is unknown.
 
-Floors (each imports only from the ones above it): ``model`` / ``dynamics`` →
-``hydro`` (plug-in force models) → ``plant`` → ``reference`` / ``gait`` → ``control`` →
-``simulation`` →
+Floors (each imports only from the ones above it): ``registry`` / ``exceptions`` →
+``model`` / ``dynamics`` → ``hydro`` (plug-in force models) → ``plant`` → ``reference`` /
+``gait`` → ``control`` → the registries (``controllers``, ``force_models``, ``nominals``) →
+``loop`` / ``result`` → the backends (``loop_python``, ``compiled``) → ``simulation`` →
 ``scenario`` / ``metrics`` → ``report`` / ``reproduce`` / ``viewer`` / ``cli``.
+
+Extending the project is one declaration: ``bf.controllers.register(...)`` (or an entry
+point in the group ``biofish_pin.controllers``), and the same for ``force_models`` and
+``nominals``.
 """
 
 from __future__ import annotations
 
-from . import control, gait, hydro, integrators, metrics, model, scaling
+from . import (
+    control,
+    controllers,
+    force_models,
+    gait,
+    hydro,
+    integrators,
+    metrics,
+    model,
+    nominals,
+    registry,
+    scaling,
+)
 from ._version import __version__
 from .control import ComputedTorquePD, PDController, TDEController, lemma1_margin, theorem1_report
 from .dynamics import coriolis_matrix, gravity, kinetic_energy, mass_matrix, nle
@@ -20,10 +37,12 @@ from .exceptions import (
     DimensionError,
     InvalidParameterError,
     ModelLoadError,
+    PluginError,
     SimulationDiverged,
     StudyError,
 )
 from .hydro import default_water, load_hydro_params
+from .loop import LoopConfig
 from .model import (
     LINK_NAMES,
     PAPER_COORDINATES,
@@ -35,11 +54,12 @@ from .model import (
     scale_inertias,
     scaled_urdf_xml,
 )
-from .nominal import NominalFamily, NominalModel, parse_nominal
+from .nominals import NominalFamily, NominalModel, parse_nominal
 from .plant import Plant
 from .reference import PaperReference, Reference, ReferenceSample, SinusoidReference
+from .result import SimulationResult
 from .scenario import PaperScenario, build_scenario
-from .simulation import SimulationResult, Simulator
+from .simulation import Simulator
 
 __all__ = [
     "LINK_NAMES",
@@ -50,6 +70,7 @@ __all__ = [
     "ComputedTorquePD",
     "DimensionError",
     "InvalidParameterError",
+    "LoopConfig",
     "ModelLoadError",
     "NominalFamily",
     "NominalModel",
@@ -57,6 +78,7 @@ __all__ = [
     "PaperReference",
     "PaperScenario",
     "Plant",
+    "PluginError",
     "Reference",
     "ReferenceSample",
     "SimulationDiverged",
@@ -68,8 +90,10 @@ __all__ = [
     "__version__",
     "build_scenario",
     "control",
+    "controllers",
     "coriolis_matrix",
     "default_water",
+    "force_models",
     "gait",
     "gravity",
     "head_configuration",
@@ -84,7 +108,9 @@ __all__ = [
     "metrics",
     "model",
     "nle",
+    "nominals",
     "parse_nominal",
+    "registry",
     "scale_inertias",
     "scaled_urdf_xml",
     "scaling",

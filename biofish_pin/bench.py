@@ -11,7 +11,11 @@ in the same process, which does not depend on the machine:
 * ``batch_*``: :func:`biofish_pin.compiled.simulate_batch` over ``batch_size`` members on
   ``threads`` threads, per sample-step;
 * ``python_aba_calls_per_step``: the Python reference backend, same definition as
-  ``aba_calls_per_step``.
+  ``aba_calls_per_step``;
+* ``python_controller_aba_calls_per_step``: a PD written in Python as a user would
+  (:class:`UserPD`, no compiled form) over the compiled plant, one plant step per control
+  step, Lemma 1 off (MuJoCo's ``mj_step`` under a Python PD is the yardstick);
+* ``swim``: the free-swimming loop and the Gymnasium environments.
 """
 
 from __future__ import annotations
@@ -24,6 +28,8 @@ import numpy as np
 import pinocchio as pin
 
 from . import compiled
+from .control.base import Controller
+from .reference import ReferenceSample
 from .scenario import PaperScenario, build
 
 
@@ -32,8 +38,7 @@ def _time_loop(
 ) -> float:
     """Best wall time of ``repeat`` runs [s]."""
     setup = build(scenario)
-    sim = setup.simulator("tde", backend=backend)
-    sim.log_lemma1 = log_lemma1
+    sim = setup.simulator("tde", backend=backend, log_lemma1=log_lemma1)
     best = np.inf
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -58,6 +63,31 @@ def _time_batch(
     for _ in range(repeat):
         t0 = time.perf_counter()
         compiled.simulate_batch(sim, members, duration, threads=threads)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+class UserPD(Controller):
+    """A PD law written as a user would write one (not the built-in :class:`PDController`):
+    no compiled form, so it runs in Python over the compiled plant."""
+
+    def __init__(self, model: pin.Model, kp: np.ndarray, kd: np.ndarray) -> None:
+        super().__init__(model)
+        self.kp, self.kd = kp, kd
+
+    def step(self, q: np.ndarray, v: np.ndarray, ref: ReferenceSample, t: float) -> np.ndarray:
+        e, de = self.errors(q, v, ref)
+        return -self.kp * e - self.kd * de
+
+
+def _time_python_controller(scenario: PaperScenario, duration: float, repeat: int) -> float:
+    """Best wall time of ``repeat`` runs of :class:`UserPD` on the default backend [s]."""
+    setup = build(scenario)
+    sim = setup.simulator(UserPD(setup.robot.model, *setup.gains("pd")), log_lemma1=False)
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        sim.run(setup.q0, setup.v0, duration, progress=False)
         best = min(best, time.perf_counter() - t0)
     return best
 
@@ -102,6 +132,9 @@ def run_benchmark(
     out["aba_calls_per_control_step_default"] = per_step(default, log_lemma1, backend) / aba
     out["default_plant_substeps"] = default.plant_substeps
     out["python_aba_calls_per_step"] = per_step(single, log_lemma1, "python", 1) / aba
+    out["python_controller_aba_calls_per_step"] = (
+        _time_python_controller(single, duration, repeat) / n / aba
+    )
     if compiled.available():
         samples = batch_size * (int(round(batch_duration / default.dt_control)) + 1)
         tb = _time_batch(single, batch_duration, batch_size, threads)
@@ -134,8 +167,8 @@ def _env_rate(env: Any, n_envs: int, steps: int) -> float:
 
 
 def swim_benchmark(aba: float, duration: float = 5.0, env_steps: int = 20) -> dict:
-    """The free-swimming loop (Python backend: state-dependent guidance, joint-space TDE) and
-    the Gymnasium environment, single and vectorised (2 environments in worker processes)."""
+    """The free-swimming loop (guidance every 20 ms over compiled segments, joint-space TDE),
+    the default 200 s lemniscate swim, and the Gymnasium environment, single and vectorised (2 environments in worker processes)."""
     import gymnasium as gym
 
     from . import envs  # noqa: F401  (registers the environments)
@@ -147,6 +180,10 @@ def swim_benchmark(aba: float, duration: float = 5.0, env_steps: int = 20) -> di
     sim.run(setup.q0, setup.v0, duration, progress=False)
     wall = time.perf_counter() - t0
     steps = int(round(duration / setup.scenario.dt_control)) + 1
+    lem = build_swim(SwimScenario(path="lemniscate"))
+    t0 = time.perf_counter()
+    lem.simulator(log_every=10).run(lem.q0, lem.v0, lem.scenario.duration, progress=False)
+    lemniscate_wall = time.perf_counter() - t0
     env = gym.make("biofish/Swim-v0")
     env_rate = _env_rate(env, 1, env_steps)
     vec = gym.make_vec("biofish/Swim-v0", num_envs=2, vectorization_mode="async")
@@ -160,7 +197,10 @@ def swim_benchmark(aba: float, duration: float = 5.0, env_steps: int = 20) -> di
     inner = getattr(env.unwrapped, "n_inner", 1)
     env.close()
     return {
-        "backend": "python",
+        "backend": "compiled" if sim.uses_compiled() else "python",
+        "guidance_period_s": setup.scenario.guidance_period,
+        "lemniscate_default_duration_s": lem.scenario.duration,
+        "lemniscate_default_wall_s": lemniscate_wall,
         "plant_substeps": setup.scenario.plant_substeps,
         "control_steps_per_second": steps / wall,
         "aba_calls_per_control_step": wall / steps / aba,

@@ -64,8 +64,34 @@ class _Formatter(argparse.HelpFormatter):
         return text
 
 
+def _controller_list(text: str) -> tuple[str, ...]:
+    """``NAME[,NAME...]`` of registered controllers, or ``both`` (the paper's two)."""
+    from . import controllers
+    from .scenario import PAPER_CONTROLLERS
+
+    if text == "both":
+        return PAPER_CONTROLLERS
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError(f"expected controller names, got {text!r}")
+    try:
+        return tuple(dict.fromkeys(controllers.get(n).name for n in names))
+    except BiofishError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def _controller_one(text: str) -> str:
+    names = _controller_list(text)
+    if len(names) != 1:
+        raise argparse.ArgumentTypeError(f"expected one controller name, got {text!r}")
+    return names[0]
+
+
 def _parser() -> argparse.ArgumentParser:
-    from .scenario import CLI_CONTROLLERS, TAILS, PaperScenario
+    from . import controllers
+    from .scenario import TAILS, PaperScenario
+
+    laws = ", ".join(controllers.registry.cli_names())
 
     d = PaperScenario()
     p = argparse.ArgumentParser(prog="biofish", description=__doc__, formatter_class=_Formatter)
@@ -82,7 +108,12 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default="results", help="results folder (replaced as a whole)")
     r.add_argument("--duration", type=_positive, default=d.duration, help="simulated time [s]")
     r.add_argument(
-        "--controller", choices=(*CLI_CONTROLLERS, "both"), default="both", help="what to run"
+        "--controller",
+        type=_controller_list,
+        default="both",
+        metavar="NAME[,NAME...]",
+        help=f"registered controllers to run, each its own Table III column ({laws}); "
+        "both: tde,ctc-pd",
     )
     r.add_argument("--tail", choices=TAILS, default=d.tail, help="tail joints: beat or hold at 0")
     nom = r.add_mutually_exclusive_group()
@@ -153,7 +184,11 @@ def _parser() -> argparse.ArgumentParser:
         formatter_class=_Formatter,
     )
     v.add_argument(
-        "--controller", choices=CLI_CONTROLLERS, default="tde", help="controller to simulate"
+        "--controller",
+        type=_controller_one,
+        default="tde",
+        metavar="NAME",
+        help=f"controller to simulate ({laws})",
     )
     v.add_argument("--duration", type=_positive, default=20.0, help="simulated time [s]")
     v.add_argument(
@@ -206,7 +241,13 @@ def _parser() -> argparse.ArgumentParser:
         formatter_class=_Formatter,
     )
     sw.add_argument("--path", choices=("line", "circle", "lemniscate"), default="line", help="path")
-    sw.add_argument("--controller", choices=("tde", "pd"), default="tde", help="joint-level law")
+    sw.add_argument(
+        "--controller",
+        type=_controller_one,
+        default="tde",
+        metavar="NAME",
+        help=f"joint-level law at the tail joints ({laws}; the head is unactuated)",
+    )
     sw.add_argument(
         "--vehicle", choices=("fish", "paper-scale"), default="fish", help="0.5 m or 1.6 m"
     )
@@ -232,7 +273,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def _reproduce(args) -> int:
     from .reproduce import check_output_dir, reproduce
-    from .scenario import CONTROLLERS, PaperScenario, controller_name
+    from .scenario import PaperScenario
 
     check_output_dir(args.out)
     scenario = PaperScenario(
@@ -244,7 +285,7 @@ def _reproduce(args) -> int:
         plant_substeps=args.plant_substeps,
         actuator_limits=not args.no_actuator_limits,
     )
-    controllers = CONTROLLERS if args.controller == "both" else (controller_name(args.controller),)
+    controllers = args.controller
     compare = None if args.compare == "none" else args.compare
     t0 = time.perf_counter()
     res = reproduce(

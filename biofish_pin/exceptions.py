@@ -95,3 +95,16 @@ class StudyError(BiofishError, RuntimeError):
 
     A diverged run is never a StudyError: it is a result (its row says so).
     """
+
+
+class PluginError(BiofishError, RuntimeError):
+    """A registered plug-in (an entry point) cannot be used: it failed to import, its
+    factory raised, or it returned the wrong type.  The built-ins are never affected.
+
+    Attributes:
+        entry_point: the entry point, ``"group:name = module:attr"``.
+    """
+
+    def __init__(self, entry_point: str, reason: str) -> None:
+        self.entry_point = entry_point
+        super().__init__(f"plug-in {entry_point!r} is broken: {reason}")

@@ -37,7 +37,7 @@ from ._validation import check_positive
 from .exceptions import InvalidParameterError
 
 if TYPE_CHECKING:
-    from .simulation import SimulationResult
+    from .result import SimulationResult
 
 #: Residual-bound window of a long run [s].
 RESIDUAL_WINDOW = 20.0

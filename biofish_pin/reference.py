@@ -53,23 +53,29 @@ class Reference:
 
 
 class StatefulReference(Reference):
-    """A reference that depends on the measured state (guidance, a gait generator).
+    """Guidance: a reference that depends on the measured state (LOS guidance, a gait generator).
 
-    The simulator calls :meth:`reset` before a run and :meth:`update` once per control
-    step, in order; such a reference cannot be precomputed, so it runs on the Python
-    backend only.
+    The loop calls :meth:`reset` before a run, then :meth:`segment` once every guidance
+    period (``Simulator(guidance_period=...)``, ``guidance_every`` control steps), in order:
+    the guidance reads the state at that instant and returns the reference of the control
+    steps up to its next call.  Between two calls the loop runs on its own (on the compiled
+    core when every other part has a compiled form), as the guidance computer of a real AUV
+    does at 10–50 Hz.
     """
 
     def reset(self) -> None:
         """Return to the initial state of a run."""
 
-    def update(self, t: float, q: np.ndarray, v: np.ndarray) -> ReferenceSample:
-        """Advance to control step time ``t`` [s] with the measured ``q``, ``v``; the sample."""
+    def segment(
+        self, t: float, q: np.ndarray, v: np.ndarray, n: int, dt: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Update at ``t`` [s] from the measured ``q``, ``v``; the reference of the next ``n``
+        control steps of ``dt`` [s], as arrays ``(n, nq)``, ``(n, nv)``, ``(n, nv)``."""
         raise NotImplementedError
 
     def sample(self, t: float) -> ReferenceSample:
         raise NotImplementedError(
-            f"{type(self).__name__} depends on the state: the simulator calls update()"
+            f"{type(self).__name__} depends on the state: the loop calls segment()"
         )
 
 

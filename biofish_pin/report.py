@@ -14,9 +14,10 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from . import controllers
 from .metrics import ALL, ANGULAR, LINEAR, better_time
 from .model import PAPER_COORDINATES
-from .scenario import CONTROLLER_LABELS, CONTROLLERS, PAPER_TABLE_III
+from .scenario import PAPER_CONTROLLERS, PAPER_TABLE_III
 
 ROWS = (
     ("convergence_time_s", "Convergence time (s), 2 % band, six head coordinates"),
@@ -69,26 +70,36 @@ def _cell(summary: dict, key: str) -> str:
     return _fmt(val)
 
 
+def run_order(names) -> list[str]:
+    """Controllers in table order: the paper's (TDE, CTC-PD) first, then the others as given."""
+    names = list(names)
+    return [c for c in PAPER_CONTROLLERS if c in names] + [
+        c for c in names if c not in PAPER_CONTROLLERS
+    ]
+
+
 def table3(
     summaries: dict[str, dict[str, dict]], headline: str
 ) -> tuple[list[str], list[list[str]]]:
     """Header and rows of Table III: the paper's numbers and ours side by side.
 
     Args:
-        summaries: ``{vehicle: {"tde": metrics, "ctc_pd": metrics}}`` (either may be absent).
+        summaries: ``{vehicle: {controller: metrics}}``; any registered controller gets
+            its own column (the paper's columns are those of its Table III).
         headline: the vehicle reported first.
     """
     vehicles = [headline] + [v for v in summaries if v != headline]
-    header = ["Measure"] + [f"Paper {CONTROLLER_LABELS[c]}" for c in CONTROLLERS]
+    ran = run_order(dict.fromkeys(c for v in vehicles for c in summaries[v]))
+    header = ["Measure"] + [f"Paper {controllers.label(c)}" for c in PAPER_CONTROLLERS]
     for v in vehicles:
-        header += [f"Ours {CONTROLLER_LABELS[c]} ({v})" for c in CONTROLLERS]
+        header += [f"Ours {controllers.label(c)} ({v})" for c in ran]
     rows = []
     for key, label in ROWS:
         row = [label]
-        for c in CONTROLLERS:
+        for c in PAPER_CONTROLLERS:
             row.append(_fmt(PAPER_TABLE_III[c][key]) if key in PAPER_TABLE_III[c] else "–")
         for v in vehicles:
-            for c in CONTROLLERS:
+            for c in ran:
                 row.append(_cell(summaries[v].get(c, {}), key))
         rows.append(row)
     return header, rows
@@ -112,16 +123,17 @@ def verdict(summary: dict[str, dict]) -> list[str]:
     the samples before divergence and are not compared.
     """
     lines = []
-    runs = {c: summary[c] for c in CONTROLLERS if c in summary}
+    runs = {c: summary[c] for c in run_order(summary) if isinstance(summary[c], dict)}
+    runs = {c: s for c, s in runs.items() if "diverged" in s}
     diverged = [c for c, s in runs.items() if s["diverged"]]
     for c in diverged:
         s = runs[c]
         lines.append(
-            f"{CONTROLLER_LABELS[c]} diverged"
+            f"{controllers.label(c)} diverged"
             + (f" ({s['divergence']})" if s.get("divergence") else "")
             + "; its numbers are over the samples before divergence"
         )
-    if len(runs) < 2 or diverged:
+    if not all(c in runs for c in PAPER_CONTROLLERS) or diverged:
         return lines
     tde, ctc = runs["tde"], runs["ctc_pd"]
     wins: list[str] = []
@@ -178,6 +190,14 @@ STYLES: dict[str, dict] = {
 }
 
 
+def style_of(name: str) -> dict:
+    """The line style of a controller (the paper's two fixed; others from the colour cycle)."""
+    if name in STYLES:
+        return STYLES[name]
+    k = list(controllers.names()).index(name) if name in controllers.registry else 0
+    return dict(color=f"C{(k + 2) % 10}", lw=1.4, ls="-.", zorder=2)
+
+
 def trajectory_figure(results: dict, title_suffix: str = "") -> Figure:
     """Fig. 2: the head paths in 3-D, with start points, and a top view to separate them."""
     fig = Figure(figsize=(11, 5.2))
@@ -189,7 +209,7 @@ def trajectory_figure(results: dict, title_suffix: str = "") -> Figure:
     top.plot(ref[:, 0], ref[:, 1], color="k", lw=1.0, ls=":", label="reference")
     for name, res in results.items():
         pose = res.head_pose()[_every(len(res))]
-        style, label = STYLES[name], CONTROLLER_LABELS[name]
+        style, label = style_of(name), controllers.label(name)
         ax.plot(pose[:, 0], pose[:, 1], pose[:, 2], label=label, **style)
         top.plot(pose[:, 0], pose[:, 1], label=label, **style)
         p0 = pose[0]
@@ -256,8 +276,23 @@ ERROR_FIGURES = (
 )
 
 
+def error_figures(names) -> list[tuple[str, tuple, str, str, str]]:
+    """(controller, head columns, file name, title, unit) of the error figures of ``names``:
+    the paper's Figs 3–6 for TDE and CTC-PD, and the same pair for every other law."""
+    out = [f for f in ERROR_FIGURES if f[0] in names]
+    for name in names:
+        if name in PAPER_CONTROLLERS:
+            continue
+        lab = controllers.label(name)
+        out += [
+            (name, LINEAR, f"fig_{name}_linear_error.png", f"Linear error, {lab}", "[m]"),
+            (name, ANGULAR, f"fig_{name}_angular_error.png", f"Angular error, {lab}", "[rad]"),
+        ]
+    return out
+
+
 def figures(out: Path, results: dict, title_suffix: str = "", window: float = 20.0) -> list[Path]:
-    """Figures 2–6 from ``{"tde": SimulationResult, "ctc_pd": SimulationResult}``."""
+    """Figures 2–6 from ``{controller: SimulationResult}`` (``"tde"``, ``"ctc_pd"``, others)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -265,9 +300,7 @@ def figures(out: Path, results: dict, title_suffix: str = "", window: float = 20
     p = out / "fig2_trajectory_3d.png"
     fig.savefig(p, dpi=120, bbox_inches="tight")
     paths.append(p)
-    for name, cols, fname, title, unit in ERROR_FIGURES:
-        if name not in results:
-            continue
+    for name, cols, fname, title, unit in error_figures(list(results)):
         fig = error_figure(results[name], cols, title + title_suffix, unit, window)
         p = out / fname
         fig.savefig(p, dpi=120, bbox_inches="tight")

@@ -26,19 +26,23 @@ from pathlib import Path
 
 import numpy as np
 
+from . import controllers as registry
 from . import metrics, report
 from ._version import __version__
 from .exceptions import InvalidParameterError
 from .scenario import (
-    CONTROLLER_LABELS,
-    CONTROLLERS,
+    PAPER_CONTROLLERS,
     PaperScenario,
     RunOutcome,
     check_log_size,
     run_many,
 )
 
-FILE_NAMES = {"tde": "tde.npz", "ctc_pd": "ctc_pd.npz"}
+
+def npz_name(controller: str) -> str:
+    """The run file of a controller in a results folder (``tde.npz``, ``ctc_pd.npz``, ...)."""
+    return f"{controller}.npz"
+
 
 #: Name of the manifest written into every results folder.
 MANIFEST = "manifest.json"
@@ -46,7 +50,7 @@ MANIFEST = "manifest.json"
 
 def _save_npz(out: Path, outcome: RunOutcome, scenario: PaperScenario) -> Path:
     res = outcome.result
-    path = out / FILE_NAMES[outcome.controller]
+    path = out / npz_name(outcome.controller)
     np.savez(
         path,
         t=res.t,
@@ -166,7 +170,7 @@ def _notes(
     for v, by_ctrl in summaries.items():
         lines = report.verdict(by_ctrl)
         notes += [f"{v}: {line}" for line in lines]
-        missing = [CONTROLLER_LABELS[c] for c in CONTROLLERS if c not in controllers]
+        missing = [registry.label(c) for c in PAPER_CONTROLLERS if c not in controllers]
         if missing:
             notes.append(f"{v}: not run: {', '.join(missing)}")
     return notes
@@ -175,7 +179,7 @@ def _notes(
 def reproduce(
     out: str | Path = "results",
     scenario: PaperScenario | None = None,
-    controllers: tuple[str, ...] = CONTROLLERS,
+    controllers: tuple[str, ...] = PAPER_CONTROLLERS,
     compare_vehicle: str | None = "fish",
     workers: int = 2,
     log: Callable[[str], object] | None = None,
@@ -187,7 +191,8 @@ def reproduce(
     Args:
         out: output directory (missing, empty, or an earlier results folder).
         scenario: the headline scenario (default :class:`PaperScenario`).
-        controllers: subset of ``("tde", "ctc_pd")``.
+        controllers: registered controller names (default: the paper's two, TDE and CTC-PD);
+            each gets its own Table III column, figures and ``.npz``.
         compare_vehicle: a second vehicle reported as extra Table III columns
             (``"fish"`` by default; None to skip).
         workers: parallel processes (an integer >= 1).
@@ -196,7 +201,7 @@ def reproduce(
         backend: ``"auto"`` (compiled when built), ``"compiled"`` or ``"python"``.
 
     Returns:
-        ``{"tde": metrics, "ctc_pd": metrics, "scenario": ..., "secondary": {...}}``.
+        ``{controller: metrics, ..., "scenario": ..., "secondary": {...}}``.
 
     Raises:
         InvalidParameterError: a bad controller, worker count or output folder,
@@ -211,11 +216,12 @@ def reproduce(
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
     if isinstance(controllers, str) or not controllers:
         raise InvalidParameterError(
-            "controllers", controllers, f"a non-empty subset of {CONTROLLERS}"
+            "controllers", controllers, f"a non-empty sequence of {registry.names()}"
         )
-    for c in controllers:
-        if c not in CONTROLLERS:
-            raise InvalidParameterError("controller", c, f"one of {CONTROLLERS}")
+    controllers = tuple(dict.fromkeys(registry.get(c).name for c in controllers))
+    reserved = {"scenario", "secondary", "notes", "table_markdown"}
+    if reserved & set(controllers):
+        raise InvalidParameterError("controller", sorted(reserved & set(controllers)), "a law")
     if compare_vehicle is not None and compare_vehicle not in VEHICLE_LENGTHS:
         raise InvalidParameterError(
             "compare_vehicle", compare_vehicle, f"None or one of {sorted(VEHICLE_LENGTHS)}"

@@ -8,7 +8,7 @@ r"""The paper's numerical study (§V) as one documented, versioned scenario.
   (:class:`~biofish_pin.reference.PaperReference`);
 * Table II: TDE :math:`K_D = 12, K_P = 18, \gamma = 1` ms; CTC-PD :math:`K_v = 30, K_p = 20`;
 * nominal model: masses, inertias and every hydrodynamic coefficient at 80 %
-  (``nominal="uniform:0.8"``; other families in :mod:`biofish_pin.nominal`);
+  (``nominal="uniform:0.8"``; other families in :mod:`biofish_pin.nominals`);
 * the paper's disturbance on the six head coordinates, as given (not rescaled);
 * the plant: our fish (docs/physics.md) scaled geometrically to
   ``vehicle="paper-scale"`` (1.6 m, REMUS-100 length; :mod:`biofish_pin.scaling`),
@@ -40,17 +40,17 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from . import metrics, scaling
+from . import controllers, metrics, scaling
 from ._validation import as_vector, check_finite, check_positive
 from .actuator import Actuator
-from .control import ComputedTorquePD, Controller, TDEController
+from .control import Controller
 from .exceptions import InvalidParameterError, SimulationDiverged
 from .gait import TailGait, fit_tail_gait
 from .hydro import PaperDisturbance, UniformCurrent, default_water, load_hydro_params
 from .hydro.disturbance import STATES as DISTURBANCE_STATES
 from .integrators import INTEGRATORS
 from .model import ROOTS, TAIL_JOINTS, TRAILING_EDGE, head_configuration, load
-from .nominal import NominalFamily, parse_nominal
+from .nominals import NominalFamily, parse_nominal
 from .plant import Plant
 from .reference import PaperReference
 from .simulation import SimulationResult, Simulator
@@ -75,26 +75,23 @@ PAPER_TABLE_III = {
     },
 }
 
-#: The controllers of the reproduction, by their one name (CLI spelling: ``ctc-pd``).
-CONTROLLERS = ("tde", "ctc_pd")
+#: The controllers of the paper's Table III, in its column order (any registered law can
+#: be run and tabled beside them: :mod:`biofish_pin.controllers`).
+PAPER_CONTROLLERS = tuple(PAPER_TABLE_III)
 TAILS = ("beating", "locked")
-
-#: Display names of :data:`CONTROLLERS`.
-CONTROLLER_LABELS = {"tde": "TDE", "ctc_pd": "CTC-PD"}
-
-#: The CLI spelling of each controller name.
-CLI_CONTROLLERS = tuple(c.replace("_", "-") for c in CONTROLLERS)
 
 #: The smallest number of control steps the residual window must hold.
 MIN_WINDOW_STEPS = 10
 
 
 def controller_name(name: str) -> str:
-    """The registry name of a controller, accepting the CLI spelling (``ctc-pd``)."""
-    key = name.replace("-", "_") if isinstance(name, str) else name
-    if key not in CONTROLLERS:
-        raise InvalidParameterError("controller", name, f"one of {CONTROLLERS}")
-    return key
+    """The registry name of a controller, accepting the CLI spelling (``ctc-pd``).
+
+    Raises:
+        InvalidParameterError: no controller of that name is registered.
+        PluginError: the name is a plug-in that failed to load.
+    """
+    return controllers.get(name).name
 
 
 @dataclass(frozen=True)
@@ -105,7 +102,7 @@ class PaperScenario:
         vehicle: ``"paper-scale"`` (1.6 m) or ``"fish"`` (0.5 m).
         root: ``"euler"`` (paper coordinates) or ``"freeflyer"``.
         tail: ``"beating"`` or ``"locked"``.
-        nominal: the nominal-model family (:mod:`biofish_pin.nominal`): ``"uniform:0.8"``
+        nominal: the nominal-model family (:mod:`biofish_pin.nominals`): ``"uniform:0.8"``
             is the paper's (every mass, inertia and coefficient at 80 %).
         duration: simulated time [s].
         dt_control: control period = TDE delay γ [s] (Table II: 1 ms).
@@ -248,28 +245,48 @@ class ScenarioSetup:
     v0: np.ndarray
     actuator: Actuator
 
-    def controller(self, name: str) -> Controller:
-        """The Table II controller ``"tde"`` or ``"ctc_pd"`` (``"ctc-pd"`` accepted)."""
-        s, model = self.scenario, self.robot.model
-        name = controller_name(name)
-        if name == "tde":
-            return TDEController(
-                model, kp=s.tde_kp, kd=s.tde_kd, dt=s.dt_control, inertia=self.nominal_inertia
-            )
-        constant = None if isinstance(self.nominal_inertia, Plant) else self.nominal_inertia
-        return ComputedTorquePD(
-            model, kp=s.ctc_kp, kv=s.ctc_kv, nominal=self.nominal, inertia=constant
-        )
+    #: the coordinates the laws control (None: all eight)
+    actuated = None
 
-    def simulator(self, name: str, **options: Any) -> Simulator:
-        """A simulator of the true plant under controller ``name``.
+    def gains(self, name: str) -> tuple[Any, Any]:
+        """The scenario's default ``(kp, kd)`` of a built-in law (Table II for TDE and CTC-PD).
+
+        ``"pd"``: the CTC-PD bandwidth on the diagonal of the nominal M̄(q0)
+        (``kp = ctc_kp·diag M̄`` [N/m, N·m/rad], ``kd = ctc_kv·diag M̄``).
+        """
+        s = self.scenario
+        if name == "tde":
+            return s.tde_kp, s.tde_kd
+        if name == "ctc_pd":
+            return s.ctc_kp, s.ctc_kv
+        if name == "pd":
+            M = (
+                self.nominal_inertia
+                if isinstance(self.nominal_inertia, np.ndarray)
+                else self.nominal.create_data().mass_matrix(self.q0)
+            )
+            d = np.diag(M)
+            return s.ctc_kp * d, s.ctc_kv * d
+        raise InvalidParameterError("controller", name, "a built-in law with scenario gains")
+
+    def controller(self, name: str, **params: Any) -> Controller:
+        """The registered law ``name`` (``"tde"``, ``"ctc_pd"``/``"ctc-pd"``, a plug-in) on
+        this setup; ``params`` are the entry's parameters (``bf.controllers.get(name).params``).
+        """
+        return controllers.build(name, self, **params)
+
+    def simulator(self, controller: str | Controller, **options: Any) -> Simulator:
+        """A simulator of the true plant under ``controller`` (a registered name or a
+        :class:`~biofish_pin.control.Controller` instance), with the scenario's control
+        period, plant sub-steps, integrator and actuator.
 
         ``options`` go to :class:`~biofish_pin.simulation.Simulator` (e.g. ``log_every``).
         """
         s = self.scenario
+        ctrl = self.controller(controller) if isinstance(controller, str) else controller
         return Simulator(
             self.plant,
-            self.controller(name),
+            ctrl,
             self.reference,
             dt_control=s.dt_control,
             dt_plant=s.dt_plant,

@@ -11,9 +11,12 @@
 #include <nanobind/stl/shared_ptr.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
+#include <nanobind/stl/optional.h>
 #include <nanobind/stl/vector.h>
 
+#include <algorithm>
 #include <atomic>
+#include <optional>
 #include <stdexcept>
 #include <thread>
 
@@ -263,9 +266,19 @@ static std::vector<Status> advance_batch(const nb::list& sessions, const nb::lis
       throw std::invalid_argument("segment references of shape (n, nq), (n, nv), (n, nv)");
     keep.insert(keep.end(), {qr, vr, ar});
     r.q_ref = qr.data(), r.v_ref = vr.data(), r.a_ref = ar.data();
-    r.n_steps = n, r.log_every = 1, r.lemma_every = 0, r.advance_only = true;
+    r.n_steps = n;
     r.t0 = get<double>(g, "t0");
-    bind_outputs(get<nb::dict>(g, "out"), keep, n, nq, nv, outs[i]);
+    std::size_t rows = n;
+    if (g.contains("p0")) {  // a segment of one run: its logs, Lemma 1 and final sample
+      r.p0 = get<long>(g, "p0");
+      r.advance_only = !get<bool>(g, "last");
+      if (r.p0 < 0) throw std::invalid_argument("p0 >= 0");
+      const long e = r.log_every, first = (r.p0 + e - 1) / e, end = (r.p0 + n - 1) / e;
+      rows = static_cast<std::size_t>(std::max(0L, end - first + 1));
+    } else {  // a session's plain segment: every step integrated and logged, no Lemma 1
+      r.log_every = 1, r.lemma_every = 0, r.advance_only = true, r.p0 = 0;
+    }
+    bind_outputs(get<nb::dict>(g, "out"), keep, rows, nq, nv, outs[i]);
     runs.push_back(r);
   }
   run_pool(ss.size(), threads, [&](std::size_t i) {
@@ -276,6 +289,25 @@ static std::vector<Status> advance_batch(const nb::list& sessions, const nb::lis
   std::vector<Status> res;
   for (const RunOut& o : outs) res.emplace_back(o.rows, o.status, o.step, o.time, o.reason);
   return res;
+}
+
+// A loop whose law runs in Python: the plant, actuator, sub-steps, logs and guard in C++.
+struct PyStepper {
+  std::vector<Array> keep;  // the output arrays it writes
+  std::unique_ptr<Stepper> stepper;
+  int nq = 0, nv = 0;
+};
+
+using Vector = nb::ndarray<nb::numpy, double, nb::ndim<1>>;
+using ConstVector = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using ConstMatrix = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+
+// a fresh NumPy copy of a vector (the caller may keep it: the loop's state moves on)
+static Vector fresh(const Vec& x) {
+  double* buf = new double[x.size()];
+  std::copy(x.data(), x.data() + x.size(), buf);
+  nb::capsule owner(buf, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+  return Vector(buf, {static_cast<std::size_t>(x.size())}, owner);
 }
 
 NB_MODULE(_core, mod) {
@@ -324,4 +356,66 @@ NB_MODULE(_core, mod) {
       .def("state", [](const Session& s) { return loop_state_qv(*s.state); });
   mod.def("advance_batch", &advance_batch, nb::arg("sessions"), nb::arg("segments"),
           nb::arg("threads") = 1);
+  nb::class_<PyStepper>(mod, "Stepper")
+      .def("__init__",
+           [](PyStepper* self, const PyPlant& plant, const nb::dict& spec) {
+             new (self) PyStepper();
+             const int nq = plant_nq(*plant.model), nv = plant_nv(*plant.model);
+             self->nq = nq, self->nv = nv;
+             nb::dict r = get<nb::dict>(spec, "run"), a = get<nb::dict>(spec, "actuator");
+             RunSpec run;
+             run.integrator = get<int>(r, "integrator");
+             run.substeps = get<int>(r, "substeps");
+             run.dt_control = get<double>(r, "dt_control");
+             run.n_steps = get<long>(r, "n_steps");
+             run.log_every = get<long>(r, "log_every");
+             run.lemma_every = get<long>(r, "lemma_every");
+             run.divergence_bound = get<double>(r, "divergence_bound");
+             run.t0 = get<double>(r, "t0");
+             if (run.n_steps < 1 || run.log_every < 1 || run.substeps < 1)
+               throw std::invalid_argument("n_steps, log_every and substeps >= 1");
+             ActuatorSpec act;
+             act.limits = get<Vec>(a, "limits");
+             act.rate_limit = get<Vec>(a, "rate_limit");
+             act.time_constant = get<double>(a, "time_constant");
+             if (a.contains("passive") && !a["passive"].is_none())
+               act.passive = get<Vec>(a, "passive");
+             const Vec q0 = get<Vec>(spec, "q0"), v0 = get<Vec>(spec, "v0");
+             if (q0.size() != nq || v0.size() != nv || act.limits.size() != nv ||
+                 act.rate_limit.size() != nv)
+               throw std::invalid_argument("the stepper's vectors do not match the plant");
+             RunOut out;
+             const std::size_t rows = (run.n_steps - 1) / run.log_every + 1;
+             bind_outputs(get<nb::dict>(spec, "out"), self->keep, rows, nq, nv, out);
+             self->stepper = std::make_unique<Stepper>(plant.model, act, run, q0, v0,
+                                                       WaterOverride{}, out);
+           })
+      .def(
+          "step",
+          [](PyStepper& s, ConstVector tau, std::optional<ConstMatrix> mbar) {
+            if (tau.shape(0) != static_cast<std::size_t>(s.nv))
+              throw std::invalid_argument("tau has the wrong size");
+            const Vec cmd = Eigen::Map<const Vec>(tau.data(), s.nv);
+            if (!mbar) return s.stepper->step(cmd, nullptr);
+            if (mbar->shape(0) != static_cast<std::size_t>(s.nv) ||
+                mbar->shape(1) != static_cast<std::size_t>(s.nv))
+              throw std::invalid_argument("Mbar has the wrong shape");
+            const Mat M = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
+                                                         Eigen::RowMajor>>(mbar->data(), s.nv,
+                                                                           s.nv);
+            return s.stepper->step(cmd, &M);
+          },
+          nb::arg("tau"), nb::arg("mbar") = nb::none())
+      .def_prop_ro(
+          "q", [](const PyStepper& s) { return fresh(s.stepper->q()); }, nb::rv_policy::move)
+      .def_prop_ro(
+          "v", [](const PyStepper& s) { return fresh(s.stepper->v()); }, nb::rv_policy::move)
+      .def_prop_ro(
+          "tau_mean", [](const PyStepper& s) { return fresh(s.stepper->tau_mean()); }, nb::rv_policy::move)
+      .def_prop_ro("ideal", [](const PyStepper& s) { return s.stepper->ideal(); })
+      .def_prop_ro("steps", [](const PyStepper& s) { return s.stepper->steps_done(); })
+      .def("status", [](const PyStepper& s) {
+        const RunOut& o = s.stepper->out();
+        return Status(o.rows, o.status, o.step, o.time, o.reason);
+      });
 }

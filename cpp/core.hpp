@@ -139,6 +139,7 @@ struct RunSpec {
   const double* v_ref = nullptr;  // (n_steps, nv)
   const double* a_ref = nullptr;  // (n_steps, nv)
   bool advance_only = false;  // every step integrates (a session's segment; no final sample)
+  long p0 = 0;  // index of the first step in the whole run (a segment's offset: logs, noise)
 };
 
 struct RunOut {
@@ -164,5 +165,28 @@ std::tuple<Vec, Vec> loop_state_qv(const LoopState& state);
 void simulate(const PlantModel& plant, const ControllerSpec& ctrl, const ActuatorSpec& act,
               const RunSpec& run, const Vec& q0, const Vec& v0, const WaterOverride& water,
               RunOut& out, LoopState* state = nullptr);
+
+// A closed loop whose law runs in Python (MuJoCo's mj_step model): each step() takes the
+// command of one control step, shapes it by the actuator, integrates the plant over the
+// sub-steps, logs the step into the caller's arrays and checks divergence, in C++.
+class Stepper {
+ public:
+  Stepper(std::shared_ptr<const PlantModel> plant, const ActuatorSpec& act, const RunSpec& run,
+          const Vec& q0, const Vec& v0, const WaterOverride& water, const RunOut& out);
+  ~Stepper();
+  // one control step under `cmd`; `Mbar` the law's inertia for Lemma 1 (nullptr: none).
+  // Returns the status (0: go on; 1, 2, 3 as RunOut; -1: the run is over already)
+  int step(const Vec& cmd, const Mat* Mbar);
+  const Vec& q() const;
+  const Vec& v() const;
+  const Vec& tau_mean() const;  // the applied torque of the last step, mean over its sub-steps
+  bool ideal() const;           // the actuator passes every command unchanged
+  const RunOut& out() const;
+  long steps_done() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl;
+};
 
 }  // namespace biofish

@@ -308,67 +308,51 @@ struct LoopState {
 std::shared_ptr<LoopState> make_loop_state() { return std::make_shared<LoopState>(); }
 std::tuple<Vec, Vec> loop_state_qv(const LoopState& s) { return {s.q, s.v}; }
 
-void simulate(const PlantModel& plant, const ControllerSpec& cspec, const ActuatorSpec& aspec,
-              const RunSpec& run, const Vec& q0, const Vec& v0, const WaterOverride& water,
-              RunOut& out, LoopState* state) {
-  LoopState local;
-  LoopState& st = state ? *state : local;
-  const bool resume = st.started;
-  const pin::Model& m = plant.model;
-  const int nq = m.nq, nv = m.nv;
-  if (!resume) {
-    st.ws = make_workspace(plant);
-    set_override(*st.ws, water);
-  }
-  auto& ws = st.ws;
-  ControllerState& ctrl = st.ctrl;
-  ctrl.spec = &cspec;
-  ctrl.model = &plant;
-  ctrl.nq = nq;
-  ctrl.nv = nv;
-  if (!resume) {
-  if (cspec.kind == TDE && cspec.inertia_mode == 0 && !cspec.noise_q) {
-    ctrl.relation = relate(plant, *cspec.nominal);
-    ctrl.shared = ctrl.relation.shared;
-    ctrl.plant_ws = ws.get();
-  }
-  if (cspec.kind == CTC_PD || (cspec.kind == TDE && cspec.inertia_mode == 0 && !ctrl.shared))
-    ctrl.nominal_ws = make_workspace(*cspec.nominal);
-  ctrl.reset();
-  st.act = ActuatorState{&aspec, Vec::Zero(nv), false, false};
-  }
-  ActuatorState& act = st.act;
+static void set_actuator_flags(ActuatorState& act, const ActuatorSpec& aspec) {
   act.spec = &aspec;
   const bool limited =
       aspec.limits.array().isFinite().any() || (aspec.passive.array() != 0.0).any();
   act.dynamic = aspec.time_constant > 0.0 || aspec.rate_limit.array().isFinite().any();
   act.ideal = !(limited || act.dynamic);
-  st.started = true;
+}
 
-  const int sub = run.substeps;
-  const double dtc = run.dt_control, dtp = dtc / sub;
-  const double bound2 = run.divergence_bound * run.divergence_bound;
-  const long every = run.log_every;
-  Vec q = resume ? st.q : q0, v = resume ? st.v : v0;
-  Vec tau_sum(nv), tau(nv), tau_mean(nv), a(nv), qn(nq);
-  Mat Minv(nv, nv), Jd(nv, nv);
-  long row = 0;
-  out.status = 0;
+// The plant side of one control step (simulation.py): the actuator, the plant sub-steps with
+// the integrator, the log of the step and the divergence guard.  simulate() drives it with a
+// compiled controller, Stepper with a command computed in Python.
+struct PlantLoop {
+  const PlantModel& plant;
+  PlantWorkspace& ws;
+  ActuatorState& act;
+  const RunSpec& run;
+  Vec& q;
+  Vec& v;
+  const pin::Model& m;
+  const int nq, nv, sub;
+  const double dtc, dtp, bound2;
+  Vec tau, tau_sum, tau_mean, a, qn;
+  Mat Minv, Jd;
 
-  auto dyn = [&](const Vec& qq, const Vec& vv, const Vec& tt, double ts) {
-    return forward_dynamics(plant, *ws, qq, vv, tt, ts);
-  };
-  auto dexp_inv = [&](const Vec& theta, const Vec& w) -> Vec {
+  PlantLoop(const PlantModel& p, PlantWorkspace& w, ActuatorState& ac, const RunSpec& r, Vec& qq,
+            Vec& vv)
+      : plant(p), ws(w), act(ac), run(r), q(qq), v(vv), m(p.model), nq(m.nq), nv(m.nv),
+        sub(r.substeps), dtc(r.dt_control), dtp(r.dt_control / r.substeps),
+        bound2(r.divergence_bound * r.divergence_bound), tau(nv), tau_sum(nv), tau_mean(nv),
+        a(nv), qn(nq), Minv(nv, nv), Jd(nv, nv) {}
+
+  Vec dyn(const Vec& qq, const Vec& vv, const Vec& tt, double ts) {
+    return forward_dynamics(plant, ws, qq, vv, tt, ts);
+  }
+  Vec dexp_inv(const Vec& theta, const Vec& w) {
     if (nq == nv) return w;
     Jd.setZero();
     pin::dIntegrate(m, q, theta, Jd, pin::ARG1);
     return Jd.partialPivLu().solve(w);
-  };
+  }
   // one plant step from (q, v); `log_minv` takes M^-1 at (q_p, v_p) after the first evaluation
-  auto plant_step = [&](const Vec& tq, double ts, bool log_minv) {
+  void plant_step(const Vec& tq, double ts, bool log_minv) {
     if (run.integrator == 0) {
       a = dyn(q, v, tq, ts);
-      if (log_minv) pin::cholesky::computeMinv(m, ws->data, Minv);
+      if (log_minv) pin::cholesky::computeMinv(m, ws.data, Minv);
       v = v + dtp * a;
       pin::integrate(m, q, dtp * v, qn);
       q = qn;
@@ -376,7 +360,7 @@ void simulate(const PlantModel& plant, const ControllerSpec& cspec, const Actuat
     }
     const double h = 0.5 * dtp;
     const Vec a1 = dyn(q, v, tq, ts);
-    if (log_minv) pin::cholesky::computeMinv(m, ws->data, Minv);
+    if (log_minv) pin::cholesky::computeMinv(m, ws.data, Minv);
     const Vec k1 = v;
     const Vec th2 = h * k1, v2 = v + h * a1;
     pin::integrate(m, q, th2, qn);
@@ -395,53 +379,46 @@ void simulate(const PlantModel& plant, const ControllerSpec& cspec, const Actuat
     pin::integrate(m, q, theta, qn);
     q = qn;
     v = v + dtp * am;
-  };
+  }
 
-  const long n = run.n_steps;
-  for (long p = 0; p < n; ++p) {
-    const double t = run.t0 + p * dtc;
-    const bool logged = p % every == 0;
-    const double* qr = run.q_ref + p * nq;
-    const double* vr = run.v_ref + p * nv;
-    const double* ar = run.a_ref + p * nv;
-    if (ctrl.shared) {  // the plant's configuration pass at q, used by M-bar and the first step
-      kinematics(plant, *ws, q);
-      ws->kinematics_ready = true;
-    }
-    const Vec cmd = ctrl.step(q, v, qr, vr, ar, t, p);
-    // as the Python simulator: logged for every law that reports an inertia (TDE, CTC-PD)
-    const bool want_l1 = logged && run.lemma_every > 0 && (p % run.lemma_every == 0) &&
-                         cspec.kind != PD && cspec.actuated.empty();
+  // Control step at time t under command `cmd`: logs (q, v, cmd) into row `row` when `logged`,
+  // then applies it (the last step of a run is logged, not integrated).  `Mbar`: the
+  // controller's inertia for the Lemma-1 margin of this step (nullptr: none).  Returns the
+  // status (0: go on, 1: non-finite command, 2: above the bound, 3: non-finite state) and
+  // sets out.step/time/reason; `row` counts the rows written.
+  int advance(const Vec& cmd, double t, long p, bool logged, bool last, const Mat* Mbar,
+              RunOut& out, long& row) {
     if (!std::isfinite(cmd.squaredNorm())) {
-      out.status = 1;
       out.step = p;
       out.time = t;
       out.reason = "non-finite tau";
-      break;
+      return 1;
     }
     if (logged) {
       Eigen::Map<Vec>(out.Q + row * nq, nq) = q;
       Eigen::Map<Vec>(out.V + row * nv, nv) = v;
       Eigen::Map<Vec>(out.TAUC + row * nv, nv) = cmd;
     }
-    if (p == n - 1 && !run.advance_only) {
+    const bool want_l1 = logged && Mbar != nullptr;
+    if (last) {
       const Vec tl = act.ideal ? cmd : act.step(cmd, dtp);
+      tau_mean = tl;
       if (logged) {
         Eigen::Map<Vec>(out.TAU + row * nv, nv) = tl;
         if (want_l1) {
-          const Mat M = mass_matrix(plant, *ws, q);
-          out.L1[row] = lemma1(M.inverse(), ctrl.Mbar);
+          const Mat M = mass_matrix(plant, ws, q);
+          out.L1[row] = lemma1(M.inverse(), *Mbar);
         }
         ++row;
       }
-      break;
+      return 0;
     }
     const Vec v_before = v;
     if (act.ideal || !act.dynamic) {
       tau = act.ideal ? cmd : act.step(cmd, dtp);
       for (int j = 0; j < sub; ++j) {
         plant_step(tau, t + j * dtp, j == 0 && want_l1);
-        if (j == 0 && want_l1) out.L1[row] = lemma1(Minv, ctrl.Mbar);
+        if (j == 0 && want_l1) out.L1[row] = lemma1(Minv, *Mbar);
       }
       tau_mean = tau;
     } else {
@@ -450,11 +427,10 @@ void simulate(const PlantModel& plant, const ControllerSpec& cspec, const Actuat
         tau = act.step(cmd, dtp);
         tau_sum += tau;
         plant_step(tau, t + j * dtp, j == 0 && want_l1);
-        if (j == 0 && want_l1) out.L1[row] = lemma1(Minv, ctrl.Mbar);
+        if (j == 0 && want_l1) out.L1[row] = lemma1(Minv, *Mbar);
       }
       tau_mean = tau_sum / sub;
     }
-    if (!act.ideal) ctrl.applied(tau_mean);
     if (logged) {
       Eigen::Map<Vec>(out.TAU + row * nv, nv) = tau_mean;
       Eigen::Map<Vec>(out.A + row * nv, nv) = (v - v_before) / dtc;
@@ -463,16 +439,130 @@ void simulate(const PlantModel& plant, const ControllerSpec& cspec, const Actuat
     const double vv = v.squaredNorm(), qq = q.squaredNorm();
     if (!(vv <= bound2 && qq <= bound2)) {
       const bool finite = q.allFinite() && v.allFinite();
-      out.status = finite ? 2 : 3;
       out.step = p + 1;
       out.time = t + dtc;
       out.reason = finite ? "above divergence_bound" : "non-finite state";
-      break;
+      return finite ? 2 : 3;
     }
+    return 0;
+  }
+};
+
+void simulate(const PlantModel& plant, const ControllerSpec& cspec, const ActuatorSpec& aspec,
+              const RunSpec& run, const Vec& q0, const Vec& v0, const WaterOverride& water,
+              RunOut& out, LoopState* state) {
+  LoopState local;
+  LoopState& st = state ? *state : local;
+  const bool resume = st.started;
+  const int nq = plant.model.nq, nv = plant.model.nv;
+  if (!resume) {
+    st.ws = make_workspace(plant);
+    set_override(*st.ws, water);
+  }
+  auto& ws = st.ws;
+  ControllerState& ctrl = st.ctrl;
+  ctrl.spec = &cspec;
+  ctrl.model = &plant;
+  ctrl.nq = nq;
+  ctrl.nv = nv;
+  if (!resume) {
+    if (cspec.kind == TDE && cspec.inertia_mode == 0 && !cspec.noise_q) {
+      ctrl.relation = relate(plant, *cspec.nominal);
+      ctrl.shared = ctrl.relation.shared;
+      ctrl.plant_ws = ws.get();
+    }
+    if (cspec.kind == CTC_PD || (cspec.kind == TDE && cspec.inertia_mode == 0 && !ctrl.shared))
+      ctrl.nominal_ws = make_workspace(*cspec.nominal);
+    ctrl.reset();
+    st.act = ActuatorState{&aspec, Vec::Zero(nv), false, false};
+    st.q = q0;
+    st.v = v0;
+  }
+  set_actuator_flags(st.act, aspec);
+  st.started = true;
+
+  PlantLoop loop(plant, *ws, st.act, run, st.q, st.v);
+  const long every = run.log_every;
+  // as the Python simulator: logged for every law that reports an inertia (TDE, CTC-PD)
+  const bool l1_law = run.lemma_every > 0 && cspec.kind != PD && cspec.actuated.empty();
+  long row = 0;
+  out.status = 0;
+  const long n = run.n_steps;
+  for (long p = 0; p < n; ++p) {
+    const long pg = run.p0 + p;  // the step's index in the whole run (logs, noise)
+    const double t = run.t0 + p * run.dt_control;
+    const bool logged = pg % every == 0;
+    const double* qr = run.q_ref + p * nq;
+    const double* vr = run.v_ref + p * nv;
+    const double* ar = run.a_ref + p * nv;
+    if (ctrl.shared) {  // the plant's configuration pass at q, used by M-bar and the first step
+      kinematics(plant, *ws, st.q);
+      ws->kinematics_ready = true;
+    }
+    const Vec cmd = ctrl.step(st.q, st.v, qr, vr, ar, t, pg);
+    const bool want_l1 = l1_law && pg % run.lemma_every == 0;
+    const bool last = p == n - 1 && !run.advance_only;
+    out.status =
+        loop.advance(cmd, t, pg, logged, last, want_l1 ? &ctrl.Mbar : nullptr, out, row);
+    if (out.status != 0 || last) break;
+    if (!st.act.ideal) ctrl.applied(loop.tau_mean);
   }
   out.rows = row;
-  st.q = q;
-  st.v = v;
 }
+
+// ---------------------------------------------------------------- a loop with a Python law
+
+struct Stepper::Impl {
+  std::shared_ptr<const PlantModel> plant;
+  ActuatorSpec aspec;
+  RunSpec run;
+  std::shared_ptr<PlantWorkspace> ws;
+  ActuatorState act;
+  Vec q, v;
+  RunOut out;
+  long p = 0, row = 0;
+  std::unique_ptr<PlantLoop> loop;
+};
+
+Stepper::Stepper(std::shared_ptr<const PlantModel> plant, const ActuatorSpec& act,
+                 const RunSpec& run, const Vec& q0, const Vec& v0, const WaterOverride& water,
+                 const RunOut& out)
+    : impl(std::make_unique<Impl>()) {
+  Impl& s = *impl;
+  s.plant = std::move(plant);
+  s.aspec = act;
+  s.run = run;
+  s.ws = make_workspace(*s.plant);
+  set_override(*s.ws, water);
+  s.act = ActuatorState{&s.aspec, Vec::Zero(s.plant->model.nv), false, false};
+  set_actuator_flags(s.act, s.aspec);
+  s.q = q0;
+  s.v = v0;
+  s.out = out;
+  s.loop = std::make_unique<PlantLoop>(*s.plant, *s.ws, s.act, s.run, s.q, s.v);
+}
+
+Stepper::~Stepper() = default;
+
+int Stepper::step(const Vec& cmd, const Mat* Mbar) {
+  Impl& s = *impl;
+  if (s.out.status != 0 || s.p >= s.run.n_steps) return -1;
+  const long p = s.p;
+  const double t = s.run.t0 + p * s.run.dt_control;
+  const bool logged = p % s.run.log_every == 0;
+  const bool want_l1 = Mbar && s.run.lemma_every > 0 && p % s.run.lemma_every == 0;
+  const bool last = p == s.run.n_steps - 1;
+  s.out.status = s.loop->advance(cmd, t, p, logged, last, want_l1 ? Mbar : nullptr, s.out, s.row);
+  s.out.rows = s.row;
+  ++s.p;
+  return s.out.status;
+}
+
+const Vec& Stepper::q() const { return impl->q; }
+const Vec& Stepper::v() const { return impl->v; }
+const Vec& Stepper::tau_mean() const { return impl->loop->tau_mean; }
+bool Stepper::ideal() const { return impl->act.ideal; }
+const RunOut& Stepper::out() const { return impl->out; }
+long Stepper::steps_done() const { return impl->p; }
 
 }  // namespace biofish

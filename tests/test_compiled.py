@@ -271,14 +271,17 @@ def test_backend_seam():
     class MyTDE(TDEController):
         pass
 
+    # a law with no compiled form (a subclass, a callable M̄) runs in Python over the core
     sub = MyTDE(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
-    with pytest.raises(BackendError, match="MyTDE"):
-        Simulator(plant, sub, ref, dt_control=1e-3, backend="compiled")
     callable_inertia = TDEController(
         robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal.mass_matrix
     )
-    with pytest.raises(BackendError, match="callable"):
-        Simulator(plant, callable_inertia, ref, dt_control=1e-3, backend="compiled")
+    for law in (sub, callable_inertia):
+        assert not compiled.has_compiled_controller(law)
+        sim = Simulator(plant, law, ref, dt_control=1e-3, backend="compiled")
+        assert sim.uses_compiled()
+        res = sim.run(bf.head_configuration(robot.model, Q0_PAPER), np.zeros(8), 0.01)
+        assert res.info["backend"] == "compiled+python-controller"
     with pytest.raises(bf.InvalidParameterError, match="backend"):
         Simulator(plant, ctrl, ref, dt_control=1e-3, backend="gpu")
     assert Simulator(plant, ctrl, ref, dt_control=1e-3).uses_compiled()
@@ -332,7 +335,7 @@ def test_a_broken_shared_nominal_term_fails_the_closed_loop():
         sim = Simulator(plant, ctrl, PaperReference(m), dt_control=1e-3, backend=backend)
         runs[backend] = sim.run(q0, np.zeros(8), 1.0)
     broken = compiled.compiled_plant(plant, broken_term=8)
-    bad = compiled.run(sim, q0, np.zeros(8), 1.0, 0.0, core_plant=broken)
+    bad = compiled.run(sim.config, q0, np.zeros(8), 1.0, 0.0, core_plant=broken)
     ref = runs["python"].q
     assert np.abs(runs["compiled"].q - ref).max() < 1e-10
     assert np.abs(bad.q - ref).max() > 1e-6, "a broken shared-pass M̄ went unnoticed"

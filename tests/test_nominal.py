@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 import biofish_pin as bf
 from biofish_pin import hydro
-from biofish_pin.nominal import FAMILIES, parse_nominal
+from biofish_pin.nominals import FAMILIES, parse_nominal
 from biofish_pin.plant import Plant
 from biofish_pin.scenario import PaperScenario, build, run_controller
 

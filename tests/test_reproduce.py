@@ -252,7 +252,7 @@ def test_notes_are_computed_from_what_happened(tmp_path):
     diverged = [c for c in ("tde", "ctc_pd") if res[c]["diverged"]]
     text = "\n".join(res["notes"])
     for c in diverged:
-        assert f"{bf.scenario.CONTROLLER_LABELS[c]} diverged" in text
+        assert f"{bf.controllers.label(c)} diverged" in text
     assert "80 %" not in text and "anti-stiffness" not in text
     assert "tde" in diverged
 

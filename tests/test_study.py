@@ -178,8 +178,7 @@ def test_chunk_rows_equal_single_runs():
         scenario = spec.scenario().replace(nominal=r["nominal"])
         setup = runner._setup(spec.scenario())
         ctrl = runner._controller(spec.scenario(), r, runner.run_seed(0, r))
-        sim = setup.simulator("tde", log_every=5, backend="compiled")
-        sim.controller = ctrl
+        sim = setup.simulator(ctrl, log_every=5, backend="compiled", log_lemma1=True)
         q0, v0 = runner.initial_state(setup, r)
         try:
             res, dv = sim.run(q0, v0, 1.0, progress=False), False

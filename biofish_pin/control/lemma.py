@@ -29,7 +29,7 @@ from .._validation import as_gain
 from ..exceptions import InvalidParameterError
 
 if TYPE_CHECKING:
-    from ..simulation import SimulationResult
+    from ..result import SimulationResult
 
 
 def lemma1_margin(M: np.ndarray, Mbar: np.ndarray) -> float:

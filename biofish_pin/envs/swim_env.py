@@ -34,9 +34,10 @@ from gymnasium import spaces
 
 from ..exceptions import InvalidParameterError
 from ..integrators import get_integrator
+from ..reference import ReferenceSample
 from ..swim.cpg import GaitCommand
 from ..swim.guidance import wrap
-from ..swim.scenario import TAIL, SwimScenario, build_swim, tail_reference
+from ..swim.scenario import TAIL, SwimScenario, build_swim, tail_segment
 
 ACTIONS = ("gait", "torque")
 
@@ -180,7 +181,8 @@ class SwimEnv(gym.Env):
         terminated = False
         for _ in range(self.n_inner):
             if self.action_mode == "gait":
-                ref = tail_reference(setup.cpg, self.q, self.v, s.dt_control)
+                qr, vr, ar = tail_segment(setup.cpg, self.q, self.v, 1, s.dt_control)
+                ref = ReferenceSample(qr[0], vr[0], ar[0])
                 cmd = self.controller.step(self.q, self.v, ref, self.t)
             else:
                 cmd = np.zeros(model.nv)

@@ -54,7 +54,7 @@ class SwimVectorEnv(VectorEnv):
 
     def _session(self, i: int) -> compiled.Session:
         env = self.envs[i]
-        sim = env.setup.simulator(controller=env.controller)
+        sim = env.setup.simulator(env.controller)
         return compiled.Session(sim, env.q, env.v)
 
     def reset(self, *, seed: Any = None, options: dict | None = None) -> tuple[np.ndarray, dict]:

@@ -15,16 +15,14 @@ from typing import Any
 
 import numpy as np
 
-from .. import compiled, metrics
-from ..control import ComputedTorquePD, TDEController
+from .. import compiled, controllers, metrics
 from ..exceptions import BackendError, InvalidParameterError, SimulationDiverged
 from ..hydro import PaperDisturbance, UniformCurrent, default_water, load_hydro_params
 from ..model import head_configuration
-from ..nominal import NominalModel, parse_nominal
 from ..plant import Plant
 from ..scenario import TABLE_I_Q0, PaperScenario, ScenarioSetup, build
 from ..simulation import Simulator
-from .spec import POSE_NAMES, scenario_of
+from .spec import CONTROLLER_AXES, POSE_NAMES, scenario_of
 
 #: The metric columns of a row (names as in ``biofish reproduce --json``), then the
 #: Lemma-1 statistics over the logged steps.
@@ -47,45 +45,21 @@ METRICS = (
 )
 
 
-@functools.lru_cache(maxsize=8)
+@functools.lru_cache(maxsize=64)
 def _setup(scenario: PaperScenario) -> ScenarioSetup:
     return build(scenario)
 
 
-@functools.lru_cache(maxsize=64)
-def _nominal(scenario: PaperScenario, family: str) -> NominalModel:
-    setup = _setup(scenario)
-    params = load_hydro_params(length=scenario.length)
-    return parse_nominal(family).build(
-        scenario.root, scenario.length, params, setup.plant, setup.q0
-    )
-
-
 def _controller(scenario: PaperScenario, run: dict, seed: int) -> Any:
-    setup = _setup(scenario)
-    model = setup.robot.model
-    nom = _nominal(scenario, run["nominal"])
-    if run["controller"] == "tde":
-        tau_f = run["filter_time_constant"]
-        return TDEController(
-            model,
-            kp=scenario.tde_kp if run["kp"] is None else run["kp"],
-            kd=scenario.tde_kd if run["kd"] is None else run["kd"],
-            dt=scenario.dt_control,
-            inertia=nom.inertia,
-            delay_steps=run["delay_steps"],
-            noise_q=run["noise_q"],
-            noise_v=run["noise_v"],
-            filter_time_constant=tau_f if tau_f else None,
-            seed=seed,
-        )
-    return ComputedTorquePD(
-        model,
-        kp=scenario.ctc_kp if run["kp"] is None else run["kp"],
-        kv=scenario.ctc_kv if run["kd"] is None else run["kd"],
-        nominal=nom.plant,
-        inertia=nom.constant,
-    )
+    """The run's law from the registry, on the setup of the run's nominal family, with the
+    run's values of the controller axes the law has (the others are None for it)."""
+    setup = _setup(scenario.replace(nominal=run["nominal"]))
+    entry = controllers.get(run["controller"])
+    own = {p.name for p in entry.params}
+    params = {a: run[a] for a in CONTROLLER_AXES if a in own and run.get(a) is not None}
+    if "seed" in own:
+        params["seed"] = seed
+    return controllers.build(entry.name, setup, **params)
 
 
 def initial_state(setup: ScenarioSetup, run: dict) -> tuple[np.ndarray, np.ndarray]:

@@ -5,10 +5,12 @@ head pose.  Everything is checked here, before anything runs: an unknown axis or
 a wrong type, an empty axis or an impossible value is an
 :class:`~biofish_pin.exceptions.InvalidParameterError` naming it.
 
-Axes that do not apply to a controller (the TDE-only ``delay_steps``, ``noise_q``,
-``noise_v``, ``filter_time_constant``) are recorded as missing for the other controllers
-and their duplicates dropped: a sweep over ``delay_steps = [1, 2, 4]`` and both
-controllers runs CTC-PD once per sample, not three times.
+The ``controller`` axis takes every registered law (:mod:`biofish_pin.controllers`, plug-ins
+included).  The controller axes (:data:`CONTROLLER_AXES`) are parameters of the laws; an
+axis that is not a parameter of a run's law (the TDE-only ``delay_steps``, ``noise_q``,
+``noise_v``, ``filter_time_constant``) is recorded as missing for that run and its duplicates
+dropped: a sweep over ``delay_steps = [1, 2, 4]`` and both paper controllers runs CTC-PD once
+per sample, not three times.
 """
 
 from __future__ import annotations
@@ -24,20 +26,20 @@ from typing import Any
 
 import numpy as np
 
-from .. import metrics, scaling
+from .. import controllers, metrics, scaling
 from ..compiled import BACKENDS
 from ..exceptions import InvalidParameterError, ModelLoadError
 from ..model import ROOTS
-from ..nominal import parse_nominal
-from ..scenario import CONTROLLERS, TABLE_I_Q0, TAILS, PaperScenario, controller_name
+from ..nominals import parse_nominal
+from ..scenario import TABLE_I_Q0, TAILS, PaperScenario, controller_name
 
 #: Half-widths of the default box of initial-pose perturbations around Table I:
 #: x, y, z [m] and the three Euler angles [rad].
 DEFAULT_BOX = (0.1, 0.1, 0.1, 0.1, 0.1, 0.1)
 #: Names of the six perturbed head coordinates (columns ``dq0_<name>`` of the results).
 POSE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
-#: Axes that only the TDE law has.
-TDE_ONLY = ("delay_steps", "noise_q", "noise_v", "filter_time_constant")
+#: Axes that are parameters of a control law (given to its factory when the law has them).
+CONTROLLER_AXES = ("kp", "kd", "delay_steps", "noise_q", "noise_v", "filter_time_constant")
 
 
 def _int_at_least(low: int) -> Any:
@@ -73,7 +75,7 @@ def _finite(name: str, x: Any) -> float:
 
 def _controller(name: str, x: Any) -> str:
     if not isinstance(x, str):
-        raise InvalidParameterError(name, x, f"one of {CONTROLLERS}")
+        raise InvalidParameterError(name, x, f"one of {controllers.names()}")
     return controller_name(x)
 
 
@@ -283,8 +285,9 @@ class SweepSpec:
         seen: set = set()
         for combo in itertools.product(*values):
             c: dict[str, Any] = dict(zip(names, combo, strict=True))
-            if c["controller"] != "tde":
-                for axis in TDE_ONLY:
+            own = {p.name for p in controllers.get(c["controller"]).params}
+            for axis in CONTROLLER_AXES:
+                if axis not in own:
                     c[axis] = None
             key = tuple(c.values())
             if key not in seen:

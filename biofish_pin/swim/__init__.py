@@ -12,7 +12,6 @@ from .guidance import PATHS, Circle, Lemniscate, LOSGuidance, Path, StraightLine
 from .scenario import (
     DEFAULT_DURATIONS,
     MIN_TURN_RADIUS,
-    SWIM_CONTROLLERS,
     SWIM_SCENARIO_VERSION,
     SwimOutcome,
     SwimScenario,
@@ -25,7 +24,6 @@ __all__ = [
     "DEFAULT_DURATIONS",
     "MIN_TURN_RADIUS",
     "PATHS",
-    "SWIM_CONTROLLERS",
     "SWIM_SCENARIO_VERSION",
     "Circle",
     "GaitCommand",

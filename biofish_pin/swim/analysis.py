@@ -23,13 +23,13 @@ import numpy as np
 import pinocchio as pin
 
 from ..hydro import Damping, HydroParams, LighthillThrust
-from ..reference import ReferenceSample, StatefulReference
-from ..simulation import SimulationResult
+from ..reference import StatefulReference
+from ..result import SimulationResult
 from .cpg import GaitCommand, TailCPG
 from .scenario import (
     SwimScenario,
     build_swim,
-    tail_reference,
+    tail_segment,
     trailing_edge_excursion,
     trailing_edge_positions,
 )
@@ -45,8 +45,10 @@ class OpenLoopGait(StatefulReference):
         self.cpg.reset(GaitCommand(self.cmd.frequency, 0.0, 0.0))  # straight tail at rest
         self.cpg.command(self.cmd)
 
-    def update(self, t: float, q: np.ndarray, v: np.ndarray) -> ReferenceSample:
-        return tail_reference(self.cpg, q, v, self.dt)
+    def segment(
+        self, t: float, q: np.ndarray, v: np.ndarray, n: int, dt: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return tail_segment(self.cpg, q, v, n, dt)
 
 
 @dataclass

@@ -34,27 +34,26 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from .. import scaling
+from .. import controllers, scaling
 from .._validation import check_positive
 from ..actuator import Actuator
-from ..control import PDController, TDEController
+from ..control import Controller, TDEController
 from ..exceptions import InvalidParameterError, SimulationDiverged
 from ..gait import TailGait, fit_tail_gait
 from ..hydro import HydroParams, default_water, load_hydro_params
 from ..model import TAIL_JOINTS, TRAILING_EDGE, load
 from ..plant import Plant
-from ..reference import ReferenceSample, StatefulReference
+from ..reference import StatefulReference
 from ..scenario import tail_stations
 from ..simulation import SimulationResult, Simulator
 from .cpg import GaitCommand, TailCPG
 from .guidance import PATHS, Circle, Lemniscate, LOSGuidance, Path, StraightLine, wrap
 
-SWIM_SCENARIO_VERSION = "1.0"
+SWIM_SCENARIO_VERSION = "1.1"  # 1.1: guidance state sampled at the guidance rate
 #: The tightest steady turn of the 0.5 m fish at the default bias limit (0.5 rad), measured
 #: by a constant-bias run (tests/test_swim.py) [body lengths]: paths tighter than this are
 #: refused.
 MIN_TURN_RADIUS = 2.1
-SWIM_CONTROLLERS = ("tde", "pd")
 #: Default simulated time per path [s]: long enough for a lap of the circle and the lemniscate.
 DEFAULT_DURATIONS = {"line": 30.0, "circle": 80.0, "lemniscate": 200.0}
 #: indices of the two tail joints in v (free-flyer root)
@@ -121,10 +120,10 @@ class SwimScenario:
         for name, choices in (
             ("vehicle", tuple(scaling.VEHICLE_LENGTHS)),
             ("path", PATHS),
-            ("controller", SWIM_CONTROLLERS),
         ):
             if getattr(self, name) not in choices:
                 raise InvalidParameterError(name, getattr(self, name), f"one of {choices}")
+        object.__setattr__(self, "controller", controllers.get(self.controller).name)
         for name in (
             "duration",
             "dt_control",
@@ -198,28 +197,35 @@ def make_path(s: SwimScenario) -> Path:
     return Lemniscate((0.0, 0.0), s.lemniscate_scale * L)
 
 
-def tail_reference(cpg: TailCPG, q: np.ndarray, v: np.ndarray, dt: float) -> ReferenceSample:
-    """The CPG's tail sample now (then advanced by ``dt`` [s]), with the measured head state
-    as the head part (the head is not tracked: it is unactuated)."""
-    th, dth, ddth = cpg.sample()
-    cpg.step(dt)
-    qr, vr, ar = q.copy(), v.copy(), np.zeros_like(v)
-    qr[7:9], vr[6:8], ar[6:8] = th, dth, ddth
-    return ReferenceSample(qr, vr, ar)
+def tail_segment(
+    cpg: TailCPG, q: np.ndarray, v: np.ndarray, n: int, dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The CPG's next ``n`` tail samples, one every ``dt`` [s] (the CPG then ends ``n`` steps
+    later), as joint references; the head part is the measured head state ``(q, v)`` at the
+    segment's start (the head is unactuated: no law tracks it)."""
+    th, dth, ddth = cpg.segment(n, dt)
+    qr = np.repeat(q[None, :], n, axis=0)
+    vr = np.repeat(v[None, :], n, axis=0)
+    ar = np.zeros((n, v.size))
+    qr[:, 7:9], vr[:, 6:8], ar[:, 6:8] = th, dth, ddth
+    return qr, vr, ar
 
 
 class SwimReference(StatefulReference):
     """Joint references from the CPG, commanded by LOS guidance (module docstring).
 
-    The head part of each sample is the measured head state (the head is not tracked: it is
-    unactuated); the tail part is the CPG's.
+    Guidance runs every ``guidance_period``: from the measured state it updates the
+    period means of surge speed, yaw rate and heading (first-order averages over one
+    tail-beat period, sampled at the guidance rate), the LOS heading, the tail bias and the
+    beat frequency; the CPG then makes the tail references up to the next update.  The head
+    part of the reference is the measured head state at the update (the head is not tracked:
+    it is unactuated).
     """
 
     def __init__(
         self, s: SwimScenario, model: pin.Model, cpg: TailCPG, path: Path, f0: float
     ) -> None:
         self.s, self.model, self.cpg, self.path, self.f0 = s, model, cpg, path, f0
-        self.every = max(1, round(s.guidance_period / s.dt_control))
         self.amplitude = cpg.initial.amplitude
         self.reset()
 
@@ -228,7 +234,6 @@ class SwimReference(StatefulReference):
         self.cpg.reset(GaitCommand(self.f0, 0.0, 0.0))
         self.cpg.command(GaitCommand(self.f0, self.amplitude, 0.0))
         self.guidance = LOSGuidance(self.path, self.s.lookahead * self.s.length)
-        self.p = 0
         self.integral = self.psi_integral = 0.0
         self.u_bar = self.r_bar = 0.0
         self.heading = np.array([1.0, 0.0])
@@ -236,42 +241,43 @@ class SwimReference(StatefulReference):
             k: [] for k in ("t", "e", "chi_d", "psi", "u", "f", "A", "b", "s")
         }
 
-    def update(self, t: float, q: np.ndarray, v: np.ndarray) -> ReferenceSample:
+    def segment(
+        self, t: float, q: np.ndarray, v: np.ndarray, n: int, dt: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         s, cpg = self.s, self.cpg
+        h = n * dt  # time to the next update [s]
         R = pin.Quaternion(q[3:7]).toRotationMatrix()
         u = float(v[0])  # surge speed in the head frame [m/s]
         psi = math.atan2(R[1, 0], R[0, 0])
         r = float((R @ v[3:6])[2])
-        # period means: first-order averages over one tail-beat period
-        alpha = s.dt_control * max(cpg.current.frequency, 1e-3)
+        # period means: first-order averages over one tail-beat period, at the guidance rate
+        alpha = min(1.0, h * max(cpg.current.frequency, 1e-3))
         self.u_bar += alpha * (u - self.u_bar)
         self.r_bar += alpha * (r - self.r_bar)
         self.heading += alpha * (np.array([math.cos(psi), math.sin(psi)]) - self.heading)
-        if self.p % self.every == 0:
-            psi_bar = math.atan2(self.heading[1], self.heading[0])
-            chi_d, pp = self.guidance.update(q[:2])
-            r_d = self.u_bar * self.path.curvature(pp.s)
-            e_psi = wrap(chi_d - psi_bar)
-            turn = (
-                s.heading_gain * e_psi
-                + s.heading_integral * self.psi_integral
-                - s.yaw_rate_gain * (self.r_bar - r_d)
-            )
-            if abs(turn) < s.bias_max or turn * e_psi < 0:
-                self.psi_integral += e_psi * s.guidance_period  # anti-windup
-            bias = -float(np.clip(turn, -s.bias_max, s.bias_max))  # + bias turns to -psi
-            lo, hi = s.frequency_range
-            err = s.speed * s.length - self.u_bar
-            f = self.f0 + s.speed_gain * err + s.speed_integral * self.integral
-            if lo < f < hi or (f <= lo and err > 0) or (f >= hi and err < 0):
-                self.integral += err * s.guidance_period  # anti-windup: no integration into a limit
-            f = float(np.clip(f, lo, hi))
-            cpg.command(GaitCommand(f, self.amplitude, bias))
-            row = (t, pp.e, chi_d, psi_bar, self.u_bar, f, self.amplitude, bias, pp.s)
-            for k, x in zip(self.log, row, strict=True):
-                self.log[k].append(x)
-        self.p += 1
-        return tail_reference(cpg, q, v, s.dt_control)
+        psi_bar = math.atan2(self.heading[1], self.heading[0])
+        chi_d, pp = self.guidance.update(q[:2])
+        r_d = self.u_bar * self.path.curvature(pp.s)
+        e_psi = wrap(chi_d - psi_bar)
+        turn = (
+            s.heading_gain * e_psi
+            + s.heading_integral * self.psi_integral
+            - s.yaw_rate_gain * (self.r_bar - r_d)
+        )
+        if abs(turn) < s.bias_max or turn * e_psi < 0:
+            self.psi_integral += e_psi * h  # anti-windup
+        bias = -float(np.clip(turn, -s.bias_max, s.bias_max))  # + bias turns to -psi
+        lo, hi = s.frequency_range
+        err = s.speed * s.length - self.u_bar
+        f = self.f0 + s.speed_gain * err + s.speed_integral * self.integral
+        if lo < f < hi or (f <= lo and err > 0) or (f >= hi and err < 0):
+            self.integral += err * h  # anti-windup: no integration into a limit
+        f = float(np.clip(f, lo, hi))
+        cpg.command(GaitCommand(f, self.amplitude, bias))
+        row = (t, pp.e, chi_d, psi_bar, self.u_bar, f, self.amplitude, bias, pp.s)
+        for k, x in zip(self.log, row, strict=True):
+            self.log[k].append(x)
+        return tail_segment(cpg, q, v, n, dt)
 
 
 @dataclass
@@ -290,40 +296,56 @@ class SwimSetup:
     q0: np.ndarray
     v0: np.ndarray
 
-    def controller(self, name: str | None = None) -> Any:
-        s, m = self.scenario, self.robot.model
-        name = name or s.controller
-        w = s.joint_bandwidth
-        if name == "tde":
-            kp = np.r_[np.zeros(6), np.full(2, w * w)]
-            kd = np.r_[np.zeros(6), np.full(2, 2.0 * w)]
-            return TDEController(
-                m, kp=kp, kd=kd, dt=s.dt_control, inertia=self.nominal, actuated=TAIL
-            )
-        if name != "pd":
-            raise InvalidParameterError("controller", name, f"one of {SWIM_CONTROLLERS}")
-        # the same nominal bandwidth on the nominal effective joint inertia at rest
-        probe = TDEController(
-            m, kp=1.0, kd=1.0, dt=s.dt_control, inertia=self.nominal, actuated=TAIL
-        )
-        Meff = probe.effective_inertia(self.nominal.mass_matrix(self.q0))
-        d = np.diag(Meff)
-        return PDController(m, kp=np.r_[np.zeros(6), w * w * d], kd=np.r_[np.zeros(6), 2.0 * w * d])
+    #: the coordinates the joint-level laws control: the two tail joints
+    actuated = TAIL
 
-    def simulator(
-        self, name: str | None = None, *, controller: Any = None, **options: Any
-    ) -> Simulator:
-        """The swim loop under the joint law ``name`` (or a given ``controller``)."""
+    @property
+    def nominal_inertia(self) -> Plant:
+        """TDE's M̄ source: the nominal plant (its Schur complement at the tail joints)."""
+        return self.nominal
+
+    def gains(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """Default ``(kp, kd)`` of a built-in joint law at the ``joint_bandwidth`` ω.
+
+        ``"tde"``: ω², 2ω [1/s², 1/s] on the tail joints; ``"pd"``: the same bandwidth on the
+        nominal effective joint inertia at rest [N·m/rad, N·m·s/rad]; zero on the head.
+        """
+        w = self.scenario.joint_bandwidth
+        if name == "tde":
+            return np.r_[np.zeros(6), np.full(2, w * w)], np.r_[np.zeros(6), np.full(2, 2.0 * w)]
+        if name == "pd":
+            probe = TDEController(
+                self.robot.model,
+                kp=1.0,
+                kd=1.0,
+                dt=self.scenario.dt_control,
+                inertia=self.nominal,
+                actuated=TAIL,
+            )
+            d = np.diag(probe.effective_inertia(self.nominal.mass_matrix(self.q0)))
+            return np.r_[np.zeros(6), w * w * d], np.r_[np.zeros(6), 2.0 * w * d]
+        raise InvalidParameterError(
+            "controller", name, "a joint-level law for free swimming (the head is unactuated)"
+        )
+
+    def controller(self, name: str | None = None, **params: Any) -> Controller:
+        """The registered law ``name`` (default: the scenario's) at the tail joints."""
+        return controllers.build(name or self.scenario.controller, self, **params)
+
+    def simulator(self, controller: str | Controller | None = None, **options: Any) -> Simulator:
+        """The swim loop under ``controller`` (a registered name, an instance, or None: the
+        scenario's), with guidance every ``guidance_period``."""
         s = self.scenario
+        ctrl = controller if isinstance(controller, Controller) else self.controller(controller)
+        options.setdefault("log_lemma1", False)
+        options.setdefault("guidance_period", s.guidance_period)
         return Simulator(
             self.plant,
-            controller if controller is not None else self.controller(name),
+            ctrl,
             self.reference,
             dt_control=s.dt_control,
             dt_plant=s.dt_control / s.plant_substeps,
             actuator=self.actuator,
-            backend="python",
-            log_lemma1=False,
             **options,
         )
 

@@ -20,12 +20,18 @@ check:
 :math:`M_{aug} = M_{rb} + M_A` is the true plant's mass matrix with its added mass.  CTC-PD
 uses the same family: its mass matrix is :math:`\bar M` and its bias that of the family's
 nominal plant (for ``constant`` and ``diagonal``: the bias of ``uniform:s``).
+
+The families are a registry (``bf.nominals.names()``, ``get``, ``register``); a third-party
+package adds one through an entry point in the group ``biofish_pin.nominals`` naming a factory
+``make(family, root, length, params, true_plant, q0) -> NominalModel`` (the arguments of
+:meth:`NominalFamily.build`; ``family.scale`` is the factor after ``name:``).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -34,9 +40,8 @@ from .hydro import default_water
 from .hydro.params import HydroParams
 from .model import load
 from .plant import Plant
+from .registry import Entry, Param, Registry
 
-#: The family names, in the order of the module table.
-FAMILIES = ("uniform", "split", "constant", "diagonal", "rigid_only")
 #: The factors of ``split`` (each defaults to 1).
 SPLIT_PARTS = ("rigid", "added_mass", "damping", "restoring")
 
@@ -70,12 +75,17 @@ def _factor(name: str, value: object) -> float:
     return x
 
 
+def _text(x: float) -> str:
+    r = repr(float(x))
+    return r[:-2] if r.endswith(".0") else r
+
+
 @dataclass(frozen=True)
 class NominalFamily:
     """One nominal model of a family (see the module table); build with :meth:`build`.
 
     Attributes:
-        kind: one of :data:`FAMILIES`.
+        kind: a registered family (``bf.nominals.names()``).
         scale: the factor ``s`` (``uniform``, ``constant``, ``diagonal``, ``rigid_only``).
         parts: the ``split`` factors, a dict over :data:`SPLIT_PARTS`.
     """
@@ -85,15 +95,16 @@ class NominalFamily:
     parts: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.kind not in FAMILIES:
-            raise InvalidParameterError("nominal", self.kind, f"a family in {FAMILIES}")
-        if self.kind == "split":
-            unknown = sorted(set(self.parts) - set(SPLIT_PARTS))
+        entry = registry.get(self.kind)
+        object.__setattr__(self, "kind", entry.name)
+        names = entry.options.get("parts")
+        if names:
+            unknown = sorted(set(self.parts) - set(names))
             if unknown:
                 raise InvalidParameterError(
-                    "nominal", f"split:{unknown[0]}=…", f"split factors among {SPLIT_PARTS}"
+                    "nominal", f"{self.kind}:{unknown[0]}=…", f"{self.kind} factors among {names}"
                 )
-            full = {k: _factor(f"nominal split {k}", self.parts.get(k, 1.0)) for k in SPLIT_PARTS}
+            full = {k: _factor(f"nominal {self.kind} {k}", self.parts.get(k, 1.0)) for k in names}
             object.__setattr__(self, "parts", full)
             object.__setattr__(self, "scale", math.nan)
         else:
@@ -102,9 +113,11 @@ class NominalFamily:
             object.__setattr__(self, "scale", _factor(f"nominal {self.kind} scale", self.scale))
 
     def __str__(self) -> str:
-        if self.kind == "split":
-            return "split:" + ",".join(f"{k}={self.parts[k]:g}" for k in SPLIT_PARTS)
-        return f"{self.kind}:{self.scale:g}"
+        # the shortest text that reads back as the same float: two factors that differ in
+        # the 7th digit are two families (and two sweep digests)
+        if self.parts:
+            return f"{self.kind}:" + ",".join(f"{k}={_text(self.parts[k])}" for k in self.parts)
+        return f"{self.kind}:{_text(self.scale)}"
 
     def __hash__(self) -> int:
         return hash(str(self))
@@ -129,25 +142,102 @@ class NominalFamily:
             true_plant: the true plant (for ``constant``/``diagonal``: M_aug(q0)).
             q0: the initial configuration [m, rad] (``constant``/``diagonal``).
         """
-        if self.kind == "split":
-            p = self.parts
-            water = default_water(
-                params.scaled_parts(
-                    added_mass=p["added_mass"], damping=p["damping"], restoring=p["restoring"]
-                )
+        model = registry.get(self.kind).factory(self, root, length, params, true_plant, q0)
+        if not isinstance(model, NominalModel):
+            raise InvalidParameterError(
+                "nominal",
+                str(self),
+                f"a family whose factory returns a NominalModel, not {model!r}",
             )
-            plant = Plant(load(root, p["rigid"], length=length), water)
-            return NominalModel(plant, plant)
-        s = self.scale
-        if self.kind == "rigid_only":
-            plant = Plant(load(root, s, length=length))
-            return NominalModel(plant, plant)
-        plant = Plant(load(root, s, length=length), default_water(params.scaled(s)))
-        if self.kind == "uniform":
-            return NominalModel(plant, plant)
+        return model
+
+
+def _split(
+    f: NominalFamily, root: str, length: float, params: HydroParams, true_plant: Plant, q0: Any
+) -> NominalModel:
+    p = f.parts
+    water = default_water(
+        params.scaled_parts(
+            added_mass=p["added_mass"], damping=p["damping"], restoring=p["restoring"]
+        )
+    )
+    plant = Plant(load(root, p["rigid"], length=length), water)
+    return NominalModel(plant, plant)
+
+
+def _rigid_only(
+    f: NominalFamily, root: str, length: float, params: HydroParams, true_plant: Plant, q0: Any
+) -> NominalModel:
+    plant = Plant(load(root, f.scale, length=length))
+    return NominalModel(plant, plant)
+
+
+def _uniform(
+    f: NominalFamily, root: str, length: float, params: HydroParams, true_plant: Plant, q0: Any
+) -> NominalModel:
+    plant = Plant(load(root, f.scale, length=length), default_water(params.scaled(f.scale)))
+    return NominalModel(plant, plant)
+
+
+def _constant_of(diagonal: bool) -> Any:
+    def make(
+        f: NominalFamily, root: str, length: float, params: HydroParams, true_plant: Plant, q0: Any
+    ) -> NominalModel:
+        plant = _uniform(f, root, length, params, true_plant, q0).plant
         M0 = true_plant.create_data().mass_matrix(np.asarray(q0, dtype=float))
-        Mbar = s * (M0 if self.kind == "constant" else np.diag(np.diag(M0)))
+        Mbar = f.scale * (np.diag(np.diag(M0)) if diagonal else M0)
         return NominalModel(plant, np.array(Mbar, dtype=float))
+
+    return make
+
+
+#: The registry of nominal families (entry-point group ``biofish_pin.nominals``).
+registry = Registry(
+    "nominal family", "biofish_pin.nominals", adapt=lambda n, obj, o: Entry(n, obj, origin=o)
+)
+_SCALE = (Param("scale", 0.8, "", "the factor s (> 0)", low=0.0, strict=True),)
+registry.register(
+    name="uniform",
+    factory=_uniform,
+    doc="every mass, inertia and coefficient x s (the paper: uniform:0.8)",
+    params=_SCALE,
+)
+registry.register(
+    name="split",
+    factory=_split,
+    doc="separate factors on the rigid body, added mass, damping and buoyancy",
+    params=tuple(
+        Param(k, 1.0, "", f"factor on the {k.replace('_', ' ')}", low=0.0, strict=True)
+        for k in SPLIT_PARTS
+    ),
+    options={"parts": SPLIT_PARTS},
+)
+registry.register(
+    name="constant",
+    factory=_constant_of(False),
+    doc="Mbar = s M_aug(q0), a constant matrix",
+    params=_SCALE,
+)
+registry.register(
+    name="diagonal", factory=_constant_of(True), doc="Mbar = s diag(M_aug(q0))", params=_SCALE
+)
+registry.register(
+    name="rigid_only",
+    factory=_rigid_only,
+    doc="the nominal knows no water: Mbar = s M_rb(q)",
+    params=_SCALE,
+)
+
+names = registry.names
+get = registry.get
+register = registry.register
+unregister = registry.unregister
+
+
+def __getattr__(name: str) -> Any:
+    if name == "FAMILIES":  # the family names, built-ins and plug-ins (the registry's)
+        return registry.names()
+    raise AttributeError(name)
 
 
 def parse_nominal(text: str | NominalFamily) -> NominalFamily:
@@ -162,22 +252,23 @@ def parse_nominal(text: str | NominalFamily) -> NominalFamily:
     if not isinstance(text, str):
         raise InvalidParameterError("nominal", text, "a family string such as 'uniform:0.8'")
     kind, sep, rest = text.strip().partition(":")
-    if kind not in FAMILIES:
+    if kind not in registry:
         raise InvalidParameterError(
-            "nominal", text, f"'<family>:<factor>' with family in {FAMILIES}"
+            "nominal", text, f"'<family>:<factor>' with family in {registry.names()}"
         )
     if not sep or not rest.strip():
         raise InvalidParameterError("nominal", text, f"a factor after '{kind}:'")
-    if kind != "split":
+    part_names = registry.get(kind).options.get("parts")
+    if not part_names:
         return NominalFamily(kind, _factor(f"nominal {kind} scale", rest.strip()))
     parts: dict[str, float] = {}
     for item in rest.split(","):
         key, eq, value = item.strip().partition("=")
         if not eq:
-            raise InvalidParameterError("nominal", text, "split factors as 'name=value'")
+            raise InvalidParameterError("nominal", text, f"{kind} factors as 'name=value'")
         if key in parts:
-            raise InvalidParameterError("nominal", text, f"each split factor once ({key!r} twice)")
-        if key not in SPLIT_PARTS:
-            raise InvalidParameterError("nominal", text, f"split factors among {SPLIT_PARTS}")
-        parts[key] = _factor(f"nominal split {key}", value)
-    return NominalFamily("split", parts=parts)
+            raise InvalidParameterError("nominal", text, f"each {kind} factor once ({key!r} twice)")
+        if key not in part_names:
+            raise InvalidParameterError("nominal", text, f"{kind} factors among {part_names}")
+        parts[key] = _factor(f"nominal {kind} {key}", value)
+    return NominalFamily(kind, parts=parts)

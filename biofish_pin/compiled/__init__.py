@@ -1,0 +1,61 @@
+r"""The compiled backend: the closed loop in C++ over Pinocchio's C++ (``cpp/``), with a batch axis.
+
+The Python plug-ins, controllers and the reference loop (:mod:`biofish_pin.loop_python`)
+stay the readable reference; this package turns a :class:`~biofish_pin.loop.LoopConfig`
+into numbers for the extension module ``biofish_pin._core`` and its results back into a
+:class:`~biofish_pin.result.SimulationResult`:
+
+* :mod:`~biofish_pin.compiled.translate`: plants, force models, currents, actuators and
+  controllers as numbers (through the registries' translators);
+* :mod:`~biofish_pin.compiled.runs`: single runs: the whole loop in C++; guidance every
+  ``guidance_period`` over compiled segments; a controller with no compiled form (a user's
+  own) in Python over the compiled plant, actuator, sub-steps, log and divergence guard;
+* :mod:`~biofish_pin.compiled.batch`: :func:`simulate_batch`, B loops of one true plant that
+  differ in initial state, controller, disturbance scale and current, over a thread pool;
+* :mod:`~biofish_pin.compiled.session`: :class:`Session`, :func:`advance_batch`, loops
+  advanced segment by segment (the Gymnasium vector environment).
+
+What has a compiled form: every force model and controller whose registry entry has a
+translator (:mod:`biofish_pin.force_models`, :mod:`biofish_pin.controllers`: the built-ins),
+uniform and sinusoidal currents, both roots, both integrators, plant sub-steps and the
+:class:`~biofish_pin.actuator.Actuator`.  A plant part without one (a user's own force model,
+a subclass of a built-in) runs on the Python backend, and asking for ``backend="compiled"``
+with it raises :class:`~biofish_pin.exceptions.BackendError` naming it.
+"""
+
+from __future__ import annotations
+
+from ._ext import BACKENDS, available, check_backend
+from .batch import BatchMember, BatchResult, simulate_batch
+from .runs import check_supported, run, unsupported
+from .session import Session, advance_batch
+from .translate import (
+    BROKEN_CONTROL_TERMS,
+    BROKEN_TERMS,
+    actuator_spec,
+    compiled_plant,
+    controller_spec,
+    has_compiled_controller,
+    plant_spec,
+)
+
+__all__ = [
+    "BACKENDS",
+    "BROKEN_CONTROL_TERMS",
+    "BROKEN_TERMS",
+    "BatchMember",
+    "BatchResult",
+    "Session",
+    "actuator_spec",
+    "advance_batch",
+    "available",
+    "check_backend",
+    "check_supported",
+    "compiled_plant",
+    "controller_spec",
+    "has_compiled_controller",
+    "plant_spec",
+    "run",
+    "simulate_batch",
+    "unsupported",
+]

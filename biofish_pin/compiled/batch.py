@@ -1,0 +1,167 @@
+"""Batches: B closed loops of one true plant over a thread pool, with the GIL released."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._validation import as_vector, check_finite, check_positive
+from ..exceptions import InvalidParameterError, SimulationDiverged
+from ..loop import LoopConfig
+from ..result import SimulationResult
+from ._ext import require
+from .runs import finish, layout, member, references
+from .translate import compiled_plant, controller_spec, current_spec
+
+
+@dataclass
+class BatchMember:
+    """One closed loop of a batch: what differs from the batch's shared simulator.
+
+    Attributes:
+        q0, v0: initial state.
+        controller: the member's controller (default: the simulator's).
+        current: uniform current of the true plant [m/s] (default: the plant's).
+        disturbance_scale: factor on the paper disturbance's coefficients (default 1).
+    """
+
+    q0: np.ndarray
+    v0: np.ndarray
+    controller: Any = None
+    current: Any = None
+    disturbance_scale: float = 1.0
+
+
+@dataclass
+class BatchResult:
+    """Results of :func:`simulate_batch`, batch axis first.
+
+    Attributes:
+        results: one :class:`~biofish_pin.result.SimulationResult` per member (the
+            samples up to divergence for a diverged member).
+        status: ``"finished"`` or ``"diverged"`` per member.
+        divergence_time: time of divergence [s] (NaN when finished).
+        reason: what was detected (empty when finished).
+    """
+
+    results: list
+    status: list[str]
+    divergence_time: np.ndarray
+    reason: list[str]
+
+    def stacked(self, name: str) -> np.ndarray:
+        """One array ``(B, N, ...)`` of a logged quantity (NaN-padded for diverged members)."""
+        n = max(len(r.t) for r in self.results)
+        first = getattr(self.results[0], name)
+        out = np.full((len(self.results), n, *first.shape[1:]), np.nan)
+        for i, r in enumerate(self.results):
+            arr = getattr(r, name)
+            out[i, : len(arr)] = arr
+        return out
+
+
+def _config(sim: Any) -> LoopConfig:
+    return sim if isinstance(sim, LoopConfig) else sim.config
+
+
+def simulate_batch(
+    sim: Any,
+    members: list[BatchMember],
+    duration: float,
+    *,
+    t0: float = 0.0,
+    threads: int = 2,
+    reduce: Callable[[SimulationResult], Any] | None = None,
+    chunk: int = 64,
+) -> BatchResult:
+    """Run B closed loops of ``sim``'s plant and reference over ``threads`` worker threads.
+
+    Each member may change the initial state, the controller (its nominal model, gains,
+    delay, noise seed), the current and the disturbance scale.  One diverging member
+    never stops the others: its status says so, with its partial result.
+
+    Args:
+        sim: a :class:`~biofish_pin.simulation.Simulator` (or its ``config``).
+        reduce: keep ``reduce(result)`` instead of each member's full result (e.g.
+            ``biofish_pin.metrics.summarize``); members then run ``chunk`` at a time and
+            each chunk's logs are dropped once reduced, so a batch of any size needs the
+            memory of one chunk.  ``sim.log_every`` decimates the logs as well.
+
+    Raises:
+        BackendError: a part of the run has no compiled form (every member's controller
+            needs a compiled translator here).
+        InvalidParameterError: bad members or thread count (checked before running).
+    """
+    config = _config(sim)
+    if reduce is not None:
+        if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
+            raise InvalidParameterError("chunk", chunk, "an integer >= 1")
+        kept: list = []
+        status: list[str] = []
+        reasons: list[str] = []
+        chunks: list[np.ndarray] = []
+        for i in range(0, len(members), chunk):
+            part = simulate_batch(config, members[i : i + chunk], duration, t0=t0, threads=threads)
+            kept += [reduce(r) for r in part.results]  # the chunk's logs are dropped here
+            status += part.status
+            reasons += part.reason
+            chunks.append(part.divergence_time)
+        return BatchResult(kept, status, np.concatenate(chunks), reasons)
+    core = require()
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise InvalidParameterError("threads", threads, "an integer >= 1")
+    if not members:
+        raise InvalidParameterError("members", members, "at least one BatchMember")
+    duration = check_positive("duration", duration)
+    t0 = check_finite("t0", t0)
+    cp = compiled_plant(config.plant)
+    model = config.plant.model
+    specs, layouts = [], []
+    n = config.steps(duration)
+    refs = references(config, n, t0)  # shared by every member
+    logged = tuple(r[:: config.log_every] for r in refs)
+    for i, m in enumerate(members):
+        if not isinstance(m, BatchMember):
+            raise InvalidParameterError(f"members[{i}]", type(m).__name__, "a BatchMember")
+        lay = layout(config, duration, t0, cp.nq, cp.nv)
+        lay.refs = logged
+        ctrl = config.controller if m.controller is None else m.controller
+        if ctrl.nq != model.nq or ctrl.nv != model.nv:
+            raise InvalidParameterError(f"members[{i}].controller", ctrl, "the plant's sizes")
+        spec = member(
+            config, n, as_vector("q0", m.q0, model.nq), as_vector("v0", m.v0, model.nv), t0
+        )
+        spec["controller"] = controller_spec(ctrl, n)
+        spec["run"].update(q_ref=refs[0], v_ref=refs[1], a_ref=refs[2])
+        spec["out"] = lay.out
+        if m.current is not None or m.disturbance_scale != 1.0:
+            cur = (
+                current_spec(config.plant.fluid.current)
+                if m.current is None
+                else {
+                    "current_mean": as_vector("current", m.current, 3),
+                    "current_amp": np.zeros(3),
+                    "current_omega": 0.0,
+                }
+            )
+            spec["water"] = dict(
+                cur, disturbance_scale=check_finite("disturbance_scale", m.disturbance_scale)
+            )
+        specs.append(spec)
+        layouts.append(lay)
+    statuses = core.simulate_batch(cp, specs, threads)
+    results, status, times, reasons = [], [], np.full(len(members), np.nan), []
+    for i, (lay, st) in enumerate(zip(layouts, statuses, strict=True)):
+        try:
+            results.append(finish(config, lay, st, "compiled"))
+            status.append("finished")
+            reasons.append("")
+        except SimulationDiverged as err:
+            results.append(err.result)
+            status.append("diverged")
+            times[i] = err.time
+            reasons.append(err.reason)
+    return BatchResult(results, status, times, reasons)

@@ -1,0 +1,307 @@
+"""Single runs of a :class:`~biofish_pin.loop.LoopConfig` on the compiled core.
+
+Three ways, chosen by what has a compiled form:
+
+* the whole loop in C++ (a controller with a compiled translator, a precomputed reference);
+* guidance (a :class:`~biofish_pin.reference.StatefulReference`) called in Python every
+  ``guidance_every`` control steps, the loop between two calls in C++ (a compiled session
+  advanced segment by segment, its controller memory and state kept);
+* the controller in Python (no compiled translator: a researcher's own law) over the
+  compiled plant: ``_core.Stepper`` keeps the actuator, the plant sub-steps, the log and the
+  divergence guard in C++, and the law is called once per control period.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ..exceptions import BackendError, SimulationDiverged
+from ..loop import LoopConfig
+from ..reference import ReferenceSample, StatefulReference
+from ..result import SimulationResult
+from ._ext import require
+from .translate import (
+    INTEGRATORS,
+    actuator_spec,
+    compiled_plant,
+    controller_spec,
+    has_compiled_controller,
+    plant_spec,
+)
+
+_REASONS = {1: "non-finite tau", 3: "non-finite state"}
+
+
+def check_supported(config: LoopConfig) -> None:
+    """Raise :class:`BackendError` naming the first part of ``config`` without a compiled
+    form.  A controller is never such a part: without a compiled form of its own (a user's
+    law, a subclass, a callable M̄) it runs in Python over the compiled plant."""
+    require()
+    plant_spec(config.plant)
+    actuator_spec(config.actuator)
+
+
+def unsupported(config: LoopConfig) -> str | None:
+    """Why ``config`` cannot run on the compiled core (None when it can)."""
+    try:
+        check_supported(config)
+    except BackendError as err:
+        return str(err)
+    return None
+
+
+@dataclass
+class Layout:
+    """The preallocated log of a run: ``rows`` rows of ``n`` control steps."""
+
+    n: int
+    rows: int
+    times: np.ndarray
+    out: dict[str, np.ndarray] = field(default_factory=dict)
+    refs: tuple[np.ndarray, ...] | None = None  # the reference at the logged rows
+
+
+def layout(config: LoopConfig, duration: float, t0: float, nq: int, nv: int) -> Layout:
+    """Empty log arrays of a ``duration`` [s] run (the core writes into them)."""
+    n = config.steps(duration)
+    rows = config.rows(n)
+    out = {
+        "q": np.zeros((rows, nq)),
+        "v": np.zeros((rows, nv)),
+        "a": np.zeros((rows, nv)),
+        "tau": np.zeros((rows, nv)),
+        "tau_cmd": np.zeros((rows, nv)),
+        "lemma1": np.full(rows, np.nan),
+    }
+    times = t0 + config.dt_control * config.log_every * np.arange(rows)
+    return Layout(n, rows, times, out)
+
+
+def references(config: LoopConfig, n: int, t0: float) -> tuple[np.ndarray, ...]:
+    """The precomputed reference at every control step (the core reads it)."""
+    qr, vr, ar = config.reference.sample_many(t0 + config.dt_control * np.arange(n))
+    return tuple(np.ascontiguousarray(x, dtype=float) for x in (qr, vr, ar))
+
+
+def run_dict(config: LoopConfig, n: int, t0: float) -> dict:
+    """The core's ``RunSpec`` of a run of ``n`` control steps from ``t0`` [s]."""
+    return {
+        "integrator": INTEGRATORS[config.integrator],
+        "substeps": config.substeps,
+        "dt_control": config.dt_control,
+        "n_steps": n,
+        "log_every": config.log_every,
+        "lemma_every": config.lemma1_every,
+        "divergence_bound": config.divergence_bound,
+        "t0": t0,
+    }
+
+
+def result(config: LoopConfig, lay: Layout, k: int, backend: str) -> SimulationResult:
+    """The first ``k`` logged rows as a :class:`SimulationResult`."""
+    model = config.plant.model
+    o = lay.out
+    assert lay.refs is not None  # set by every run before it ends
+    QR, VR, AR = (r[:k] for r in lay.refs)
+    Q, V = o["q"][:k], o["v"][:k]
+    if model.nq == model.nv:
+        E = Q - QR
+    else:
+        E = np.array([pin.difference(model, QR[i], Q[i]) for i in range(k)]).reshape(k, model.nv)
+    A = o["a"][:k].copy()
+    if config.log_every == 1 and k:  # as the Python loop: no step follows the last sample
+        A[k - 1] = 0.0
+    return SimulationResult(
+        lay.times[:k],
+        Q,
+        V,
+        A,
+        o["tau"][:k],
+        o["tau_cmd"][:k],
+        QR,
+        VR,
+        AR,
+        E,
+        V - VR,
+        o["lemma1"][:k],
+        dict(config.info(backend), steps=k),
+        model,
+    )
+
+
+def finish(config: LoopConfig, lay: Layout, status: tuple, backend: str) -> SimulationResult:
+    """The result of a run from the core's status; :class:`SimulationDiverged` if it diverged."""
+    rows, code, step, time, _ = status
+    res = result(config, lay, rows, backend)
+    if code != 0:
+        bound = config.divergence_bound
+        reason = _REASONS.get(code, f"‖q‖ or ‖v‖ above divergence_bound={bound:g}")
+        raise SimulationDiverged(time, step, reason, res)
+    return res
+
+
+def member(config: LoopConfig, n: int, q0: np.ndarray, v0: np.ndarray, t0: float) -> dict:
+    """The core's member dict of one run with a compiled controller."""
+    return {
+        "controller": controller_spec(config.controller, n),
+        "actuator": actuator_spec(config.actuator),
+        "run": run_dict(config, n, t0),
+        "q0": q0,
+        "v0": v0,
+        "water": None,
+    }
+
+
+def run(
+    config: LoopConfig,
+    q0: np.ndarray,
+    v0: np.ndarray,
+    duration: float,
+    t0: float,
+    progress: bool | None = None,
+    *,
+    core_plant: Any = None,
+) -> SimulationResult:
+    """Run ``config`` on the compiled core (inputs already checked by the simulator).
+
+    Args:
+        core_plant: a compiled plant to run instead of the config's twin (tests: a
+            :func:`~biofish_pin.compiled.compiled_plant` with a ``broken_term``).
+    """
+    core = require()
+    cp = compiled_plant(config.plant) if core_plant is None else core_plant
+    lay = layout(config, duration, t0, cp.nq, cp.nv)
+    if not has_compiled_controller(config.controller):
+        return _run_python_law(config, cp, lay, q0, v0, t0)
+    if config.guided:
+        return _run_guided(config, cp, lay, q0, v0, t0)
+    refs = references(config, lay.n, t0)
+    lay.refs = tuple(r[:: config.log_every] for r in refs)
+    spec = member(config, lay.n, q0, v0, t0)
+    spec["run"].update(q_ref=refs[0], v_ref=refs[1], a_ref=refs[2])
+    spec["out"] = lay.out
+    status = core.simulate_batch(cp, [spec], 1)[0]
+    return finish(config, lay, status, "compiled")
+
+
+def _guide(
+    config: LoopConfig, n: int, t0: float, nq: int, nv: int
+) -> tuple[Any, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The guidance (reset) and the logged-reference arrays it fills."""
+    guide = config.reference
+    assert isinstance(guide, StatefulReference)
+    guide.reset()
+    rows = config.rows(n)
+    return guide, (np.zeros((rows, nq)), np.zeros((rows, nv)), np.zeros((rows, nv)))
+
+
+def _keep_logged(
+    logged: tuple[np.ndarray, ...], seg: tuple[np.ndarray, ...], p0: int, every: int
+) -> None:
+    """Copy the reference rows of the logged steps of a segment starting at step ``p0``."""
+    k = len(seg[0])
+    first = -(-p0 // every) * every  # the first logged step >= p0
+    idx = np.arange(first, p0 + k, every)
+    for dst, src in zip(logged, seg, strict=True):
+        dst[idx // every] = src[idx - p0]
+
+
+def _run_guided(
+    config: LoopConfig, cp: Any, lay: Layout, q0: np.ndarray, v0: np.ndarray, t0: float
+) -> SimulationResult:
+    """Guidance in Python every ``guidance_every`` steps; the loop between calls in C++."""
+    core = require()
+    n, every, g = lay.n, config.log_every, config.guidance_every
+    guide, lay.refs = _guide(config, n, t0, cp.nq, cp.nv)
+    session = core.Session(cp, member(config, n, q0, v0, t0))
+    q, v = np.asarray(q0, dtype=float), np.asarray(v0, dtype=float)
+    row = 0
+    status: tuple = (0, 0, 0, 0.0, "")
+    for p0 in range(0, n, g):
+        k = min(g, n - p0)
+        t = t0 + p0 * config.dt_control
+        seg = tuple(
+            np.ascontiguousarray(x, dtype=float)
+            for x in guide.segment(t, q, v, k, config.dt_control)
+        )
+        _keep_logged(lay.refs, seg, p0, every)
+        out = {name: arr[row:] for name, arr in lay.out.items()}
+        segment = {"q_ref": seg[0], "v_ref": seg[1], "a_ref": seg[2], "t0": t, "p0": p0}
+        segment.update(last=p0 + k == n, out=out)
+        rows, code, step, time, reason = core.advance_batch([session], [segment], 1)[0]
+        row += rows
+        status = (row, code, step, time, reason)
+        if code != 0:
+            break
+        q, v = (np.array(x) for x in session.state())
+    return finish(config, lay, status, "compiled")
+
+
+def _run_python_law(
+    config: LoopConfig, cp: Any, lay: Layout, q0: np.ndarray, v0: np.ndarray, t0: float
+) -> SimulationResult:
+    """The controller in Python, once per control period; the rest of the loop in C++."""
+    core = require()
+    ctrl, dtc, n, every = config.controller, config.dt_control, lay.n, config.log_every
+    spec = {
+        "actuator": actuator_spec(config.actuator),
+        "run": run_dict(config, n, t0),
+        "q0": q0,
+        "v0": v0,
+        "out": lay.out,
+    }
+    stepper = core.Stepper(cp, spec)
+    ctrl.reset()
+    config.actuator.reset()
+    guided = config.guided
+    g = config.guidance_every
+    if guided:
+        guide, lay.refs = _guide(config, n, t0, cp.nq, cp.nv)
+        QR = VR = AR = None
+    else:
+        QR, VR, AR = references(config, n, t0)
+        lay.refs = (QR[::every], VR[::every], AR[::every])
+    lemma = config.lemma1_every > 0
+    ideal = stepper.ideal
+    step, applied = stepper.step, ctrl.applied
+    q, v = np.array(q0, dtype=float), np.array(v0, dtype=float)
+    code = 0
+    seg: tuple[np.ndarray, ...] = ()
+    for p in range(n):
+        t = t0 + p * dtc
+        if guided:
+            if p % g == 0:
+                seg = guide.segment(t, q, v, min(g, n - p), dtc)
+                _keep_logged(lay.refs, seg, p, every)
+                p_seg = p
+            k = p - p_seg
+            ref = ReferenceSample(seg[0][k], seg[1][k], seg[2][k])
+        else:
+            ref = ReferenceSample(QR[p], VR[p], AR[p])  # type: ignore[index]
+        try:
+            tau = ctrl.step(q, v, ref, t)
+        except (np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError) as err:
+            res = result(config, lay, stepper.status()[0], "compiled")
+            raise SimulationDiverged(
+                t, p, f"numerical failure in the controller: {err}", res
+            ) from err
+        if not isinstance(tau, np.ndarray) or tau.shape != (cp.nv,):
+            shape = np.shape(tau)
+            stepper.step(np.full(cp.nv, np.nan))  # stops the run at this step
+            status = stepper.status()
+            res = result(config, lay, status[0], "compiled")
+            raise SimulationDiverged(
+                t, p, f"controller returned shape {shape}, expected ({cp.nv},)", res
+            )
+        mbar = ctrl.last_inertia if lemma else None
+        code = step(tau, mbar) if mbar is None else step(tau, np.ascontiguousarray(mbar))
+        if code != 0:
+            break
+        if not ideal:
+            applied(stepper.tau_mean)
+        q, v = stepper.q, stepper.v
+    return finish(config, lay, stepper.status(), "compiled+python-controller")

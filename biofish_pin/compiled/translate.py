@@ -1,0 +1,212 @@
+"""Plants, force models, currents, actuators and controllers as the compiled core's numbers.
+
+The force models and the controllers are translated by the translator of their registry
+entry (:mod:`biofish_pin.force_models`, :mod:`biofish_pin.controllers`), looked up by exact
+class: a part without one (a user's own, a subclass of a built-in) has no compiled form here
+and :class:`~biofish_pin.exceptions.BackendError` says so.
+"""
+
+from __future__ import annotations
+
+import weakref
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from .. import controllers, force_models
+from ..actuator import Actuator
+from ..control.base import Controller
+from ..exceptions import BackendError, InvalidParameterError
+from ..hydro import SinusoidalCurrent, UniformCurrent
+from ..plant import Plant
+from ._ext import require
+
+#: Joint types the core integrates, by Pinocchio's short name.
+JOINT_TYPES = {
+    "JointModelComposite": 0,
+    "JointModelFreeFlyer": 1,
+    "JointModelRX": 2,
+    "JointModelRY": 3,
+    "JointModelRZ": 4,
+}
+#: Plant integrators, by the simulator's name.
+INTEGRATORS = {"semi_implicit": 0, "rk4": 1}
+
+
+def _joints(model: pin.Model) -> list[dict]:
+    joints = []
+    for i in range(1, model.njoints):
+        name = model.joints[i].shortname()
+        if name not in JOINT_TYPES:
+            raise BackendError(model.names[i], f"joint type {name}")
+        if name == "JointModelComposite" and model.joints[i].nq != 6:
+            raise BackendError(model.names[i], "a composite joint other than the Euler root")
+        inertia = model.inertias[i]
+        joints.append(
+            {
+                "type": JOINT_TYPES[name],
+                "parent": int(model.parents[i]),
+                "placement": np.array(model.jointPlacements[i].homogeneous),
+                "mass": float(inertia.mass),
+                "lever": np.array(inertia.lever),
+                "inertia": np.array(inertia.inertia),
+            }
+        )
+    return joints
+
+
+def current_spec(current: Any) -> dict:
+    """The compiled core's numbers of a uniform or sinusoidal current [m/s, rad/s]."""
+    if type(current) is UniformCurrent:
+        return {
+            "current_mean": np.array(current.velocity(0.0)),
+            "current_amp": np.zeros(3),
+            "current_omega": 0.0,
+        }
+    if type(current) is SinusoidalCurrent:
+        return {
+            "current_mean": np.array(current.mean),
+            "current_amp": np.array(current.amplitude),
+            "current_omega": float(current.omega),
+        }
+    raise BackendError(current, "only UniformCurrent and SinusoidalCurrent are compiled")
+
+
+_FLAGS = ("restoring", "added_mass", "damping", "lighthill", "froude_krylov", "disturbance")
+
+
+def water_spec(plant: Plant) -> dict | None:
+    """The water of ``plant`` as the core's ``WaterSpec`` (None: a dry plant)."""
+    if plant.water is None:
+        return None
+    ctx = plant.fluid
+    n = ctx.n_links
+    w: dict[str, Any] = dict.fromkeys(_FLAGS, False)
+    w.update(fin_m=0.0, fin_mL=0.0, disturbance_state=0, k1=0.0, k2=0.0, k3=0.0, omega=0.0)
+    w["fin"] = {"parent": 0, "placement": np.eye(4)}
+    seen: set[type] = set()
+    for m in plant.water.models():
+        if not m.enabled:
+            continue
+        translate = force_models.translator_of(m)
+        if translate is None:  # a subclass may change the physics: it runs on Python
+            raise BackendError(m, f"{type(m).__name__} has no compiled translator")
+        if type(m) in seen:
+            raise BackendError(m, "the same force model twice")
+        seen.add(type(m))
+        translate(m, w, ctx)
+    volumes = w.pop("volumes", np.zeros(n))
+    MA = w.pop("MA", np.zeros((n, 6, 6)))
+    Dl, Dq = w.pop("Dl", np.zeros((n, 6))), w.pop("Dq", np.zeros((n, 6)))
+    w["density"] = float(w.get("density", 1000.0))
+    w["links"] = [
+        {
+            "frame": force_models.frame_spec(ctx.model, ctx.center_ids[k]),
+            "volume": float(volumes[k]),
+            "added_mass": MA[k],
+            "linear_damping": Dl[k],
+            "quadratic_damping": Dq[k],
+        }
+        for k in range(n)
+    ]
+    w.update(current_spec(ctx.current))
+    return w
+
+
+def plant_spec(plant: Plant) -> dict:
+    """The numbers that define ``plant`` for the compiled core."""
+    model = plant.model
+    return {
+        "joints": _joints(model),
+        "gravity": np.array(model.gravity.linear),
+        "water": water_spec(plant),
+    }
+
+
+_CACHE: weakref.WeakKeyDictionary[Plant, Any] = weakref.WeakKeyDictionary()
+
+#: Test hooks of the core: each number breaks one compiled term on purpose, so the tests can
+#: show that a broken fast term fails them (``compiled_plant(plant, broken_term=k)``).
+BROKEN_TERMS = {
+    1: "added-mass Coriolis sign",
+    2: "quadratic damping",
+    3: "Lighthill w ω×n term",
+    4: "buoyancy",
+    5: "Froude–Krylov frame",
+    6: "disturbance sign(x)",
+    7: "fin virtual mass",
+}
+#: Test hooks that break the controller side of the core (the plant is unchanged).
+BROKEN_CONTROL_TERMS = {
+    8: "fluid part of a TDE nominal M̄ taken from the plant's own pass",
+}
+
+
+def compiled_plant(plant: Plant, *, broken_term: int = 0) -> Any:
+    """The compiled twin of ``plant`` (built once per plant and cached).
+
+    Args:
+        broken_term: a key of :data:`BROKEN_TERMS` or :data:`BROKEN_CONTROL_TERMS`
+            (tests only; 0: the real plant).
+    """
+    core = require()
+    if not isinstance(plant, Plant):
+        raise InvalidParameterError("plant", type(plant).__name__, "a biofish_pin.Plant")
+    if broken_term:
+        known = [*BROKEN_TERMS, *BROKEN_CONTROL_TERMS]
+        if broken_term not in known:
+            raise InvalidParameterError("broken_term", broken_term, f"one of {known}")
+        spec = plant_spec(plant)
+        if spec["water"] is not None:
+            spec["water"]["broken_term"] = int(broken_term)
+        return core.Plant(spec)
+    cp = _CACHE.get(plant)
+    if cp is None:
+        cp = core.Plant(plant_spec(plant))
+        _CACHE[plant] = cp
+    return cp
+
+
+_CONTROLLER_DEFAULTS = {"delay_steps": 1, "estimator": 0, "alpha": 1.0, "dt": 1.0}
+
+
+def controller_spec(ctrl: Controller, n_steps: int) -> dict:
+    """The numbers that define a controller with a compiled translator for the core.
+
+    Raises:
+        BackendError: the controller's class has no compiled translator, or this instance
+            has no compiled form (e.g. a callable M̄).
+    """
+    translate = controllers.translator_of(ctrl)
+    if translate is None:
+        raise BackendError(ctrl, f"{type(ctrl).__name__} has no compiled translator")
+    spec = dict(_CONTROLLER_DEFAULTS, **translate(ctrl, n_steps))
+    if "unsupported" in spec:
+        raise BackendError(ctrl, spec["unsupported"])
+    spec["inertia_mode"] = 1 if spec.get("inertia") is not None else 0
+    nominal = spec.get("nominal")
+    if isinstance(nominal, Plant):
+        spec["nominal"] = compiled_plant(nominal)
+    return spec
+
+
+def has_compiled_controller(ctrl: Controller) -> bool:
+    """True when ``ctrl`` runs inside the core (else it runs in Python over the core)."""
+    try:
+        controller_spec(ctrl, 1)
+    except BackendError:
+        return False
+    return True
+
+
+def actuator_spec(act: Actuator) -> dict:
+    """The numbers that define an actuator for the compiled core."""
+    if type(act) is not Actuator:
+        raise BackendError(act, "a subclass of Actuator")
+    return {
+        "limits": np.array(act.limits, dtype=float),
+        "rate_limit": np.array(act.rate_limit, dtype=float),
+        "time_constant": float(act.time_constant or 0.0),
+        "passive": act.passive.astype(float),
+    }

@@ -1,0 +1,95 @@
+r"""The frozen configuration of a closed loop, shared by every backend.
+
+:class:`~biofish_pin.simulation.Simulator` checks its arguments once and freezes them into a
+:class:`LoopConfig`; a backend (:mod:`biofish_pin.loop_python`, the readable reference, and
+:mod:`biofish_pin.compiled`, the compiled core) is a module with two functions behind one
+seam:
+
+* ``unsupported(config) -> str | None``: why it cannot run this configuration (None: it can);
+* ``run(config, q0, v0, duration, t0, progress) -> SimulationResult``.
+
+The loop, whatever runs it: at control step :math:`p` (period ``dt_control``) the guidance
+(a :class:`~biofish_pin.reference.StatefulReference`) is updated every ``guidance_every``
+control steps, the controller sees :math:`(q_p, v_p)` and the reference and returns
+:math:`\tau_p`, which the actuator shapes and holds over ``substeps`` plant steps.  The
+Lemma-1 margin is an observer of the loop: it is logged every ``lemma1_every``-th logged
+step (0: never) for a controller that reports the inertia it used (``last_inertia``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .actuator import Actuator
+from .control.base import Controller
+from .plant import Plant
+from .reference import Reference, StatefulReference
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Everything that defines a closed loop (checked by the simulator).
+
+    Attributes:
+        plant: the true plant.
+        controller: the feedback law.
+        reference: the reference trajectory (a :class:`StatefulReference` is guidance).
+        actuator: what stands between command and plant.
+        dt_control: control period [s].
+        substeps: plant steps per control period.
+        integrator: ``"semi_implicit"`` or ``"rk4"``.
+        divergence_bound: stop when ‖q‖ or ‖v‖ exceeds it.
+        log_every: keep every ``log_every``-th control step.
+        lemma1_every: Lemma-1 margin every ``lemma1_every``-th control step (0: off).
+        guidance_every: control steps between two guidance updates (1: every step).
+    """
+
+    plant: Plant
+    controller: Controller
+    reference: Reference
+    actuator: Actuator
+    dt_control: float
+    substeps: int
+    integrator: str
+    divergence_bound: float
+    log_every: int = 1
+    lemma1_every: int = 0
+    guidance_every: int = 1
+
+    @property
+    def dt_plant(self) -> float:
+        """The plant step ``dt_control / substeps`` [s]."""
+        return self.dt_control / self.substeps
+
+    @property
+    def guided(self) -> bool:
+        """True when the reference is state-dependent guidance."""
+        return isinstance(self.reference, StatefulReference)
+
+    @property
+    def guidance_period(self) -> float:
+        """Time between two guidance updates [s]."""
+        return self.guidance_every * self.dt_control
+
+    def steps(self, duration: float) -> int:
+        """Control steps of a ``duration`` [s] run (the first sample at t0 included)."""
+        return int(math.floor(duration / self.dt_control + 1e-9)) + 1
+
+    def rows(self, n: int) -> int:
+        """Logged rows of a run of ``n`` control steps."""
+        return (n - 1) // self.log_every + 1
+
+    def info(self, backend: str) -> dict:
+        """The run settings a result carries in ``info``."""
+        return {
+            "integrator": self.integrator,
+            "dt_control": self.dt_control,
+            "dt_plant": self.dt_plant,
+            "plant_substeps": self.substeps,
+            "log_every": self.log_every,
+            "guidance_period": self.guidance_period if self.guided else None,
+            "actuator": self.actuator.describe(),
+            "controller": type(self.controller).__name__,
+            "backend": backend,
+        }

@@ -1,0 +1,213 @@
+"""The compiled core under what users bring: their own Python law over the compiled plant,
+guidance over compiled segments, and Pinocchio models other than the fish."""
+
+from __future__ import annotations
+
+import example_robot_data as erd
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import biofish_pin as bf
+from biofish_pin import compiled
+from biofish_pin.actuator import Actuator
+from biofish_pin.compiled import runs
+from biofish_pin.control import Controller, PDController
+from biofish_pin.exceptions import SimulationDiverged
+from biofish_pin.reference import SinusoidReference
+from biofish_pin.simulation import Simulator
+from biofish_pin.swim import SwimScenario, build_swim
+
+pytestmark = pytest.mark.skipif(not compiled.available(), reason="compiled core not built")
+
+
+class UserCTC(Controller):
+    """A user's law: computed torque on the nominal plant's M, with its bias, in NumPy."""
+
+    def __init__(self, model, nominal, kp=20.0, kv=30.0):
+        super().__init__(model)
+        self.nominal, self.kp, self.kv = nominal, kp, kv
+        self.calls = 0
+
+    def reset(self):
+        self.calls = 0
+
+    def step(self, q, v, ref, t):
+        self.calls += 1
+        e, de = self.errors(q, v, ref)
+        bias = self.nominal.bias(q, v, t)
+        M = self.nominal.data.M
+        self.last_inertia = M.copy()
+        return M @ (ref.a - self.kv * de - self.kp * e) + bias
+
+
+def _twins(sim_of, q0, v0, duration):
+    a = sim_of("auto").run(q0, v0, duration)
+    b = sim_of("python").run(q0, v0, duration)
+    return a, b
+
+
+def _assert_equal(a, b, tol=1e-10):
+    assert a.info["backend"].startswith("compiled") and b.info["backend"] == "python"
+    for name in ("q", "v", "a", "tau", "tau_cmd", "q_ref", "error"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.shape == y.shape, name
+        scale = max(1.0, np.abs(y).max())
+        assert np.abs(x - y).max() <= tol * scale, name
+    np.testing.assert_allclose(a.lemma1, b.lemma1, rtol=1e-9, atol=1e-12, equal_nan=True)
+
+
+@pytest.mark.parametrize("substeps,log_every", [(1, 1), (4, 3)])
+def test_a_python_law_over_the_compiled_plant_equals_the_python_backend(substeps, log_every):
+    """Saturating actuator, sub-steps, decimated log and Lemma 1 from the law's own M̄."""
+    setup = bf.build_scenario(bf.PaperScenario(duration=3.0, plant_substeps=substeps))
+    ctrl = UserCTC(setup.robot.model, setup.nominal)
+
+    def sim(backend):
+        return setup.simulator(ctrl, backend=backend, log_every=log_every, log_lemma1=True)
+
+    a, b = _twins(sim, setup.q0, setup.v0, 3.0)
+    assert a.info["backend"] == "compiled+python-controller"
+    assert ctrl.calls == 3001  # once per control period, never per plant step
+    _assert_equal(a, b)
+    assert np.isfinite(a.lemma1).all()
+
+
+def test_a_tde_subclass_runs_over_the_compiled_plant_not_silently_slow():
+    setup = bf.build_scenario(bf.PaperScenario(duration=3.0))
+
+    class MyTDE(bf.TDEController):
+        pass
+
+    ctrl = MyTDE(setup.robot.model, kp=18, kd=12, dt=1e-3, inertia=setup.nominal_inertia)
+    a, b = _twins(lambda be: setup.simulator(ctrl, backend=be), setup.q0, setup.v0, 2.0)
+    assert a.info["backend"] == "compiled+python-controller"
+    _assert_equal(a, b)
+
+
+def test_a_broken_compiled_plant_term_fails_the_python_law_twin():
+    setup = bf.build_scenario(bf.PaperScenario(duration=3.0))
+    ctrl = UserCTC(setup.robot.model, setup.nominal)
+    sim = setup.simulator(ctrl, log_lemma1=False)
+    good = sim.run(setup.q0, setup.v0, 1.0)
+    ref = setup.simulator(ctrl, backend="python", log_lemma1=False).run(setup.q0, setup.v0, 1.0)
+    np.testing.assert_allclose(good.q, ref.q, atol=1e-10)
+    broken = compiled.compiled_plant(setup.plant, broken_term=4)  # buoyancy
+    bad = runs.run(sim.config, setup.q0.copy(), setup.v0.copy(), 1.0, 0.0, core_plant=broken)
+    assert np.abs(bad.q - ref.q).max() > 1e-6
+
+
+def test_a_python_law_that_diverges_stops_with_the_partial_result():
+    setup = bf.build_scenario(bf.PaperScenario(duration=3.0))
+
+    class Blowup(Controller):
+        def step(self, q, v, ref, t):
+            return np.full(self.nv, 1e7 * t)
+
+    ctrl = Blowup(setup.robot.model)
+    for backend in ("auto", "python"):
+        with pytest.raises(SimulationDiverged) as err:
+            setup.simulator(ctrl, backend=backend).run(setup.q0, setup.v0, 3.0)
+        assert 0 < len(err.value.result.t) < 3001
+        assert err.value.reason.startswith("‖q‖ or ‖v‖")
+
+    class WrongShape(Controller):
+        def step(self, q, v, ref, t):
+            return np.zeros(3)
+
+    with pytest.raises(SimulationDiverged, match=r"shape \(3,\)"):
+        setup.simulator(WrongShape(setup.robot.model)).run(setup.q0, setup.v0, 1.0)
+
+
+@pytest.mark.parametrize("controller", ["tde", "pd"])
+def test_guidance_over_compiled_segments_equals_the_python_backend(controller):
+    """LOS guidance every 20 ms, the loop between two calls compiled (joint-space TDE)."""
+    setup = build_swim(SwimScenario(path="circle", duration=3.0, controller=controller))
+
+    def sim(backend):
+        return setup.simulator(backend=backend, log_every=7)
+
+    a = sim("auto").run(setup.q0, setup.v0, 3.0)
+    log_a = {k: np.array(v) for k, v in setup.reference.log.items()}
+    b = sim("python").run(setup.q0, setup.v0, 3.0)
+    assert a.info["backend"] == "compiled" and a.info["guidance_period"] == 0.02
+    _assert_equal(a, b)
+    for k, v in setup.reference.log.items():
+        np.testing.assert_allclose(log_a[k], np.array(v), atol=1e-10, err_msg=k)
+    assert len(log_a["t"]) == 151  # one guidance call per 20 ms
+
+
+def test_guidance_with_a_python_law_equals_the_python_backend():
+    setup = build_swim(SwimScenario(path="line", duration=3.0))
+    kp, kd = setup.gains("pd")
+
+    class TailPD(Controller):
+        def step(self, q, v, ref, t):
+            e, de = self.errors(q, v, ref)
+            return -kp * e - kd * de
+
+    ctrl = TailPD(setup.robot.model)
+    a = setup.simulator(ctrl).run(setup.q0, setup.v0, 2.0)
+    b = setup.simulator(ctrl, backend="python").run(setup.q0, setup.v0, 2.0)
+    assert a.info["backend"] == "compiled+python-controller"
+    _assert_equal(a, b)
+
+
+def test_a_broken_compiled_term_fails_the_guided_twin():
+    setup = build_swim(SwimScenario(path="line", duration=3.0))
+    sim = setup.simulator()
+    good = sim.run(setup.q0, setup.v0, 2.0)
+    broken = compiled.compiled_plant(setup.plant, broken_term=3)  # Lighthill w ω×n
+    bad = runs.run(sim.config, setup.q0.copy(), setup.v0.copy(), 2.0, 0.0, core_plant=broken)
+    assert np.abs(bad.q - good.q).max() > 1e-6
+
+
+def test_guidance_period_must_be_a_multiple_of_the_control_period():
+    setup = build_swim(SwimScenario(path="line", duration=3.0))
+    with pytest.raises(bf.InvalidParameterError, match="guidance_period"):
+        setup.simulator(guidance_period=0.0105)
+
+
+def _robot_twins(robot, reference, q0, kp, kd, duration=1.0, **options):
+    plant = bf.Plant(robot)
+    ctrl = PDController(robot.model, kp=kp, kd=kd)
+
+    def sim(backend):
+        return Simulator(plant, ctrl, reference, dt_control=1e-3, backend=backend, **options)
+
+    a = sim("auto").run(q0, np.zeros(robot.model.nv), duration)
+    b = sim("python").run(q0, np.zeros(robot.model.nv), duration)
+    assert a.info["backend"] == "compiled"
+    _assert_equal(a, b)
+    return a
+
+
+def test_ur5_without_water_runs_compiled_and_equals_python():
+    robot = erd.load("ur5")
+    m = robot.model
+    q0 = pin.neutral(m) + 0.1
+    ref = SinusoidReference(m, q0, amplitude=0.3, omega=2.0)
+    d = np.diag(pin.crba(m, m.createData(), q0))  # the same bandwidth on every joint
+    res = _robot_twins(robot, ref, q0, kp=900 * d, kd=60 * d, dt_plant=2.5e-4, integrator="rk4")
+    assert np.abs(res.error[-200:]).max() < 0.05  # it tracks
+
+
+def test_a_fish_with_a_third_tail_joint_runs_compiled_and_equals_python():
+    """A URDF edited by a user: a third revolute joint after the caudal link."""
+    xml = bf.scaled_urdf_xml(1.0)
+    extra = """
+      <link name="finlet"><inertial><origin xyz="-0.02 0 0"/><mass value="0.05"/>
+        <inertia ixx="1e-5" iyy="1e-5" izz="1e-5" ixy="0" ixz="0" iyz="0"/></inertial></link>
+      <joint name="tail_3" type="revolute"><parent link="caudal"/><child link="finlet"/>
+        <origin xyz="-0.08 0 0"/><axis xyz="0 0 1"/>
+        <limit lower="-0.5" upper="0.5" effort="1" velocity="10"/></joint>
+    </robot>"""
+    xml = xml.replace("</robot>", extra)
+    model = pin.buildModelFromXML(xml, pin.JointModelFreeFlyer())
+    robot = pin.RobotWrapper(model)
+    assert model.nv == 9
+    q0 = pin.neutral(model)
+    ref = SinusoidReference(model, q0, amplitude=np.r_[np.zeros(6), 0.2, 0.2, 0.2], omega=6.0)
+    d = np.diag(pin.crba(model, model.createData(), q0))
+    limits = np.r_[np.full(6, np.inf), np.full(3, 0.5)]  # the tail saturates at first
+    _robot_twins(robot, ref, q0, kp=400 * d, kd=40 * d, actuator=Actuator(9, limits=limits))
