@@ -7,7 +7,7 @@ so the same reference object serves either root of the fish.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -17,9 +17,9 @@ from .gait import TailGait
 from .model import PAPER_ORDER, head_acceleration, head_configuration, head_velocity
 
 
-@dataclass(frozen=True)
-class ReferenceSample:
-    """One sample of a reference trajectory.
+class ReferenceSample(NamedTuple):
+    """One sample of a reference trajectory (immutable; a named tuple, which the loop builds
+    at every control step in a fifth of a frozen dataclass's time).
 
     Attributes:
         q: configuration, shape ``(nq,)``.

@@ -296,6 +296,10 @@ struct PyStepper {
   std::vector<Array> keep;  // the output arrays it writes
   std::unique_ptr<Stepper> stepper;
   int nq = 0, nv = 0;
+  // the caller's state block: after each step, (q, v, tau_mean) go to its next row, so the law
+  // gets fresh rows to read (and to keep) at the cost of a NumPy row view
+  Array qb, vb, tb;
+  std::size_t block_rows = 0, block_next = 0;
 };
 
 using Vector = nb::ndarray<nb::numpy, double, nb::ndim<1>>;
@@ -396,16 +400,38 @@ NB_MODULE(_core, mod) {
             if (tau.shape(0) != static_cast<std::size_t>(s.nv))
               throw std::invalid_argument("tau has the wrong size");
             const Vec cmd = Eigen::Map<const Vec>(tau.data(), s.nv);
-            if (!mbar) return s.stepper->step(cmd, nullptr);
-            if (mbar->shape(0) != static_cast<std::size_t>(s.nv) ||
-                mbar->shape(1) != static_cast<std::size_t>(s.nv))
-              throw std::invalid_argument("Mbar has the wrong shape");
-            const Mat M = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
-                                                         Eigen::RowMajor>>(mbar->data(), s.nv,
-                                                                           s.nv);
-            return s.stepper->step(cmd, &M);
+            int code;
+            if (!mbar) {
+              code = s.stepper->step(cmd, nullptr);
+            } else {
+              if (mbar->shape(0) != static_cast<std::size_t>(s.nv) ||
+                  mbar->shape(1) != static_cast<std::size_t>(s.nv))
+                throw std::invalid_argument("Mbar has the wrong shape");
+              const Mat M = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
+                                                           Eigen::RowMajor>>(mbar->data(), s.nv,
+                                                                             s.nv);
+              code = s.stepper->step(cmd, &M);
+            }
+            if (code == 0 && s.block_next < s.block_rows) {
+              const std::size_t k = s.block_next++;
+              Eigen::Map<Vec>(s.qb.data() + k * s.nq, s.nq) = s.stepper->q();
+              Eigen::Map<Vec>(s.vb.data() + k * s.nv, s.nv) = s.stepper->v();
+              Eigen::Map<Vec>(s.tb.data() + k * s.nv, s.nv) = s.stepper->tau_mean();
+            }
+            return code;
           },
           nb::arg("tau"), nb::arg("mbar") = nb::none())
+      .def(
+          "bind_state",
+          [](PyStepper& s, Array qb, Array vb, Array tb) {
+            const std::size_t rows = qb.ndim() == 2 ? qb.shape(0) : 0;
+            if (qb.ndim() != 2 || qb.shape(1) != static_cast<std::size_t>(s.nq) ||
+                vb.size() != rows * s.nv || tb.size() != rows * s.nv)
+              throw std::invalid_argument("state blocks of shape (k, nq), (k, nv), (k, nv)");
+            s.qb = qb, s.vb = vb, s.tb = tb;
+            s.block_rows = rows, s.block_next = 0;
+          },
+          nb::arg("q"), nb::arg("v"), nb::arg("tau_mean"))
       .def_prop_ro(
           "q", [](const PyStepper& s) { return fresh(s.stepper->q()); }, nb::rv_policy::move)
       .def_prop_ro(

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from ..control.base import Controller
 from ..exceptions import BackendError, SimulationDiverged
 from ..loop import LoopConfig
 from ..reference import ReferenceSample, StatefulReference
@@ -241,12 +242,22 @@ def _run_guided(
     return finish(config, lay, status, "compiled")
 
 
+#: Rows of one state block of a Python law's loop (a fresh block every this many steps).
+STATE_BLOCK = 4096
+
+
 def _run_python_law(
     config: LoopConfig, cp: Any, lay: Layout, q0: np.ndarray, v0: np.ndarray, t0: float
 ) -> SimulationResult:
-    """The controller in Python, once per control period; the rest of the loop in C++."""
+    """The controller in Python, once per control period; the rest of the loop in C++.
+
+    After each step the core writes ``(q, v)`` and the applied torque into the next row of a
+    state block, and the law reads its state as that row: every step's arrays are its own (a
+    law may keep them, as TDE keeps the last step's), at the price of a NumPy row view.
+    """
     core = require()
     ctrl, dtc, n, every = config.controller, config.dt_control, lay.n, config.log_every
+    nq, nv = cp.nq, cp.nv
     spec = {
         "actuator": actuator_spec(config.actuator),
         "run": run_dict(config, n, t0),
@@ -260,17 +271,18 @@ def _run_python_law(
     guided = config.guided
     g = config.guidance_every
     if guided:
-        guide, lay.refs = _guide(config, n, t0, cp.nq, cp.nv)
-        QR = VR = AR = None
+        guide, lay.refs = _guide(config, n, t0, nq, nv)
     else:
         QR, VR, AR = references(config, n, t0)
         lay.refs = (QR[::every], VR[::every], AR[::every])
     lemma = config.lemma1_every > 0
-    ideal = stepper.ideal
-    step, applied = stepper.step, ctrl.applied
+    # the base class's applied() does nothing: skip the call for laws that keep no torque
+    tell = not stepper.ideal and type(ctrl).applied is not Controller.applied
+    step, law = stepper.step, ctrl.step
     q, v = np.array(q0, dtype=float), np.array(v0, dtype=float)
-    code = 0
     seg: tuple[np.ndarray, ...] = ()
+    p_seg = k = 0
+    Qb = Vb = Tb = np.empty((0, nq))
     for p in range(n):
         t = t0 + p * dtc
         if guided:
@@ -278,30 +290,35 @@ def _run_python_law(
                 seg = guide.segment(t, q, v, min(g, n - p), dtc)
                 _keep_logged(lay.refs, seg, p, every)
                 p_seg = p
-            k = p - p_seg
-            ref = ReferenceSample(seg[0][k], seg[1][k], seg[2][k])
+            j = p - p_seg
+            ref = ReferenceSample(seg[0][j], seg[1][j], seg[2][j])
         else:
-            ref = ReferenceSample(QR[p], VR[p], AR[p])  # type: ignore[index]
+            ref = ReferenceSample(QR[p], VR[p], AR[p])
         try:
-            tau = ctrl.step(q, v, ref, t)
+            tau = law(q, v, ref, t)
         except (np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError) as err:
             res = result(config, lay, stepper.status()[0], "compiled")
             raise SimulationDiverged(
                 t, p, f"numerical failure in the controller: {err}", res
             ) from err
-        if not isinstance(tau, np.ndarray) or tau.shape != (cp.nv,):
+        if not isinstance(tau, np.ndarray) or tau.shape != (nv,):
             shape = np.shape(tau)
-            stepper.step(np.full(cp.nv, np.nan))  # stops the run at this step
-            status = stepper.status()
-            res = result(config, lay, status[0], "compiled")
+            stepper.step(np.full(nv, np.nan))  # stops the run at this step
+            res = result(config, lay, stepper.status()[0], "compiled")
             raise SimulationDiverged(
-                t, p, f"controller returned shape {shape}, expected ({cp.nv},)", res
+                t, p, f"controller returned shape {shape}, expected ({nv},)", res
             )
+        if k == len(Qb):  # a fresh state block
+            rows = min(STATE_BLOCK, n - p)
+            Qb, Vb, Tb = np.empty((rows, nq)), np.empty((rows, nv)), np.empty((rows, nv))
+            stepper.bind_state(Qb, Vb, Tb)
+            k = 0
         mbar = ctrl.last_inertia if lemma else None
-        code = step(tau, mbar) if mbar is None else step(tau, np.ascontiguousarray(mbar))
+        code = step(tau) if mbar is None else step(tau, np.ascontiguousarray(mbar))
         if code != 0:
             break
-        if not ideal:
-            applied(stepper.tau_mean)
-        q, v = stepper.q, stepper.v
+        q, v = Qb[k], Vb[k]
+        if tell:
+            ctrl.applied(Tb[k])
+        k += 1
     return finish(config, lay, stepper.status(), "compiled+python-controller")

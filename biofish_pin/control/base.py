@@ -29,6 +29,9 @@ class Controller(ABC):
     def __init__(self, model: pin.Model) -> None:
         self.model = model
         self.nq, self.nv = model.nq, model.nv
+        # nq == nv only when every joint is Euclidean (each joint has nq_j >= nv_j), and then
+        # q ⊖ q_ref is a subtraction
+        self._euclidean = model.nq == model.nv
 
     def reset(self) -> None:  # noqa: B027 - optional hook, stateless laws keep it
         """Forget every internal state (delay buffers, filters, noise generators)."""
@@ -55,4 +58,6 @@ class Controller(ABC):
         self, q: np.ndarray, v: np.ndarray, ref: ReferenceSample
     ) -> tuple[np.ndarray, np.ndarray]:
         """Tangent-space position error ``q ⊖ q_ref`` and velocity error ``v - v_ref``."""
+        if self._euclidean:
+            return q - ref.q, v - ref.v
         return pin.difference(self.model, ref.q, q), v - ref.v
