@@ -5,7 +5,7 @@ paper's ref. [27] is unknown.
 
 Floors (each imports only from the ones above it): ``registry`` / ``exceptions`` →
 ``model`` / ``dynamics`` → ``hydro`` (plug-in force models) → ``plant`` → ``reference`` /
-``gait`` → ``control`` → the registries (``controllers``, ``force_models``, ``nominals``) →
+``gait`` → ``control`` → the registries (``controllers``, ``force_models``, ``nominals``, ``references``) →
 ``loop`` / ``result`` → the backends (``loop_python``, ``compiled``) → ``simulation`` →
 ``scenario`` / ``metrics`` → ``report`` / ``reproduce`` / ``viewer`` / ``cli``.
 
@@ -26,6 +26,7 @@ from . import (
     metrics,
     model,
     nominals,
+    references,
     registry,
     scaling,
 )
@@ -57,7 +58,7 @@ from .model import (
 from .nominals import NominalFamily, NominalModel, parse_nominal
 from .plant import Plant
 from .reference import PaperReference, Reference, ReferenceSample, SinusoidReference
-from .result import SimulationResult
+from .result import RunStatus, SimulationResult
 from .scenario import PaperScenario, build_scenario
 from .simulation import Simulator
 
@@ -81,6 +82,7 @@ __all__ = [
     "PluginError",
     "Reference",
     "ReferenceSample",
+    "RunStatus",
     "SimulationDiverged",
     "SimulationResult",
     "Simulator",
@@ -110,6 +112,7 @@ __all__ = [
     "nle",
     "nominals",
     "parse_nominal",
+    "references",
     "registry",
     "scale_inertias",
     "scaled_urdf_xml",

@@ -172,8 +172,8 @@ def swim_benchmark(aba: float, duration: float = 5.0, env_steps: int = 20) -> di
     import gymnasium as gym
 
     from . import envs  # noqa: F401  (registers the environments)
+    from .references import default_duration
     from .swim import SwimScenario, build_swim
-    from .swim.scenario import DEFAULT_DURATIONS
 
     setup = build_swim(SwimScenario(duration=duration))
     sim = setup.simulator(log_every=10)
@@ -181,7 +181,7 @@ def swim_benchmark(aba: float, duration: float = 5.0, env_steps: int = 20) -> di
     sim.run(setup.q0, setup.v0, duration, progress=False)
     wall = time.perf_counter() - t0
     steps = int(round(duration / setup.scenario.dt_control)) + 1
-    lem = build_swim(SwimScenario(path="lemniscate", duration=DEFAULT_DURATIONS["lemniscate"]))
+    lem = build_swim(SwimScenario(path="lemniscate", duration=default_duration("lemniscate")))
     t0 = time.perf_counter()
     lem.simulator(log_every=10).run(lem.q0, lem.v0, lem.scenario.duration, progress=False)
     lemniscate_wall = time.perf_counter() - t0

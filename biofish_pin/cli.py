@@ -88,7 +88,7 @@ def _controller_one(text: str) -> str:
 
 
 def _parser() -> argparse.ArgumentParser:
-    from . import controllers
+    from . import controllers, references
     from .scenario import TAILS, PaperScenario
 
     laws = ", ".join(controllers.registry.cli_names())
@@ -240,7 +240,12 @@ def _parser() -> argparse.ArgumentParser:
         "swim.npz (biofish view --from) and summary.json to --out.",
         formatter_class=_Formatter,
     )
-    sw.add_argument("--path", choices=("line", "circle", "lemniscate"), default="line", help="path")
+    sw.add_argument(
+        "--path",
+        choices=references.names(),
+        default="line",
+        help="registered reference path to follow",
+    )
     sw.add_argument(
         "--controller",
         type=_controller_one,
@@ -402,14 +407,15 @@ def _sweep(args) -> int:
 def _swim(args) -> int:
     import json
 
-    from .swim import DEFAULT_DURATIONS, SwimScenario, run_swim
+    from .references import default_duration
+    from .swim import SwimScenario, run_swim
     from .swim.report import write_swim
 
     s = SwimScenario(
         vehicle=args.vehicle,
         path=args.path,
         controller=args.controller,
-        duration=args.duration or DEFAULT_DURATIONS[args.path],
+        duration=args.duration or default_duration(args.path),
     )
     out = run_swim(s)
     summary = write_swim(out, args.out)

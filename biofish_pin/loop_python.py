@@ -27,7 +27,7 @@ from .integrators import get_integrator
 from .loop import LoopConfig
 from .plant import Plant
 from .reference import ReferenceSample, StatefulReference
-from .result import SimulationResult
+from .result import RunStatus, SimulationResult
 
 
 def unsupported(config: LoopConfig) -> str | None:
@@ -136,7 +136,8 @@ def run(
         )
 
     def diverged(t: float, p: int, why: str, rows_done: int) -> SimulationDiverged:
-        return SimulationDiverged(t, p, why, result(rows_done))
+        partial = result(rows_done).with_status(RunStatus("diverged", t, p, why))
+        return SimulationDiverged(t, p, why, partial)
 
     # guidance gives the reference segment by segment; any other reference is precomputed
     guide = c.reference if isinstance(c.reference, StatefulReference) else None

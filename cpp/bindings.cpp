@@ -128,6 +128,7 @@ static void bind_outputs(const nb::dict& o, std::vector<Array>& keep, std::size_
   out.TAU = out_ptr(o, "tau", keep, rows * nv);
   out.TAUC = out_ptr(o, "tau_cmd", keep, rows * nv);
   out.L1 = out_ptr(o, "lemma1", keep, rows);
+  if (o.contains("error")) out.E = out_ptr(o, "error", keep, rows * nv);
 }
 
 // The specs of one member from its dict; with `segment`, also its references and outputs.

@@ -145,6 +145,7 @@ struct RunSpec {
 struct RunOut {
   double *Q = nullptr, *V = nullptr, *A = nullptr, *TAU = nullptr, *TAUC = nullptr;
   double* L1 = nullptr;
+  double* E = nullptr;  // q (-) q_ref of each logged row (optional; the loops with a reference)
   long rows = 0;       // rows written
   int status = 0;      // 0: finished, 1: non-finite tau, 2: above the bound, 3: non-finite state
   long step = 0;       // control step of the divergence

@@ -502,6 +502,14 @@ void simulate(const PlantModel& plant, const ControllerSpec& cspec, const Actuat
     const Vec cmd = ctrl.step(st.q, st.v, qr, vr, ar, t, pg);
     const bool want_l1 = l1_law && pg % run.lemma_every == 0;
     const bool last = p == n - 1 && !run.advance_only;
+    if (logged && out.E) {  // the tracking error q (-) q_ref of the logged row
+      Eigen::Map<Vec> e(out.E + row * nv, nv);
+      const Eigen::Map<const Vec> qref(qr, nq);
+      if (nq == nv)
+        e = st.q - qref;
+      else
+        pin::difference(plant.model, qref, st.q, e);
+    }
     out.status =
         loop.advance(cmd, t, pg, logged, last, want_l1 ? &ctrl.Mbar : nullptr, out, row);
     if (out.status != 0 || last) break;

@@ -217,18 +217,17 @@ def test_batch_members_equal_single_runs_bitwise():
         members.append(compiled.BatchMember(q0, setup.v0, controller=ctrl))
     one = compiled.simulate_batch(sim, members, 1.0, threads=1)
     two = compiled.simulate_batch(sim, members, 1.0, threads=2)
-    assert one.status == two.status == ["finished"] * 5
+    assert one.status == two.status == (bf.result.FINISHED,) * 5
+    assert one.is_batch and one.ntraces == 5 and not one.diverged.any()
     for i, m in enumerate(members):
         single = Simulator(
             setup.plant, m.controller, setup.reference, dt_control=1e-3, dt_plant=2.5e-4,
             actuator=setup.actuator, backend="compiled",
         ).run(m.q0, m.v0, 1.0)  # fmt: skip
         for name in ("q", "v", "tau", "lemma1"):
-            np.testing.assert_array_equal(getattr(one.results[i], name), getattr(single, name))
-            np.testing.assert_array_equal(
-                getattr(one.results[i], name), getattr(two.results[i], name)
-            )
-    assert one.stacked("q").shape == (5, 1001, 8)
+            np.testing.assert_array_equal(getattr(one[i], name), getattr(single, name))
+            np.testing.assert_array_equal(getattr(one[i], name), getattr(two[i], name))
+    assert one.q.shape == (5, 1001, 8) and one.t.shape == (1001,)
 
 
 def test_batch_with_a_diverging_member_finishes_the_others():
@@ -243,10 +242,14 @@ def test_batch_with_a_diverging_member_finishes_the_others():
         compiled.BatchMember(setup.q0, setup.v0, current=[0.3, 0.0, 0.0], disturbance_scale=2.0),
     ]
     res = compiled.simulate_batch(sim, members, 1.0, threads=2)
-    assert res.status == ["finished", "diverged", "finished"]
-    assert 0 < res.divergence_time[1] < 1.0 and res.reason[1]
-    assert len(res.results[1].t) < len(res.results[0].t)
-    assert not np.allclose(res.results[2].q, res.results[0].q)  # the current and disturbance act
+    assert [s.state for s in res.status] == ["finished", "diverged", "finished"]
+    assert list(res.diverged) == [False, True, False]
+    st = res.status[1]
+    assert 0 < st.time < 1.0 and st.reason and st.step > 0
+    assert res.lengths[1] < res.lengths[0] == len(res.t)
+    assert np.isnan(res.q[1, res.lengths[1] :]).all()  # NaN after a member's last sample
+    assert res[1].status == st and len(res[1].t) == res.lengths[1]
+    assert not np.allclose(res[2].q, res[0].q)  # the current and disturbance act
 
 
 class _MyWater(hydro.ForceModel):
@@ -395,8 +398,8 @@ def test_batch_reduced_to_metrics():
     members = [compiled.BatchMember(setup.q0, setup.v0) for _ in range(5)]
     full = compiled.simulate_batch(sim, members, 1.0)
     red = compiled.simulate_batch(sim, members, 1.0, reduce=metrics.summarize, chunk=2)
-    assert red.status == full.status and len(red.results) == 5
-    for r, s in zip(full.results, red.results, strict=True):
+    assert red.status == full.status and len(red.values) == 5
+    for r, s in zip(full.members(), red.values, strict=True):
         assert s == metrics.summarize(r)
 
 
@@ -441,9 +444,12 @@ def test_a_session_in_segments_equals_one_run():
         outs = compiled.advance_batch(
             sessions, [qr[a:b]] * 2, [vr[a:b]] * 2, [ar[a:b]] * 2, [a * 1e-3] * 2, threads=2
         )
-        for out in outs:
-            assert out["status"] == "finished"
-            np.testing.assert_array_equal(out["q"], whole.q[a:b])
-            np.testing.assert_array_equal(out["tau"], whole.tau[a:b])
+        assert outs.ntraces == 2
+        for out in outs.members():
+            assert not out.status.diverged
+            np.testing.assert_array_equal(out.q, whole.q[a:b])
+            np.testing.assert_array_equal(out.tau, whole.tau[a:b])
+            np.testing.assert_array_equal(out.error, whole.error[a:b])
+            np.testing.assert_allclose(out.t, whole.t[a:b], rtol=0, atol=1e-12)
     for s in sessions:
         np.testing.assert_array_equal(s.state[0], whole.q[n])

@@ -12,8 +12,8 @@ import biofish_pin as bf
 from biofish_pin.actuator import Actuator
 from biofish_pin.control import TDEController
 from biofish_pin.gait import TailGait
+from biofish_pin.guidance import LOSGuidance
 from biofish_pin.swim import (
-    DEFAULT_DURATIONS,
     MIN_TURN_RADIUS,
     Circle,
     GaitCommand,
@@ -25,7 +25,6 @@ from biofish_pin.swim import (
     run_swim,
     steady_swim,
 )
-from biofish_pin.swim.guidance import LOSGuidance
 
 
 @pytest.fixture
@@ -213,7 +212,9 @@ def test_circle_reaches_its_radius():
 
 @pytest.mark.slow
 def test_lemniscate_lap_completes():
-    o = run_swim(SwimScenario(path="lemniscate", duration=DEFAULT_DURATIONS["lemniscate"]))
+    o = run_swim(
+        SwimScenario(path="lemniscate", duration=bf.references.default_duration("lemniscate"))
+    )
     assert not o.diverged and o.metrics["completed_laps"] >= 1
 
 

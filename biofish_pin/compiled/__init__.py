@@ -26,7 +26,7 @@ with it raises :class:`~biofish_pin.exceptions.BackendError` naming it.
 from __future__ import annotations
 
 from ._ext import BACKENDS, available, check_backend
-from .batch import BatchMember, BatchResult, simulate_batch
+from .batch import BatchMember, ReducedBatch, simulate_batch
 from .runs import check_supported, run, unsupported
 from .session import Session, advance_batch
 from .translate import (
@@ -44,7 +44,7 @@ __all__ = [
     "BROKEN_CONTROL_TERMS",
     "BROKEN_TERMS",
     "BatchMember",
-    "BatchResult",
+    "ReducedBatch",
     "Session",
     "actuator_spec",
     "advance_batch",

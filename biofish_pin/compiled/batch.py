@@ -11,7 +11,7 @@ import numpy as np
 from .._validation import as_vector, check_finite, check_positive
 from ..exceptions import InvalidParameterError, SimulationDiverged
 from ..loop import LoopConfig
-from ..result import SimulationResult
+from ..result import RunStatus, SimulationResult
 from ._ext import require
 from .runs import finish, layout, member, references
 from .translate import compiled_plant, controller_spec, current_spec
@@ -36,31 +36,17 @@ class BatchMember:
 
 
 @dataclass
-class BatchResult:
-    """Results of :func:`simulate_batch`, batch axis first.
+class ReducedBatch:
+    """What :func:`simulate_batch` keeps with ``reduce=f``: ``f(member)`` and each member's
+    status, in member order.
 
     Attributes:
-        results: one :class:`~biofish_pin.result.SimulationResult` per member (the
-            samples up to divergence for a diverged member).
-        status: ``"finished"`` or ``"diverged"`` per member.
-        divergence_time: time of divergence [s] (NaN when finished).
-        reason: what was detected (empty when finished).
+        values: ``reduce`` of each member's result.
+        status: each member's :class:`~biofish_pin.result.RunStatus`.
     """
 
-    results: list
-    status: list[str]
-    divergence_time: np.ndarray
-    reason: list[str]
-
-    def stacked(self, name: str) -> np.ndarray:
-        """One array ``(B, N, ...)`` of a logged quantity (NaN-padded for diverged members)."""
-        n = max(len(r.t) for r in self.results)
-        first = getattr(self.results[0], name)
-        out = np.full((len(self.results), n, *first.shape[1:]), np.nan)
-        for i, r in enumerate(self.results):
-            arr = getattr(r, name)
-            out[i, : len(arr)] = arr
-        return out
+    values: list
+    status: tuple[RunStatus, ...]
 
 
 def _config(sim: Any) -> LoopConfig:
@@ -76,12 +62,17 @@ def simulate_batch(
     threads: int = 2,
     reduce: Callable[[SimulationResult], Any] | None = None,
     chunk: int = 64,
-) -> BatchResult:
+) -> SimulationResult | ReducedBatch:
     """Run B closed loops of ``sim``'s plant and reference over ``threads`` worker threads.
 
     Each member may change the initial state, the controller (its nominal model, gains,
     delay, noise seed), the current and the disturbance scale.  One diverging member
     never stops the others: its status says so, with its partial result.
+
+    Returns:
+        a batch :class:`~biofish_pin.result.SimulationResult` (member axis first,
+        ``result[i]`` member ``i``, ``result.status[i]`` how it ended), or with ``reduce``
+        a :class:`ReducedBatch`.
 
     Args:
         sim: a :class:`~biofish_pin.simulation.Simulator` (or its ``config``).
@@ -100,16 +91,13 @@ def simulate_batch(
         if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
             raise InvalidParameterError("chunk", chunk, "an integer >= 1")
         kept: list = []
-        status: list[str] = []
-        reasons: list[str] = []
-        chunks: list[np.ndarray] = []
+        status: list[RunStatus] = []
         for i in range(0, len(members), chunk):
             part = simulate_batch(config, members[i : i + chunk], duration, t0=t0, threads=threads)
-            kept += [reduce(r) for r in part.results]  # the chunk's logs are dropped here
+            assert isinstance(part, SimulationResult)
+            kept += [reduce(r) for r in part.members()]  # the chunk's logs are dropped here
             status += part.status
-            reasons += part.reason
-            chunks.append(part.divergence_time)
-        return BatchResult(kept, status, np.concatenate(chunks), reasons)
+        return ReducedBatch(kept, tuple(status))
     core = require()
     if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
         raise InvalidParameterError("threads", threads, "an integer >= 1")
@@ -153,15 +141,10 @@ def simulate_batch(
         specs.append(spec)
         layouts.append(lay)
     statuses = core.simulate_batch(cp, specs, threads)
-    results, status, times, reasons = [], [], np.full(len(members), np.nan), []
-    for i, (lay, st) in enumerate(zip(layouts, statuses, strict=True)):
+    results = []
+    for lay, st in zip(layouts, statuses, strict=True):
         try:
             results.append(finish(config, lay, st, "compiled"))
-            status.append("finished")
-            reasons.append("")
         except SimulationDiverged as err:
             results.append(err.result)
-            status.append("diverged")
-            times[i] = err.time
-            reasons.append(err.reason)
-    return BatchResult(results, status, times, reasons)
+    return SimulationResult.stack(results)

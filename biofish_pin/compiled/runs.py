@@ -23,7 +23,7 @@ from ..control.base import Controller
 from ..exceptions import BackendError, SimulationDiverged
 from ..loop import LoopConfig
 from ..reference import ReferenceSample, StatefulReference
-from ..result import SimulationResult
+from ..result import RunStatus, SimulationResult
 from ._ext import require
 from .translate import (
     INTEGRATORS,
@@ -77,6 +77,7 @@ def layout(config: LoopConfig, duration: float, t0: float, nq: int, nv: int) -> 
         "tau": np.zeros((rows, nv)),
         "tau_cmd": np.zeros((rows, nv)),
         "lemma1": np.full(rows, np.nan),
+        "error": np.zeros((rows, nv)),
     }
     times = t0 + config.dt_control * config.log_every * np.arange(rows)
     return Layout(n, rows, times, out)
@@ -102,14 +103,19 @@ def run_dict(config: LoopConfig, n: int, t0: float) -> dict:
     }
 
 
-def result(config: LoopConfig, lay: Layout, k: int, backend: str) -> SimulationResult:
-    """The first ``k`` logged rows as a :class:`SimulationResult`."""
+def result(
+    config: LoopConfig, lay: Layout, k: int, backend: str, computed_error: bool = True
+) -> SimulationResult:
+    """The first ``k`` logged rows as a :class:`SimulationResult` (``computed_error``: the
+    core wrote the tracking error; else it is computed here from the logged reference)."""
     model = config.plant.model
     o = lay.out
     assert lay.refs is not None  # set by every run before it ends
     QR, VR, AR = (r[:k] for r in lay.refs)
     Q, V = o["q"][:k], o["v"][:k]
-    if model.nq == model.nv:
+    if computed_error:  # written by the core with each logged row
+        E = o["error"][:k]
+    elif model.nq == model.nv:
         E = Q - QR
     else:
         E = np.array([pin.difference(model, QR[i], Q[i]) for i in range(k)]).reshape(k, model.nv)
@@ -134,14 +140,18 @@ def result(config: LoopConfig, lay: Layout, k: int, backend: str) -> SimulationR
     )
 
 
-def finish(config: LoopConfig, lay: Layout, status: tuple, backend: str) -> SimulationResult:
+def finish(
+    config: LoopConfig, lay: Layout, status: tuple, backend: str, computed_error: bool = True
+) -> SimulationResult:
     """The result of a run from the core's status; :class:`SimulationDiverged` if it diverged."""
     rows, code, step, time, _ = status
-    res = result(config, lay, rows, backend)
+    res = result(config, lay, rows, backend, computed_error)
     if code != 0:
         bound = config.divergence_bound
         reason = _REASONS.get(code, f"‖q‖ or ‖v‖ above divergence_bound={bound:g}")
-        raise SimulationDiverged(time, step, reason, res)
+        raise SimulationDiverged(
+            time, step, reason, res.with_status(RunStatus("diverged", time, step, reason))
+        )
     return res
 
 
@@ -297,17 +307,17 @@ def _run_python_law(
         try:
             tau = law(q, v, ref, t)
         except (np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError) as err:
-            res = result(config, lay, stepper.status()[0], "compiled")
+            why = f"numerical failure in the controller: {err}"
+            res = result(config, lay, stepper.status()[0], "compiled", False)
             raise SimulationDiverged(
-                t, p, f"numerical failure in the controller: {err}", res
+                t, p, why, res.with_status(RunStatus("diverged", t, p, why))
             ) from err
         if not isinstance(tau, np.ndarray) or tau.shape != (nv,):
             shape = np.shape(tau)
             stepper.step(np.full(nv, np.nan))  # stops the run at this step
-            res = result(config, lay, stepper.status()[0], "compiled")
-            raise SimulationDiverged(
-                t, p, f"controller returned shape {shape}, expected ({nv},)", res
-            )
+            why = f"controller returned shape {shape}, expected ({nv},)"
+            res = result(config, lay, stepper.status()[0], "compiled", False)
+            raise SimulationDiverged(t, p, why, res.with_status(RunStatus("diverged", t, p, why)))
         if k == len(Qb):  # a fresh state block
             rows = min(STATE_BLOCK, n - p)
             Qb, Vb, Tb = np.empty((rows, nq)), np.empty((rows, nv)), np.empty((rows, nv))
@@ -321,4 +331,4 @@ def _run_python_law(
         if tell:
             ctrl.applied(Tb[k])
         k += 1
-    return finish(config, lay, stepper.status(), "compiled+python-controller")
+    return finish(config, lay, stepper.status(), "compiled+python-controller", False)

@@ -10,6 +10,7 @@ import numpy as np
 
 from ..exceptions import BackendError, InvalidParameterError
 from ..loop import LoopConfig
+from ..result import FINISHED, RunStatus, SimulationResult
 from ._ext import require
 from .runs import run_dict
 from .translate import actuator_spec, compiled_plant, controller_spec
@@ -69,17 +70,20 @@ def advance_batch(
     t0: list[float],
     *,
     threads: int = 2,
-) -> list[dict]:
+) -> SimulationResult:
     """Advance each session by ``len(q_ref[i])`` control steps (every one integrated).
 
-    Returns, per session: ``q``, ``v`` (the state at the start of each step), ``tau`` (applied,
-    mean over the plant sub-steps), ``tau_cmd``, and ``status`` (``"finished"`` or the reason of
-    a divergence, after which the session should be reset).
+    Returns:
+        a batch :class:`~biofish_pin.result.SimulationResult`: member ``i`` holds session
+        ``i``'s segment (``q``, ``v`` at the start of each step, ``tau`` applied, mean over
+        the plant sub-steps, ``tau_cmd``, the given reference and the error), and
+        ``status[i]`` says whether it diverged (the session should then be reset).
     """
     core = require()
     if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
         raise InvalidParameterError("threads", threads, "an integer >= 1")
-    segments, outs = [], []
+    segments: list[dict[str, Any]] = []
+    outs: list[dict[str, np.ndarray]] = []
     for s, qr, vr, ar, t in zip(sessions, q_ref, v_ref, a_ref, t0, strict=True):
         n = len(qr)
         out = {
@@ -89,6 +93,7 @@ def advance_batch(
             "tau": np.zeros((n, s.nv)),
             "tau_cmd": np.zeros((n, s.nv)),
             "lemma1": np.full(n, np.nan),
+            "error": np.zeros((n, s.nv)),
         }
         segments.append(
             {
@@ -102,14 +107,29 @@ def advance_batch(
         outs.append(out)
     statuses = core.advance_batch([s._core for s in sessions], segments, threads)
     res = []
-    for out, (rows, code, _step, _time, reason) in zip(outs, statuses, strict=True):
+    for s, seg, out, (rows, code, step, time, reason) in zip(
+        sessions, segments, outs, statuses, strict=True
+    ):
+        k = int(rows)
+        dt = s.config.dt_control
+        status = FINISHED if code == 0 else RunStatus("diverged", time, step, reason or "diverged")
         res.append(
-            {
-                "q": out["q"][:rows],
-                "v": out["v"][:rows],
-                "tau": out["tau"][:rows],
-                "tau_cmd": out["tau_cmd"][:rows],
-                "status": "finished" if code == 0 else (reason or "diverged"),
-            }
+            SimulationResult(
+                t=seg["t0"] + dt * np.arange(k),
+                q=out["q"][:k],
+                v=out["v"][:k],
+                a=out["a"][:k],
+                tau=out["tau"][:k],
+                tau_cmd=out["tau_cmd"][:k],
+                q_ref=seg["q_ref"][:k],
+                v_ref=seg["v_ref"][:k],
+                a_ref=seg["a_ref"][:k],
+                error=out["error"][:k],
+                error_rate=out["v"][:k] - seg["v_ref"][:k],
+                lemma1=out["lemma1"][:k],
+                info=s.config.info("compiled"),
+                model=s.config.plant.model,
+                status=status,
+            )
         )
-    return res
+    return SimulationResult.stack(res)

@@ -33,10 +33,10 @@ import pinocchio as pin
 from gymnasium import spaces
 
 from ..exceptions import InvalidParameterError
+from ..guidance import wrap
 from ..integrators import get_integrator
 from ..reference import ReferenceSample
 from ..swim.cpg import GaitCommand
-from ..swim.guidance import wrap
 from ..swim.scenario import TAIL, SwimScenario, build_swim, tail_segment
 
 ACTIONS = ("gait", "torque")

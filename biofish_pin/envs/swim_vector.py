@@ -20,7 +20,7 @@ from gymnasium.vector.utils import batch_space
 
 from .. import compiled
 from ..exceptions import BackendError, InvalidParameterError
-from ..swim.scenario import TAIL
+from ..swim.scenario import TAIL, tail_segment
 from .swim_env import SwimEnv
 
 
@@ -89,11 +89,7 @@ class SwimVectorEnv(VectorEnv):
             env = self.envs[i]
             s = env.scenario
             cpg = env.setup.cpg
-            k = env.n_inner
-            qr = np.repeat(env.q[None, :], k, axis=0)
-            vr = np.repeat(env.v[None, :], k, axis=0)
-            ar = np.zeros((k, env.v.size))
-            qr[:, 7:9], vr[:, 6:8], ar[:, 6:8] = cpg.segment(k, s.dt_control)
+            qr, vr, ar = tail_segment(cpg, env.q, env.v, env.n_inner, s.dt_control)
             segs["q"].append(qr)
             segs["v"].append(vr)
             segs["a"].append(ar)
@@ -107,18 +103,17 @@ class SwimVectorEnv(VectorEnv):
             segs["t"],
             threads=self.threads,
         )
-        for i, out, s0 in zip(live, outs, segs["s0"], strict=True):
+        for i, out, s0 in zip(live, outs.members(), segs["s0"], strict=True):
             env = self.envs[i]
             sess = self._sessions[i]
             assert sess is not None
             env.q, env.v = sess.state
             env.t += env.n_inner * env.scenario.dt_control
-            v_after = np.vstack([out["v"][1:], env.v[None, :]])
+            v_after = np.vstack([out.v[1:], env.v[None, :]])
             work = (
-                float(np.abs(out["tau"][:, TAIL] * v_after[:, TAIL]).sum())
-                * env.scenario.dt_control
+                float(np.abs(out.tau[:, TAIL] * v_after[:, TAIL]).sum()) * env.scenario.dt_control
             )
-            diverged = out["status"] != "finished"
+            diverged = out.status.diverged
             obs[i], rew[i], term[i], trunc[i], _ = env.outcome(s0, work, diverged)
         self._done = term | trunc
         return obs, rew, term, trunc, {}

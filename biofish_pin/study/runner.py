@@ -20,6 +20,7 @@ from ..exceptions import BackendError, InvalidParameterError, SimulationDiverged
 from ..hydro import PaperDisturbance, UniformCurrent, default_water, load_hydro_params
 from ..model import head_configuration
 from ..plant import Plant
+from ..result import SimulationResult
 from ..scenario import TABLE_I_Q0, PaperScenario, ScenarioSetup, build
 from ..simulation import Simulator
 from .spec import CONTROLLER_AXES, POSE_NAMES, scenario_of
@@ -152,9 +153,10 @@ def run_chunk(settings: dict, runs: list[dict]) -> list[dict]:
                 raise
             use_compiled = False
         else:
-            for i, r in enumerate(res.results):
-                dv = res.status[i] == "diverged"
-                outcomes.append((r, dv, float(res.divergence_time[i]), res.reason[i]))
+            assert isinstance(res, SimulationResult)  # no reduce: the runs themselves
+            for member in res.members():
+                st = member.status
+                outcomes.append((member, st.diverged, float(st.time), st.reason))
     if not use_compiled:
         for r, c, (q0, v0) in zip(runs, ctrls, states, strict=True):
             sim = Simulator(
@@ -165,7 +167,8 @@ def run_chunk(settings: dict, runs: list[dict]) -> list[dict]:
                 dt_plant=scenario.dt_plant,
                 integrator=scenario.integrator,
                 actuator=setup.actuator,
-                backend="python",
+                # a law with no compiled form still runs over the compiled plant
+                backend="python" if backend == "python" else "auto",
                 **options,
             )
             try:

@@ -6,11 +6,10 @@ Floors: :mod:`.cpg` (gait generator) and :mod:`.guidance` (paths, line of sight)
 The Gymnasium environment is :mod:`biofish_pin.envs`.
 """
 
+from ..guidance import Circle, Lemniscate, LOSGuidance, Path, StraightLine
 from .analysis import SteadySwim, steady_swim
 from .cpg import GaitCommand, TailCPG
-from .guidance import PATHS, Circle, Lemniscate, LOSGuidance, Path, StraightLine
 from .scenario import (
-    DEFAULT_DURATIONS,
     MIN_TURN_RADIUS,
     SWIM_SCENARIO_VERSION,
     SwimOutcome,
@@ -21,9 +20,7 @@ from .scenario import (
 )
 
 __all__ = [
-    "DEFAULT_DURATIONS",
     "MIN_TURN_RADIUS",
-    "PATHS",
     "SWIM_SCENARIO_VERSION",
     "Circle",
     "GaitCommand",

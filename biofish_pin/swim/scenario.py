@@ -34,12 +34,13 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from .. import controllers, scaling
+from .. import controllers, references, scaling
 from .._validation import check_positive
 from ..actuator import Actuator
 from ..control import Controller, TDEController
 from ..exceptions import InvalidParameterError, SimulationDiverged
 from ..gait import TailGait, fit_tail_gait
+from ..guidance import LOSGuidance, Path, wrap
 from ..hydro import HydroParams, default_water, load_hydro_params
 from ..model import TAIL_JOINTS, TRAILING_EDGE, load
 from ..plant import Plant
@@ -47,15 +48,12 @@ from ..reference import StatefulReference
 from ..scenario import tail_stations
 from ..simulation import SimulationResult, Simulator
 from .cpg import GaitCommand, TailCPG
-from .guidance import PATHS, Circle, Lemniscate, LOSGuidance, Path, StraightLine, wrap
 
 SWIM_SCENARIO_VERSION = "1.1"  # 1.1: guidance state sampled at the guidance rate
 #: The tightest steady turn of the 0.5 m fish at the default bias limit (0.5 rad), measured
 #: by a constant-bias run (tests/test_swim.py) [body lengths]: paths tighter than this are
 #: refused.
 MIN_TURN_RADIUS = 2.1
-#: Default simulated time per path [s]: long enough for a lap of the circle and the lemniscate.
-DEFAULT_DURATIONS = {"line": 30.0, "circle": 80.0, "lemniscate": 200.0}
 #: indices of the two tail joints in v (free-flyer root)
 TAIL = np.array([6, 7])
 
@@ -117,12 +115,10 @@ class SwimScenario:
     version: str = SWIM_SCENARIO_VERSION
 
     def __post_init__(self) -> None:
-        for name, choices in (
-            ("vehicle", tuple(scaling.VEHICLE_LENGTHS)),
-            ("path", PATHS),
-        ):
-            if getattr(self, name) not in choices:
-                raise InvalidParameterError(name, getattr(self, name), f"one of {choices}")
+        vehicles = tuple(scaling.VEHICLE_LENGTHS)
+        if self.vehicle not in vehicles:
+            raise InvalidParameterError("vehicle", self.vehicle, f"one of {vehicles}")
+        object.__setattr__(self, "path", references.get(self.path).name)
         object.__setattr__(self, "controller", controllers.get(self.controller).name)
         for name in (
             "duration",
@@ -188,13 +184,9 @@ class SwimScenario:
 
 
 def make_path(s: SwimScenario) -> Path:
-    """The scenario's path, in metres, starting where the fish starts (the origin, heading +x)."""
-    L = s.length
-    if s.path == "line":
-        return StraightLine((0.0, 0.5 * L), 0.0)  # half a body length to the side: a real approach
-    if s.path == "circle":
-        return Circle((0.0, s.radius * L), s.radius * L)  # through the origin, tangent to +x
-    return Lemniscate((0.0, 0.0), s.lemniscate_scale * L)
+    """The scenario's path from the reference registry, in metres, starting where the fish
+    starts (the origin, heading +x)."""
+    return references.build(s.path, s)
 
 
 def tail_segment(

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validation import as_vector, check_finite, check_positive
-from ..exceptions import InvalidParameterError
+from ._validation import as_vector, check_finite, check_positive
+from .exceptions import InvalidParameterError
 
 
 def wrap(angle: float) -> float:
@@ -176,9 +176,6 @@ class Lemniscate(Path):
         """Smallest radius of curvature along the curve [m]."""
         ss = np.linspace(0.0, 2.0 * math.pi, 4001)
         return float(1.0 / np.max(np.abs([self.curvature(x) for x in ss])))
-
-
-PATHS = ("line", "circle", "lemniscate")
 
 
 @dataclass

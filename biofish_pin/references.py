@@ -1,0 +1,98 @@
+"""The reference registry: the paths that guidance follows, by name, built-ins and plug-ins.
+
+>>> import biofish_pin as bf
+>>> bf.references.names()
+('line', 'circle', 'lemniscate')
+
+Each entry's factory is ``make(scenario) -> Path`` (:class:`~biofish_pin.guidance.Path`):
+``scenario`` is a :class:`~biofish_pin.swim.SwimScenario` (its ``length`` [m] and the sizes of
+the paths in body lengths); the path starts where the fish starts (the origin, heading +x).
+``biofish swim --path NAME``, ``SwimScenario(path=NAME)`` and the Gymnasium environments read
+this registry; a third-party package adds a path with an entry point in the group
+``biofish_pin.references`` naming such a factory.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .guidance import Circle, Lemniscate, Path, StraightLine
+from .registry import Entry, Registry
+
+#: The registry of reference paths (entry-point group ``biofish_pin.references``).
+registry = Registry(
+    "path", "biofish_pin.references", base=Path, adapt=lambda n, obj, o: Entry(n, obj, origin=o)
+)
+
+
+def make_line(s: Any) -> StraightLine:
+    """Half a body length to the side of the start, along +x: a real approach."""
+    L = s.length
+    return StraightLine((0.0, 0.5 * L), 0.0)
+
+
+def make_circle(s: Any) -> Circle:
+    """A circle of ``s.radius`` body lengths through the origin, tangent to +x."""
+    R = s.radius * s.length
+    return Circle((0.0, R), R)
+
+
+def make_lemniscate(s: Any) -> Lemniscate:
+    """The paper's lemniscate (Table I, horizontal projection) scaled by ``s.lemniscate_scale``
+    body lengths."""
+    return Lemniscate((0.0, 0.0), s.lemniscate_scale * s.length)
+
+
+#: The simulated time of a swim on a path whose entry gives none [s].
+DEFAULT_DURATION = 30.0
+
+# options["duration"]: the default simulated time [s], long enough for a lap
+registry.register(
+    name="line",
+    label="Line",
+    factory=make_line,
+    cls=StraightLine,
+    doc="a straight line half a body length to the side of the start",
+    options={"duration": 30.0},
+)
+registry.register(
+    name="circle",
+    label="Circle",
+    factory=make_circle,
+    cls=Circle,
+    doc="a circle through the start, tangent to +x",
+    options={"duration": 80.0},
+)
+registry.register(
+    name="lemniscate",
+    label="Lemniscate",
+    factory=make_lemniscate,
+    cls=Lemniscate,
+    doc="the paper's lemniscate (Table I, horizontal projection), scaled",
+    options={"duration": 200.0},
+)
+
+
+def default_duration(name: str) -> float:
+    """The default simulated time of a swim along path ``name`` [s]."""
+    return float(registry.get(name).options.get("duration", DEFAULT_DURATION))
+
+
+names = registry.names
+get = registry.get
+register = registry.register
+unregister = registry.unregister
+build = registry.build
+label = registry.label
+
+__all__ = [
+    "DEFAULT_DURATION",
+    "build",
+    "default_duration",
+    "get",
+    "label",
+    "names",
+    "register",
+    "registry",
+    "unregister",
+]
