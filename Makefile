@@ -4,16 +4,21 @@
 VENV   ?= .venv
 PYTHON ?= python3
 PY     := $(VENV)/bin/python
-PYTEST_ARGS ?= -n 2 --dist loadfile
+PYTEST_ARGS ?= -n 2 --dist worksteal
 
 .PHONY: install test lint reproduce bench clean
 
 install: $(VENV)/.installed
 
+# The build requirements (pyproject.toml's [build-system]) go into the venv first and the
+# package builds without isolation, so its CMake build folder (build/<wheel tag>) stays valid:
+# a rebuild after a change compiles only what changed, and the packaging test builds its wheel
+# from the same objects.
 $(VENV)/.installed: pyproject.toml cpp/CMakeLists.txt $(wildcard cpp/*.cpp cpp/*.hpp)
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev]'
+	$(PY) -c "import subprocess, sys, tomllib; reqs = tomllib.load(open('pyproject.toml', 'rb'))['build-system']['requires']; subprocess.run([sys.executable, '-m', 'pip', 'install', '--quiet', *reqs], check=True)"
+	$(PY) -m pip install --quiet --no-build-isolation -e '.[dev]'
 	touch $@
 
 lint: install

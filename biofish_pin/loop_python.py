@@ -182,11 +182,11 @@ def run(
                 if logged:
                     TAU[row] = tau
                     if l1 and ctrl.last_inertia is not None:
-                        L1[row] = lemma1_margin(plant.mass_matrix(q), ctrl.last_inertia)
+                        L1[row] = lemma1_margin(plant.augmented_mass_matrix(q), ctrl.last_inertia)
                     row += 1
                 break
             if logged and l1 and not cached_mass and ctrl.last_inertia is not None:
-                L1[row] = lemma1_margin(plant.mass_matrix(q), ctrl.last_inertia)
+                L1[row] = lemma1_margin(plant.augmented_mass_matrix(q), ctrl.last_inertia)
             ts = t
             if ideal or not dynamic:
                 tau = tau_cmd if ideal else act.step(tau_cmd, dtp)

@@ -184,7 +184,7 @@ def _constant_of(diagonal: bool) -> Any:
         f: NominalFamily, root: str, length: float, params: HydroParams, true_plant: Plant, q0: Any
     ) -> NominalModel:
         plant = _uniform(f, root, length, params, true_plant, q0).plant
-        M0 = true_plant.create_data().mass_matrix(np.asarray(q0, dtype=float))
+        M0 = true_plant.clone().augmented_mass_matrix(np.asarray(q0, dtype=float))
         Mbar = f.scale * (np.diag(np.diag(M0)) if diagonal else M0)
         return NominalModel(plant, np.array(Mbar, dtype=float))
 

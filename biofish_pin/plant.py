@@ -96,7 +96,7 @@ class Plant:
                 centers = np.array([p.center for p in params.links])
                 self.ctx = FluidContext(self.model, centers, current, frames=water.frames)
 
-    def create_data(self) -> Plant:
+    def clone(self) -> Plant:
         """A plant with this one's model and force models and a workspace of its own.
 
         Pinocchio's model/data split: the model, its hydrodynamic frames and every
@@ -106,7 +106,7 @@ class Plant:
         """
         other = copy.copy(self)
         other.data = self.model.createData()
-        other.ctx = None if self.ctx is None else self.ctx.create_data()
+        other.ctx = None if self.ctx is None else self.ctx.clone()
         return other
 
     @property
@@ -174,7 +174,7 @@ class Plant:
         pin.cholesky.decompose(self.model, self.data)
         return pin.cholesky.solve(self.model, self.data, tau - bias)
 
-    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+    def augmented_mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """Augmented mass matrix :math:`M(q) + M_f(q)`, shape ``(nv, nv)``."""
         model, data = self.model, self.data
         pin.crba(model, data, q)
@@ -199,4 +199,4 @@ class Plant:
 
         Exact for still water (no current).
         """
-        return 0.5 * float(v @ self.mass_matrix(q) @ v)
+        return 0.5 * float(v @ self.augmented_mass_matrix(q) @ v)

@@ -263,7 +263,7 @@ class ScenarioSetup:
             M = (
                 self.nominal_inertia
                 if isinstance(self.nominal_inertia, np.ndarray)
-                else self.nominal.create_data().mass_matrix(self.q0)
+                else self.nominal.clone().augmented_mass_matrix(self.q0)
             )
             d = np.diag(M)
             return s.ctc_kp * d, s.ctc_kv * d

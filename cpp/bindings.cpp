@@ -16,6 +16,8 @@
 
 #include <algorithm>
 #include <atomic>
+#include <exception>
+#include <mutex>
 #include <optional>
 #include <stdexcept>
 #include <thread>
@@ -27,7 +29,30 @@ using Array = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
 
 struct PyPlant {
   std::shared_ptr<const PlantModel> model;
+  // the callables of the force models with no compiled form (kept alive here; the plant's
+  // callbacks hold borrowed pointers and take the GIL to call them)
+  nb::object force_cb, mass_cb;
 };
+
+static std::shared_ptr<const ExternalForces> external_forces(const nb::object& force,
+                                                             const nb::object& mass) {
+  if (force.is_none() && mass.is_none()) return nullptr;
+  auto ext = std::make_shared<ExternalForces>();
+  PyObject* f = force.ptr();
+  PyObject* mm = mass.ptr();
+  if (!force.is_none())
+    ext->force = [f](const Vec& q, const Vec& v, double t, Vec& Q0) {
+      nb::gil_scoped_acquire gil;
+      Q0 = nb::cast<Vec>(nb::borrow<nb::object>(f)(q, v, t));
+    };
+  if (!mass.is_none())
+    ext->mass = [mm](const Vec& q, Mat& M) {
+      nb::gil_scoped_acquire gil;
+      nb::object r = nb::borrow<nb::object>(mm)(q);
+      if (!r.is_none()) M = nb::cast<Mat>(r);
+    };
+  return ext;
+}
 
 template <typename T>
 static T get(const nb::dict& d, const char* key) {
@@ -198,18 +223,33 @@ static Member parse_member(const nb::dict& d, std::vector<Array>& keep, int nq, 
   return m;
 }
 
+// Runs job(i) for i < count on `threads` threads with the GIL released; the first exception
+// of any job (a Python force model's error) is rethrown here after every thread has joined.
 template <typename F>
 static void run_pool(std::size_t count, int threads, F&& job) {
-  nb::gil_scoped_release release;
-  std::atomic<std::size_t> next{0};
-  auto worker = [&]() {
-    for (std::size_t i = next++; i < count; i = next++) job(i);
-  };
-  const int nt = std::max(1, std::min<int>(threads, (int)count));
-  std::vector<std::thread> pool;
-  for (int k = 1; k < nt; ++k) pool.emplace_back(worker);
-  worker();
-  for (auto& th : pool) th.join();
+  std::exception_ptr error;
+  {
+    nb::gil_scoped_release release;
+    std::atomic<std::size_t> next{0};
+    std::mutex lock;
+    auto worker = [&]() {
+      for (std::size_t i = next++; i < count; i = next++) {
+        try {
+          job(i);
+        } catch (...) {
+          const std::lock_guard<std::mutex> g(lock);
+          if (!error) error = std::current_exception();
+          next = count;  // stop handing out jobs
+        }
+      }
+    };
+    const int nt = std::max(1, std::min<int>(threads, (int)count));
+    std::vector<std::thread> pool;
+    for (int k = 1; k < nt; ++k) pool.emplace_back(worker);
+    worker();
+    for (auto& th : pool) th.join();
+  }
+  if (error) std::rethrow_exception(error);
 }
 
 using Status = std::tuple<long, int, long, double, std::string>;
@@ -318,10 +358,15 @@ static Vector fresh(const Vec& x) {
 NB_MODULE(_core, mod) {
   mod.doc() = "biofish_pin's compiled closed-loop core (see cpp/core.hpp)";
   nb::class_<PyPlant>(mod, "Plant")
-      .def("__init__",
-           [](PyPlant* self, const nb::dict& spec) {
-             new (self) PyPlant{make_plant(plant_spec(spec))};
-           })
+      .def(
+          "__init__",
+          [](PyPlant* self, const nb::dict& spec, nb::object force, nb::object mass) {
+            PlantSpec ps = plant_spec(spec);
+            ps.external = external_forces(force, mass);
+            new (self) PyPlant{make_plant(ps), force, mass};
+          },
+          nb::arg("spec"), nb::arg("force") = nb::none(), nb::arg("mass") = nb::none())
+      .def_prop_ro("external", [](const PyPlant& p) { return !p.force_cb.is_none() || !p.mass_cb.is_none(); })
       .def_prop_ro("nq", [](const PyPlant& p) { return plant_nq(*p.model); })
       .def_prop_ro("nv", [](const PyPlant& p) { return plant_nv(*p.model); })
       .def("forward_dynamics",
@@ -338,7 +383,7 @@ NB_MODULE(_core, mod) {
              set_override(*ws, o);
              return forward_dynamics(*p.model, *ws, q, v, tau, t);
            })
-      .def("mass_matrix",
+      .def("augmented_mass_matrix",
            [](const PyPlant& p, const Vec& q) {
              auto ws = make_workspace(*p.model);
              return mass_matrix(*p.model, *ws, q);

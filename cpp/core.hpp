@@ -8,6 +8,7 @@
 
 #include <Eigen/Core>
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <tuple>
@@ -70,10 +71,19 @@ struct WaterSpec {
   int broken_term = 0;
 };
 
+// Force models with no compiled form, evaluated by the caller (Python) once per plant
+// evaluation: `mass(q, Mf)` adds their fluid mass matrix [kg, kg m, kg m^2] (may be empty),
+// `force(q, v, t, Q0)` their generalized force [N, N m].  Such a plant runs on one thread.
+struct ExternalForces {
+  std::function<void(const Vec& q, Mat& Mf)> mass;
+  std::function<void(const Vec& q, const Vec& v, double t, Vec& Q0)> force;
+};
+
 struct PlantSpec {
   std::vector<JointSpec> joints;  // joints 1..njoints-1
   Vec3 gravity = Vec3(0.0, 0.0, -9.81);
   WaterSpec water;
+  std::shared_ptr<const ExternalForces> external;  // null: every force model is compiled
 };
 
 // Immutable model (Pinocchio model + force-model coefficients) and a per-thread workspace.

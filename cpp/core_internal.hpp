@@ -34,6 +34,7 @@ class PlantModel {
   std::vector<LinkModel> links;
   pin::FrameIndex fin_frame = 0;
   bool euler = false;
+  std::shared_ptr<const ExternalForces> external;
 };
 
 class PlantWorkspace {
@@ -65,7 +66,8 @@ class PlantWorkspace {
   Vec6 vel_f, acc_f, vr_f, dnu_f;
   Eigen::Matrix3d R_f;
   Mat Mf, Mrb;  // fluid part and rigid-body part of the mass matrix
-  Vec Q0, a0;
+  Mat Mx;       // the external (Python) force models' mass matrix
+  Vec Q0, a0, Qx;
   bool kinematics_ready = false;  // crba, frame Jacobians and M_f done at the next q (simulate)
   Vec3 current_mean, current_amp;
   double current_omega = 0.0, disturbance_scale = 1.0;

@@ -58,6 +58,7 @@ std::shared_ptr<const PlantModel> make_plant(const PlantSpec& spec) {
   }
   m.gravity = pin::Motion(spec.gravity, Vec3::Zero());
   p->water = spec.water;
+  p->external = spec.external;
   const WaterSpec& w = spec.water;
   if (w.present) {
     for (std::size_t k = 0; k < w.links.size(); ++k) {
@@ -272,6 +273,11 @@ void kinematics(const PlantModel& p, PlantWorkspace& ws, const Vec& q) {
     fluid_mass(p, ws);
     ws.data.M += ws.Mf;
   }
+  if (p.external && p.external->mass) {
+    ws.Mx.resize(0, 0);
+    p.external->mass(q, ws.Mx);
+    if (ws.Mx.size()) ws.data.M += ws.Mx;
+  }
 }
 
 // data.M := M + M_f; returns nle - Q0 (plant.py: _assemble).  The configuration part is
@@ -286,6 +292,11 @@ static Vec assemble(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const
     const bool still = fluid_update(p, ws, q, v, t);
     fluid_force(p, ws, q, v, t, still);
     b -= ws.Q0;
+  }
+  if (p.external && p.external->force) {
+    ws.Qx = Vec::Zero(m.nv);
+    p.external->force(q, v, t, ws.Qx);
+    b -= ws.Qx;
   }
   return b;
 }

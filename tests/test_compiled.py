@@ -48,7 +48,9 @@ def test_plant_acceleration_matches_python(root, only, rng):
             a_py = plant.forward_dynamics(q, v, tau, t)
             a_c = cp.forward_dynamics(q, v, tau, t)
             np.testing.assert_allclose(a_c, a_py, rtol=1e-12, atol=1e-12 * np.abs(a_py).max())
-        np.testing.assert_allclose(cp.mass_matrix(q), plant.mass_matrix(q), rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(
+            cp.augmented_mass_matrix(q), plant.augmented_mass_matrix(q), rtol=1e-13, atol=1e-13
+        )
 
 
 def test_rigid_plant_matches_aba(rng):
@@ -110,7 +112,7 @@ def _controllers(robot, nominal):
             kp=18,
             kd=12,
             dt=1e-3,
-            inertia=nominal.mass_matrix(bf.head_configuration(m, Q0_PAPER)),
+            inertia=nominal.augmented_mass_matrix(bf.head_configuration(m, Q0_PAPER)),
         ),
     )
     yield "ctc_pd", ComputedTorquePD(m, kp=20, kv=30, nominal=nominal)
@@ -234,7 +236,7 @@ def test_batch_with_a_diverging_member_finishes_the_others():
     setup, sim = _batch_sim()
     model = setup.robot.model
     bad = TDEController(
-        model, kp=18, kd=12, dt=1e-3, inertia=3.0 * setup.nominal.mass_matrix(setup.q0)
+        model, kp=18, kd=12, dt=1e-3, inertia=3.0 * setup.nominal.augmented_mass_matrix(setup.q0)
     )
     members = [
         compiled.BatchMember(setup.q0, setup.v0),
@@ -261,15 +263,21 @@ class _MyWater(hydro.ForceModel):
 
 
 def test_backend_seam():
-    """A user's own force model or controller runs on Python; asking for compiled names it."""
+    """A user's own force model or controller runs in Python inside the compiled loop; a part
+    that cannot run compiled at all is named when compiled is asked for."""
     robot, plant, nominal = _fish()
     params = hydro.load_hydro_params(length=1.6)
     mine = Plant(robot, hydro.default_water(params) + _MyWater(), params=params)
     ref = PaperReference(robot.model)
     ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
-    assert not Simulator(mine, ctrl, ref, dt_control=1e-3).uses_compiled()
-    with pytest.raises(BackendError, match="_MyWater"):
-        Simulator(mine, ctrl, ref, dt_control=1e-3, backend="compiled")
+    assert Simulator(mine, ctrl, ref, dt_control=1e-3).uses_compiled()
+    assert compiled.compiled_plant(mine).external
+    varying = Plant(
+        robot, hydro.default_water(params), current=hydro.TimeVaryingCurrent(lambda t: np.zeros(3))
+    )
+    assert not Simulator(varying, ctrl, ref, dt_control=1e-3).uses_compiled()
+    with pytest.raises(BackendError, match="TimeVaryingCurrent"):
+        Simulator(varying, ctrl, ref, dt_control=1e-3, backend="compiled")
 
     class MyTDE(TDEController):
         pass
@@ -277,7 +285,7 @@ def test_backend_seam():
     # a law with no compiled form (a subclass, a callable M̄) runs in Python over the core
     sub = MyTDE(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
     callable_inertia = TDEController(
-        robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal.mass_matrix
+        robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal.augmented_mass_matrix
     )
     for law in (sub, callable_inertia):
         assert not compiled.has_compiled_controller(law)

@@ -111,7 +111,7 @@ def test_lemma1_boundary_by_simulation(s, stable):
     robot, plant, _ = _fish_plants()
     oracle = Plant(robot, hydro.default_water(hydro.load_hydro_params(length=1.6)))
     ctrl = TDEController(
-        robot.model, kp=18, kd=12, dt=1e-3, inertia=lambda q: s * oracle.mass_matrix(q)
+        robot.model, kp=18, kd=12, dt=1e-3, inertia=lambda q: s * oracle.augmented_mass_matrix(q)
     )
     ref = PaperReference(robot.model)
     q0 = bf.head_configuration(robot.model, Q0_PAPER)

@@ -112,7 +112,7 @@ def test_augmented_mass_matrix_spd(params, rng):
         d = robot.model.createData()
         for _ in range(50):
             q, _ = random_state(robot.model, rng)
-            M = plant.mass_matrix(q)
+            M = plant.augmented_mass_matrix(q)
             np.testing.assert_allclose(M, M.T, atol=1e-14)
             assert np.linalg.eigvalsh(M).min() > 0
             assert np.linalg.eigvalsh(M - bf.mass_matrix(robot.model, d, q)).min() > -1e-12

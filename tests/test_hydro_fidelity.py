@@ -185,7 +185,7 @@ def test_nominal_model_does_not_know_the_current():
 
 
 def test_workspaces_share_one_model(rng):
-    """Plant.create_data(): the model and force models shared, the workspaces independent."""
+    """Plant.clone(): the model and force models shared, the workspaces independent."""
     robot = bf.load("freeflyer")
     params = hydro.load_hydro_params()
     plant = Plant(
@@ -193,7 +193,7 @@ def test_workspaces_share_one_model(rng):
         hydro.default_water(params, disturbance=hydro.PaperDisturbance()),
         current=hydro.SinusoidalCurrent(mean=[0.1, 0, 0], amplitude=[0.05, 0.02, 0]),
     )
-    other = plant.create_data()
+    other = plant.clone()
     assert other.model is plant.model and other.water is plant.water
     assert other.fluid.model is plant.fluid.model and other.fluid.current is plant.fluid.current
     assert other.data is not plant.data and other.fluid.data is not plant.fluid.data

@@ -76,7 +76,7 @@ def test_any_text_parses_or_is_a_typed_error(text):
 
 def _parts(truth_plant, q):
     """M_rb(q) and the fluid part M_f(q) of the true plant [kg, kg·m²]."""
-    M = truth_plant.create_data().mass_matrix(q)
+    M = truth_plant.clone().augmented_mass_matrix(q)
     m = truth_plant.model
     Mrb = pin.crba(m, m.createData(), q)
     Mrb = np.triu(Mrb) + np.triu(Mrb, 1).T
@@ -94,7 +94,9 @@ def test_split_is_linear_in_its_factors(truth, rng):
     for _ in range(20):
         q, _v = random_state(robot.model, rng)
         Mrb, Mf = _parts(plant, q)
-        np.testing.assert_allclose(nm.plant.mass_matrix(q), 0.7 * Mrb + 0.4 * Mf, atol=1e-10)
+        np.testing.assert_allclose(
+            nm.plant.augmented_mass_matrix(q), 0.7 * Mrb + 0.4 * Mf, atol=1e-10
+        )
 
 
 def test_split_scales_damping_and_buoyancy(truth, rng):
@@ -121,7 +123,7 @@ def test_split_scales_damping_and_buoyancy(truth, rng):
 def test_constant_diagonal_rigid_only(truth, rng):
     robot, plant, p = truth
     q0, _ = random_state(robot.model, rng)
-    M0 = plant.mass_matrix(q0)
+    M0 = plant.augmented_mass_matrix(q0)
     const = parse_nominal("constant:0.8").build("freeflyer", LENGTH, p, plant, q0)
     np.testing.assert_allclose(const.constant, 0.8 * M0, rtol=1e-14)
     diag = parse_nominal("diagonal:0.8").build("freeflyer", LENGTH, p, plant, q0)
@@ -130,7 +132,9 @@ def test_constant_diagonal_rigid_only(truth, rng):
     assert dry.plant.water is None
     q, _ = random_state(robot.model, rng)
     Mrb, _Mf = _parts(plant, q)
-    np.testing.assert_allclose(dry.plant.mass_matrix(q), 0.8 * Mrb, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(
+        dry.plant.augmented_mass_matrix(q), 0.8 * Mrb, rtol=1e-12, atol=1e-12
+    )
 
 
 def test_scenario_uses_the_family():

@@ -211,3 +211,82 @@ def test_a_fish_with_a_third_tail_joint_runs_compiled_and_equals_python():
     d = np.diag(pin.crba(model, model.createData(), q0))
     limits = np.r_[np.full(6, np.inf), np.full(3, 0.5)]  # the tail saturates at first
     _robot_twins(robot, ref, q0, kp=400 * d, kd=40 * d, actuator=Actuator(9, limits=limits))
+
+
+class SurgeAddedMassAndDrag(bf.hydro.ForceModel):
+    """A user's force model with a mass part: extra surge added mass on the head [kg] and a
+    quadratic surge drag [N·s²/m²], in the head's centre-of-buoyancy frame."""
+
+    def __init__(self, added=5.0, drag=8.0):
+        self.added, self.drag = added, drag
+
+    def force(self, ctx, t):
+        w = np.zeros((ctx.n_links, 6))
+        u = ctx.vr[0, 0]
+        w[0, 0] = -self.drag * u * abs(u)
+        return ctx.generalized(w)
+
+    def mass(self, ctx):
+        J = ctx.J[0]  # the head's Jacobian in its centre frame, (6, nv)
+        return self.added * np.outer(J[0], J[0])
+
+    def scaled(self, s):
+        return SurgeAddedMassAndDrag(s * self.added, s * self.drag)
+
+
+def test_a_python_force_model_inside_the_compiled_loop_equals_the_python_backend():
+    """Only the user's model runs in Python, once per plant evaluation; its mass part is in
+    the mass matrix; the built-in models and the loop stay compiled."""
+    base = bf.build_scenario(bf.PaperScenario(duration=3.0))
+    params = bf.load_hydro_params(length=1.6)
+    water = bf.default_water(params, disturbance=bf.hydro.PaperDisturbance())
+    plant = bf.Plant(base.robot, water + SurgeAddedMassAndDrag(), params=params)
+    assert compiled.compiled_plant(plant).external
+    ctrl = base.controller("tde")
+
+    def sim(backend, p=plant):
+        return Simulator(
+            p, ctrl, base.reference, dt_control=1e-3, dt_plant=5e-4, actuator=base.actuator,
+            backend=backend,
+        )  # fmt: skip
+
+    a = sim("auto").run(base.q0, base.v0, 2.0)
+    b = sim("python").run(base.q0, base.v0, 2.0)
+    assert a.info["backend"] == "compiled"
+    _assert_equal(a, b)
+    without = sim("auto", base.plant).run(base.q0, base.v0, 2.0)
+    assert np.abs(without.q - a.q).max() > 1e-6  # the model acts: dropping it would fail
+    q = base.q0
+    M = compiled.compiled_plant(plant).augmented_mass_matrix(q)
+    np.testing.assert_allclose(M, plant.augmented_mass_matrix(q), rtol=1e-12, atol=1e-12)
+
+
+def test_an_error_in_a_python_force_model_reaches_the_caller():
+    base = bf.build_scenario(bf.PaperScenario(duration=3.0))
+
+    class Broken(SurgeAddedMassAndDrag):
+        def force(self, ctx, t):
+            raise RuntimeError(f"model bug at t={t:g}")
+
+    params = bf.load_hydro_params(length=1.6)
+    plant = bf.Plant(base.robot, bf.default_water(params) + Broken(), params=params)
+    sim = Simulator(plant, base.controller("tde"), base.reference, dt_control=1e-3)
+    with pytest.raises(RuntimeError, match="model bug"):
+        sim.run(base.q0, base.v0, 0.5)
+
+
+def test_a_composite_joint_other_than_the_euler_root_is_refused_not_built_wrong():
+    """Six coordinates in another order (PX·PY·PZ·RX·RY·RZ) would run as the Euler root."""
+    xml = bf.scaled_urdf_xml(1.0)
+    root = pin.JointModelComposite()
+    for j in (pin.JointModelPX(), pin.JointModelPY(), pin.JointModelPZ()):
+        root.addJoint(j)
+    for j in (pin.JointModelRX(), pin.JointModelRY(), pin.JointModelRZ()):
+        root.addJoint(j)
+    model = pin.buildModelFromXML(xml, root)
+    plant = bf.Plant(pin.RobotWrapper(model))
+    ctrl = PDController(model, kp=1.0, kd=1.0)
+    ref = bf.reference.ConstantReference(model, pin.neutral(model))
+    with pytest.raises(bf.exceptions.BackendError, match="Euler root"):
+        Simulator(plant, ctrl, ref, dt_control=1e-3, backend="compiled")
+    assert not Simulator(plant, ctrl, ref, dt_control=1e-3).uses_compiled()

@@ -1,4 +1,11 @@
-"""Packaging: `pip install .` into a fresh environment, used from outside the repository."""
+"""Packaging: the wheel of this tree installed into a fresh environment, used from outside
+the repository.
+
+The wheel is built by ``pip wheel --no-build-isolation`` in the project's environment, which
+``make install`` set up with the build requirements: it reuses the CMake build folder of the
+editable install (build/<wheel tag>), so the test checks what ships in the wheel without
+compiling the core a second time.  The fresh environment then installs the wheel and every
+runtime dependency from the package index, as a user's ``pip install`` would."""
 
 from __future__ import annotations
 
@@ -31,11 +38,17 @@ def test_pip_install_outside_the_repository(tmp_path):
     import json
 
     env_dir = tmp_path / "venv"
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    wheels = tmp_path / "wheels"
+    build = [sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "--no-build-isolation"]
+    subprocess.run(
+        [*build, "-w", str(wheels), str(ROOT)], check=True, timeout=1200, capture_output=True
+    )
+    (wheel,) = wheels.glob("biofish_pin-*.whl")
     subprocess.run([sys.executable, "-m", "venv", str(env_dir)], check=True, timeout=300)
     py = env_dir / "bin" / "python"
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     subprocess.run(
-        [str(py), "-m", "pip", "install", "--quiet", str(ROOT)],
+        [str(py), "-m", "pip", "install", "--quiet", str(wheel)],
         check=True,
         timeout=1200,
         env=env,

@@ -74,7 +74,7 @@ class _ConstantInertiaCTC(bf.control.Controller):
 
 def test_a_registered_controller_works_by_name_everywhere():
     def make(setup):
-        M = setup.nominal.create_data().mass_matrix(setup.q0)
+        M = setup.nominal.clone().augmented_mass_matrix(setup.q0)
         return _ConstantInertiaCTC(setup.robot.model, M)
 
     controllers.register(name="mine", factory=lambda setup, **_: make(setup), label="Mine")
@@ -138,7 +138,7 @@ class ConstantCTC(Controller):
 
 
 def make(setup):
-    return ConstantCTC(setup.robot.model, setup.nominal.create_data().mass_matrix(setup.q0))
+    return ConstantCTC(setup.robot.model, setup.nominal.clone().augmented_mass_matrix(setup.q0))
 
 
 def make_wrong(setup):

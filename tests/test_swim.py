@@ -131,7 +131,7 @@ def test_joint_space_tde_outputs_only_tail_torques():
     setup = build_swim(SwimScenario(duration=1.0))
     ctrl = setup.controller("tde")
     assert isinstance(ctrl, TDEController) and list(ctrl.actuated) == [6, 7]
-    M = setup.plant.mass_matrix(setup.q0)
+    M = setup.plant.augmented_mass_matrix(setup.q0)
     Meff = ctrl.effective_inertia(M)
     H = [0, 1, 2, 3, 4, 5]
     expect = M[6:, 6:] - M[6:, H] @ np.linalg.solve(M[np.ix_(H, H)], M[H, 6:])

@@ -106,6 +106,8 @@ def simulate_batch(
     duration = check_positive("duration", duration)
     t0 = check_finite("t0", t0)
     cp = compiled_plant(config.plant)
+    if cp.external:  # force models in Python: their fluid context is one, so one thread
+        threads = 1
     model = config.plant.model
     specs, layouts = [], []
     n = config.steps(duration)

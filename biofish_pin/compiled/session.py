@@ -105,6 +105,8 @@ def advance_batch(
             }
         )
         outs.append(out)
+    if any(s.plant.external for s in sessions):  # force models in Python: one thread
+        threads = 1
     statuses = core.advance_batch([s._core for s in sessions], segments, threads)
     res = []
     for s, seg, out, (rows, code, step, time, reason) in zip(

@@ -34,14 +34,37 @@ JOINT_TYPES = {
 INTEGRATORS = {"semi_implicit": 0, "rk4": 1}
 
 
+#: The Euler root of :func:`biofish_pin.model.load` (``root="euler"``), the only composite
+#: joint the core builds.
+EULER_ROOT = (
+    "JointModelPX",
+    "JointModelPY",
+    "JointModelPZ",
+    "JointModelRZ",
+    "JointModelRY",
+    "JointModelRX",
+)
+
+
+def _is_euler_root(joint: Any) -> bool:
+    """True for a composite joint that is exactly the Euler root (any other composite of six
+    coordinates would be built wrongly)."""
+    c = joint.extract()
+    return tuple(j.shortname() for j in c.joints) == EULER_ROOT and all(
+        p.isIdentity() for p in c.jointPlacements
+    )
+
+
 def _joints(model: pin.Model) -> list[dict]:
     joints = []
     for i in range(1, model.njoints):
         name = model.joints[i].shortname()
         if name not in JOINT_TYPES:
             raise BackendError(model.names[i], f"joint type {name}")
-        if name == "JointModelComposite" and model.joints[i].nq != 6:
-            raise BackendError(model.names[i], "a composite joint other than the Euler root")
+        if name == "JointModelComposite" and not _is_euler_root(model.joints[i]):
+            raise BackendError(
+                model.names[i], "a composite joint other than the Euler root PX·PY·PZ·RZ·RY·RX"
+            )
         inertia = model.inertias[i]
         joints.append(
             {
@@ -76,8 +99,43 @@ def current_spec(current: Any) -> dict:
 _FLAGS = ("restoring", "added_mass", "damping", "lighthill", "froude_krylov", "disturbance")
 
 
+def external_models(plant: Plant) -> list:
+    """The enabled force models of ``plant`` with no compiled translator (a user's own, a
+    subclass of a built-in): they run in Python once per plant evaluation of the core."""
+    if plant.water is None:
+        return []
+    return [m for m in plant.water.models() if m.enabled and force_models.translator_of(m) is None]
+
+
+def _callbacks(plant: Plant, models: list) -> tuple[Any, Any]:
+    """The core's callbacks of the external models: ``force(q, v, t) -> Q0`` [N, N·m] and
+    ``mass(q) -> M_f`` [kg, kg·m, kg·m²] (None without added mass), on a fluid context of
+    their own, updated as the Python plant updates its own."""
+    ctx = plant.fluid.clone()
+    nv = plant.nv
+
+    def force(q: np.ndarray, v: np.ndarray, t: float) -> np.ndarray:
+        ctx.update(q, v, t)
+        out = np.zeros(nv)
+        for m in models:
+            out += m.force(ctx, t)
+        return out
+
+    def mass(q: np.ndarray) -> np.ndarray | None:
+        ctx.update_jacobians(q)
+        total = None
+        for m in models:
+            M = m.mass(ctx)
+            if M is not None:
+                total = M if total is None else total + M
+        return total
+
+    return force, mass
+
+
 def water_spec(plant: Plant) -> dict | None:
-    """The water of ``plant`` as the core's ``WaterSpec`` (None: a dry plant)."""
+    """The water of ``plant`` as the core's ``WaterSpec`` (None: a dry plant); the models with
+    no compiled translator are left out (:func:`external_models`)."""
     if plant.water is None:
         return None
     ctx = plant.fluid
@@ -90,8 +148,8 @@ def water_spec(plant: Plant) -> dict | None:
         if not m.enabled:
             continue
         translate = force_models.translator_of(m)
-        if translate is None:  # a subclass may change the physics: it runs on Python
-            raise BackendError(m, f"{type(m).__name__} has no compiled translator")
+        if translate is None:  # a user's model, or a subclass that may change the physics
+            continue
         if type(m) in seen:
             raise BackendError(m, "the same force model twice")
         seen.add(type(m))
@@ -160,10 +218,12 @@ def compiled_plant(plant: Plant, *, broken_term: int = 0) -> Any:
         spec = plant_spec(plant)
         if spec["water"] is not None:
             spec["water"]["broken_term"] = int(broken_term)
-        return core.Plant(spec)
+        ext = external_models(plant)
+        return core.Plant(spec, *(_callbacks(plant, ext) if ext else ()))
     cp = _CACHE.get(plant)
     if cp is None:
-        cp = core.Plant(plant_spec(plant))
+        ext = external_models(plant)
+        cp = core.Plant(plant_spec(plant), *(_callbacks(plant, ext) if ext else ()))
         _CACHE[plant] = cp
     return cp
 

@@ -7,7 +7,7 @@ CTC-PD on the nominal model (hat):
 
 where :math:`\hat M` includes the nominal added mass and :math:`\hat Q_0` the
 nominal hydrodynamic forces (buoyancy, damping, added-mass Coriolis, Lighthill):
-exactly :meth:`Plant.mass_matrix` and :meth:`Plant.bias` of the nominal plant.
+exactly :meth:`Plant.augmented_mass_matrix` and :meth:`Plant.bias` of the nominal plant.
 """
 
 from __future__ import annotations

@@ -152,7 +152,7 @@ class TDEController(Controller):
         if isinstance(inertia, Plant):
             if inertia.nv != n:
                 raise InvalidParameterError("inertia", f"Plant with nv={inertia.nv}", f"nv={n}")
-            self._inertia = inertia.mass_matrix
+            self._inertia = inertia.augmented_mass_matrix
         elif callable(inertia):
             self._inertia = inertia
             self._check_callable = True  # its first value is checked like a matrix

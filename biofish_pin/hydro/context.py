@@ -113,7 +113,7 @@ class FluidContext:
         self._key_full: tuple[bytes, bytes, float] | None = None  # (q, v, t) of the last update
         self._key_q: bytes | None = None  # q of the last Jacobian update
 
-    def create_data(self) -> FluidContext:
+    def clone(self) -> FluidContext:
         """A context sharing this one's model (with its frames) and current, with its own
         workspace: Pinocchio's model/data split, so several workspaces share one model."""
         other = copy.copy(self)

@@ -314,7 +314,7 @@ class SwimSetup:
                 inertia=self.nominal,
                 actuated=TAIL,
             )
-            d = np.diag(probe.effective_inertia(self.nominal.mass_matrix(self.q0)))
+            d = np.diag(probe.effective_inertia(self.nominal.augmented_mass_matrix(self.q0)))
             return np.r_[np.zeros(6), w * w * d], np.r_[np.zeros(6), 2.0 * w * d]
         raise InvalidParameterError(
             "controller", name, "a joint-level law for free swimming (the head is unactuated)"

@@ -1,4 +1,5 @@
-"""Open-loop swimming studies: Lighthill thrust against tail-beat frequency, free swimming.
+"""Open-loop swimming studies: Lighthill thrust against tail-beat frequency, and free swimming
+with a PD tail along the fitted gait (no guidance).
 
 Used by the ``hydrodynamics`` notebook and the hydrodynamics tests.
 """
@@ -10,14 +11,14 @@ import dataclasses
 import numpy as np
 import pinocchio as pin
 
-from .control import PDController
-from .gait import TailGait, fit_tail_gait
-from .hydro import ForceModelSum, HydroParams, LighthillThrust, default_water, load_hydro_params
-from .model import load
-from .plant import Plant
-from .reference import PaperReference
-from .scenario import tail_stations
-from .simulation import Simulator
+from ..control import PDController
+from ..gait import TailGait, fit_tail_gait
+from ..hydro import ForceModelSum, HydroParams, LighthillThrust, default_water, load_hydro_params
+from ..model import load
+from ..plant import Plant
+from ..reference import PaperReference
+from ..scenario import tail_stations
+from ..simulation import Simulator
 
 
 def gait_at(params: HydroParams, robot, frequency: float) -> TailGait:
