@@ -33,18 +33,23 @@ from .reference import ReferenceSample
 from .scenario import PaperScenario, build
 
 
-def _time_loop(
-    scenario: PaperScenario, duration: float, repeat: int, log_lemma1: bool, backend: str
-) -> float:
-    """Best wall time of ``repeat`` runs [s]."""
-    setup = build(scenario)
-    sim = setup.simulator("tde", backend=backend, log_lemma1=log_lemma1)
+def _best_run(sim: Any, setup: Any, duration: float, repeat: int) -> float:
+    """Best wall time of ``repeat`` runs of ``sim`` from the setup's initial state [s]."""
     best = np.inf
     for _ in range(repeat):
         t0 = time.perf_counter()
         sim.run(setup.q0, setup.v0, duration, progress=False)
         best = min(best, time.perf_counter() - t0)
     return best
+
+
+def _time_loop(
+    scenario: PaperScenario, duration: float, repeat: int, log_lemma1: bool, backend: str
+) -> float:
+    """Best wall time of ``repeat`` runs [s]."""
+    setup = build(scenario)
+    sim = setup.simulator("tde", backend=backend, log_lemma1=log_lemma1)
+    return _best_run(sim, setup, duration, repeat)
 
 
 def _time_batch(
@@ -84,12 +89,7 @@ def _time_python_controller(scenario: PaperScenario, duration: float, repeat: in
     """Best wall time of ``repeat`` runs of :class:`UserPD` on the default backend [s]."""
     setup = build(scenario)
     sim = setup.simulator(UserPD(setup.robot.model, *setup.gains("pd")), log_lemma1=False)
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        sim.run(setup.q0, setup.v0, duration, progress=False)
-        best = min(best, time.perf_counter() - t0)
-    return best
+    return _best_run(sim, setup, duration, repeat)
 
 
 def aba_call_seconds(model: pin.Model, repeat: int = 5, number: int = 20000) -> float:

@@ -207,13 +207,8 @@ registry.register(
     ),
 )
 
-#: ``bf.controllers.names()`` and friends: the registry's methods at module level.
-names = registry.names
-get = registry.get
-register = registry.register
-unregister = registry.unregister
-build = registry.build
-label = registry.label
+#: ``names()``, ``get(name)``, ``register(...)``, ...: the registry's methods at module level
+names, get, register, unregister, build, label = registry.api()
 
 
 def translator_of(ctrl: Controller) -> Any:

@@ -164,12 +164,8 @@ registry.register(
     ),
 )
 
-names = registry.names
-get = registry.get
-register = registry.register
-unregister = registry.unregister
-build = registry.build
-label = registry.label
+#: ``names()``, ``get(name)``, ``register(...)``, ...: the registry's methods at module level
+names, get, register, unregister, build, label = registry.api()
 
 
 def translator_of(model: ForceModel) -> Any:

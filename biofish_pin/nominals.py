@@ -228,10 +228,7 @@ registry.register(
     params=_SCALE,
 )
 
-names = registry.names
-get = registry.get
-register = registry.register
-unregister = registry.unregister
+names, get, register, unregister, build, label = registry.api()
 
 
 def __getattr__(name: str) -> Any:

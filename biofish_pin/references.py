@@ -78,12 +78,8 @@ def default_duration(name: str) -> float:
     return float(registry.get(name).options.get("duration", DEFAULT_DURATION))
 
 
-names = registry.names
-get = registry.get
-register = registry.register
-unregister = registry.unregister
-build = registry.build
-label = registry.label
+#: ``names()``, ``get(name)``, ``register(...)``, ...: the registry's methods at module level
+names, get, register, unregister, build, label = registry.api()
 
 __all__ = [
     "DEFAULT_DURATION",

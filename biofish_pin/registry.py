@@ -312,6 +312,11 @@ class Registry:
             )
         return obj
 
+    def api(self) -> tuple[Callable[..., Any], ...]:
+        """``(names, get, register, unregister, build, label)``: what a registry module
+        exposes at its top level (``bf.controllers.names()``, ...)."""
+        return self.names, self.get, self.register, self.unregister, self.build, self.label
+
     def describe(self) -> str:
         """One line per entry (``name (label): doc; params``), for ``--help``."""
         lines = []

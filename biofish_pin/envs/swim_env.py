@@ -46,12 +46,15 @@ class SwimEnv(gym.Env):
     """See the module docstring.
 
     Args:
-        path: ``"line"``, ``"circle"`` or ``"lemniscate"``.
+        path: a registered reference path (``bf.references.names()``: ``"line"``,
+            ``"circle"``, ``"lemniscate"``, plug-ins).
         action: ``"gait"`` or ``"torque"``.
         vehicle: ``"fish"`` or ``"paper-scale"``.
         episode_seconds: episode length [s].
         action_period: how long an action is held [s].
         energy_weight: weight of the tail work in the reward [1/J].
+        controller: the registered joint-level law that tracks the gait (``"gait"`` actions;
+            ``bf.controllers.names()``).
     """
 
     metadata = {"render_modes": []}  # noqa: RUF012 (gymnasium declares it so)
@@ -64,10 +67,13 @@ class SwimEnv(gym.Env):
         episode_seconds: float = 20.0,
         action_period: float = 0.1,
         energy_weight: float = 0.1,
+        controller: str = "tde",
     ) -> None:
         if action not in ACTIONS:
             raise InvalidParameterError("action", action, f"one of {ACTIONS}")
-        self.scenario = SwimScenario(path=path, vehicle=vehicle, duration=episode_seconds)
+        self.scenario = SwimScenario(
+            path=path, vehicle=vehicle, duration=episode_seconds, controller=controller
+        )
         self.setup = build_swim(self.scenario)
         s = self.scenario
         if not action_period >= s.dt_control or not math.isfinite(action_period):
@@ -96,7 +102,7 @@ class SwimEnv(gym.Env):
         big = np.float32(np.inf)
         self.observation_space = spaces.Box(-big, big, shape=(12,), dtype=np.float32)
         self._model = self.setup.robot.model
-        self.controller = self.setup.controller("tde")
+        self.controller = self.setup.controller()  # the scenario's joint law (registry name)
         self.s_path: float = 0.0  # path parameter of the closest point
         self.e = 0.0  # cross-track error [m]
 
