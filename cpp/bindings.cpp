@@ -1,17 +1,19 @@
 // Python bindings of the compiled core (module biofish_pin._core), with nanobind.
 //
-// The Python side (biofish_pin/compiled.py) turns plants, controllers and actuators into
-// plain dicts of numbers and arrays; everything here is conversion, and the batch loop,
-// which releases the GIL and runs one member per worker thread.
+// The specs of core.hpp are bound as classes with typed fields and the choices as enums, so a
+// wrong type is a TypeError at the assignment, not a missing string key.  The Python side
+// (biofish_pin/compiled/translate.py) fills them from plants, controllers and actuators;
+// what is here is the binding, the log arrays a run writes into, and the batch loop, which
+// releases the GIL and runs one member per worker thread.
 #include "core.hpp"
 
 #include <nanobind/eigen/dense.h>
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
+#include <nanobind/stl/optional.h>
 #include <nanobind/stl/shared_ptr.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
-#include <nanobind/stl/optional.h>
 #include <nanobind/stl/vector.h>
 
 #include <algorithm>
@@ -54,174 +56,72 @@ static std::shared_ptr<const ExternalForces> external_forces(const nb::object& f
   return ext;
 }
 
-template <typename T>
-static T get(const nb::dict& d, const char* key) {
-  if (!d.contains(key)) throw std::invalid_argument(std::string("missing key ") + key);
-  return nb::cast<T>(d[key]);
-}
+// The arrays a run writes its log into (rows x width, row-major, preallocated by Python).
+struct Log {
+  Array q, v, a, tau, tau_cmd, lemma1;
+  std::optional<Array> error;  // q (-) q_ref per row (the loops that know the reference)
 
-static FrameSpec frame_spec(const nb::dict& d) {
-  FrameSpec f;
-  f.parent = get<int>(d, "parent");
-  f.placement = get<Mat4>(d, "placement");
-  return f;
-}
-
-static PlantSpec plant_spec(const nb::dict& d) {
-  PlantSpec s;
-  for (nb::handle h : get<nb::list>(d, "joints")) {
-    nb::dict j = nb::cast<nb::dict>(h);
-    JointSpec js;
-    js.type = get<int>(j, "type");
-    js.parent = get<int>(j, "parent");
-    js.placement = get<Mat4>(j, "placement");
-    js.mass = get<double>(j, "mass");
-    js.lever = get<Vec3>(j, "lever");
-    js.inertia = get<Eigen::Matrix3d>(j, "inertia");
-    s.joints.push_back(js);
-  }
-  s.gravity = get<Vec3>(d, "gravity");
-  if (d.contains("water") && !d["water"].is_none()) {
-    nb::dict w = nb::cast<nb::dict>(d["water"]);
-    WaterSpec& ws = s.water;
-    ws.present = true;
-    ws.restoring = get<bool>(w, "restoring");
-    ws.added_mass = get<bool>(w, "added_mass");
-    ws.damping = get<bool>(w, "damping");
-    ws.lighthill = get<bool>(w, "lighthill");
-    ws.froude_krylov = get<bool>(w, "froude_krylov");
-    ws.disturbance = get<bool>(w, "disturbance");
-    ws.density = get<double>(w, "density");
-    for (nb::handle h : get<nb::list>(w, "links")) {
-      nb::dict l = nb::cast<nb::dict>(h);
-      LinkSpec ls;
-      ls.frame = frame_spec(get<nb::dict>(l, "frame"));
-      ls.volume = get<double>(l, "volume");
-      ls.added_mass = get<Mat6>(l, "added_mass");
-      ls.linear_damping = get<Vec6>(l, "linear_damping");
-      ls.quadratic_damping = get<Vec6>(l, "quadratic_damping");
-      ws.links.push_back(ls);
+  // points `out` at the arrays after checking they hold `rows` rows of the plant's sizes
+  void bind(std::size_t rows, int nq, int nv, RunOut& out) const {
+    auto check = [rows](const Array& x, std::size_t width, const char* name) {
+      if (x.size() < rows * width)
+        throw std::invalid_argument(std::string("log array ") + name + " is too small");
+    };
+    check(q, nq, "q"), check(v, nv, "v"), check(a, nv, "a"), check(tau, nv, "tau");
+    check(tau_cmd, nv, "tau_cmd"), check(lemma1, 1, "lemma1");
+    out.Q = q.data(), out.V = v.data(), out.A = a.data(), out.TAU = tau.data();
+    out.TAUC = tau_cmd.data(), out.L1 = lemma1.data();
+    out.E = nullptr;
+    if (error) {
+      check(*error, nv, "error");
+      out.E = error->data();
     }
-    ws.fin = frame_spec(get<nb::dict>(w, "fin"));
-    ws.fin_m = get<double>(w, "fin_m");
-    ws.fin_mL = get<double>(w, "fin_mL");
-    ws.disturbance_state = get<int>(w, "disturbance_state");
-    ws.k1 = get<double>(w, "k1");
-    ws.k2 = get<double>(w, "k2");
-    ws.k3 = get<double>(w, "k3");
-    ws.omega = get<double>(w, "omega");
-    ws.current_mean = get<Vec3>(w, "current_mean");
-    ws.current_amp = get<Vec3>(w, "current_amp");
-    ws.current_omega = get<double>(w, "current_omega");
-    if (w.contains("broken_term")) ws.broken_term = get<int>(w, "broken_term");
   }
-  return s;
-}
+};
 
-static const double* ptr_or_null(const nb::dict& d, const char* key, std::vector<Array>& keep,
-                                 std::size_t size) {
-  if (!d.contains(key) || d[key].is_none()) return nullptr;
-  Array a = nb::cast<Array>(d[key]);
-  if (a.size() < size) throw std::invalid_argument(std::string(key) + " is too short");
-  keep.push_back(a);
-  return a.data();
-}
-
-static double* out_ptr(const nb::dict& d, const char* key, std::vector<Array>& keep,
-                       std::size_t size) {
-  Array a = nb::cast<Array>(d[key]);
-  if (a.size() < size) throw std::invalid_argument(std::string("output ") + key + " is too small");
-  keep.push_back(a);
-  return a.data();
-}
-
+// One closed loop: its specs, initial state, precomputed noise and reference, and its log.
 struct Member {
-  ControllerSpec ctrl;
-  ActuatorSpec act;
+  ControllerSpec controller;
+  ActuatorSpec actuator;
   RunSpec run;
   WaterOverride water;
   Vec q0, v0;
+  std::optional<Array> noise_q, noise_v;       // (n_steps, nv) per step, TDE's draws
+  std::optional<Array> q_ref, v_ref, a_ref;    // (n_steps, nq | nv) per step
+  std::optional<Log> log;
   RunOut out;
-};
 
-// The caller's preallocated output arrays (rows x width, row-major) of one run.
-static void bind_outputs(const nb::dict& o, std::vector<Array>& keep, std::size_t rows, int nq,
-                         int nv, RunOut& out) {
-  out.Q = out_ptr(o, "q", keep, rows * nq);
-  out.V = out_ptr(o, "v", keep, rows * nv);
-  out.A = out_ptr(o, "a", keep, rows * nv);
-  out.TAU = out_ptr(o, "tau", keep, rows * nv);
-  out.TAUC = out_ptr(o, "tau_cmd", keep, rows * nv);
-  out.L1 = out_ptr(o, "lemma1", keep, rows);
-  if (o.contains("error")) out.E = out_ptr(o, "error", keep, rows * nv);
-}
-
-// The specs of one member from its dict; with `segment`, also its references and outputs.
-static Member parse_member(const nb::dict& d, std::vector<Array>& keep, int nq, int nv,
-                           bool segment) {
-  Member m;
-  nb::dict c = get<nb::dict>(d, "controller");
-  m.ctrl.kind = get<int>(c, "kind");
-  m.ctrl.kp = get<Vec>(c, "kp");
-  m.ctrl.kd = get<Vec>(c, "kd");
-  m.ctrl.dt = get<double>(c, "dt");
-  m.ctrl.delay_steps = get<int>(c, "delay_steps");
-  m.ctrl.estimator = get<int>(c, "estimator");
-  m.ctrl.alpha = get<double>(c, "alpha");
-  m.ctrl.inertia_mode = get<int>(c, "inertia_mode");
-  if (m.ctrl.inertia_mode == 1) m.ctrl.inertia = get<Mat>(c, "inertia");
-  if (c.contains("nominal") && !c["nominal"].is_none())
-    m.ctrl.nominal = nb::cast<const PyPlant&>(c["nominal"]).model;
-  if (c.contains("actuated") && !c["actuated"].is_none())
-    m.ctrl.actuated = nb::cast<std::vector<int>>(c["actuated"]);
-  for (int i : m.ctrl.actuated)
-    if (i < 0 || i >= nv) throw std::invalid_argument("actuated index out of range");
-  nb::dict r = get<nb::dict>(d, "run");
-  m.run.integrator = get<int>(r, "integrator");
-  m.run.substeps = get<int>(r, "substeps");
-  m.run.dt_control = get<double>(r, "dt_control");
-  m.run.n_steps = get<long>(r, "n_steps");
-  m.run.log_every = get<long>(r, "log_every");
-  m.run.lemma_every = get<long>(r, "lemma_every");
-  m.run.divergence_bound = get<double>(r, "divergence_bound");
-  m.run.t0 = get<double>(r, "t0");
-  if (m.run.n_steps < 1 || m.run.log_every < 1) throw std::invalid_argument("n_steps >= 1");
-  const std::size_t n = m.run.n_steps;
-  const std::size_t rows = (n - 1) / m.run.log_every + 1;
-  m.ctrl.noise_q = ptr_or_null(c, "noise_q", keep, n * nv);
-  m.ctrl.noise_v = ptr_or_null(c, "noise_v", keep, n * nv);
-  if ((m.ctrl.kind == CTC_PD || (m.ctrl.kind == TDE && m.ctrl.inertia_mode == 0)) &&
-      !m.ctrl.nominal)
-    throw std::invalid_argument("this controller needs a nominal plant");
-  nb::dict a = get<nb::dict>(d, "actuator");
-  m.act.limits = get<Vec>(a, "limits");
-  m.act.rate_limit = get<Vec>(a, "rate_limit");
-  m.act.time_constant = get<double>(a, "time_constant");
-  if (a.contains("passive") && !a["passive"].is_none()) m.act.passive = get<Vec>(a, "passive");
-  m.q0 = get<Vec>(d, "q0");
-  m.v0 = get<Vec>(d, "v0");
-  if (m.q0.size() != nq || m.v0.size() != nv || m.ctrl.kp.size() != nv ||
-      m.ctrl.kd.size() != nv || m.act.limits.size() != nv || m.act.rate_limit.size() != nv ||
-      (m.act.passive.size() != 0 && m.act.passive.size() != nv))
-    throw std::invalid_argument("a member's vectors do not match the plant's sizes");
-  if (d.contains("water") && !d["water"].is_none()) {
-    nb::dict w = nb::cast<nb::dict>(d["water"]);
-    m.water.set = true;
-    m.water.current_mean = get<Vec3>(w, "current_mean");
-    m.water.current_amp = get<Vec3>(w, "current_amp");
-    m.water.current_omega = get<double>(w, "current_omega");
-    m.water.disturbance_scale = get<double>(w, "disturbance_scale");
-  }
-  if (segment) {
-    m.run.q_ref = ptr_or_null(r, "q_ref", keep, n * nq);
-    m.run.v_ref = ptr_or_null(r, "v_ref", keep, n * nv);
-    m.run.a_ref = ptr_or_null(r, "a_ref", keep, n * nv);
-    if (!m.run.q_ref || !m.run.v_ref || !m.run.a_ref)
+  // the pointers of the specs to this member's arrays, after the checks
+  void prepare(const PlantModel& plant, bool needs_reference) {
+    const int nq = plant_nq(plant), nv = plant_nv(plant);
+    const std::size_t n = run.n_steps;
+    if (run.n_steps < 1 || run.log_every < 1 || run.substeps < 1)
+      throw std::invalid_argument("n_steps, log_every and substeps >= 1");
+    if (q0.size() != nq || v0.size() != nv || actuator.limits.size() != nv ||
+        actuator.rate_limit.size() != nv ||
+        (actuator.passive.size() != 0 && actuator.passive.size() != nv))
+      throw std::invalid_argument("a member's vectors do not match the plant's sizes");
+    if (controller.kp.size() != 0 &&
+        (controller.kp.size() != nv || controller.kd.size() != nv))
+      throw std::invalid_argument("the controller's gains do not match the plant's sizes");
+    for (int i : controller.actuated)
+      if (i < 0 || i >= nv) throw std::invalid_argument("actuated index out of range");
+    auto ptr = [n](const std::optional<Array>& a, std::size_t width,
+                   const char* name) -> const double* {
+      if (!a) return nullptr;
+      if (a->size() < n * width) throw std::invalid_argument(std::string(name) + " too short");
+      return a->data();
+    };
+    controller.noise_q = ptr(noise_q, nv, "noise_q");
+    controller.noise_v = ptr(noise_v, nv, "noise_v");
+    run.q_ref = ptr(q_ref, nq, "q_ref");
+    run.v_ref = ptr(v_ref, nv, "v_ref");
+    run.a_ref = ptr(a_ref, nv, "a_ref");
+    if (needs_reference && (!run.q_ref || !run.v_ref || !run.a_ref))
       throw std::invalid_argument("q_ref, v_ref and a_ref are required");
-    bind_outputs(get<nb::dict>(d, "out"), keep, rows, nq, nv, m.out);
+    if (log) log->bind((n - 1) / run.log_every + 1, nq, nv, out);
   }
-  return m;
-}
+};
 
 // Runs job(i) for i < count on `threads` threads with the GIL released; the first exception
 // of any job (a Python force model's error) is rethrown here after every thread has joined.
@@ -254,92 +154,103 @@ static void run_pool(std::size_t count, int threads, F&& job) {
 
 using Status = std::tuple<long, int, long, double, std::string>;
 
+static Status status_of(const RunOut& o) { return {o.rows, o.status, o.step, o.time, o.reason}; }
+
+static void check_nominal(const ControllerSpec& c) {
+  if ((c.kind == CTC_PD || (c.kind == TDE && c.inertia_mode == 0)) && !c.nominal)
+    throw std::invalid_argument("this controller needs a nominal plant");
+  if (c.kind != PD && c.inertia_mode == 1 && c.inertia.size() == 0)
+    throw std::invalid_argument("inertia_mode 1 needs an inertia matrix");
+}
+
 // simulate_batch(plant, members, threads) -> [(rows, status, step, time, reason)]
-static std::vector<Status> simulate_batch(const PyPlant& plant, const nb::list& members,
+static std::vector<Status> simulate_batch(const PyPlant& plant, std::vector<Member*> members,
                                           int threads) {
-  const int nq = plant_nq(*plant.model), nv = plant_nv(*plant.model);
-  std::vector<Member> ms;
-  std::vector<Array> keep;  // keeps every array alive (and its pointer valid) during the run
-  ms.reserve(members.size());
-  for (nb::handle h : members) ms.push_back(parse_member(nb::cast<nb::dict>(h), keep, nq, nv, true));
-  run_pool(ms.size(), threads, [&](std::size_t i) {
-    Member& m = ms[i];
-    simulate(*plant.model, m.ctrl, m.act, m.run, m.q0, m.v0, m.water, m.out);
+  for (Member* m : members) {
+    if (!m->log) throw std::invalid_argument("every member needs a log");
+    check_nominal(m->controller);
+    m->prepare(*plant.model, true);
+  }
+  run_pool(members.size(), threads, [&](std::size_t i) {
+    Member& m = *members[i];
+    simulate(*plant.model, m.controller, m.actuator, m.run, m.q0, m.v0, m.water, m.out);
   });
   std::vector<Status> res;
-  for (const Member& m : ms)
-    res.emplace_back(m.out.rows, m.out.status, m.out.step, m.out.time, m.out.reason);
+  for (const Member* m : members) res.push_back(status_of(m->out));
   return res;
 }
 
-// A closed loop advanced segment by segment (a Gymnasium environment's steps): the specs and
-// the loop state (workspace, controller memory, actuator, q, v) persist between segments.
+// A closed loop advanced segment by segment (a Gymnasium environment's steps, a guided run):
+// the specs and the loop state (workspace, controller memory, actuator, q, v) persist.
 struct Session {
   std::shared_ptr<const PlantModel> plant;
   Member spec;
-  std::vector<Array> keep;
   std::shared_ptr<LoopState> state = make_loop_state();
 };
 
-// advance_batch(sessions, segments, threads): segment i (q_ref, v_ref, a_ref, t0, out) advances
-// session i by len(q_ref) control steps, every one integrated.
-static std::vector<Status> advance_batch(const nb::list& sessions, const nb::list& segments,
-                                         int threads) {
+// The control steps of one session's segment: its reference rows, start time, and log.
+// With p0 >= 0 it is a segment of one run (its steps p0.. of the whole run: the logs at the
+// run's log_every, Lemma 1, the noise rows, and `last` for the run's final sample); with
+// p0 < 0 every step is integrated and logged (an environment's step).
+struct Segment {
+  Array q_ref, v_ref, a_ref;
+  double t0 = 0.0;
+  long p0 = -1;
+  bool last = false;
+  Log log;
+};
+
+static std::vector<Status> advance_batch(std::vector<Session*> sessions,
+                                         std::vector<Segment*> segments, int threads) {
   if (sessions.size() != segments.size())
     throw std::invalid_argument("one segment per session");
-  std::vector<Session*> ss;
   std::vector<RunSpec> runs;
   std::vector<RunOut> outs(sessions.size());
-  std::vector<Array> keep;
   for (std::size_t i = 0; i < sessions.size(); ++i) {
-    Session* s = nb::cast<Session*>(sessions[i]);
-    for (Session* o : ss)
-      if (o == s) throw std::invalid_argument("a session twice in one batch");
-    ss.push_back(s);
-    nb::dict g = nb::cast<nb::dict>(segments[i]);
+    Session* s = sessions[i];
+    for (std::size_t j = 0; j < i; ++j)
+      if (sessions[j] == s) throw std::invalid_argument("a session twice in one batch");
+    const Segment& g = *segments[i];
     const int nq = plant_nq(*s->plant), nv = plant_nv(*s->plant);
     RunSpec r = s->spec.run;
-    Array qr = nb::cast<Array>(g["q_ref"]), vr = nb::cast<Array>(g["v_ref"]),
-          ar = nb::cast<Array>(g["a_ref"]);
-    const long n = static_cast<long>(qr.shape(0));
-    if (qr.ndim() != 2 || qr.shape(1) != (std::size_t)nq || vr.size() != n * nv ||
-        ar.size() != n * nv || n < 1)
+    const long n = g.q_ref.ndim() == 2 ? static_cast<long>(g.q_ref.shape(0)) : 0;
+    if (g.q_ref.ndim() != 2 || g.q_ref.shape(1) != (std::size_t)nq ||
+        g.v_ref.size() != static_cast<std::size_t>(n * nv) ||
+        g.a_ref.size() != static_cast<std::size_t>(n * nv) || n < 1)
       throw std::invalid_argument("segment references of shape (n, nq), (n, nv), (n, nv)");
-    keep.insert(keep.end(), {qr, vr, ar});
-    r.q_ref = qr.data(), r.v_ref = vr.data(), r.a_ref = ar.data();
+    r.q_ref = g.q_ref.data(), r.v_ref = g.v_ref.data(), r.a_ref = g.a_ref.data();
     r.n_steps = n;
-    r.t0 = get<double>(g, "t0");
+    r.t0 = g.t0;
     std::size_t rows = n;
-    if (g.contains("p0")) {  // a segment of one run: its logs, Lemma 1 and final sample
-      r.p0 = get<long>(g, "p0");
-      r.advance_only = !get<bool>(g, "last");
-      if (r.p0 < 0) throw std::invalid_argument("p0 >= 0");
+    if (g.p0 >= 0) {
+      r.p0 = g.p0;
+      r.advance_only = !g.last;
       const long e = r.log_every, first = (r.p0 + e - 1) / e, end = (r.p0 + n - 1) / e;
       rows = static_cast<std::size_t>(std::max(0L, end - first + 1));
-    } else {  // a session's plain segment: every step integrated and logged, no Lemma 1
+    } else {
       r.log_every = 1, r.lemma_every = 0, r.advance_only = true, r.p0 = 0;
     }
-    bind_outputs(get<nb::dict>(g, "out"), keep, rows, nq, nv, outs[i]);
+    g.log.bind(rows, nq, nv, outs[i]);
     runs.push_back(r);
   }
-  run_pool(ss.size(), threads, [&](std::size_t i) {
-    Session& s = *ss[i];
-    simulate(*s.plant, s.spec.ctrl, s.spec.act, runs[i], s.spec.q0, s.spec.v0, s.spec.water,
-             outs[i], s.state.get());
+  run_pool(sessions.size(), threads, [&](std::size_t i) {
+    Session& s = *sessions[i];
+    simulate(*s.plant, s.spec.controller, s.spec.actuator, runs[i], s.spec.q0, s.spec.v0,
+             s.spec.water, outs[i], s.state.get());
   });
   std::vector<Status> res;
-  for (const RunOut& o : outs) res.emplace_back(o.rows, o.status, o.step, o.time, o.reason);
+  for (const RunOut& o : outs) res.push_back(status_of(o));
   return res;
 }
 
 // A loop whose law runs in Python: the plant, actuator, sub-steps, logs and guard in C++.
 struct PyStepper {
-  std::vector<Array> keep;  // the output arrays it writes
+  Member spec;  // actuator, run, q0, v0, water and the log
   std::unique_ptr<Stepper> stepper;
   int nq = 0, nv = 0;
   // the caller's state block: after each step, (q, v, tau_mean) go to its next row, so the law
   // gets fresh rows to read (and to keep) at the cost of a NumPy row view
-  Array qb, vb, tb;
+  std::optional<Array> qb, vb, tb;
   std::size_t block_rows = 0, block_next = 0;
 };
 
@@ -355,20 +266,113 @@ static Vector fresh(const Vec& x) {
   return Vector(buf, {static_cast<std::size_t>(x.size())}, owner);
 }
 
+template <typename C, typename T>
+static void rw(C& cls, const char* name, T member) {
+  cls.def_rw(name, member);
+}
+
 NB_MODULE(_core, mod) {
   mod.doc() = "biofish_pin's compiled closed-loop core (see cpp/core.hpp)";
+
+  nb::enum_<JointType>(mod, "JointType")
+      .value("EULER_ROOT", EULER_ROOT)
+      .value("FREE_FLYER", FREE_FLYER)
+      .value("REVOLUTE_X", REVOLUTE_X)
+      .value("REVOLUTE_Y", REVOLUTE_Y)
+      .value("REVOLUTE_Z", REVOLUTE_Z);
+  nb::enum_<ControllerKind>(mod, "ControllerKind")
+      .value("TDE", TDE)
+      .value("CTC_PD", CTC_PD)
+      .value("PD", PD);
+  nb::enum_<Integrator>(mod, "Integrator")
+      .value("SEMI_IMPLICIT", SEMI_IMPLICIT)
+      .value("RK4", RK4);
+  nb::enum_<Estimator>(mod, "Estimator").value("VELOCITY", VELOCITY).value("POSITION", POSITION);
+  nb::enum_<DisturbanceState>(mod, "DisturbanceState")
+      .value("POSITION", DISTURBANCE_POSITION)
+      .value("VELOCITY", DISTURBANCE_VELOCITY);
+
+  nb::class_<JointSpec>(mod, "JointSpec")
+      .def(nb::init<>())
+      .def_rw("type", &JointSpec::type)
+      .def_rw("parent", &JointSpec::parent)
+      .def_rw("placement", &JointSpec::placement)
+      .def_rw("mass", &JointSpec::mass)
+      .def_rw("lever", &JointSpec::lever)
+      .def_rw("inertia", &JointSpec::inertia);
+  nb::class_<FrameSpec>(mod, "FrameSpec")
+      .def(nb::init<>())
+      .def_rw("parent", &FrameSpec::parent)
+      .def_rw("placement", &FrameSpec::placement);
+  nb::class_<LinkSpec>(mod, "LinkSpec")
+      .def(nb::init<>())
+      .def_rw("frame", &LinkSpec::frame)
+      .def_rw("volume", &LinkSpec::volume)
+      .def_rw("added_mass", &LinkSpec::added_mass)
+      .def_rw("linear_damping", &LinkSpec::linear_damping)
+      .def_rw("quadratic_damping", &LinkSpec::quadratic_damping);
+  auto water = nb::class_<WaterSpec>(mod, "WaterSpec").def(nb::init<>());
+  rw(water, "present", &WaterSpec::present);
+  rw(water, "restoring", &WaterSpec::restoring);
+  rw(water, "added_mass", &WaterSpec::added_mass);
+  rw(water, "damping", &WaterSpec::damping);
+  rw(water, "lighthill", &WaterSpec::lighthill);
+  rw(water, "froude_krylov", &WaterSpec::froude_krylov);
+  rw(water, "disturbance", &WaterSpec::disturbance);
+  rw(water, "density", &WaterSpec::density);
+  rw(water, "links", &WaterSpec::links);
+  rw(water, "fin", &WaterSpec::fin);
+  rw(water, "fin_m", &WaterSpec::fin_m);
+  rw(water, "fin_mL", &WaterSpec::fin_mL);
+  rw(water, "disturbance_state", &WaterSpec::disturbance_state);
+  rw(water, "k1", &WaterSpec::k1);
+  rw(water, "k2", &WaterSpec::k2);
+  rw(water, "k3", &WaterSpec::k3);
+  rw(water, "omega", &WaterSpec::omega);
+  rw(water, "current_mean", &WaterSpec::current_mean);
+  rw(water, "current_amp", &WaterSpec::current_amp);
+  rw(water, "current_omega", &WaterSpec::current_omega);
+  rw(water, "broken_term", &WaterSpec::broken_term);
+  nb::class_<PlantSpec>(mod, "PlantSpec")
+      .def(nb::init<>())
+      .def_rw("joints", &PlantSpec::joints)
+      .def_rw("gravity", &PlantSpec::gravity)
+      .def_rw("water", &PlantSpec::water);
+  nb::class_<ActuatorSpec>(mod, "ActuatorSpec")
+      .def(nb::init<>())
+      .def_rw("limits", &ActuatorSpec::limits)
+      .def_rw("rate_limit", &ActuatorSpec::rate_limit)
+      .def_rw("time_constant", &ActuatorSpec::time_constant)
+      .def_rw("passive", &ActuatorSpec::passive);
+  nb::class_<WaterOverride>(mod, "WaterOverride")
+      .def(nb::init<>())
+      .def_rw("set", &WaterOverride::set)
+      .def_rw("current_mean", &WaterOverride::current_mean)
+      .def_rw("current_amp", &WaterOverride::current_amp)
+      .def_rw("current_omega", &WaterOverride::current_omega)
+      .def_rw("disturbance_scale", &WaterOverride::disturbance_scale);
+  auto run = nb::class_<RunSpec>(mod, "RunSpec").def(nb::init<>());
+  rw(run, "integrator", &RunSpec::integrator);
+  rw(run, "substeps", &RunSpec::substeps);
+  rw(run, "dt_control", &RunSpec::dt_control);
+  rw(run, "n_steps", &RunSpec::n_steps);
+  rw(run, "log_every", &RunSpec::log_every);
+  rw(run, "lemma_every", &RunSpec::lemma_every);
+  rw(run, "divergence_bound", &RunSpec::divergence_bound);
+  rw(run, "t0", &RunSpec::t0);
+
   nb::class_<PyPlant>(mod, "Plant")
       .def(
           "__init__",
-          [](PyPlant* self, const nb::dict& spec, nb::object force, nb::object mass) {
-            PlantSpec ps = plant_spec(spec);
-            ps.external = external_forces(force, mass);
-            new (self) PyPlant{make_plant(ps), force, mass};
+          [](PyPlant* self, PlantSpec spec, nb::object force, nb::object mass) {
+            spec.external = external_forces(force, mass);
+            new (self) PyPlant{make_plant(spec), force, mass};
           },
           nb::arg("spec"), nb::arg("force") = nb::none(), nb::arg("mass") = nb::none())
-      .def_prop_ro("external", [](const PyPlant& p) { return !p.force_cb.is_none() || !p.mass_cb.is_none(); })
       .def_prop_ro("nq", [](const PyPlant& p) { return plant_nq(*p.model); })
       .def_prop_ro("nv", [](const PyPlant& p) { return plant_nv(*p.model); })
+      .def_prop_ro("external",
+                   [](const PyPlant& p) { return !p.force_cb.is_none() || !p.mass_cb.is_none(); })
       .def("forward_dynamics",
            [](const PyPlant& p, const Vec& q, const Vec& v, const Vec& tau, double t) {
              auto ws = make_workspace(*p.model);
@@ -376,10 +380,8 @@ NB_MODULE(_core, mod) {
            })
       .def("forward_dynamics_with",
            [](const PyPlant& p, const Vec& q, const Vec& v, const Vec& tau, double t,
-              const Vec3& current_mean, const Vec3& current_amp, double current_omega,
-              double disturbance_scale) {
+              const WaterOverride& o) {
              auto ws = make_workspace(*p.model);
-             WaterOverride o{true, current_mean, current_amp, current_omega, disturbance_scale};
              set_override(*ws, o);
              return forward_dynamics(*p.model, *ws, q, v, tau, t);
            })
@@ -392,53 +394,80 @@ NB_MODULE(_core, mod) {
         auto ws = make_workspace(*p.model);
         return bias(*p.model, *ws, q, v, t);
       });
+
+  auto ctrl = nb::class_<ControllerSpec>(mod, "ControllerSpec").def(nb::init<>());
+  rw(ctrl, "kind", &ControllerSpec::kind);
+  rw(ctrl, "kp", &ControllerSpec::kp);
+  rw(ctrl, "kd", &ControllerSpec::kd);
+  rw(ctrl, "dt", &ControllerSpec::dt);
+  rw(ctrl, "delay_steps", &ControllerSpec::delay_steps);
+  rw(ctrl, "estimator", &ControllerSpec::estimator);
+  rw(ctrl, "alpha", &ControllerSpec::alpha);
+  rw(ctrl, "inertia_mode", &ControllerSpec::inertia_mode);
+  rw(ctrl, "inertia", &ControllerSpec::inertia);
+  rw(ctrl, "actuated", &ControllerSpec::actuated);
+  ctrl.def_prop_rw(
+      "nominal", [](const ControllerSpec& c) { return c.nominal != nullptr; },
+      [](ControllerSpec& c, const PyPlant& p) { c.nominal = p.model; },
+      "the nominal plant (set with a compiled Plant; reads whether one is set)");
+
+  nb::class_<Log>(mod, "Log")
+      .def(
+          "__init__",
+          [](Log* self, Array q, Array v, Array a, Array tau, Array tau_cmd, Array lemma1,
+             std::optional<Array> error) {
+            new (self) Log{q, v, a, tau, tau_cmd, lemma1, error};
+          },
+          nb::arg("q"), nb::arg("v"), nb::arg("a"), nb::arg("tau"), nb::arg("tau_cmd"),
+          nb::arg("lemma1"), nb::arg("error") = nb::none());
+  nb::class_<Member>(mod, "Member")
+      .def(nb::init<>())
+      .def_rw("controller", &Member::controller)
+      .def_rw("actuator", &Member::actuator)
+      .def_rw("run", &Member::run)
+      .def_rw("water", &Member::water)
+      .def_rw("q0", &Member::q0)
+      .def_rw("v0", &Member::v0)
+      .def_rw("noise_q", &Member::noise_q)
+      .def_rw("noise_v", &Member::noise_v)
+      .def_rw("q_ref", &Member::q_ref)
+      .def_rw("v_ref", &Member::v_ref)
+      .def_rw("a_ref", &Member::a_ref)
+      .def_rw("log", &Member::log);
   mod.def("simulate_batch", &simulate_batch, nb::arg("plant"), nb::arg("members"),
           nb::arg("threads") = 1);
+
   nb::class_<Session>(mod, "Session")
       .def("__init__",
-           [](Session* self, const PyPlant& plant, const nb::dict& spec) {
-             new (self) Session();
-             self->plant = plant.model;
-             self->spec = parse_member(spec, self->keep, plant_nq(*plant.model),
-                                       plant_nv(*plant.model), false);
+           [](Session* self, const PyPlant& plant, const Member& spec) {
+             check_nominal(spec.controller);
+             new (self) Session{plant.model, spec};
+             self->spec.log.reset();
+             self->spec.prepare(*plant.model, false);
            })
       .def("reset", [](Session& s) { s.state = make_loop_state(); })
       .def("state", [](const Session& s) { return loop_state_qv(*s.state); });
+  nb::class_<Segment>(mod, "Segment")
+      .def(
+          "__init__",
+          [](Segment* self, Array q_ref, Array v_ref, Array a_ref, double t0, const Log& log,
+             long p0, bool last) { new (self) Segment{q_ref, v_ref, a_ref, t0, p0, last, log}; },
+          nb::arg("q_ref"), nb::arg("v_ref"), nb::arg("a_ref"), nb::arg("t0"), nb::arg("log"),
+          nb::arg("p0") = -1, nb::arg("last") = false);
   mod.def("advance_batch", &advance_batch, nb::arg("sessions"), nb::arg("segments"),
           nb::arg("threads") = 1);
+
   nb::class_<PyStepper>(mod, "Stepper")
       .def("__init__",
-           [](PyStepper* self, const PyPlant& plant, const nb::dict& spec) {
+           [](PyStepper* self, const PyPlant& plant, const Member& spec) {
              new (self) PyStepper();
-             const int nq = plant_nq(*plant.model), nv = plant_nv(*plant.model);
-             self->nq = nq, self->nv = nv;
-             nb::dict r = get<nb::dict>(spec, "run"), a = get<nb::dict>(spec, "actuator");
-             RunSpec run;
-             run.integrator = get<int>(r, "integrator");
-             run.substeps = get<int>(r, "substeps");
-             run.dt_control = get<double>(r, "dt_control");
-             run.n_steps = get<long>(r, "n_steps");
-             run.log_every = get<long>(r, "log_every");
-             run.lemma_every = get<long>(r, "lemma_every");
-             run.divergence_bound = get<double>(r, "divergence_bound");
-             run.t0 = get<double>(r, "t0");
-             if (run.n_steps < 1 || run.log_every < 1 || run.substeps < 1)
-               throw std::invalid_argument("n_steps, log_every and substeps >= 1");
-             ActuatorSpec act;
-             act.limits = get<Vec>(a, "limits");
-             act.rate_limit = get<Vec>(a, "rate_limit");
-             act.time_constant = get<double>(a, "time_constant");
-             if (a.contains("passive") && !a["passive"].is_none())
-               act.passive = get<Vec>(a, "passive");
-             const Vec q0 = get<Vec>(spec, "q0"), v0 = get<Vec>(spec, "v0");
-             if (q0.size() != nq || v0.size() != nv || act.limits.size() != nv ||
-                 act.rate_limit.size() != nv)
-               throw std::invalid_argument("the stepper's vectors do not match the plant");
-             RunOut out;
-             const std::size_t rows = (run.n_steps - 1) / run.log_every + 1;
-             bind_outputs(get<nb::dict>(spec, "out"), self->keep, rows, nq, nv, out);
-             self->stepper = std::make_unique<Stepper>(plant.model, act, run, q0, v0,
-                                                       WaterOverride{}, out);
+             self->nq = plant_nq(*plant.model), self->nv = plant_nv(*plant.model);
+             self->spec = spec;
+             if (!self->spec.log) throw std::invalid_argument("the stepper needs a log");
+             self->spec.prepare(*plant.model, false);
+             self->stepper = std::make_unique<Stepper>(
+                 plant.model, self->spec.actuator, self->spec.run, self->spec.q0,
+                 self->spec.v0, self->spec.water, self->spec.out);
            })
       .def(
           "step",
@@ -460,9 +489,9 @@ NB_MODULE(_core, mod) {
             }
             if (code == 0 && s.block_next < s.block_rows) {
               const std::size_t k = s.block_next++;
-              Eigen::Map<Vec>(s.qb.data() + k * s.nq, s.nq) = s.stepper->q();
-              Eigen::Map<Vec>(s.vb.data() + k * s.nv, s.nv) = s.stepper->v();
-              Eigen::Map<Vec>(s.tb.data() + k * s.nv, s.nv) = s.stepper->tau_mean();
+              Eigen::Map<Vec>(s.qb->data() + k * s.nq, s.nq) = s.stepper->q();
+              Eigen::Map<Vec>(s.vb->data() + k * s.nv, s.nv) = s.stepper->v();
+              Eigen::Map<Vec>(s.tb->data() + k * s.nv, s.nv) = s.stepper->tau_mean();
             }
             return code;
           },
@@ -483,11 +512,9 @@ NB_MODULE(_core, mod) {
       .def_prop_ro(
           "v", [](const PyStepper& s) { return fresh(s.stepper->v()); }, nb::rv_policy::move)
       .def_prop_ro(
-          "tau_mean", [](const PyStepper& s) { return fresh(s.stepper->tau_mean()); }, nb::rv_policy::move)
+          "tau_mean", [](const PyStepper& s) { return fresh(s.stepper->tau_mean()); },
+          nb::rv_policy::move)
       .def_prop_ro("ideal", [](const PyStepper& s) { return s.stepper->ideal(); })
       .def_prop_ro("steps", [](const PyStepper& s) { return s.stepper->steps_done(); })
-      .def("status", [](const PyStepper& s) {
-        const RunOut& o = s.stepper->out();
-        return Status(o.rows, o.status, o.step, o.time, o.reason);
-      });
+      .def("status", [](const PyStepper& s) { return status_of(s.stepper->out()); });
 }

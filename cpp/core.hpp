@@ -27,9 +27,12 @@ using Vec6 = Eigen::Matrix<double, 6, 1>;
 using Vec3 = Eigen::Vector3d;
 
 enum JointType { EULER_ROOT = 0, FREE_FLYER = 1, REVOLUTE_X = 2, REVOLUTE_Y = 3, REVOLUTE_Z = 4 };
+enum DisturbanceState { DISTURBANCE_POSITION = 0, DISTURBANCE_VELOCITY = 1 };
+enum Integrator { SEMI_IMPLICIT = 0, RK4 = 1 };
+enum Estimator { VELOCITY = 0, POSITION = 1 };
 
 struct JointSpec {
-  int type = REVOLUTE_Z;
+  JointType type = REVOLUTE_Z;
   int parent = 0;
   Mat4 placement = Mat4::Identity();  // parent joint -> this joint [m]
   double mass = 0.0;                  // [kg]
@@ -59,7 +62,7 @@ struct WaterSpec {
   std::vector<LinkSpec> links;
   FrameSpec fin;
   double fin_m = 0.0, fin_mL = 0.0;  // Lighthill virtual mass per length [kg/m] and times L_f [kg]
-  int disturbance_state = 0;          // 0: position, 1: velocity
+  DisturbanceState disturbance_state = DISTURBANCE_POSITION;
   double k1 = 0.3, k2 = 0.3, k3 = 0.3, omega = 0.3;
   // current: mean + amp sin(current_omega t), world frame [m/s]
   Vec3 current_mean = Vec3::Zero(), current_amp = Vec3::Zero();
@@ -119,11 +122,11 @@ struct ActuatorSpec {
 enum ControllerKind { TDE = 0, CTC_PD = 1, PD = 2 };
 
 struct ControllerSpec {
-  int kind = TDE;
+  ControllerKind kind = TDE;
   Vec kp, kd;  // TDE: K_P, K_D; CTC-PD: K_p, K_v; PD: K_p, K_d
   double dt = 1e-3;
   int delay_steps = 1;
-  int estimator = 0;    // 0: velocity, 1: position
+  Estimator estimator = VELOCITY;
   double alpha = 1.0;   // low-pass coefficient (1: none)
   int inertia_mode = 0; // 0: nominal plant, 1: constant matrix
   Mat inertia;          // constant M-bar
@@ -137,7 +140,7 @@ struct ControllerSpec {
 };
 
 struct RunSpec {
-  int integrator = 0;  // 0: semi-implicit Euler, 1: RKMK4
+  Integrator integrator = SEMI_IMPLICIT;
   int substeps = 1;
   double dt_control = 1e-3;
   long n_steps = 1;

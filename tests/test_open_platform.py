@@ -290,3 +290,26 @@ def test_a_composite_joint_other_than_the_euler_root_is_refused_not_built_wrong(
     with pytest.raises(bf.exceptions.BackendError, match="Euler root"):
         Simulator(plant, ctrl, ref, dt_control=1e-3, backend="compiled")
     assert not Simulator(plant, ctrl, ref, dt_control=1e-3).uses_compiled()
+
+
+def test_the_core_takes_typed_specs_not_string_dicts():
+    """The specs are bound classes with typed fields and the choices enums: a wrong type
+    fails at the assignment, and a dict is no spec."""
+    from biofish_pin import _core
+
+    j = _core.JointSpec()
+    j.type = _core.JointType.FREE_FLYER
+    with pytest.raises(TypeError):
+        j.type = 7
+    with pytest.raises(TypeError):
+        j.mass = "2 kg"
+    run = _core.RunSpec()
+    run.integrator = _core.Integrator.RK4
+    assert run.integrator == _core.Integrator.RK4
+    with pytest.raises(TypeError):
+        _core.Plant({"joints": [], "gravity": np.zeros(3), "water": None})
+    c = _core.ControllerSpec()
+    assert c.kind == _core.ControllerKind.TDE and not c.nominal
+    setup = bf.build_scenario(bf.PaperScenario(duration=3.0))
+    c.nominal = compiled.compiled_plant(setup.nominal)
+    assert c.nominal

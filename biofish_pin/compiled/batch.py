@@ -14,7 +14,7 @@ from ..loop import LoopConfig
 from ..result import RunStatus, SimulationResult
 from ._ext import require
 from .runs import finish, layout, member, references
-from .translate import compiled_plant, controller_spec, current_spec
+from .translate import compiled_plant, core_log, current_spec
 
 
 @dataclass
@@ -121,14 +121,9 @@ def simulate_batch(
         ctrl = config.controller if m.controller is None else m.controller
         if ctrl.nq != model.nq or ctrl.nv != model.nv:
             raise InvalidParameterError(f"members[{i}].controller", ctrl, "the plant's sizes")
-        spec = member(
-            config, n, as_vector("q0", m.q0, model.nq), as_vector("v0", m.v0, model.nv), t0
-        )
-        spec["controller"] = controller_spec(ctrl, n)
-        spec["run"].update(q_ref=refs[0], v_ref=refs[1], a_ref=refs[2])
-        spec["out"] = lay.out
+        water = None
         if m.current is not None or m.disturbance_scale != 1.0:
-            cur = (
+            water = (
                 current_spec(config.plant.fluid.current)
                 if m.current is None
                 else {
@@ -137,9 +132,11 @@ def simulate_batch(
                     "current_omega": 0.0,
                 }
             )
-            spec["water"] = dict(
-                cur, disturbance_scale=check_finite("disturbance_scale", m.disturbance_scale)
-            )
+            water["disturbance_scale"] = check_finite("disturbance_scale", m.disturbance_scale)
+        q0, v0 = as_vector("q0", m.q0, model.nq), as_vector("v0", m.v0, model.nv)
+        spec = member(config, n, q0, v0, t0, controller=ctrl, water=water)
+        spec.q_ref, spec.v_ref, spec.a_ref = refs
+        spec.log = core_log(lay.out)
         specs.append(spec)
         layouts.append(lay)
     statuses = core.simulate_batch(cp, specs, threads)

@@ -30,6 +30,8 @@ from .translate import (
     actuator_spec,
     compiled_plant,
     controller_spec,
+    core_log,
+    core_member,
     has_compiled_controller,
     plant_spec,
 )
@@ -155,16 +157,28 @@ def finish(
     return res
 
 
-def member(config: LoopConfig, n: int, q0: np.ndarray, v0: np.ndarray, t0: float) -> dict:
-    """The core's member dict of one run with a compiled controller."""
-    return {
-        "controller": controller_spec(config.controller, n),
-        "actuator": actuator_spec(config.actuator),
-        "run": run_dict(config, n, t0),
-        "q0": q0,
-        "v0": v0,
-        "water": None,
-    }
+def member(
+    config: LoopConfig,
+    n: int,
+    q0: np.ndarray,
+    v0: np.ndarray,
+    t0: float,
+    *,
+    controller: Any = None,
+    water: dict | None = None,
+    compiled_law: bool = True,
+) -> Any:
+    """The core's ``Member`` of one run of ``n`` control steps: with the config's controller
+    (or ``controller``) compiled, or none (``compiled_law=False``: a law that runs in Python)."""
+    law = controller if controller is not None else config.controller
+    return core_member(
+        controller_spec(law, n) if compiled_law else None,
+        actuator_spec(config.actuator),
+        run_dict(config, n, t0),
+        q0,
+        v0,
+        water,
+    )
 
 
 def run(
@@ -193,8 +207,8 @@ def run(
     refs = references(config, lay.n, t0)
     lay.refs = tuple(r[:: config.log_every] for r in refs)
     spec = member(config, lay.n, q0, v0, t0)
-    spec["run"].update(q_ref=refs[0], v_ref=refs[1], a_ref=refs[2])
-    spec["out"] = lay.out
+    spec.q_ref, spec.v_ref, spec.a_ref = refs
+    spec.log = core_log(lay.out)
     status = core.simulate_batch(cp, [spec], 1)[0]
     return finish(config, lay, status, "compiled")
 
@@ -240,9 +254,8 @@ def _run_guided(
             for x in guide.segment(t, q, v, k, config.dt_control)
         )
         _keep_logged(lay.refs, seg, p0, every)
-        out = {name: arr[row:] for name, arr in lay.out.items()}
-        segment = {"q_ref": seg[0], "v_ref": seg[1], "a_ref": seg[2], "t0": t, "p0": p0}
-        segment.update(last=p0 + k == n, out=out)
+        log = core_log({name: arr[row:] for name, arr in lay.out.items()})
+        segment = core.Segment(*seg, t, log, p0=p0, last=p0 + k == n)
         rows, code, step, time, reason = core.advance_batch([session], [segment], 1)[0]
         row += rows
         status = (row, code, step, time, reason)
@@ -268,13 +281,8 @@ def _run_python_law(
     core = require()
     ctrl, dtc, n, every = config.controller, config.dt_control, lay.n, config.log_every
     nq, nv = cp.nq, cp.nv
-    spec = {
-        "actuator": actuator_spec(config.actuator),
-        "run": run_dict(config, n, t0),
-        "q0": q0,
-        "v0": v0,
-        "out": lay.out,
-    }
+    spec = member(config, n, q0, v0, t0, compiled_law=False)
+    spec.log = core_log(lay.out)
     stepper = core.Stepper(cp, spec)
     ctrl.reset()
     config.actuator.reset()

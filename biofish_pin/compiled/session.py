@@ -13,7 +13,7 @@ from ..loop import LoopConfig
 from ..result import FINISHED, RunStatus, SimulationResult
 from ._ext import require
 from .runs import run_dict
-from .translate import actuator_spec, compiled_plant, controller_spec
+from .translate import actuator_spec, compiled_plant, controller_spec, core_log, core_member
 
 
 class Session:
@@ -45,14 +45,7 @@ class Session:
         self.nq, self.nv = self.plant.nq, self.plant.nv
         run = run_dict(config, 1, 0.0)
         run.update(log_every=1, lemma_every=0)
-        spec = {
-            "controller": controller_spec(ctrl, 1),
-            "actuator": actuator_spec(config.actuator),
-            "run": run,
-            "q0": np.asarray(q0, dtype=float),
-            "v0": np.asarray(v0, dtype=float),
-            "water": None,
-        }
+        spec = core_member(controller_spec(ctrl, 1), actuator_spec(config.actuator), run, q0, v0)
         self._core = core.Session(self.plant, spec)
 
     @property
@@ -101,13 +94,16 @@ def advance_batch(
                 "v_ref": np.ascontiguousarray(vr, dtype=float),
                 "a_ref": np.ascontiguousarray(ar, dtype=float),
                 "t0": float(t),
-                "out": out,
             }
         )
         outs.append(out)
     if any(s.plant.external for s in sessions):  # force models in Python: one thread
         threads = 1
-    statuses = core.advance_batch([s._core for s in sessions], segments, threads)
+    bound = [
+        core.Segment(g["q_ref"], g["v_ref"], g["a_ref"], g["t0"], core_log(out))
+        for g, out in zip(segments, outs, strict=True)
+    ]
+    statuses = core.advance_batch([s._core for s in sessions], bound, threads)
     res = []
     for s, seg, out, (rows, code, step, time, reason) in zip(
         sessions, segments, outs, statuses, strict=True

@@ -219,11 +219,13 @@ def compiled_plant(plant: Plant, *, broken_term: int = 0) -> Any:
         if spec["water"] is not None:
             spec["water"]["broken_term"] = int(broken_term)
         ext = external_models(plant)
-        return core.Plant(spec, *(_callbacks(plant, ext) if ext else ()))
+        return core.Plant(core_plant_spec(spec), *(_callbacks(plant, ext) if ext else ()))
     cp = _CACHE.get(plant)
     if cp is None:
         ext = external_models(plant)
-        cp = core.Plant(plant_spec(plant), *(_callbacks(plant, ext) if ext else ()))
+        cp = core.Plant(
+            core_plant_spec(plant_spec(plant)), *(_callbacks(plant, ext) if ext else ())
+        )
         _CACHE[plant] = cp
     return cp
 
@@ -270,3 +272,80 @@ def actuator_spec(act: Actuator) -> dict:
         "time_constant": float(act.time_constant or 0.0),
         "passive": act.passive.astype(float),
     }
+
+
+# ---------------------------------------------------------------- the core's bound specs
+# The dicts above are the numbers of each part; the core takes them as the typed classes of
+# cpp/core.hpp (bound in cpp/bindings.cpp), so a wrong type fails at the assignment.
+
+
+def _struct(cls: Any, values: dict) -> Any:
+    obj = cls()
+    for key, value in values.items():
+        setattr(obj, key, value)
+    return obj
+
+
+def core_plant_spec(spec: dict) -> Any:
+    """The core's ``PlantSpec`` of :func:`plant_spec`'s numbers."""
+    core = require()
+    ps = core.PlantSpec()
+    ps.joints = [
+        _struct(core.JointSpec, dict(j, type=core.JointType(j["type"]))) for j in spec["joints"]
+    ]
+    ps.gravity = spec["gravity"]
+    w = spec["water"]
+    if w is not None:
+        ws = core.WaterSpec()
+        for key, value in w.items():
+            if key == "links":
+                value = [
+                    _struct(core.LinkSpec, dict(link, frame=_struct(core.FrameSpec, link["frame"])))
+                    for link in value
+                ]
+            elif key == "fin":
+                value = _struct(core.FrameSpec, value)
+            elif key == "disturbance_state":
+                value = core.DisturbanceState(value)
+            setattr(ws, key, value)
+        ws.present = True
+        ps.water = ws
+    return ps
+
+
+def core_member(
+    controller: dict | None,
+    actuator: dict,
+    run: dict,
+    q0: np.ndarray,
+    v0: np.ndarray,
+    water: dict | None = None,
+) -> Any:
+    """The core's ``Member``: the specs of one closed loop (``controller`` None: a law that
+    runs in Python), its initial state and, when it has one, its water override."""
+    core = require()
+    m = core.Member()
+    if controller is not None:
+        c = dict(controller)
+        noise_q, noise_v = c.pop("noise_q", None), c.pop("noise_v", None)
+        c["kind"] = core.ControllerKind(c["kind"])
+        c["estimator"] = core.Estimator(c["estimator"])
+        if c.get("inertia") is None:
+            c.pop("inertia", None)
+        if c.get("nominal") is None:
+            c.pop("nominal", None)
+        if c.get("actuated") is None:
+            c.pop("actuated", None)
+        m.controller = _struct(core.ControllerSpec, c)
+        m.noise_q, m.noise_v = noise_q, noise_v
+    m.actuator = _struct(core.ActuatorSpec, actuator)
+    m.run = _struct(core.RunSpec, dict(run, integrator=core.Integrator(run["integrator"])))
+    m.q0, m.v0 = np.asarray(q0, dtype=float), np.asarray(v0, dtype=float)
+    if water is not None:
+        m.water = _struct(core.WaterOverride, dict(water, set=True))
+    return m
+
+
+def core_log(out: dict[str, np.ndarray]) -> Any:
+    """The core's ``Log`` over the preallocated arrays of a run."""
+    return require().Log(**out)
