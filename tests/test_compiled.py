@@ -135,6 +135,11 @@ def _controllers(robot, nominal):
     yield "pd", PDController(m, kp=[2000.0] * 6 + [50.0] * 2, kd=[800.0] * 6 + [2.0] * 2)
 
 
+# the laws of _controllers, in two halves: the parametrized cases spread over the workers
+_LAW_GROUPS = [0, 1]
+
+
+@pytest.mark.parametrize("group", _LAW_GROUPS)
 @pytest.mark.parametrize("root", ["euler", "freeflyer"])
 @pytest.mark.parametrize(
     "integrator, dt_plant, actuator",
@@ -144,11 +149,13 @@ def _controllers(robot, nominal):
         ("rk4", 5e-4, "saturation"),
     ],
 )
-def test_closed_loops_match_python(root, integrator, dt_plant, actuator):
+def test_closed_loops_match_python(root, integrator, dt_plant, actuator, group):
     """TDE (L = 1 and 3, noise, estimators, constant M̄), CTC-PD and PD over 3 s: 1e-10."""
     robot, plant, nominal = _fish(root)
     q0 = bf.head_configuration(robot.model, Q0_PAPER)
-    for name, ctrl in _controllers(robot, nominal):
+    laws = list(_controllers(robot, nominal))
+    assert len(laws) >= 8
+    for name, ctrl in laws[group :: len(_LAW_GROUPS)]:
         # a constant M̄ = M̄(q₀) breaks Lemma 1 along the path and diverges after ≈ 1 s
         duration = 0.8 if name == "tde_constant" else 3.0
         act = {

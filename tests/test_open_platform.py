@@ -313,3 +313,35 @@ def test_the_core_takes_typed_specs_not_string_dicts():
     setup = bf.build_scenario(bf.PaperScenario(duration=3.0))
     c.nominal = compiled.compiled_plant(setup.nominal)
     assert c.nominal
+
+
+def test_sessions_refuse_bad_input_with_typed_errors_and_stay_closed():
+    setup = bf.build_scenario(bf.PaperScenario(duration=3.0))
+    sim = setup.simulator("tde")
+    q0, v0 = setup.q0, setup.v0
+    with pytest.raises(bf.DimensionError, match="q0"):
+        compiled.Session(sim, q0[:3], v0)
+    with pytest.raises(bf.InvalidParameterError, match="q0"):
+        compiled.Session(sim, np.full(8, np.nan), v0)
+    with pytest.raises(bf.InvalidParameterError, match="sim"):
+        compiled.Session("not a simulator", q0, v0)
+    s = compiled.Session(sim, q0, v0)
+    qr, vr, ar = setup.reference.sample_many(1e-3 * np.arange(5))
+    with pytest.raises(bf.InvalidParameterError, match="segments"):
+        compiled.advance_batch([s], [qr, qr], [vr], [ar], [0.0])
+    with pytest.raises(bf.DimensionError, match="q_ref"):
+        compiled.advance_batch([s], [qr[:, :3]], [vr], [ar], [0.0])
+    with pytest.raises(bf.DimensionError, match="v_ref"):
+        compiled.advance_batch([s], [qr], [vr[:0]], [ar], [0.0])
+    with pytest.raises(bf.InvalidParameterError, match="t0"):
+        compiled.advance_batch([s], [qr], [vr], [ar], [float("nan")])
+    with pytest.raises(bf.InvalidParameterError, match="distinct"):
+        compiled.advance_batch([s, s], [qr, qr], [vr, vr], [ar, ar], [0.0, 0.0])
+    out = compiled.advance_batch([s], [qr], [vr], [ar], [0.0])
+    assert out.q.shape == (1, 5, 8) and not out.diverged.any()
+    s.close()
+    assert s.closed
+    with pytest.raises(bf.InvalidParameterError, match="closed"):
+        s.state  # noqa: B018
+    with pytest.raises(bf.InvalidParameterError, match="closed"):
+        compiled.advance_batch([s], [qr], [vr], [ar], [0.0])

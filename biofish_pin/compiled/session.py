@@ -7,8 +7,10 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from ..exceptions import BackendError, InvalidParameterError
+from .._validation import as_vector, check_finite
+from ..exceptions import BackendError, DimensionError, InvalidParameterError
 from ..loop import LoopConfig
 from ..result import FINISHED, RunStatus, SimulationResult
 from ._ext import require
@@ -26,15 +28,21 @@ class Session:
 
     Args:
         sim: a :class:`~biofish_pin.simulation.Simulator` (or its ``config``).
+        q0, v0: the initial state ``(nq,)`` [m, rad], ``(nv,)`` [m/s, rad/s] (finite).
 
     Raises:
-        BackendError: a part without a compiled form, or measurement noise (its draws are
-            indexed by the step of one run).
+        BackendError: a part without a compiled form, a controller without a compiled
+            translator, or measurement noise (its draws are indexed by the step of one run).
+        DimensionError, InvalidParameterError: a bad initial state or simulator.
     """
 
-    def __init__(self, sim: Any, q0: np.ndarray, v0: np.ndarray) -> None:
+    def __init__(self, sim: Any, q0: ArrayLike, v0: ArrayLike) -> None:
         core = require()
-        config: LoopConfig = sim if isinstance(sim, LoopConfig) else sim.config
+        config = getattr(sim, "config", sim)
+        if not isinstance(config, LoopConfig):
+            raise InvalidParameterError("sim", type(sim).__name__, "a Simulator or a LoopConfig")
+        model = config.plant.model
+        q0, v0 = as_vector("q0", q0, model.nq), as_vector("v0", v0, model.nv)  # finite, shaped
         ctrl = config.controller
         if getattr(ctrl, "noise_q", 0.0) or getattr(ctrl, "noise_v", 0.0):
             raise BackendError(
@@ -46,13 +54,27 @@ class Session:
         run = run_dict(config, 1, 0.0)
         run.update(log_every=1, lemma_every=0)
         spec = core_member(controller_spec(ctrl, 1), actuator_spec(config.actuator), run, q0, v0)
-        self._core = core.Session(self.plant, spec)
+        self._core: Any = core.Session(self.plant, spec)
+
+    def _live(self) -> Any:
+        if self._core is None:
+            raise InvalidParameterError("session", "closed", "a session that is not closed")
+        return self._core
 
     @property
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """``(q, v)`` after the last segment (the initial state before the first)."""
-        q, v = self._core.state()
+        q, v = self._live().state()
         return np.array(q), np.array(v)
+
+    @property
+    def closed(self) -> bool:
+        """True once :meth:`close` has been called."""
+        return self._core is None
+
+    def close(self) -> None:
+        """Free the loop's state; any later use raises :class:`InvalidParameterError`."""
+        self._core = None
 
 
 def advance_batch(
@@ -75,9 +97,38 @@ def advance_batch(
     core = require()
     if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
         raise InvalidParameterError("threads", threads, "an integer >= 1")
+    lists: dict[str, Any] = {
+        "sessions": sessions,
+        "q_ref": q_ref,
+        "v_ref": v_ref,
+        "a_ref": a_ref,
+        "t0": t0,
+    }
+    for name, value in lists.items():
+        if not isinstance(value, (list, tuple)):
+            raise InvalidParameterError(name, type(value).__name__, "a list, one per session")
+    counts = {name: len(value) for name, value in lists.items()}
+    if len(set(counts.values())) != 1 or not sessions:
+        raise InvalidParameterError("segments", counts, "one (q_ref, v_ref, a_ref, t0) per session")
+    for i, s in enumerate(sessions):
+        if not isinstance(s, Session):
+            raise InvalidParameterError(f"sessions[{i}]", type(s).__name__, "a compiled Session")
+        s._live()
+        if any(s is o for o in sessions[:i]):
+            raise InvalidParameterError(f"sessions[{i}]", "a session twice", "distinct sessions")
+    checked = []
+    for i, (s, qr, vr, ar, t) in enumerate(zip(sessions, q_ref, v_ref, a_ref, t0, strict=True)):
+        qr, vr, ar = (np.asarray(x, dtype=float) for x in (qr, vr, ar))
+        n = qr.shape[0] if qr.ndim == 2 else 0
+        for name, x, width in (("q_ref", qr, s.nq), ("v_ref", vr, s.nv), ("a_ref", ar, s.nv)):
+            if x.ndim != 2 or x.shape != (n, width) or n < 1:
+                raise DimensionError(f"{name}[{i}]", x.shape, (max(n, 1), width))
+            if not np.isfinite(x).all():
+                raise InvalidParameterError(f"{name}[{i}]", "non-finite", "finite references")
+        checked.append((qr, vr, ar, check_finite(f"t0[{i}]", t)))
     segments: list[dict[str, Any]] = []
     outs: list[dict[str, np.ndarray]] = []
-    for s, qr, vr, ar, t in zip(sessions, q_ref, v_ref, a_ref, t0, strict=True):
+    for s, (qr, vr, ar, t) in zip(sessions, checked, strict=True):
         n = len(qr)
         out = {
             "q": np.zeros((n, s.nq)),
@@ -103,7 +154,7 @@ def advance_batch(
         core.Segment(g["q_ref"], g["v_ref"], g["a_ref"], g["t0"], core_log(out))
         for g, out in zip(segments, outs, strict=True)
     ]
-    statuses = core.advance_batch([s._core for s in sessions], bound, threads)
+    statuses = core.advance_batch([s._live() for s in sessions], bound, threads)
     res = []
     for s, seg, out, (rows, code, step, time, reason) in zip(
         sessions, segments, outs, statuses, strict=True
