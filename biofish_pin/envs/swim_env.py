@@ -32,10 +32,12 @@ import numpy as np
 import pinocchio as pin
 from gymnasium import spaces
 
+from .. import compiled
 from ..exceptions import InvalidParameterError
 from ..guidance import wrap
 from ..integrators import get_integrator
 from ..reference import ReferenceSample
+from ..result import SimulationResult
 from ..swim.cpg import GaitCommand
 from ..swim.scenario import TAIL, SwimScenario, build_swim, tail_segment
 
@@ -103,6 +105,7 @@ class SwimEnv(gym.Env):
         self.observation_space = spaces.Box(-big, big, shape=(12,), dtype=np.float32)
         self._model = self.setup.robot.model
         self.controller = self.setup.controller()  # the scenario's joint law (registry name)
+        self.session: compiled.Session | None = None  # the compiled loop of an episode
         self.s_path: float = 0.0  # path parameter of the closest point
         self.e = 0.0  # cross-track error [m]
 
@@ -145,7 +148,36 @@ class SwimEnv(gym.Env):
         self.setup.cpg.reset(GaitCommand(self.setup.gait.frequency, 0.0, 0.0))
         self.controller.reset()
         self.setup.actuator.reset()
+        self.session = self._open_session()
         return self._obs(), {"cross_track_m": self.e}
+
+    def _open_session(self) -> compiled.Session | None:
+        """A compiled session for the episode (gait actions with a compiled joint law), else
+        None: the control steps of a step then run in Python."""
+        if self.action_mode != "gait" or not compiled.available():
+            return None
+        if not compiled.has_compiled_controller(self.controller):
+            return None
+        sim = self.setup.simulator(self.controller)
+        return compiled.Session(sim, self.q, self.v) if sim.uses_compiled() else None
+
+    def segment(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The joint references of the step's control steps (the CPG advances by them)."""
+        s = self.scenario
+        return tail_segment(self.setup.cpg, self.q, self.v, self.n_inner, s.dt_control)
+
+    def advanced(
+        self, out: SimulationResult, s0: float
+    ) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """Observation, reward, flags and info once the session has run a step's segment
+        (``out``: that segment, one member of :func:`biofish_pin.compiled.advance_batch`)."""
+        assert self.session is not None
+        self.q, self.v = self.session.state
+        dt = self.scenario.dt_control
+        self.t += self.n_inner * dt
+        v_after = np.vstack([out.v[1:], self.v[None, :]])
+        work = float(np.abs(out.tau[:, TAIL] * v_after[:, TAIL]).sum()) * dt
+        return self.outcome(s0, work, bool(out.status.diverged))
 
     def command(self, action: Any) -> np.ndarray:
         """Check and clip an action; in gait mode, command the CPG with it."""
@@ -180,6 +212,11 @@ class SwimEnv(gym.Env):
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         a = self.command(action)
+        if self.session is not None:  # the step's control steps on the compiled core
+            s0 = self.s_path
+            qr, vr, ar = self.segment()
+            out = compiled.advance_batch([self.session], [qr], [vr], [ar], [self.t], threads=1)
+            return self.advanced(out[0], s0)
         s, setup = self.scenario, self.setup
         plant, act, model = setup.plant, setup.actuator, self._model
         s0, work = self.s_path, 0.0

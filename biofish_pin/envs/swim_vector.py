@@ -20,7 +20,6 @@ from gymnasium.vector.utils import batch_space
 
 from .. import compiled
 from ..exceptions import BackendError, InvalidParameterError
-from ..swim.scenario import TAIL, tail_segment
 from .swim_env import SwimEnv
 
 
@@ -50,12 +49,8 @@ class SwimVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._done = np.zeros(num_envs, dtype=bool)
-        self._sessions: list[compiled.Session | None] = [None] * num_envs
-
-    def _session(self, i: int) -> compiled.Session:
-        env = self.envs[i]
-        sim = env.setup.simulator(env.controller)
-        return compiled.Session(sim, env.q, env.v)
+        if not compiled.has_compiled_controller(self.envs[0].controller):
+            raise BackendError(self.envs[0].controller, "the joint law has no compiled form")
 
     def reset(self, *, seed: Any = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         seeds = (
@@ -67,7 +62,6 @@ class SwimVectorEnv(VectorEnv):
         for i, env in enumerate(self.envs):
             o, _ = env.reset(seed=seeds[i])
             obs.append(o)
-            self._sessions[i] = self._session(i)
         self._done[:] = False
         return np.stack(obs), {}
 
@@ -80,40 +74,26 @@ class SwimVectorEnv(VectorEnv):
         for i, env in enumerate(self.envs):
             if self._done[i]:  # next-step autoreset
                 obs[i], _ = env.reset()
-                self._sessions[i] = self._session(i)
                 continue
             env.command(actions[i])
             live.append(i)
         segs: dict[str, list] = {"q": [], "v": [], "a": [], "t": [], "s0": []}
         for i in live:
             env = self.envs[i]
-            s = env.scenario
-            cpg = env.setup.cpg
-            qr, vr, ar = tail_segment(cpg, env.q, env.v, env.n_inner, s.dt_control)
-            segs["q"].append(qr)
-            segs["v"].append(vr)
-            segs["a"].append(ar)
-            segs["t"].append(env.t)
+            qr, vr, ar = env.segment()
+            for key, x in zip("qvat", (qr, vr, ar, env.t), strict=True):
+                segs[key].append(x)
             segs["s0"].append(env.s_path)
-        outs = compiled.advance_batch(
-            [self._sessions[i] for i in live],  # type: ignore[misc]
-            segs["q"],
-            segs["v"],
-            segs["a"],
-            segs["t"],
-            threads=self.threads,
-        )
-        for i, out, s0 in zip(live, outs.members(), segs["s0"], strict=True):
-            env = self.envs[i]
-            sess = self._sessions[i]
-            assert sess is not None
-            env.q, env.v = sess.state
-            env.t += env.n_inner * env.scenario.dt_control
-            v_after = np.vstack([out.v[1:], env.v[None, :]])
-            work = (
-                float(np.abs(out.tau[:, TAIL] * v_after[:, TAIL]).sum()) * env.scenario.dt_control
+        if live:
+            outs = compiled.advance_batch(
+                [self.envs[i].session for i in live],  # type: ignore[misc]
+                segs["q"],
+                segs["v"],
+                segs["a"],
+                segs["t"],
+                threads=self.threads,
             )
-            diverged = out.status.diverged
-            obs[i], rew[i], term[i], trunc[i], _ = env.outcome(s0, work, diverged)
+            for i, out, s0 in zip(live, outs.members(), segs["s0"], strict=True):
+                obs[i], rew[i], term[i], trunc[i], _ = self.envs[i].advanced(out, s0)
         self._done = term | trunc
         return obs, rew, term, trunc, {}
