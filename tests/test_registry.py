@@ -123,6 +123,7 @@ def test_a_broken_plugin_is_named_and_never_breaks_the_builtins(monkeypatch):
 PLUGIN = '''
 import numpy as np
 from biofish_pin.control import Controller
+from biofish_pin.hydro import ForceModel
 
 
 class ConstantCTC(Controller):
@@ -143,6 +144,34 @@ def make(setup):
 
 def make_wrong(setup):
     return "not a controller"
+
+
+def make_half(family, root, length, params, true_plant, q0):
+    """A nominal family: the uniform nominal at half the factor."""
+    import biofish_pin as bf
+
+    return bf.nominals.get("uniform").factory(
+        bf.NominalFamily("uniform", family.scale / 2), root, length, params, true_plant, q0
+    )
+
+
+class Drag(ForceModel):
+    def __init__(self, params=None, c=1.0):
+        self.c = c
+
+    def force(self, ctx, t):
+        w = np.zeros((ctx.n_links, 6))
+        w[0, 0] = -self.c * ctx.vr[0, 0]
+        return ctx.generalized(w)
+
+    def scaled(self, s):
+        return Drag(c=s * self.c)
+
+
+def make_square(scenario):
+    from biofish_pin.guidance import Circle
+
+    return Circle((0.0, 3.0 * scenario.length), 3.0 * scenario.length)
 '''
 
 
@@ -168,6 +197,15 @@ def plugin_path(tmp_path_factory):
             ctc_const = "biofish_plugin_demo:make"
             wrong = "biofish_plugin_demo:make_wrong"
             gone = "biofish_plugin_demo_missing:make"
+
+            [project.entry-points."biofish_pin.nominals"]
+            half = "biofish_plugin_demo:make_half"
+
+            [project.entry-points."biofish_pin.force_models"]
+            drag = "biofish_plugin_demo:Drag"
+
+            [project.entry-points."biofish_pin.references"]
+            round = "biofish_plugin_demo:make_square"
             """
         )
     )
@@ -203,6 +241,12 @@ def test_an_installed_plugin_controller_is_named_by_its_entry_point(plugin_path)
                 out[name] = str(err)
         r = setup.simulator("tde").run(setup.q0, setup.v0, 0.5)
         out["tde_ok"] = bool(len(r.t))
+        half = bf.build_scenario(bf.PaperScenario(duration=3.0, nominal="half:1.6"))
+        out["half_margin"] = float(half.simulator("tde").run(half.q0, half.v0, 0.2).lemma1[0])
+        params = bf.load_hydro_params(length=1.6)
+        out["drag"] = type(bf.force_models.get("drag").factory(params)).__name__
+        from biofish_pin.swim import SwimScenario, build_swim
+        out["path"] = type(build_swim(SwimScenario(path="round", duration=3.0)).path).__name__
         print(json.dumps(out))
         """
     )
@@ -215,6 +259,8 @@ def test_an_installed_plugin_controller_is_named_by_its_entry_point(plugin_path)
     assert "returned str, not a Controller" in out["wrong"]
     assert "biofish_plugin_demo_missing" in out["gone"] and "ModuleNotFoundError" in out["gone"]
     assert out["tde_ok"]
+    assert abs(out["half_margin"] - 0.2) < 1e-6  # uniform:0.8 through the plug-in family
+    assert out["drag"] == "Drag" and out["path"] == "Circle"
 
 
 def test_reproduce_gives_a_plugin_controller_its_own_table_iii_column(plugin_path, tmp_path):
