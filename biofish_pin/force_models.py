@@ -93,7 +93,11 @@ def translate_lighthill(m: LighthillThrust, w: dict, ctx: FluidContext) -> None:
 
 
 def translate_disturbance(m: PaperDisturbance, w: dict, ctx: FluidContext) -> None:
-    """The paper's disturbance: its coefficients and which state it reads."""
+    """The paper's disturbance: its coefficients and which state it reads (it acts on the six
+    coordinates of a floating head: an Euler or free-flyer root)."""
+    root = ctx.model.joints[1].shortname() if ctx.model.njoints > 1 else ""
+    if root not in ("JointModelFreeFlyer", "JointModelComposite"):
+        raise BackendError(m, f"the disturbance of a floating head on a {root or 'fixed'} root")
     w["disturbance"] = True
     w["disturbance_state"] = STATES.index(m.state)
     w.update(k1=m.linear, k2=m.coulomb, k3=m.amplitude, omega=m.frequency)

@@ -279,7 +279,19 @@ NB_MODULE(_core, mod) {
       .value("FREE_FLYER", FREE_FLYER)
       .value("REVOLUTE_X", REVOLUTE_X)
       .value("REVOLUTE_Y", REVOLUTE_Y)
-      .value("REVOLUTE_Z", REVOLUTE_Z);
+      .value("REVOLUTE_Z", REVOLUTE_Z)
+      .value("PRISMATIC_X", PRISMATIC_X)
+      .value("PRISMATIC_Y", PRISMATIC_Y)
+      .value("PRISMATIC_Z", PRISMATIC_Z)
+      .value("REVOLUTE_UNBOUNDED_X", REVOLUTE_UNBOUNDED_X)
+      .value("REVOLUTE_UNBOUNDED_Y", REVOLUTE_UNBOUNDED_Y)
+      .value("REVOLUTE_UNBOUNDED_Z", REVOLUTE_UNBOUNDED_Z)
+      .value("REVOLUTE_UNALIGNED", REVOLUTE_UNALIGNED)
+      .value("PRISMATIC_UNALIGNED", PRISMATIC_UNALIGNED)
+      .value("SPHERICAL", SPHERICAL)
+      .value("PLANAR", PLANAR)
+      .value("TRANSLATION", TRANSLATION)
+      .value("COMPOSITE", COMPOSITE);
   nb::enum_<ControllerKind>(mod, "ControllerKind")
       .value("TDE", TDE)
       .value("CTC_PD", CTC_PD)
@@ -299,7 +311,9 @@ NB_MODULE(_core, mod) {
       .def_rw("placement", &JointSpec::placement)
       .def_rw("mass", &JointSpec::mass)
       .def_rw("lever", &JointSpec::lever)
-      .def_rw("inertia", &JointSpec::inertia);
+      .def_rw("inertia", &JointSpec::inertia)
+      .def_rw("axis", &JointSpec::axis)
+      .def_rw("children", &JointSpec::children);
   nb::class_<FrameSpec>(mod, "FrameSpec")
       .def(nb::init<>())
       .def_rw("parent", &FrameSpec::parent)

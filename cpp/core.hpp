@@ -26,7 +26,27 @@ using Mat6 = Eigen::Matrix<double, 6, 6>;
 using Vec6 = Eigen::Matrix<double, 6, 1>;
 using Vec3 = Eigen::Vector3d;
 
-enum JointType { EULER_ROOT = 0, FREE_FLYER = 1, REVOLUTE_X = 2, REVOLUTE_Y = 3, REVOLUTE_Z = 4 };
+// The joints of Pinocchio the core builds (EULER_ROOT: model.py's composite PX PY PZ RZ RY RX;
+// COMPOSITE: any other composite, of the `children` joints)
+enum JointType {
+  EULER_ROOT = 0,
+  FREE_FLYER = 1,
+  REVOLUTE_X = 2,
+  REVOLUTE_Y = 3,
+  REVOLUTE_Z = 4,
+  PRISMATIC_X = 5,
+  PRISMATIC_Y = 6,
+  PRISMATIC_Z = 7,
+  REVOLUTE_UNBOUNDED_X = 8,
+  REVOLUTE_UNBOUNDED_Y = 9,
+  REVOLUTE_UNBOUNDED_Z = 10,
+  REVOLUTE_UNALIGNED = 11,
+  PRISMATIC_UNALIGNED = 12,
+  SPHERICAL = 13,
+  PLANAR = 14,
+  TRANSLATION = 15,
+  COMPOSITE = 16,
+};
 enum DisturbanceState { DISTURBANCE_POSITION = 0, DISTURBANCE_VELOCITY = 1 };
 enum Integrator { SEMI_IMPLICIT = 0, RK4 = 1 };
 enum Estimator { VELOCITY = 0, POSITION = 1 };
@@ -38,6 +58,8 @@ struct JointSpec {
   double mass = 0.0;                  // [kg]
   Vec3 lever = Vec3::Zero();          // centre of mass in the joint frame [m]
   Eigen::Matrix3d inertia = Eigen::Matrix3d::Zero();  // about the centre of mass [kg m^2]
+  Vec3 axis = Vec3::UnitZ();            // REVOLUTE_UNALIGNED, PRISMATIC_UNALIGNED (unit)
+  std::vector<JointSpec> children;      // COMPOSITE: its joints, each with its placement
 };
 
 struct FrameSpec {

@@ -33,7 +33,8 @@ class PlantModel {
   WaterSpec water;
   std::vector<LinkModel> links;
   pin::FrameIndex fin_frame = 0;
-  bool euler = false;
+  bool euler = false;       // the root is model.py's Euler composite
+  bool free_flyer = false;  // the root is a free flyer
   std::shared_ptr<const ExternalForces> external;
 };
 

@@ -17,49 +17,63 @@
 
 namespace biofish {
 
+// The Pinocchio joint of a spec (a composite's children recursively).
+static pin::JointModel make_joint(const JointSpec& js) {
+  switch (js.type) {
+    case EULER_ROOT: {  // model.py: PX PY PZ RZ RY RX
+      pin::JointModelComposite root;
+      root.addJoint(pin::JointModelPX());
+      root.addJoint(pin::JointModelPY());
+      root.addJoint(pin::JointModelPZ());
+      root.addJoint(pin::JointModelRZ());
+      root.addJoint(pin::JointModelRY());
+      root.addJoint(pin::JointModelRX());
+      return root;
+    }
+    case FREE_FLYER: return pin::JointModelFreeFlyer();
+    case REVOLUTE_X: return pin::JointModelRX();
+    case REVOLUTE_Y: return pin::JointModelRY();
+    case REVOLUTE_Z: return pin::JointModelRZ();
+    case PRISMATIC_X: return pin::JointModelPX();
+    case PRISMATIC_Y: return pin::JointModelPY();
+    case PRISMATIC_Z: return pin::JointModelPZ();
+    case REVOLUTE_UNBOUNDED_X: return pin::JointModelRUBX();
+    case REVOLUTE_UNBOUNDED_Y: return pin::JointModelRUBY();
+    case REVOLUTE_UNBOUNDED_Z: return pin::JointModelRUBZ();
+    case REVOLUTE_UNALIGNED: return pin::JointModelRevoluteUnaligned(js.axis);
+    case PRISMATIC_UNALIGNED: return pin::JointModelPrismaticUnaligned(js.axis);
+    case SPHERICAL: return pin::JointModelSpherical();
+    case PLANAR: return pin::JointModelPlanar();
+    case TRANSLATION: return pin::JointModelTranslation();
+    case COMPOSITE: {
+      if (js.children.empty()) throw std::invalid_argument("a composite joint with no joints");
+      pin::JointModelComposite c;
+      for (const JointSpec& child : js.children) c.addJoint(make_joint(child), to_se3(child.placement));
+      return c;
+    }
+  }
+  throw std::invalid_argument("unknown joint type");
+}
+
 std::shared_ptr<const PlantModel> make_plant(const PlantSpec& spec) {
   auto p = std::make_shared<PlantModel>();
-  int nv = 0;
-  for (const JointSpec& js : spec.joints) nv += js.type == EULER_ROOT || js.type == FREE_FLYER ? 6 : 1;
-  if (nv + 1 > MAX_DOF) throw std::invalid_argument("the compiled core handles at most 31 DOF");
   pin::Model& m = p->model;
   for (std::size_t i = 0; i < spec.joints.size(); ++i) {
     const JointSpec& js = spec.joints[i];
-    const pin::SE3 M = to_se3(js.placement);
     const std::string name = "joint_" + std::to_string(i + 1);
-    pin::JointIndex id = 0;
-    switch (js.type) {
-      case EULER_ROOT: {  // model.py: PX PY PZ RZ RY RX
-        pin::JointModelComposite root;
-        root.addJoint(pin::JointModelPX());
-        root.addJoint(pin::JointModelPY());
-        root.addJoint(pin::JointModelPZ());
-        root.addJoint(pin::JointModelRZ());
-        root.addJoint(pin::JointModelRY());
-        root.addJoint(pin::JointModelRX());
-        id = m.addJoint(js.parent, root, M, name);
-        p->euler = true;
-        break;
-      }
-      case FREE_FLYER:
-        id = m.addJoint(js.parent, pin::JointModelFreeFlyer(), M, name);
-        break;
-      case REVOLUTE_X:
-        id = m.addJoint(js.parent, pin::JointModelRX(), M, name);
-        break;
-      case REVOLUTE_Y:
-        id = m.addJoint(js.parent, pin::JointModelRY(), M, name);
-        break;
-      default:
-        id = m.addJoint(js.parent, pin::JointModelRZ(), M, name);
-        break;
-    }
+    const pin::JointIndex id = m.addJoint(js.parent, make_joint(js), to_se3(js.placement), name);
+    if (js.type == EULER_ROOT) p->euler = true;
+    if (js.type == FREE_FLYER && js.parent == 0) p->free_flyer = true;
     m.inertias[id] = pin::Inertia(js.mass, js.lever, js.inertia);
   }
+  if (m.nq > MAX_DOF || m.nv + 1 > MAX_DOF)
+    throw std::invalid_argument("the compiled core handles at most 31 DOF and 32 coordinates");
   m.gravity = pin::Motion(spec.gravity, Vec3::Zero());
   p->water = spec.water;
   p->external = spec.external;
   const WaterSpec& w = spec.water;
+  if (w.present && w.disturbance && !p->euler && !p->free_flyer)
+    throw std::invalid_argument("the paper disturbance acts on a floating head (an Euler or free-flyer root)");
   if (w.present) {
     for (std::size_t k = 0; k < w.links.size(); ++k) {
       const LinkSpec& ls = w.links[k];
@@ -238,7 +252,7 @@ static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, c
     if (p.euler) {
       const Vec& x = w.disturbance_state == 0 ? q : v;
       for (int i = 0; i < 6; ++i) ws.Q0[i] += k1 * x[i] + k2 * sign(x[i]) - sn;
-    } else {
+    } else if (p.free_flyer) {
       const Eigen::Quaterniond quat(q[6], q[3], q[4], q[5]);
       const Eigen::Matrix3d Rh = quat.toRotationMatrix();
       const Vec3 rpy = pin::rpy::matrixToRpy(Rh);

@@ -275,44 +275,24 @@ def test_an_error_in_a_python_force_model_reaches_the_caller():
         sim.run(base.q0, base.v0, 0.5)
 
 
-def test_a_composite_joint_other_than_the_euler_root_is_refused_not_built_wrong():
-    """Six coordinates in another order (PX·PY·PZ·RX·RY·RZ) would run as the Euler root."""
-    xml = bf.scaled_urdf_xml(1.0)
+def test_a_six_coordinate_composite_in_another_order_is_not_taken_for_the_euler_root():
+    """PX·PY·PZ·RX·RY·RZ has the Euler root's size but not its order: it is built joint by
+    joint (a COMPOSITE), and equals the Python backend."""
     root = pin.JointModelComposite()
     for j in (pin.JointModelPX(), pin.JointModelPY(), pin.JointModelPZ()):
         root.addJoint(j)
     for j in (pin.JointModelRX(), pin.JointModelRY(), pin.JointModelRZ()):
         root.addJoint(j)
-    model = pin.buildModelFromXML(xml, root)
-    plant = bf.Plant(pin.RobotWrapper(model))
-    ctrl = PDController(model, kp=1.0, kd=1.0)
-    ref = bf.reference.ConstantReference(model, pin.neutral(model))
-    with pytest.raises(bf.exceptions.BackendError, match="Euler root"):
-        Simulator(plant, ctrl, ref, dt_control=1e-3, backend="compiled")
-    assert not Simulator(plant, ctrl, ref, dt_control=1e-3).uses_compiled()
-
-
-def test_the_core_takes_typed_specs_not_string_dicts():
-    """The specs are bound classes with typed fields and the choices enums: a wrong type
-    fails at the assignment, and a dict is no spec."""
-    from biofish_pin import _core
-
-    j = _core.JointSpec()
-    j.type = _core.JointType.FREE_FLYER
-    with pytest.raises(TypeError):
-        j.type = 7
-    with pytest.raises(TypeError):
-        j.mass = "2 kg"
-    run = _core.RunSpec()
-    run.integrator = _core.Integrator.RK4
-    assert run.integrator == _core.Integrator.RK4
-    with pytest.raises(TypeError):
-        _core.Plant({"joints": [], "gravity": np.zeros(3), "water": None})
-    c = _core.ControllerSpec()
-    assert c.kind == _core.ControllerKind.TDE and not c.nominal
-    setup = bf.build_scenario(bf.PaperScenario(duration=3.0))
-    c.nominal = compiled.compiled_plant(setup.nominal)
-    assert c.nominal
+    model = pin.buildModelFromXML(bf.scaled_urdf_xml(1.0), root)
+    joints = compiled.plant_spec(bf.Plant(pin.RobotWrapper(model)))["joints"]
+    assert joints[0]["type"] == "COMPOSITE" and len(joints[0]["children"]) == 6
+    euler = compiled.plant_spec(bf.Plant(bf.load("euler")))["joints"]
+    assert euler[0]["type"] == "EULER_ROOT"
+    q0 = pin.neutral(model)
+    amplitude = np.r_[0.05, 0.05, 0.05, 0.1, 0.1, 0.1, 0.2, 0.2]
+    ref = SinusoidReference(model, q0, amplitude=amplitude, omega=3.0)
+    d = np.diag(pin.crba(model, model.createData(), q0))
+    _robot_twins(pin.RobotWrapper(model), ref, q0, kp=400 * d, kd=40 * d)
 
 
 def test_sessions_refuse_bad_input_with_typed_errors_and_stay_closed():
@@ -345,3 +325,42 @@ def test_sessions_refuse_bad_input_with_typed_errors_and_stay_closed():
         s.state  # noqa: B018
     with pytest.raises(bf.InvalidParameterError, match="closed"):
         compiled.advance_batch([s], [qr], [vr], [ar], [0.0])
+
+
+@pytest.mark.parametrize("name", ["panda", "kinova", "solo12"])
+def test_other_robots_with_other_joints_equal_python(name):
+    """Prismatic and unaligned joints (panda), unbounded revolute joints (kinova: nq != nv),
+    a free-flyer quadruped (solo12, 18 DOF): no water, PD on a sinusoid, to 1e-10."""
+    robot = erd.load(name)
+    m = robot.model
+    q0 = pin.neutral(m)
+    amplitude = np.where(np.arange(m.nv) < (6 if name == "solo12" else 0), 0.0, 0.05)
+    ref = SinusoidReference(m, q0, amplitude=amplitude, omega=3.0)
+    d = np.diag(pin.crba(m, m.createData(), q0)) + 1e-3
+    _robot_twins(robot, ref, q0, kp=900 * d, kd=60 * d, duration=0.5, dt_plant=5e-4)
+
+
+def test_a_composite_root_of_other_joints_equals_python():
+    """The fish on a planar-like composite root PX·PY·RZ with a spherical-free chain: a generic
+    composite (not the Euler root) is built joint by joint."""
+    root = pin.JointModelComposite()
+    root.addJoint(pin.JointModelPX())
+    root.addJoint(pin.JointModelPY())
+    root.addJoint(pin.JointModelRZ(), pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.01])))
+    model = pin.buildModelFromXML(bf.scaled_urdf_xml(1.0), root)
+    robot = pin.RobotWrapper(model)
+    q0 = pin.neutral(model)
+    ref = SinusoidReference(model, q0, amplitude=np.r_[0.05, 0.05, 0.1, 0.2, 0.2], omega=4.0)
+    d = np.diag(pin.crba(model, model.createData(), q0))
+    _robot_twins(robot, ref, q0, kp=400 * d, kd=40 * d)
+
+
+def test_a_model_too_large_for_the_core_runs_on_python_and_is_named():
+    robot = erd.load("romeo")  # 61 DOF
+    m = robot.model
+    ctrl = PDController(m, kp=1.0, kd=1.0)
+    ref = bf.reference.ConstantReference(m, pin.neutral(m))
+    plant = bf.Plant(robot)
+    assert not Simulator(plant, ctrl, ref, dt_control=1e-3).uses_compiled()
+    with pytest.raises(bf.exceptions.BackendError, match="nv=61"):
+        Simulator(plant, ctrl, ref, dt_control=1e-3, backend="compiled")

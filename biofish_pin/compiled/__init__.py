@@ -17,12 +17,13 @@ into numbers for the extension module ``biofish_pin._core`` and its results back
 
 What has a compiled form: every force model and controller whose registry entry has a
 translator (:mod:`biofish_pin.force_models`, :mod:`biofish_pin.controllers`: the built-ins),
-uniform and sinusoidal currents, revolute joints and the free-flyer and Euler roots, both
+uniform and sinusoidal currents, models of up to 31 DOF of Pinocchio's revolute, prismatic,
+unbounded, unaligned, spherical, planar, translation, free-flyer and composite joints, both
 integrators, plant sub-steps and the :class:`~biofish_pin.actuator.Actuator`.  A force model
 or a controller without one (a user's own, a subclass of a built-in) runs in Python inside
 the compiled loop: the force model once per plant evaluation, the controller once per control
-period.  What cannot run compiled at all (a ``TimeVaryingCurrent``, another joint type, an
-``Actuator`` subclass) runs on the Python backend, and asking for ``backend="compiled"`` with
+period.  What cannot run compiled at all (a ``TimeVaryingCurrent``, another joint type or a
+larger model, an ``Actuator`` subclass) runs on the Python backend, and asking for ``backend="compiled"`` with
 it raises :class:`~biofish_pin.exceptions.BackendError` naming it.
 """
 

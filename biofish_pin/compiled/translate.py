@@ -22,13 +22,25 @@ from ..hydro import SinusoidalCurrent, UniformCurrent
 from ..plant import Plant
 from ._ext import require
 
-#: Joint types the core integrates, by Pinocchio's short name.
+#: The joints the core builds, by Pinocchio's short name: the core's ``JointType`` names
+#: (the unaligned ones carry their axis; a composite carries its joints).
 JOINT_TYPES = {
-    "JointModelComposite": 0,
-    "JointModelFreeFlyer": 1,
-    "JointModelRX": 2,
-    "JointModelRY": 3,
-    "JointModelRZ": 4,
+    "JointModelFreeFlyer": "FREE_FLYER",
+    "JointModelRX": "REVOLUTE_X",
+    "JointModelRY": "REVOLUTE_Y",
+    "JointModelRZ": "REVOLUTE_Z",
+    "JointModelPX": "PRISMATIC_X",
+    "JointModelPY": "PRISMATIC_Y",
+    "JointModelPZ": "PRISMATIC_Z",
+    "JointModelRUBX": "REVOLUTE_UNBOUNDED_X",
+    "JointModelRUBY": "REVOLUTE_UNBOUNDED_Y",
+    "JointModelRUBZ": "REVOLUTE_UNBOUNDED_Z",
+    "JointModelRevoluteUnaligned": "REVOLUTE_UNALIGNED",
+    "JointModelPrismaticUnaligned": "PRISMATIC_UNALIGNED",
+    "JointModelSpherical": "SPHERICAL",
+    "JointModelPlanar": "PLANAR",
+    "JointModelTranslation": "TRANSLATION",
+    "JointModelComposite": "COMPOSITE",
 }
 #: Plant integrators, by the simulator's name.
 INTEGRATORS = {"semi_implicit": 0, "rk4": 1}
@@ -47,34 +59,56 @@ EULER_ROOT = (
 
 
 def _is_euler_root(joint: Any) -> bool:
-    """True for a composite joint that is exactly the Euler root (any other composite of six
-    coordinates would be built wrongly)."""
+    """True for the Euler root of :func:`biofish_pin.model.load` (the paper's coordinates)."""
     c = joint.extract()
     return tuple(j.shortname() for j in c.joints) == EULER_ROOT and all(
         p.isIdentity() for p in c.jointPlacements
     )
 
 
+def _joint(joint: Any, where: str) -> dict:
+    """The type (and axis, or children) of one Pinocchio joint."""
+    name = joint.shortname()
+    if name not in JOINT_TYPES:
+        raise BackendError(where, f"joint type {name}")
+    if name == "JointModelComposite":
+        if _is_euler_root(joint):
+            return {"type": "EULER_ROOT"}
+        c = joint.extract()
+        children = []
+        for k, (sub, placement) in enumerate(zip(c.joints, c.jointPlacements, strict=True)):
+            child = _joint(sub, f"{where}[{k}]")
+            child["placement"] = np.array(placement.homogeneous)
+            children.append(child)
+        return {"type": "COMPOSITE", "children": children}
+    out: dict[str, Any] = {"type": JOINT_TYPES[name]}
+    if name.endswith("Unaligned"):
+        out["axis"] = np.array(joint.extract().axis, dtype=float)
+    return out
+
+
+#: The largest model the core builds (its vectors live on the stack: ``MAX_DOF`` in core.hpp).
+MAX_NV, MAX_NQ = 31, 32
+
+
 def _joints(model: pin.Model) -> list[dict]:
+    if model.nv > MAX_NV or model.nq > MAX_NQ:
+        raise BackendError(
+            model.name or "the model",
+            f"nv={model.nv}, nq={model.nq}: the core handles nv <= {MAX_NV}, nq <= {MAX_NQ}",
+        )
     joints = []
     for i in range(1, model.njoints):
-        name = model.joints[i].shortname()
-        if name not in JOINT_TYPES:
-            raise BackendError(model.names[i], f"joint type {name}")
-        if name == "JointModelComposite" and not _is_euler_root(model.joints[i]):
-            raise BackendError(
-                model.names[i], "a composite joint other than the Euler root PX·PY·PZ·RZ·RY·RX"
-            )
         inertia = model.inertias[i]
         joints.append(
-            {
-                "type": JOINT_TYPES[name],
-                "parent": int(model.parents[i]),
-                "placement": np.array(model.jointPlacements[i].homogeneous),
-                "mass": float(inertia.mass),
-                "lever": np.array(inertia.lever),
-                "inertia": np.array(inertia.inertia),
-            }
+            dict(
+                _joint(model.joints[i], model.names[i]),
+                parent=int(model.parents[i]),
+                placement=np.array(model.jointPlacements[i].homogeneous),
+                mass=float(inertia.mass),
+                lever=np.array(inertia.lever),
+                inertia=np.array(inertia.inertia),
+            )
         )
     return joints
 
@@ -286,13 +320,18 @@ def _struct(cls: Any, values: dict) -> Any:
     return obj
 
 
+def _joint_struct(core: Any, j: dict) -> Any:
+    values = dict(j, type=core.JointType[j["type"]])
+    if "children" in values:
+        values["children"] = [_joint_struct(core, c) for c in j["children"]]
+    return _struct(core.JointSpec, values)
+
+
 def core_plant_spec(spec: dict) -> Any:
     """The core's ``PlantSpec`` of :func:`plant_spec`'s numbers."""
     core = require()
     ps = core.PlantSpec()
-    ps.joints = [
-        _struct(core.JointSpec, dict(j, type=core.JointType(j["type"]))) for j in spec["joints"]
-    ]
+    ps.joints = [_joint_struct(core, j) for j in spec["joints"]]
     ps.gravity = spec["gravity"]
     w = spec["water"]
     if w is not None:
