@@ -86,10 +86,11 @@ def translate_damping(m: Damping, w: dict, ctx: FluidContext) -> None:
 
 
 def translate_lighthill(m: LighthillThrust, w: dict, ctx: FluidContext) -> None:
-    """Lighthill thrust: the fin's virtual mass per length [kg/m], times L_f [kg], its frame."""
+    """Lighthill thrust at one more fin: its frame, its virtual mass per length [kg/m] and
+    times L_f [kg] (a plant may have any number of fins)."""
     w["lighthill"] = True
-    w["fin_m"], w["fin_mL"] = float(m.m), float(m.mL)
-    w["fin"] = frame_spec(ctx.model, ctx.frame_ids[m.fin.frame])
+    fin = {"frame": frame_spec(ctx.model, ctx.frame_ids[m.fin.frame]), "m": float(m.m)}
+    w.setdefault("fins", []).append(dict(fin, mL=float(m.mL)))
 
 
 def translate_disturbance(m: PaperDisturbance, w: dict, ctx: FluidContext) -> None:
@@ -142,7 +143,8 @@ registry.register(
     factory=LighthillThrust,
     cls=LighthillThrust,
     translator=translate_lighthill,
-    doc="large-amplitude elongated-body thrust at the trailing edge",
+    doc="large-amplitude elongated-body thrust at a fin's trailing edge (one model per fin)",
+    options={"repeatable": True},
 )
 registry.register(
     name="froude_krylov",

@@ -318,6 +318,11 @@ NB_MODULE(_core, mod) {
       .def(nb::init<>())
       .def_rw("parent", &FrameSpec::parent)
       .def_rw("placement", &FrameSpec::placement);
+  nb::class_<FinSpec>(mod, "FinSpec")
+      .def(nb::init<>())
+      .def_rw("frame", &FinSpec::frame)
+      .def_rw("m", &FinSpec::m)
+      .def_rw("mL", &FinSpec::mL);
   nb::class_<LinkSpec>(mod, "LinkSpec")
       .def(nb::init<>())
       .def_rw("frame", &LinkSpec::frame)
@@ -335,9 +340,7 @@ NB_MODULE(_core, mod) {
   rw(water, "disturbance", &WaterSpec::disturbance);
   rw(water, "density", &WaterSpec::density);
   rw(water, "links", &WaterSpec::links);
-  rw(water, "fin", &WaterSpec::fin);
-  rw(water, "fin_m", &WaterSpec::fin_m);
-  rw(water, "fin_mL", &WaterSpec::fin_mL);
+  rw(water, "fins", &WaterSpec::fins);
   rw(water, "disturbance_state", &WaterSpec::disturbance_state);
   rw(water, "k1", &WaterSpec::k1);
   rw(water, "k2", &WaterSpec::k2);

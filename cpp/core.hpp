@@ -75,6 +75,13 @@ struct LinkSpec {
   Vec6 quadratic_damping = Vec6::Zero();
 };
 
+// A fin of Lighthill's thrust: its trailing-edge frame and virtual mass.
+struct FinSpec {
+  FrameSpec frame;
+  double m = 0.0;   // virtual mass per length [kg/m]
+  double mL = 0.0;  // times the chord L_f [kg]
+};
+
 // The built-in force models of biofish_pin.hydro, as numbers.
 struct WaterSpec {
   bool present = false;
@@ -82,8 +89,7 @@ struct WaterSpec {
   bool froude_krylov = false, disturbance = false;
   double density = 1000.0;
   std::vector<LinkSpec> links;
-  FrameSpec fin;
-  double fin_m = 0.0, fin_mL = 0.0;  // Lighthill virtual mass per length [kg/m] and times L_f [kg]
+  std::vector<FinSpec> fins;  // Lighthill thrust at each (any number, none without lighthill)
   DisturbanceState disturbance_state = DISTURBANCE_POSITION;
   double k1 = 0.3, k2 = 0.3, k3 = 0.3, omega = 0.3;
   // current: mean + amp sin(current_omega t), world frame [m/s]

@@ -32,7 +32,7 @@ class PlantModel {
   pin::Model buoyancy;  // point masses rho V_k at the centres, gravity reversed (restoring.py)
   WaterSpec water;
   std::vector<LinkModel> links;
-  pin::FrameIndex fin_frame = 0;
+  std::vector<pin::FrameIndex> fin_frames;  // one per water.fins
   bool euler = false;       // the root is model.py's Euler composite
   bool free_flyer = false;  // the root is a free flyer
   std::shared_ptr<const ExternalForces> external;
@@ -49,7 +49,13 @@ class PlantWorkspace {
     vr.assign(n, Vec6::Zero());
     dnu.assign(n, Vec6::Zero());
     R.assign(n, Eigen::Matrix3d::Identity());
-    Jf = Mat6X::Zero(6, nv);
+    const std::size_t nf = p.fin_frames.size();
+    Jf.assign(nf, Mat6X::Zero(6, nv));
+    vel_f.assign(nf, Vec6::Zero());
+    acc_f.assign(nf, Vec6::Zero());
+    vr_f.assign(nf, Vec6::Zero());
+    dnu_f.assign(nf, Vec6::Zero());
+    R_f.assign(nf, Eigen::Matrix3d::Identity());
     Mf = Mat::Zero(nv, nv);
     Mrb = Mat::Zero(nv, nv);
     Q0 = Vec::Zero(nv);
@@ -63,9 +69,9 @@ class PlantWorkspace {
   std::vector<Mat6X> J;
   std::vector<Vec6> vel, acc, vr, dnu;
   std::vector<Eigen::Matrix3d> R;
-  Mat6X Jf;
-  Vec6 vel_f, acc_f, vr_f, dnu_f;
-  Eigen::Matrix3d R_f;
+  std::vector<Mat6X> Jf;  // per fin
+  std::vector<Vec6> vel_f, acc_f, vr_f, dnu_f;
+  std::vector<Eigen::Matrix3d> R_f;
   Mat Mf, Mrb;  // fluid part and rigid-body part of the mass matrix
   Mat Mx;       // the external (Python) force models' mass matrix
   Vec Q0, a0, Qx;
@@ -87,7 +93,7 @@ struct NominalRelation {
   bool fluid_scaled = false;  // M_f-bar = k_f M_f (added mass and fin virtual mass)
   double k_f = 1.0;
   std::vector<Mat6> MA;    // nominal added mass per link (zero when off)
-  double fin_mL = 0.0;     // nominal fin virtual mass [kg] (zero when off)
+  std::vector<double> fin_mL;  // nominal virtual mass of each fin [kg] (zero when off)
 };
 
 

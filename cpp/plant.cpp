@@ -82,8 +82,12 @@ std::shared_ptr<const PlantModel> make_plant(const PlantSpec& spec) {
       const pin::FrameIndex fid = m.addFrame(f, false);
       p->links.push_back({fid, ls.volume, ls.added_mass, ls.linear_damping, ls.quadratic_damping});
     }
-    const pin::Frame fin("fin", w.fin.parent, to_se3(w.fin.placement), pin::OP_FRAME);
-    p->fin_frame = m.addFrame(fin, false);
+    for (std::size_t k = 0; k < w.fins.size(); ++k) {
+      const FrameSpec& fs = w.fins[k].frame;
+      const pin::Frame fin("fin_" + std::to_string(k), fs.parent, to_se3(fs.placement),
+                           pin::OP_FRAME);
+      p->fin_frames.push_back(m.addFrame(fin, false));
+    }
   }
   // the buoyancy model (hydro/restoring.py: _buoyancy_model)
   p->buoyancy = m;
@@ -137,9 +141,11 @@ static void frame_jacobians(const PlantModel& p, PlantWorkspace& ws) {
     ws.J[k].setZero();
     pin::getFrameJacobian(m, ws.data, p.links[k].frame, pin::LOCAL, ws.J[k]);
   }
-  ws.R_f = pin::updateFramePlacement(m, ws.data, p.fin_frame).rotation();
-  ws.Jf.setZero();
-  pin::getFrameJacobian(m, ws.data, p.fin_frame, pin::LOCAL, ws.Jf);
+  for (std::size_t f = 0; f < p.fin_frames.size(); ++f) {
+    ws.R_f[f] = pin::updateFramePlacement(m, ws.data, p.fin_frames[f]).rotation();
+    ws.Jf[f].setZero();
+    pin::getFrameJacobian(m, ws.data, p.fin_frames[f], pin::LOCAL, ws.Jf[f]);
+  }
 }
 
 // returns true when the water is still at t
@@ -161,13 +167,15 @@ static bool fluid_update(const PlantModel& p, PlantWorkspace& ws, const Vec& q, 
       relative(ws.R[k], ws.vel[k], uw, duw, ws.vr[k], ws.dnu[k]);
     }
   }
-  ws.vel_f = ws.Jf * v;
-  ws.acc_f = pin::getFrameAcceleration(m, ws.data, p.fin_frame, pin::LOCAL).toVector();
-  if (still) {
-    ws.vr_f = ws.vel_f;
-    ws.dnu_f.setZero();
-  } else {
-    relative(ws.R_f, ws.vel_f, uw, duw, ws.vr_f, ws.dnu_f);
+  for (std::size_t f = 0; f < p.fin_frames.size(); ++f) {
+    ws.vel_f[f] = ws.Jf[f] * v;
+    ws.acc_f[f] = pin::getFrameAcceleration(m, ws.data, p.fin_frames[f], pin::LOCAL).toVector();
+    if (still) {
+      ws.vr_f[f] = ws.vel_f[f];
+      ws.dnu_f[f].setZero();
+    } else {
+      relative(ws.R_f[f], ws.vel_f[f], uw, duw, ws.vr_f[f], ws.dnu_f[f]);
+    }
   }
   return still;
 }
@@ -185,10 +193,11 @@ static void fluid_mass(const PlantModel& p, PlantWorkspace& ws) {
       const Mat6X MAJ = p.links[k].MA.lazyProduct(ws.J[k]);
       ws.Mf.noalias() += ws.J[k].transpose().lazyProduct(MAJ);
     }
-  if (w.lighthill && w.broken_term != 7) {
-    const auto Jy = ws.Jf.row(1);
-    ws.Mf.noalias() += w.fin_mL * Jy.transpose() * Jy;
-  }
+  if (w.lighthill && w.broken_term != 7)
+    for (std::size_t f = 0; f < w.fins.size(); ++f) {
+      const auto Jy = ws.Jf[f].row(1);
+      ws.Mf.noalias() += w.fins[f].mL * Jy.transpose() * Jy;
+    }
 }
 
 static Vec6 cross_force(const Vec6& nu, const Vec6& f) {  // nu x* f (added_mass.py)
@@ -233,16 +242,18 @@ static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, c
         ws.Q0.noalias() += ws.J[k].topRows<3>().transpose() * fl;
       }
   }
-  if (w.lighthill) {  // lighthill.py (acceleration part in M_f)
-    const double u = ws.vr_f[0], wv = ws.vr_f[1];
-    const Vec3 om = ws.vel_f.tail<3>();
-    const double wdot0 = ws.acc_f[1] - ws.dnu_f[1];
-    Vec3 F;
-    F[0] = 0.5 * w.fin_m * wv * wv + (broken == 3 ? 0.0 : w.fin_mL * wv * om[2]);
-    F[1] = -w.fin_m * u * wv - w.fin_mL * wdot0;
-    F[2] = -w.fin_mL * wv * om[0];
-    ws.Q0.noalias() += ws.Jf.topRows<3>().transpose() * F;
-  }
+  if (w.lighthill)  // lighthill.py, at each fin (acceleration part in M_f)
+    for (std::size_t f = 0; f < w.fins.size(); ++f) {
+      const double fm = w.fins[f].m, fmL = w.fins[f].mL;
+      const double u = ws.vr_f[f][0], wv = ws.vr_f[f][1];
+      const Vec3 om = ws.vel_f[f].tail<3>();
+      const double wdot0 = ws.acc_f[f][1] - ws.dnu_f[f][1];
+      Vec3 F;
+      F[0] = 0.5 * fm * wv * wv + (broken == 3 ? 0.0 : fmL * wv * om[2]);
+      F[1] = -fm * u * wv - fmL * wdot0;
+      F[2] = -fmL * wv * om[0];
+      ws.Q0.noalias() += ws.Jf[f].topRows<3>().transpose() * F;
+    }
   if (w.disturbance) {  // disturbance.py: -d = k1 x + k2 sign(x) - k3 sin(w t)
     const double s = ws.disturbance_scale;
     const double k1 = s * w.k1, k2 = s * w.k2, k3 = s * w.k3;
@@ -378,24 +389,34 @@ NominalRelation relate(const PlantModel& truth, const PlantModel& nom) {
     }
     r.MA.push_back(wet && nom.water.added_mass ? nom.links[l].MA : Mat6::Zero());
   }
-  if (wet) {
-    const pin::Frame &fa = a.frames[truth.fin_frame], &fb = b.frames[nom.fin_frame];
-    if (fa.parentJoint != fb.parentJoint || !same_placement(fa.placement, fb.placement)) return r;
+  const std::size_t nf = truth.fin_frames.size();
+  const bool nom_fins = wet && nom.water.lighthill;
+  if (nom_fins && nom.fin_frames.size() != nf) return r;
+  for (std::size_t f = 0; f < nf; ++f) {
+    if (nom_fins) {
+      const pin::Frame &fa = a.frames[truth.fin_frames[f]], &fb = b.frames[nom.fin_frames[f]];
+      if (fa.parentJoint != fb.parentJoint || !same_placement(fa.placement, fb.placement))
+        return r;
+    }
+    r.fin_mL.push_back(nom_fins ? nom.water.fins[f].mL : 0.0);
   }
-  r.fin_mL = wet && nom.water.lighthill ? nom.water.fin_mL : 0.0;
   r.shared = true;
   r.k_rb = k;
   // M_f-bar = k_f M_f when every fluid coefficient of the nominal is k_f times the true one
   const WaterSpec& w = truth.water;
   if (w.broken_term == 7) return r;
-  Col ca(6 * 6 * r.MA.size() + 1), cb(ca.size());
-  for (std::size_t l = 0; l < r.MA.size(); ++l) {
+  const std::size_t nl = r.MA.size();
+  Col ca(36 * nl + nf + 1), cb(ca.size());
+  for (std::size_t l = 0; l < nl; ++l) {
     const Mat6 MAt = w.added_mass ? truth.links[l].MA : Mat6::Zero();
     ca.segment<36>(36 * l) = Eigen::Map<const Eigen::Matrix<double, 36, 1>>(MAt.data());
     cb.segment<36>(36 * l) = Eigen::Map<const Eigen::Matrix<double, 36, 1>>(r.MA[l].data());
   }
-  ca[ca.size() - 1] = w.lighthill ? w.fin_mL : 0.0;
-  cb[cb.size() - 1] = r.fin_mL;
+  for (std::size_t f = 0; f < nf; ++f) {
+    ca[36 * nl + f] = w.lighthill ? w.fins[f].mL : 0.0;
+    cb[36 * nl + f] = r.fin_mL[f];
+  }
+  ca[ca.size() - 1] = cb[cb.size() - 1] = 0.0;  // keeps the vectors non-empty
   const double kf = proportional(ca, cb, 1.0);
   if (!std::isnan(kf)) {
     r.fluid_scaled = true;
@@ -417,10 +438,11 @@ void nominal_inertia(const NominalRelation& r, const PlantModel& truth,
     const Mat6X MAJ = r.MA[k].lazyProduct(ws.J[k]);
     Mbar.noalias() += ws.J[k].transpose().lazyProduct(MAJ);
   }
-  if (r.fin_mL != 0.0) {
-    const auto Jy = ws.Jf.row(1);
-    Mbar.noalias() += r.fin_mL * Jy.transpose() * Jy;
-  }
+  for (std::size_t f = 0; f < r.fin_mL.size(); ++f)
+    if (r.fin_mL[f] != 0.0) {
+      const auto Jy = ws.Jf[f].row(1);
+      Mbar.noalias() += r.fin_mL[f] * Jy.transpose() * Jy;
+    }
 }
 
 }  // namespace biofish

@@ -364,3 +364,38 @@ def test_a_model_too_large_for_the_core_runs_on_python_and_is_named():
     assert not Simulator(plant, ctrl, ref, dt_control=1e-3).uses_compiled()
     with pytest.raises(bf.exceptions.BackendError, match="nv=61"):
         Simulator(plant, ctrl, ref, dt_control=1e-3, backend="compiled")
+
+
+def test_any_number_of_fins_two_half_fins_are_one_fin():
+    """Lighthill's thrust is linear in the fin's virtual mass (β): two fins of β/2 on the
+    trailing edge are one fin of β, and the compiled plant with two fins equals Python."""
+    import dataclasses
+
+    base = bf.build_scenario(bf.PaperScenario(duration=3.0))
+    params = bf.load_hydro_params(length=1.6)
+    half = dataclasses.replace(
+        params, fin=dataclasses.replace(params.fin, beta=0.5 * params.fin.beta)
+    )
+    one = bf.default_water(params, disturbance=bf.hydro.PaperDisturbance())
+    two = bf.default_water(params, lighthill=False, disturbance=bf.hydro.PaperDisturbance())
+    two = two + bf.hydro.LighthillThrust(half) + bf.hydro.LighthillThrust(half)
+    plants = {k: bf.Plant(base.robot, w, params=params) for k, w in (("one", one), ("two", two))}
+    spec = compiled.plant_spec(plants["two"])
+    assert len(spec["water"]["fins"]) == 2
+    ctrl = base.controller("tde")
+
+    def sim(plant, backend, law=ctrl):
+        return Simulator(
+            plant, law, base.reference, dt_control=1e-3, dt_plant=2.5e-4, backend=backend
+        )
+
+    a = sim(plants["two"], "compiled").run(base.q0, base.v0, 1.0)
+    b = sim(plants["two"], "python").run(base.q0, base.v0, 1.0)
+    _assert_equal(a, b)
+    c = sim(plants["one"], "compiled").run(base.q0, base.v0, 1.0)
+    np.testing.assert_allclose(a.q, c.q, rtol=0, atol=1e-9)
+    no_fin = bf.Plant(base.robot, bf.default_water(params, lighthill=False), params=params)
+    assert compiled.plant_spec(no_fin)["water"]["fins"] == []
+    pd = base.controller("pd")
+    x, y = (sim(no_fin, be, pd).run(base.q0, base.v0, 0.3) for be in ("compiled", "python"))
+    _assert_equal(x, y)  # a plant with no fin at all

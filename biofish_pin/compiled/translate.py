@@ -175,8 +175,7 @@ def water_spec(plant: Plant) -> dict | None:
     ctx = plant.fluid
     n = ctx.n_links
     w: dict[str, Any] = dict.fromkeys(_FLAGS, False)
-    w.update(fin_m=0.0, fin_mL=0.0, disturbance_state=0, k1=0.0, k2=0.0, k3=0.0, omega=0.0)
-    w["fin"] = {"parent": 0, "placement": np.eye(4)}
+    w.update(disturbance_state=0, k1=0.0, k2=0.0, k3=0.0, omega=0.0, fins=[])
     seen: set[type] = set()
     for m in plant.water.models():
         if not m.enabled:
@@ -184,7 +183,8 @@ def water_spec(plant: Plant) -> dict | None:
         translate = force_models.translator_of(m)
         if translate is None:  # a user's model, or a subclass that may change the physics
             continue
-        if type(m) in seen:
+        entry = force_models.registry.for_class(type(m))
+        if type(m) in seen and not (entry and entry.options.get("repeatable")):
             raise BackendError(m, "the same force model twice")
         seen.add(type(m))
         translate(m, w, ctx)
@@ -342,8 +342,11 @@ def core_plant_spec(spec: dict) -> Any:
                     _struct(core.LinkSpec, dict(link, frame=_struct(core.FrameSpec, link["frame"])))
                     for link in value
                 ]
-            elif key == "fin":
-                value = _struct(core.FrameSpec, value)
+            elif key == "fins":
+                value = [
+                    _struct(core.FinSpec, dict(f, frame=_struct(core.FrameSpec, f["frame"])))
+                    for f in value
+                ]
             elif key == "disturbance_state":
                 value = core.DisturbanceState(value)
             setattr(ws, key, value)
