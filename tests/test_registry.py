@@ -309,3 +309,31 @@ def test_table_iii_has_a_column_for_every_law_that_ran():
     header, rows = report.table3(summaries, "paper-scale")
     assert header[-2:] == ["Ours TDE (paper-scale)", "Ours PD (paper-scale)"]
     assert all(len(r) == len(header) for r in rows)
+
+
+def test_a_registered_laws_own_parameter_is_a_sweep_axis_checked_by_its_declaration():
+    from biofish_pin.study.runner import _controller
+    from biofish_pin.study.spec import SweepSpec
+
+    def make(setup, *, gain=1.0):
+        return bf.PDController(setup.robot.model, kp=gain * 100.0, kd=gain * 20.0)
+
+    controllers.register(
+        name="scaled_pd",
+        factory=make,
+        params=(Param("gain", 1.0, "", "factor on the PD gains", low=0.0, strict=True),),
+    )
+    try:
+        raw = {"sweep": {"duration": 3.0}, "axes": {"controller": ["tde", "scaled_pd"]}}
+        spec = SweepSpec.from_dict({**raw, "axes": {**raw["axes"], "gain": [0.5, 2.0]}})
+        runs = spec.runs()
+        gains = sorted((r["controller"], r["gain"]) for r in runs)
+        assert gains == [("scaled_pd", 0.5), ("scaled_pd", 2.0), ("tde", None)]
+        law = _controller(spec.scenario(), next(r for r in runs if r.get("gain") == 2.0), 0)
+        assert np.allclose(law.kp, 200.0)
+        with pytest.raises(InvalidParameterError, match="gain"):
+            SweepSpec.from_dict({**raw, "axes": {**raw["axes"], "gain": [-1.0]}})
+        with pytest.raises(InvalidParameterError, match="a parameter of a swept controller"):
+            SweepSpec.from_dict({**raw, "axes": {**raw["axes"], "bogus": [1.0]}})
+    finally:
+        controllers.unregister("scaled_pd")

@@ -23,7 +23,10 @@ from ..plant import Plant
 from ..result import SimulationResult
 from ..scenario import TABLE_I_Q0, PaperScenario, ScenarioSetup, build
 from ..simulation import Simulator
-from .spec import CONTROLLER_AXES, POSE_NAMES, scenario_of
+from .spec import AXES, CONTROLLER_AXES, POSE_NAMES, scenario_of
+
+#: The keys of a run that are not axes.
+_RUN_KEYS = ("run", "sample", *(f"dq0_{n}" for n in POSE_NAMES))
 
 #: The metric columns of a row (names as in ``biofish reproduce --json``), then the
 #: Lemma-1 statistics over the logged steps.
@@ -57,7 +60,13 @@ def _controller(scenario: PaperScenario, run: dict, seed: int) -> Any:
     setup = _setup(scenario.replace(nominal=run["nominal"]))
     entry = controllers.get(run["controller"])
     own = {p.name for p in entry.params}
-    params = {a: run[a] for a in CONTROLLER_AXES if a in own and run.get(a) is not None}
+    # the controller axes and the law's own swept parameters (the other keys of a run are
+    # its scenario axes, sample and pose)
+    params = {
+        a: run[a]
+        for a in own
+        if run.get(a) is not None and (a in CONTROLLER_AXES or a not in (*AXES, *_RUN_KEYS))
+    }
     if "seed" in own:
         params["seed"] = seed
     return controllers.build(entry.name, setup, **params)

@@ -42,6 +42,18 @@ POSE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
 CONTROLLER_AXES = ("kp", "kd", "delay_steps", "noise_q", "noise_v", "filter_time_constant")
 
 
+def _law_params(laws: list) -> dict[str, Any]:
+    """The declared parameters of the controllers named in ``laws`` that are not an axis of
+    :data:`AXES` (a registered law's own parameters can be swept too)."""
+    out: dict[str, Any] = {}
+    for name in laws:
+        if isinstance(name, str) and name in controllers.registry:
+            for p in controllers.get(name).params:
+                if p.name not in AXES and p.name != "seed":
+                    out.setdefault(p.name, p)
+    return out
+
+
 def _int_at_least(low: int) -> Any:
     def check(name: str, x: Any) -> int:
         if isinstance(x, bool) or not isinstance(x, int) or x < low:
@@ -204,15 +216,24 @@ class SweepSpec:
             settings[key] = check(f"sweep.{key}", sweep[key]) if key in sweep else default
         settings["box"] = _box(sweep.get("box"), settings["samples"])
         checked: dict[str, tuple] = {}
+        laws = axes.get("controller", [AXES["controller"][1]])
+        extra = _law_params(laws if isinstance(laws, list) else [])
         for key, values in axes.items():
-            if key not in AXES:
-                raise InvalidParameterError(f"axes.{key}", values, f"an axis in {list(AXES)}")
+            if key not in AXES and key not in extra:
+                raise InvalidParameterError(
+                    f"axes.{key}",
+                    values,
+                    f"an axis in {list(AXES)} or a parameter of a swept controller "
+                    f"({sorted(extra)})",
+                )
             if not isinstance(values, list):
                 raise InvalidParameterError(f"axes.{key}", values, "a list of values")
             if not values:
                 raise InvalidParameterError(f"axes.{key}", values, "at least one value")
-            check = AXES[key][0]
-            vals = tuple(check(f"axes.{key}[{i}]", v) for i, v in enumerate(values))
+            if key in AXES:
+                vals = tuple(AXES[key][0](f"axes.{key}[{i}]", v) for i, v in enumerate(values))
+            else:  # a registered controller's own parameter, checked by its declaration
+                vals = tuple(extra[key].check(v, f"axes.{key}[{i}] ") for i, v in enumerate(values))
             if len(set(vals)) != len(vals):
                 raise InvalidParameterError(f"axes.{key}", values, "each value once")
             checked[key] = vals
@@ -279,14 +300,15 @@ class SweepSpec:
     def runs(self) -> list[dict]:
         """Every run: its axis values (None where an axis does not apply), sample index and
         initial-pose offset, in a fixed order; ``run`` numbers them."""
-        names = list(AXES)
-        values = [self.axes.get(k, (AXES[k][1],)) for k in names]
+        extra = [k for k in self.axes if k not in AXES]  # the laws' own parameters
+        names = [*AXES, *extra]
+        values = [self.axes[k] if k in self.axes else (AXES[k][1],) for k in names]
         combos: list[dict] = []
         seen: set = set()
         for combo in itertools.product(*values):
             c: dict[str, Any] = dict(zip(names, combo, strict=True))
             own = {p.name for p in controllers.get(c["controller"]).params}
-            for axis in CONTROLLER_AXES:
+            for axis in (*CONTROLLER_AXES, *extra):
                 if axis not in own:
                     c[axis] = None
             key = tuple(c.values())
