@@ -50,7 +50,11 @@ _port = _integer(1, 65535, "a TCP port")
 
 
 class _Formatter(argparse.HelpFormatter):
-    """Shows each option's default (when it has a meaningful one and the help does not say it)."""
+    """Shows each option's default (when it has a meaningful one and the help does not say it),
+    and keeps the line breaks of an epilog (the registered laws and their parameters)."""
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        return "\n".join(indent + line for line in text.splitlines())
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
@@ -103,6 +107,8 @@ def _parser() -> argparse.ArgumentParser:
         help="reproduce the paper's Table III and Figs 2-6",
         description="Run the paper scenario and write Table III, Figs 2-6, the runs (.npz), "
         "summary.json and manifest.json into a results folder, all or nothing.",
+        epilog="registered controllers (name (label): what; parameters [unit]):\n"
+        + controllers.registry.describe(),
         formatter_class=_Formatter,
     )
     r.add_argument("--out", default="results", help="results folder (replaced as a whole)")

@@ -318,10 +318,10 @@ class Registry:
         return self.names, self.get, self.register, self.unregister, self.build, self.label
 
     def describe(self) -> str:
-        """One line per entry (``name (label): doc; params``), for ``--help``."""
+        """A line per entry (``name (label): doc``) and an indented line per parameter, for
+        ``--help``."""
         lines = []
         for e in self:
-            params = ", ".join(p.describe() for p in e.params)
-            extra = f" [{params}]" if params else ""
-            lines.append(f"{e.name.replace('_', '-')} ({e.label}): {e.doc}{extra}")
+            lines.append(f"  {e.name.replace('_', '-')} ({e.label}): {e.doc}")
+            lines += [f"      {p.describe()}" for p in e.params]
         return "\n".join(lines)
