@@ -283,10 +283,11 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _reproduce(args) -> int:
-    from .reproduce import check_output_dir, reproduce
+    from .reproduce import reproduce
+    from .results_folder import check_output_dir
     from .scenario import PaperScenario
 
-    check_output_dir(args.out)
+    check_output_dir(args.out, "reproduce")
     scenario = PaperScenario(
         vehicle=args.vehicle,
         root=args.root,
@@ -414,9 +415,11 @@ def _swim(args) -> int:
     import json
 
     from .references import default_duration
+    from .results_folder import check_output_dir
     from .swim import SwimScenario, run_swim
     from .swim.report import write_swim
 
+    check_output_dir(args.out, "swim")  # before the simulation, not after it
     s = SwimScenario(
         vehicle=args.vehicle,
         path=args.path,

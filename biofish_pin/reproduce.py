@@ -12,15 +12,8 @@ replaced.
 
 from __future__ import annotations
 
-import contextlib
-import datetime
-import hashlib
 import json
-import os
-import shutil
-import subprocess
 import sys
-import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -28,8 +21,8 @@ import numpy as np
 
 from . import controllers as registry
 from . import metrics, report
-from ._version import __version__
 from .exceptions import InvalidParameterError
+from .results_folder import check_output_dir, json_safe, staged_folder
 from .scenario import (
     PAPER_CONTROLLERS,
     PaperScenario,
@@ -42,10 +35,6 @@ from .scenario import (
 def npz_name(controller: str) -> str:
     """The run file of a controller in a results folder (``tde.npz``, ``ctc_pd.npz``, ...)."""
     return f"{controller}.npz"
-
-
-#: Name of the manifest written into every results folder.
-MANIFEST = "manifest.json"
 
 
 def _save_npz(out: Path, outcome: RunOutcome, scenario: PaperScenario) -> Path:
@@ -70,79 +59,6 @@ def _save_npz(out: Path, outcome: RunOutcome, scenario: PaperScenario) -> Path:
         controller=np.array(outcome.controller),
     )
     return path
-
-
-def git_commit() -> str | None:
-    """The commit of the source tree this package runs from (``+dirty`` when modified), or None."""
-    here = Path(__file__).resolve().parent
-    try:
-        sha = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=10
-        )
-        if sha.returncode != 0:
-            return None
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=here,
-            capture_output=True,
-            text=True,
-            timeout=10,
-        )
-        return sha.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
-    except (OSError, subprocess.SubprocessError):
-        return None
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
-def check_output_dir(out: str | Path) -> Path:
-    """Check, before any work, that ``out`` can receive a results folder.
-
-    ``out`` may be missing (its parent must then be a writable folder), an empty
-    folder, or a results folder of an earlier run (holding :data:`MANIFEST`).
-
-    Raises:
-        InvalidParameterError: ``out`` is a file, a folder of other files, or not writable.
-    """
-    out = Path(out)
-    parent = out.resolve().parent
-    if out.exists() and not out.is_dir():
-        raise InvalidParameterError("out", str(out), "a folder path (it is a file)")
-    if out.is_dir() and any(out.iterdir()) and not (out / MANIFEST).is_file():
-        raise InvalidParameterError(
-            "out",
-            str(out),
-            f"an empty folder or a results folder of biofish (it holds other files and no "
-            f"{MANIFEST}; it is never overwritten)",
-        )
-    if not parent.is_dir():
-        raise InvalidParameterError("out", str(out), f"a path in an existing folder ({parent})")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise InvalidParameterError("out", str(out), f"a path in a writable folder ({parent})")
-    return out
-
-
-def _swap_in(staging: Path, out: Path) -> None:
-    """Replace ``out`` by ``staging`` (two renames on the same file system)."""
-    old = None
-    if out.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.resolve().parent))
-        old.rmdir()
-        os.replace(out, old)
-    try:
-        os.replace(staging, out)
-    except BaseException:
-        if old is not None:
-            os.replace(old, out)
-        raise
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
 
 
 def _notes(
@@ -228,7 +144,7 @@ def reproduce(
         )
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise InvalidParameterError("workers", workers, "an integer >= 1")
-    out = check_output_dir(out)
+    out = check_output_dir(out, "reproduce")
     scenarios = {scenario.vehicle: scenario}
     if compare_vehicle and compare_vehicle != scenario.vehicle:
         scenarios[compare_vehicle] = scenario.replace(vehicle=compare_vehicle)
@@ -265,8 +181,14 @@ def reproduce(
     result["secondary"] = {v: summaries[v] for v in scenarios if v != scenario.vehicle}
     result["notes"] = notes
 
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.resolve().parent))
-    try:
+    manifest = {
+        "scenario_version": scenario.version,
+        "scenario": scenario.as_dict(),
+        "controllers": list(controllers),
+        "compare_vehicle": compare_vehicle,
+        "backend": backends,
+    }
+    with staged_folder(out, "reproduce", **manifest) as staging:
         for c in controllers:
             _save_npz(staging, headline[c], scenario)
         report.figures(
@@ -276,45 +198,6 @@ def reproduce(
             window=scenario.window,
         )
         text = report.write_table(staging, header, rows, notes)
-        (staging / "summary.json").write_text(json.dumps(result, indent=2))
-        files = sorted(p for p in staging.iterdir() if p.is_file())
-        manifest = {
-            "biofish_pin": __version__,
-            "commit": git_commit(),
-            "scenario_version": scenario.version,
-            "scenario": scenario.as_dict(),
-            "controllers": list(controllers),
-            "compare_vehicle": compare_vehicle,
-            "backend": backends,
-            "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-            "files": {p.name: {"bytes": p.stat().st_size, "sha256": _sha256(p)} for p in files},
-        }
-        (staging / MANIFEST).write_text(json.dumps(manifest, indent=2))
-        _swap_in(staging, out)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            shutil.rmtree(staging)
-        raise
+        (staging / "summary.json").write_text(json.dumps(json_safe(result), indent=2))
     result["table_markdown"] = text
     return result
-
-
-def verify(out: str | Path) -> list[str]:
-    """Check a results folder against its manifest; return the problems (empty: intact)."""
-    out = Path(out)
-    try:
-        manifest = json.loads((out / MANIFEST).read_text())
-    except (OSError, ValueError) as err:
-        return [f"no readable {MANIFEST} ({err})"]
-    problems = []
-    listed = set(manifest.get("files", {}))
-    for name, meta in manifest.get("files", {}).items():
-        p = out / name
-        if not p.is_file():
-            problems.append(f"{name}: missing")
-        elif _sha256(p) != meta["sha256"]:
-            problems.append(f"{name}: checksum differs from the manifest")
-    for p in out.iterdir():
-        if p.name != MANIFEST and p.name not in listed:
-            problems.append(f"{p.name}: not in the manifest (stale or foreign)")
-    return problems

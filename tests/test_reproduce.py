@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import biofish_pin as bf
-from biofish_pin import metrics
+from biofish_pin import metrics, results_folder
 from biofish_pin.cli import main
 from biofish_pin.reference import PAPER_AMPLITUDES, PAPER_RATES
 from biofish_pin.scenario import PaperScenario, build, run_many
@@ -207,11 +207,11 @@ def test_results_folder_is_all_or_nothing(tmp_path, monkeypatch, capsys):
     manifest = json.loads((out / "manifest.json").read_text())
     assert set(manifest["files"]) >= {"tde.npz", "ctc_pd.npz", "table3.md", "summary.json"}
     assert manifest["scenario_version"] == bf.scenario.SCENARIO_VERSION
-    assert rp.verify(out) == []
+    assert results_folder.verify(out) == []
     # partial rerun: only TDE; CTC-PD's files of the older run must not survive
     assert _reproduce(out, "--controller", "tde") == 0
     assert not (out / "ctc_pd.npz").exists() and not (out / "fig4_ctcpd_linear_error.png").exists()
-    assert rp.verify(out) == []
+    assert results_folder.verify(out) == []
     before = {p.name: p.read_bytes() for p in out.iterdir()}
 
     def boom(*args, **kwargs):

@@ -28,6 +28,7 @@ from typing import Any
 from .. import compiled
 from .._version import __version__
 from ..exceptions import InvalidParameterError, StudyError
+from ..results_folder import git_commit, manifest_command
 from .runner import run_chunk
 from .spec import SweepSpec
 
@@ -82,12 +83,11 @@ def _write_atomic(frame: Any, path: Path) -> None:
 
 
 def _manifest(spec: SweepSpec, n_runs: int, n_chunks: int) -> dict:
-    from ..reproduce import git_commit
-
     backend = spec.settings["backend"]
     if backend == "auto":
         backend = "compiled" if compiled.available() else "python"
     return {
+        "command": "sweep",
         "kind": "biofish sweep",
         "spec_sha256": spec.digest,
         "version": __version__,
@@ -115,6 +115,14 @@ def prepare(spec: SweepSpec, out: str | Path, resume: bool) -> Path:
             old = json.loads(manifest.read_text())
         except (OSError, ValueError) as err:
             raise StudyError(f"{manifest}: unreadable manifest ({err})") from err
+        owner = manifest_command(out)
+        if owner != "sweep":
+            raise InvalidParameterError(
+                "out",
+                str(out),
+                f"a new folder or a sweep folder (it holds the results of biofish {owner}; "
+                "it is never overwritten)",
+            )
         if old.get("spec_sha256") != spec.digest:
             raise StudyError(
                 f"{out} holds a sweep of another spec (sha256 {str(old.get('spec_sha256'))[:12]}…,"

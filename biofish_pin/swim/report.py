@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from ..results_folder import json_safe, staged_folder
 from .scenario import TAIL, SwimOutcome
 
 
@@ -98,21 +99,30 @@ def replay_arrays(o: SwimOutcome) -> dict[str, np.ndarray]:
 
 
 def write_swim(o: SwimOutcome, out: str | Path) -> dict:
-    """Write the figures, ``swim.npz`` and ``summary.json`` to ``out``; returns the summary."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    files = {}
-    for name, make in (("top_view", top_view), ("time_histories", time_histories), ("tail", tail)):
-        p = out / f"{name}.png"
-        make(o).savefig(p, dpi=100)
-        files[name] = p.name
-    np.savez_compressed(out / "swim.npz", **replay_arrays(o))  # type: ignore[arg-type]
-    summary = {
-        "scenario": o.setup.scenario.as_dict(),
-        "diverged": o.diverged,
-        "divergence": o.divergence,
-        "metrics": o.metrics,
-        "files": [*files.values(), "swim.npz"],
-    }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    """Write the figures, ``swim.npz`` and ``summary.json`` to ``out``, all or nothing, with a
+    manifest (:mod:`biofish_pin.results_folder`: a folder of another command is refused);
+    returns the summary (a metric with no value, as of a run too short for it, is null)."""
+    scenario = o.setup.scenario.as_dict()
+    with staged_folder(out, "swim", scenario=scenario) as staging:
+        files = {}
+        for name, make in (
+            ("top_view", top_view),
+            ("time_histories", time_histories),
+            ("tail", tail),
+        ):
+            p = staging / f"{name}.png"
+            make(o).savefig(p, dpi=100)
+            files[name] = p.name
+        np.savez_compressed(staging / "swim.npz", **replay_arrays(o))  # type: ignore[arg-type]
+        summary = json_safe(
+            {
+                "scenario": scenario,
+                "diverged": o.diverged,
+                "divergence": o.divergence,
+                "metrics": o.metrics,
+                "files": [*files.values(), "swim.npz"],
+            }
+        )
+        text = json.dumps(summary, indent=2, allow_nan=False) + "\n"
+        (staging / "summary.json").write_text(text)
     return summary
