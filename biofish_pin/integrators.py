@@ -126,8 +126,9 @@ def integrate_open_loop(
     """Integrate the plant under a constant or time-varying torque; return ``(t, q, v)``.
 
     Raises:
-        SimulationDiverged: the state became non-finite; its ``result`` is
-            ``(t, q, v)`` up to the last finite sample.
+        SimulationDiverged: the state became non-finite, or the step failed numerically on a
+            state still finite but blowing up (a singular ``dexp`` inverse of RKMK4 near 1e74);
+            its ``result`` is ``(t, q, v)`` up to the last good sample.
 
     Args:
         plant: a :class:`~biofish_pin.plant.Plant`.
@@ -162,7 +163,15 @@ def integrate_open_loop(
     qs[0], vs[0] = q, v
     for i in range(n):
         tau_i = as_vector("tau", tau_fn(ts[i]), model.nv)
-        q, v, _ = step(model, plant.dynamics, q, v, tau_i, ts[i], dt)
+        try:
+            q, v, _ = step(model, plant.dynamics, q, v, tau_i, ts[i], dt)
+        except (np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError) as err:
+            raise SimulationDiverged(
+                float(ts[i]),
+                i,
+                f"numerical failure in the plant step: {err}",
+                (ts[: i + 1], qs[: i + 1], vs[: i + 1]),
+            ) from err
         if not (np.isfinite(q).all() and np.isfinite(v).all()):
             raise SimulationDiverged(
                 float(ts[i + 1]), i + 1, "non-finite state", (ts[: i + 1], qs[: i + 1], vs[: i + 1])

@@ -402,3 +402,32 @@ def test_cli_parsers_never_traceback(option, value, tmp_path_factory):
     assert code in (0, 2)
     if code == 0:
         assert calls
+
+
+def test_a_spec_that_is_a_fifo_or_a_folder_is_refused_without_blocking(tmp_path):
+    import os
+
+    from biofish_pin.study.spec import SweepSpec
+
+    fifo = tmp_path / "spec.toml"
+    os.mkfifo(fifo)
+    with pytest.raises(bf.InvalidParameterError, match="not a regular file"):
+        SweepSpec.load(fifo)  # reading a FIFO with no writer would block forever
+    with pytest.raises(bf.InvalidParameterError, match="a folder"):
+        SweepSpec.load(tmp_path)
+
+
+def test_an_open_loop_rk4_that_blows_up_while_finite_raises_diverged_with_its_samples():
+    import numpy as np
+    import pinocchio as pin
+
+    import biofish_pin as bf
+    from biofish_pin.integrators import integrate_open_loop
+
+    plant = bf.Plant(bf.load("freeflyer"))
+    q0 = pin.neutral(plant.model)
+    v0 = np.r_[0.0, 0.0, 0.0, 1e36, 1e36, 1e36, 0.0, 0.0]  # finite, but no step survives it
+    with pytest.raises(bf.SimulationDiverged) as err:
+        integrate_open_loop(plant, q0, v0, 1.0, 1e-2, integrator="rk4")
+    t, q, v = err.value.result
+    assert len(t) == len(q) == len(v) >= 1 and np.isfinite(q).all()

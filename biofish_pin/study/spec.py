@@ -259,6 +259,9 @@ class SweepSpec:
             InvalidParameterError: a bad setting or axis.
         """
         path = Path(path)
+        if path.exists() and not path.is_file():  # a folder, a FIFO (it would block), a device
+            kind = "a folder" if path.is_dir() else "not a regular file"
+            raise InvalidParameterError("spec", str(path), f"a TOML file (this is {kind})")
         try:
             text = path.read_text()
         except OSError as err:
