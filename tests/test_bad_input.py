@@ -418,10 +418,8 @@ def test_a_spec_that_is_a_fifo_or_a_folder_is_refused_without_blocking(tmp_path)
 
 
 def test_an_open_loop_rk4_that_blows_up_while_finite_raises_diverged_with_its_samples():
-    import numpy as np
     import pinocchio as pin
 
-    import biofish_pin as bf
     from biofish_pin.integrators import integrate_open_loop
 
     plant = bf.Plant(bf.load("freeflyer"))
