@@ -232,6 +232,7 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument(
         "--workers", type=_positive_int, default=None, help="LocalCluster workers (default: cores)"
     )
+    w.add_argument("--force-workers", action="store_true", help="allow more --workers than cores")
     w.add_argument("--resume", action="store_true", help="run only the chunks not yet written")
     w.add_argument("--example", action="store_true", help="print a documented example spec")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -359,27 +360,26 @@ def _sweep(args) -> int:
         print("biofish sweep: error: give SPEC.toml and --out DIR (or --example)", file=sys.stderr)
         return 2
     spec = SweepSpec.load(args.spec)
-    chunks = spec.chunks()
+
+    def started(todo: int, total: int) -> None:
+        if args.resume:
+            print(
+                f"biofish sweep: resuming: {todo} of {total} chunks to run "
+                f"({total - todo} already written)",
+                file=sys.stderr,
+            )
 
     try:
         with cleanup_on_signals():
-            from .study.sweep import done_chunks, prepare
-
-            if args.resume:
-                out = prepare(spec, args.out, True)
-                have = len(done_chunks(out, len(chunks)))
-                print(
-                    f"biofish sweep: resuming: {len(chunks) - have} of {len(chunks)} chunks to "
-                    f"run ({have} already written)",
-                    file=sys.stderr,
-                )
             res = run_sweep(
                 spec,
                 args.out,
                 scheduler=args.scheduler,
                 workers=args.workers,
+                force_workers=args.force_workers,
                 resume=args.resume,
                 progress=not args.no_progress,
+                on_start=started,
             )
     except KeyboardInterrupt:
         print("biofish sweep: interrupted; finish with --resume", file=sys.stderr)

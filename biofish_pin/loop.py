@@ -21,10 +21,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ._validation import check_positive
 from .actuator import Actuator
 from .control.base import Controller
+from .exceptions import InvalidParameterError
 from .plant import Plant
 from .reference import Reference, StatefulReference
+from .resources import MAX_CONTROL_STEPS, human_bytes
+
+#: Control steps of reference a run precomputes at once (a longer run streams it in
+#: blocks of this many steps, so its memory stays that of its log).
+REFERENCE_BLOCK_STEPS = 1 << 16
 
 
 @dataclass(frozen=True)
@@ -79,6 +86,58 @@ class LoopConfig:
     def rows(self, n: int) -> int:
         """Logged rows of a run of ``n`` control steps."""
         return (n - 1) // self.log_every + 1
+
+    def log_bytes(self, duration: float, members: int = 1) -> float:
+        """Memory a ``duration`` [s] run of ``members`` loops allocates [bytes]: their logs
+        (state, accelerations, torques, reference and errors at every kept row) and one
+        block of the streamed reference they share (:data:`REFERENCE_BLOCK_STEPS` steps);
+        ``inf`` when not representable."""
+        nq, nv = self.plant.nq, self.plant.nv
+        steps = (
+            math.floor(duration / self.dt_control + 1e-9) + 1.0
+            if math.isfinite(duration / self.dt_control)
+            else math.inf
+        )
+        rows = (steps - 1.0) // self.log_every + 1.0 if math.isfinite(steps) else math.inf
+        block = min(steps, REFERENCE_BLOCK_STEPS)
+        return members * 8.0 * rows * (2 * nq + 8 * nv + 2) + 8.0 * block * 3 * nv
+
+    def check_run(
+        self, duration: float, max_bytes: float, members: int = 1, advice: str = ""
+    ) -> float:
+        """Check a ``duration`` [s] run of ``members`` loops before it starts; returns the
+        memory it will allocate [bytes].
+
+        Raises:
+            InvalidParameterError: a duration that is not finite and positive, shorter than one
+                control period or longer than :data:`~biofish_pin.resources.MAX_CONTROL_STEPS`
+                steps, or logs larger than ``max_bytes`` (the message names the size and the
+                ``log_every`` that would fit; ``advice`` says what else would).
+        """
+        duration = check_positive("duration", duration)
+        if duration < self.dt_control * (1.0 - 1e-9):
+            raise InvalidParameterError(
+                "duration", duration, f"at least one control period ({self.dt_control:g} s)"
+            )
+        if duration / self.dt_control > MAX_CONTROL_STEPS:
+            raise InvalidParameterError(
+                "duration",
+                duration,
+                f"at most {MAX_CONTROL_STEPS:.0e} control steps "
+                f"({MAX_CONTROL_STEPS * self.dt_control:.3g} s at dt_control={self.dt_control:g} s)",
+            )
+        size = self.log_bytes(duration, members)
+        if size > max_bytes:
+            need = int(math.ceil(size * self.log_every / max_bytes))
+            what = "a run" if members == 1 else f"a batch of {members} runs"
+            raise InvalidParameterError(
+                "duration",
+                duration,
+                f"{what} whose log fits in {human_bytes(max_bytes)}; this one needs "
+                f"{human_bytes(size)} at log_every={self.log_every} "
+                f"(use log_every / --log-every {need} or more{advice})",
+            )
+        return size
 
     def info(self, backend: str) -> dict:
         """The run settings a result carries in ``info``."""

@@ -9,6 +9,11 @@ MAX_LOG_BYTES = 2 * 1024**3
 MAX_DELAY_BUFFER_BYTES = 64 * 1024**2
 
 
+#: Most control steps of one run (10⁹: 11.6 days at 1 ms, hours of wall time at the
+#: compiled core's speed); a longer run is refused before it starts.
+MAX_CONTROL_STEPS = 10**9
+
+
 def human_bytes(n: float) -> str:
     """``n`` bytes as a short human-readable size (``"4.7 GB"``)."""
     for unit in ("B", "kB", "MB", "GB", "TB"):

@@ -22,8 +22,6 @@ a run whose log would not fit is refused.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -37,7 +35,7 @@ from .integrators import get_integrator
 from .loop import LoopConfig
 from .plant import Plant
 from .reference import Reference, StatefulReference
-from .resources import MAX_LOG_BYTES, human_bytes
+from .resources import MAX_LOG_BYTES
 from .result import SimulationResult
 
 #: Default time between two guidance updates [s] (real AUV guidance runs at 10–50 Hz).
@@ -201,30 +199,21 @@ class Simulator:
         """The actuator's torque limits ``(nv,)`` [N, N·m], or None when unlimited."""
         return self.actuator.limits if self.actuator.saturates else None
 
-    def log_bytes(self, duration: float) -> int:
-        """Size of the result of a ``duration`` [s] run [bytes] (the arrays it allocates)."""
-        rows = self.config.rows(self.config.steps(duration))
-        nq, nv = self.plant.nq, self.plant.nv
-        return 8 * rows * (2 * nq + 8 * nv + 2)
+    def log_bytes(self, duration: float) -> float:
+        """Memory a ``duration`` [s] run allocates [bytes] (its log and one block of the
+        streamed reference; :meth:`~biofish_pin.loop.LoopConfig.log_bytes`)."""
+        return self.config.log_bytes(duration)
 
-    def check_log(self, duration: float) -> int:
+    def check_log(self, duration: float) -> float:
         """The log size of a ``duration`` [s] run [bytes]; refuses one that would not fit.
 
         Raises:
             InvalidParameterError: the log exceeds ``max_log_bytes``; the message names the
                 size and the ``log_every`` (``--log-every``) that would fit.
         """
-        size = self.log_bytes(duration)
-        if size > self.max_log_bytes:
-            need = int(math.ceil(size * self.log_every / self.max_log_bytes))
-            raise InvalidParameterError(
-                "duration",
-                duration,
-                f"a run whose log fits in {human_bytes(self.max_log_bytes)}; this one needs "
-                f"{human_bytes(size)} at log_every={self.log_every} "
-                f"(use log_every / --log-every {need} or more, or raise max_log_bytes)",
-            )
-        return size
+        return self.config.check_run(
+            duration, self.max_log_bytes, advice=", or raise max_log_bytes"
+        )
 
     def run(
         self,
@@ -250,12 +239,7 @@ class Simulator:
         model = self.plant.model
         q = as_vector("q0", q0, model.nq).copy()
         v = as_vector("v0", v0, model.nv).copy()
-        duration = check_positive("duration", duration)
         t0 = check_finite("t0", t0)
-        if duration < self.dt_control * (1.0 - 1e-9):
-            raise InvalidParameterError(
-                "duration", duration, f"at least one control period ({self.dt_control:g} s)"
-            )
         self.check_log(duration)
         backend = compiled if self.uses_compiled() else loop_python
         return backend.run(self.config, q, v, duration, t0, progress)

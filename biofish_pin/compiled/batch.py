@@ -11,9 +11,18 @@ import numpy as np
 from .._validation import as_vector, check_finite, check_positive
 from ..exceptions import InvalidParameterError, SimulationDiverged
 from ..loop import LoopConfig
+from ..resources import MAX_LOG_BYTES
 from ..result import RunStatus, SimulationResult
+from . import runs
 from ._ext import require
-from .runs import finish, layout, member, references
+from .runs import (
+    ReferenceStream,
+    advance_segmented,
+    finish,
+    layout,
+    member,
+    references,
+)
 from .translate import compiled_plant, core_log, current_spec
 
 
@@ -62,6 +71,7 @@ def simulate_batch(
     threads: int = 2,
     reduce: Callable[[SimulationResult], Any] | None = None,
     chunk: int = 64,
+    max_bytes: float = MAX_LOG_BYTES,
 ) -> SimulationResult | ReducedBatch:
     """Run B closed loops of ``sim``'s plant and reference over ``threads`` worker threads.
 
@@ -80,6 +90,8 @@ def simulate_batch(
             ``biofish_pin.metrics.summarize``); members then run ``chunk`` at a time and
             each chunk's logs are dropped once reduced, so a batch of any size needs the
             memory of one chunk.  ``sim.log_every`` decimates the logs as well.
+        max_bytes: refuse a batch whose logs (all members at once; one chunk with
+            ``reduce``) exceed this size [bytes].
 
     Raises:
         BackendError: a part of the run has no compiled form (every member's controller
@@ -87,13 +99,28 @@ def simulate_batch(
         InvalidParameterError: bad members or thread count (checked before running).
     """
     config = _config(sim)
+    if not isinstance(members, (list, tuple)):
+        raise InvalidParameterError("members", type(members).__name__, "a list of BatchMember")
+    if not members:
+        raise InvalidParameterError("members", members, "at least one BatchMember")
+    max_bytes = check_positive("max_bytes", max_bytes)
     if reduce is not None:
         if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
             raise InvalidParameterError("chunk", chunk, "an integer >= 1")
+        if not callable(reduce):
+            raise InvalidParameterError("reduce", type(reduce).__name__, "a callable")
+        config.check_run(duration, max_bytes, min(chunk, len(members)), ", or a smaller chunk")
         kept: list = []
         status: list[RunStatus] = []
         for i in range(0, len(members), chunk):
-            part = simulate_batch(config, members[i : i + chunk], duration, t0=t0, threads=threads)
+            part = simulate_batch(
+                config,
+                members[i : i + chunk],
+                duration,
+                t0=t0,
+                threads=threads,
+                max_bytes=max_bytes,
+            )
             assert isinstance(part, SimulationResult)
             kept += [reduce(r) for r in part.members()]  # the chunk's logs are dropped here
             status += part.status
@@ -101,9 +128,13 @@ def simulate_batch(
     core = require()
     if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
         raise InvalidParameterError("threads", threads, "an integer >= 1")
-    if not members:
-        raise InvalidParameterError("members", members, "at least one BatchMember")
     duration = check_positive("duration", duration)
+    config.check_run(
+        duration,
+        max_bytes,
+        len(members),
+        ", reduce= to keep one chunk at a time, fewer members, or raise max_bytes",
+    )
     t0 = check_finite("t0", t0)
     cp = compiled_plant(config.plant)
     if cp.external:  # force models in Python: their fluid context is one, so one thread
@@ -111,8 +142,13 @@ def simulate_batch(
     model = config.plant.model
     specs, layouts = [], []
     n = config.steps(duration)
-    refs = references(config, n, t0)  # shared by every member
-    logged = tuple(r[:: config.log_every] for r in refs)
+    stream = None
+    if n > runs.REFERENCE_BLOCK:  # a long run streams the reference shared by every member
+        stream = ReferenceStream(config, n, t0, cp.nq, cp.nv)
+        refs, logged = None, stream.logged
+    else:
+        refs = references(config, n, t0)
+        logged = tuple(r[:: config.log_every] for r in refs)
     for i, m in enumerate(members):
         if not isinstance(m, BatchMember):
             raise InvalidParameterError(f"members[{i}]", type(m).__name__, "a BatchMember")
@@ -135,11 +171,15 @@ def simulate_batch(
             water["disturbance_scale"] = check_finite("disturbance_scale", m.disturbance_scale)
         q0, v0 = as_vector("q0", m.q0, model.nq), as_vector("v0", m.v0, model.nv)
         spec = member(config, n, q0, v0, t0, controller=ctrl, water=water)
-        spec.q_ref, spec.v_ref, spec.a_ref = refs
-        spec.log = core_log(lay.out)
+        if refs is not None:
+            spec.q_ref, spec.v_ref, spec.a_ref = refs
+            spec.log = core_log(lay.out)
         specs.append(spec)
         layouts.append(lay)
-    statuses = core.simulate_batch(cp, specs, threads)
+    if stream is None:
+        statuses = core.simulate_batch(cp, specs, threads)
+    else:
+        statuses = advance_segmented(cp, specs, layouts, stream, t0, config.dt_control, threads)
     results = []
     for lay, st in zip(layouts, statuses, strict=True):
         try:

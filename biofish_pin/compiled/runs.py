@@ -21,7 +21,7 @@ import pinocchio as pin
 
 from ..control.base import Controller
 from ..exceptions import BackendError, SimulationDiverged
-from ..loop import LoopConfig
+from ..loop import REFERENCE_BLOCK_STEPS, LoopConfig
 from ..reference import ReferenceSample, StatefulReference
 from ..result import RunStatus, SimulationResult
 from ._ext import require
@@ -202,8 +202,8 @@ def run(
     lay = layout(config, duration, t0, cp.nq, cp.nv)
     if not has_compiled_controller(config.controller):
         return _run_python_law(config, cp, lay, q0, v0, t0)
-    if config.guided:
-        return _run_guided(config, cp, lay, q0, v0, t0)
+    if config.guided or lay.n > REFERENCE_BLOCK:
+        return _run_segmented(config, cp, lay, q0, v0, t0)
     refs = references(config, lay.n, t0)
     lay.refs = tuple(r[:: config.log_every] for r in refs)
     spec = member(config, lay.n, q0, v0, t0)
@@ -213,15 +213,41 @@ def run(
     return finish(config, lay, status, "compiled")
 
 
-def _guide(
-    config: LoopConfig, n: int, t0: float, nq: int, nv: int
-) -> tuple[Any, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """The guidance (reset) and the logged-reference arrays it fills."""
-    guide = config.reference
-    assert isinstance(guide, StatefulReference)
-    guide.reset()
-    rows = config.rows(n)
-    return guide, (np.zeros((rows, nq)), np.zeros((rows, nv)), np.zeros((rows, nv)))
+#: Control steps of reference precomputed at once: a longer run streams its reference in
+#: blocks of this many steps, so its memory is the log's (plus 3·nv·8 bytes per step of
+#: one block: 12.6 MB at nv = 8), however long it runs.
+REFERENCE_BLOCK = REFERENCE_BLOCK_STEPS
+
+
+class ReferenceStream:
+    """The reference of a run in segments: a guidance's :meth:`segment` (every
+    ``guidance_every`` steps, it reads the state) or blocks of a precomputed reference
+    (every :data:`REFERENCE_BLOCK` steps).  It also fills the reference at the logged rows."""
+
+    def __init__(self, config: LoopConfig, n: int, t0: float, nq: int, nv: int) -> None:
+        self.config, self.n, self.t0 = config, n, t0
+        rows = config.rows(n)
+        self.logged = (np.zeros((rows, nq)), np.zeros((rows, nv)), np.zeros((rows, nv)))
+        if config.guided:
+            guide = config.reference
+            assert isinstance(guide, StatefulReference)
+            guide.reset()
+            self.block = config.guidance_every
+        else:
+            self.block = REFERENCE_BLOCK
+
+    def segment(self, p0: int, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The reference of steps ``p0 .. p0 + k - 1`` (``k`` up to :attr:`block`)."""
+        c, k = self.config, min(self.block, self.n - p0)
+        t = self.t0 + p0 * c.dt_control
+        if c.guided:
+            assert isinstance(c.reference, StatefulReference)
+            raw = c.reference.segment(t, q, v, k, c.dt_control)
+        else:
+            raw = c.reference.sample_many(t + c.dt_control * np.arange(k))
+        seg = tuple(np.ascontiguousarray(x, dtype=float) for x in raw)
+        _keep_logged(self.logged, seg, p0, c.log_every)
+        return seg
 
 
 def _keep_logged(
@@ -235,33 +261,62 @@ def _keep_logged(
         dst[idx // every] = src[idx - p0]
 
 
-def _run_guided(
+def advance_segmented(
+    cp: Any,
+    members: list,
+    layouts: list[Layout],
+    stream: ReferenceStream,
+    t0: float,
+    dt: float,
+    threads: int = 1,
+) -> list[tuple]:
+    """Run ``members`` (core members with their logs) segment by segment of ``stream``
+    (one segment shared by all: no guidance), or one member under guidance; returns each
+    member's status ``(rows, code, step, time, reason)``."""
+    core = require()
+    sessions = [core.Session(cp, m) for m in members]
+    rows = [0] * len(members)
+    status: list[tuple] = [(0, 0, 0, 0.0, "")] * len(members)
+    live = list(range(len(members)))
+    n = stream.n
+    for p0 in range(0, n, stream.block):
+        if not live:
+            break
+        if stream.config.guided:
+            q, v = (np.array(x) for x in sessions[0].state())
+        else:
+            q = v = np.zeros(0)
+        seg = stream.segment(p0, q, v)
+        k = len(seg[0])
+        t = t0 + p0 * dt
+        segments = [
+            core.Segment(
+                *seg,
+                t,
+                core_log({name: arr[rows[i] :] for name, arr in layouts[i].out.items()}),
+                p0=p0,
+                last=p0 + k == n,
+            )
+            for i in live
+        ]
+        out = core.advance_batch([sessions[i] for i in live], segments, threads)
+        for i, (r, code, step, time, reason) in zip(live, out, strict=True):
+            rows[i] += r
+            status[i] = (rows[i], code, step, time, reason)
+        live = [i for i in live if status[i][1] == 0]
+    return status
+
+
+def _run_segmented(
     config: LoopConfig, cp: Any, lay: Layout, q0: np.ndarray, v0: np.ndarray, t0: float
 ) -> SimulationResult:
-    """Guidance in Python every ``guidance_every`` steps; the loop between calls in C++."""
-    core = require()
-    n, every, g = lay.n, config.log_every, config.guidance_every
-    guide, lay.refs = _guide(config, n, t0, cp.nq, cp.nv)
-    session = core.Session(cp, member(config, n, q0, v0, t0))
-    q, v = np.asarray(q0, dtype=float), np.asarray(v0, dtype=float)
-    row = 0
-    status: tuple = (0, 0, 0, 0.0, "")
-    for p0 in range(0, n, g):
-        k = min(g, n - p0)
-        t = t0 + p0 * config.dt_control
-        seg = tuple(
-            np.ascontiguousarray(x, dtype=float)
-            for x in guide.segment(t, q, v, k, config.dt_control)
-        )
-        _keep_logged(lay.refs, seg, p0, every)
-        log = core_log({name: arr[row:] for name, arr in lay.out.items()})
-        segment = core.Segment(*seg, t, log, p0=p0, last=p0 + k == n)
-        rows, code, step, time, reason = core.advance_batch([session], [segment], 1)[0]
-        row += rows
-        status = (row, code, step, time, reason)
-        if code != 0:
-            break
-        q, v = (np.array(x) for x in session.state())
+    """The whole loop in C++ segment by segment: guidance in Python between segments, or a
+    long run's reference streamed in blocks."""
+    stream = ReferenceStream(config, lay.n, t0, cp.nq, cp.nv)
+    lay.refs = stream.logged
+    status = advance_segmented(
+        cp, [member(config, lay.n, q0, v0, t0)], [lay], stream, t0, config.dt_control
+    )[0]
     return finish(config, lay, status, "compiled")
 
 
@@ -279,20 +334,15 @@ def _run_python_law(
     law may keep them, as TDE keeps the last step's), at the price of a NumPy row view.
     """
     core = require()
-    ctrl, dtc, n, every = config.controller, config.dt_control, lay.n, config.log_every
+    ctrl, dtc, n = config.controller, config.dt_control, lay.n
     nq, nv = cp.nq, cp.nv
     spec = member(config, n, q0, v0, t0, compiled_law=False)
     spec.log = core_log(lay.out)
     stepper = core.Stepper(cp, spec)
     ctrl.reset()
     config.actuator.reset()
-    guided = config.guided
-    g = config.guidance_every
-    if guided:
-        guide, lay.refs = _guide(config, n, t0, nq, nv)
-    else:
-        QR, VR, AR = references(config, n, t0)
-        lay.refs = (QR[::every], VR[::every], AR[::every])
+    stream = ReferenceStream(config, n, t0, nq, nv)
+    lay.refs = stream.logged
     lemma = config.lemma1_every > 0
     # the base class's applied() does nothing: skip the call for laws that keep no torque
     tell = not stepper.ideal and type(ctrl).applied is not Controller.applied
@@ -300,18 +350,15 @@ def _run_python_law(
     q, v = np.array(q0, dtype=float), np.array(v0, dtype=float)
     seg: tuple[np.ndarray, ...] = ()
     p_seg = k = 0
+    block = stream.block
     Qb = Vb = Tb = np.empty((0, nq))
     for p in range(n):
         t = t0 + p * dtc
-        if guided:
-            if p % g == 0:
-                seg = guide.segment(t, q, v, min(g, n - p), dtc)
-                _keep_logged(lay.refs, seg, p, every)
-                p_seg = p
-            j = p - p_seg
-            ref = ReferenceSample(seg[0][j], seg[1][j], seg[2][j])
-        else:
-            ref = ReferenceSample(QR[p], VR[p], AR[p])
+        if p % block == 0:
+            seg = stream.segment(p, q, v)
+            p_seg = p
+        j = p - p_seg
+        ref = ReferenceSample(seg[0][j], seg[1][j], seg[2][j])
         try:
             tau = law(q, v, ref, t)
         except (np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError) as err:
