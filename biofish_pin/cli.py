@@ -448,12 +448,13 @@ def _sweep_report(args) -> int:
     import json
     from pathlib import Path
 
-    from .exceptions import InvalidParameterError
     from .study import write_report
+    from .study.report import read_runs
+    from .study.sweep import FolderLock
 
-    if not (Path(args.dir) / "runs.parquet").is_file():
-        raise InvalidParameterError("dir", args.dir, "a finished sweep folder (with runs.parquet)")
-    print(json.dumps(write_report(args.dir), indent=2))
+    table = read_runs(args.dir)  # typed errors: missing, corrupt or empty
+    with FolderLock(Path(args.dir)):  # not while a sweep writes the folder
+        print(json.dumps(write_report(args.dir, table), indent=2))
     return 0
 
 
@@ -473,6 +474,13 @@ def main(argv: list[str] | None = None) -> int:
     except BiofishError as err:
         print(f"biofish {args.command}: error: {err}", file=sys.stderr)
         return 2
+    except OSError as err:  # the file system refused (read-only, full, not a folder, ...)
+        where = f" ({err.filename})" if err.filename else ""
+        print(f"biofish {args.command}: error: {err.strerror or err}{where}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"biofish {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

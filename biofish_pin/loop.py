@@ -34,6 +34,19 @@ from .resources import MAX_CONTROL_STEPS, human_bytes
 REFERENCE_BLOCK_STEPS = 1 << 16
 
 
+def run_bytes(nq: int, nv: int, periods: float, log_every: int, members: int = 1) -> float:
+    """Memory of a run of ``periods`` control periods and ``members`` loops [bytes]: their
+    logs (state, accelerations, torques, reference and errors at every kept row: 8 bytes
+    times ``2 nq + 8 nv + 2`` per row) and one block of the streamed reference they share
+    (:data:`REFERENCE_BLOCK_STEPS` steps of ``3 nv`` values); ``inf`` when not representable."""
+    if not math.isfinite(periods):
+        return math.inf
+    steps = math.floor(periods + 1e-9) + 1.0
+    rows = (steps - 1.0) // log_every + 1.0
+    block = min(steps, REFERENCE_BLOCK_STEPS)
+    return members * 8.0 * rows * (2 * nq + 8 * nv + 2) + 8.0 * block * 3 * nv
+
+
 @dataclass(frozen=True)
 class LoopConfig:
     """Everything that defines a closed loop (checked by the simulator).
@@ -88,19 +101,11 @@ class LoopConfig:
         return (n - 1) // self.log_every + 1
 
     def log_bytes(self, duration: float, members: int = 1) -> float:
-        """Memory a ``duration`` [s] run of ``members`` loops allocates [bytes]: their logs
-        (state, accelerations, torques, reference and errors at every kept row) and one
-        block of the streamed reference they share (:data:`REFERENCE_BLOCK_STEPS` steps);
-        ``inf`` when not representable."""
-        nq, nv = self.plant.nq, self.plant.nv
-        steps = (
-            math.floor(duration / self.dt_control + 1e-9) + 1.0
-            if math.isfinite(duration / self.dt_control)
-            else math.inf
+        """Memory a ``duration`` [s] run of ``members`` loops allocates [bytes]
+        (:func:`run_bytes`)."""
+        return run_bytes(
+            self.plant.nq, self.plant.nv, duration / self.dt_control, self.log_every, members
         )
-        rows = (steps - 1.0) // self.log_every + 1.0 if math.isfinite(steps) else math.inf
-        block = min(steps, REFERENCE_BLOCK_STEPS)
-        return members * 8.0 * rows * (2 * nq + 8 * nv + 2) + 8.0 * block * 3 * nv
 
     def check_run(
         self, duration: float, max_bytes: float, members: int = 1, advice: str = ""

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from ..exceptions import StudyError
 from .spec import AXES
 
 #: The Table III measures of the confidence-interval table.
@@ -201,16 +202,38 @@ def heatmaps(table: Any, folder: Path, limit: int = 6) -> list[Path]:
     return paths
 
 
-def write_report(out: str | Path, table: Any = None) -> dict:
-    """Write every figure and table of the sweep in ``out`` to ``out/report``; returns a
-    summary (counts and paths)."""
+#: Columns a sweep's ``runs.parquet`` must have for its report.
+REPORT_COLUMNS = ("run", "controller", "nominal", "diverged", "lemma1_max")
+
+
+def read_runs(out: str | Path) -> Any:
+    """The run table of the finished sweep in ``out`` (``out/runs.parquet``).
+
+    Raises:
+        StudyError: the file is missing, unreadable, holds no run or lacks a column of
+            :data:`REPORT_COLUMNS`.
+    """
     import pandas as pd
 
-    out = Path(out)
-    if table is None:
-        table = pd.read_parquet(out / "runs.parquet")
-    final = out / "report"
-    folder = out / ".report.tmp"  # built aside, then swapped in: never old and new files mixed
+    path = Path(out) / "runs.parquet"
+    if not path.is_file():
+        raise StudyError(f"{path} not found: {out} is not a finished sweep folder")
+    try:
+        table = pd.read_parquet(path)
+    except Exception as err:  # truncated, not Parquet, ...
+        raise StudyError(
+            f"{path} is unreadable ({type(err).__name__}); biofish sweep --resume on the "
+            "folder rebuilds it from the chunks"
+        ) from err
+    missing = [c for c in REPORT_COLUMNS if c not in table.columns]
+    if missing:
+        raise StudyError(f"{path} is not a sweep's run table (no column {missing[0]!r})")
+    if table.empty:
+        raise StudyError(f"{path} holds no run: nothing to report")
+    return table
+
+
+def _build_report(table: Any, folder: Path) -> dict:
     if folder.exists():
         shutil.rmtree(folder)
     folder.mkdir()
@@ -231,13 +254,34 @@ def write_report(out: str | Path, table: Any = None) -> dict:
         "heatmaps": [p.name for p in maps],
     }
     (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    if final.exists():
-        old = out / ".report.old"
-        if old.exists():
+    return summary
+
+
+def write_report(out: str | Path, table: Any = None) -> dict:
+    """Write every figure and table of the sweep in ``out`` to ``out/report``; returns a
+    summary (counts and paths).
+
+    Raises:
+        StudyError: no readable run table (:func:`read_runs`), or the report cannot be
+            written.
+    """
+    out = Path(out)
+    if table is None:
+        table = read_runs(out)
+    final = out / "report"
+    folder = out / ".report.tmp"  # built aside, then swapped in: never old and new files mixed
+    try:
+        summary = _build_report(table, folder)
+        if final.exists():
+            old = out / ".report.old"
+            if old.exists():
+                shutil.rmtree(old)
+            final.rename(old)
+            folder.rename(final)
             shutil.rmtree(old)
-        final.rename(old)
-        folder.rename(final)
-        shutil.rmtree(old)
-    else:
-        folder.rename(final)
+        else:
+            folder.rename(final)
+    except OSError as err:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise StudyError(f"could not write the report of {out} ({err.strerror or err})") from err
     return summary

@@ -15,6 +15,7 @@ per sample, not three times.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import itertools
 import json
@@ -29,8 +30,10 @@ import numpy as np
 from .. import controllers, metrics, scaling
 from ..compiled import BACKENDS
 from ..exceptions import InvalidParameterError, ModelLoadError
+from ..loop import run_bytes
 from ..model import ROOTS
 from ..nominals import parse_nominal
+from ..resources import MAX_CONTROL_STEPS, MAX_LOG_BYTES, human_bytes
 from ..scenario import TABLE_I_Q0, TAILS, PaperScenario, controller_name
 
 #: Half-widths of the default box of initial-pose perturbations around Table I:
@@ -139,7 +142,7 @@ SETTINGS: dict[str, tuple[Any, Any]] = {
     "seed": (_int_at_least(0), 0),
     "log_every": (_int_at_least(1), 10),
     "lemma1_every": (_int_at_least(1), 1),
-    "chunk_size": (_int_at_least(1), 25),
+    "chunk_size": (_int_at_least(1), None),  # None: sized by memory (chunk_size_for)
     "backend": (_choice(BACKENDS), "auto"),
     "box": (None, None),  # checked by _box
 }
@@ -158,7 +161,7 @@ samples = 4              # initial poses per axis combination (1 and no box: Tab
 seed = 0                 # of the perturbations and of the sensor noise
 log_every = 10           # keep every 10th control step (metrics use the kept samples)
 lemma1_every = 1         # Lemma-1 margin at every kept step
-chunk_size = 25          # runs per task handed to the compiled batch
+chunk_size = 25          # runs per task handed to the compiled batch (default: by memory)
 backend = "auto"         # "auto", "compiled" or "python"
 # half-widths of the uniform box around Table I: x, y, z [m], roll, pitch, yaw [rad]
 box = [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]
@@ -237,6 +240,7 @@ class SweepSpec:
             if len(set(vals)) != len(vals):
                 raise InvalidParameterError(f"axes.{key}", values, "each value once")
             checked[key] = vals
+        _check_size(settings, checked)
         spec = cls(settings, checked, text)
         spec.scenario()  # the scenario of the spec is valid (e.g. duration long enough)
         window = metrics.residual_window(settings["duration"])
@@ -252,30 +256,47 @@ class SweepSpec:
 
     @classmethod
     def load(cls, path: str | Path) -> SweepSpec:
-        """Read and check a TOML spec file.
+        """Read and check a TOML spec file (UTF-8, at most :data:`MAX_SPEC_BYTES`).
 
         Raises:
-            ModelLoadError: the file is missing or is not TOML.
+            ModelLoadError: the file is missing, not a regular file, too large, not UTF-8 or
+                not TOML.
             InvalidParameterError: a bad setting or axis.
         """
         path = Path(path)
-        if path.exists() and not path.is_file():  # a folder, a FIFO (it would block), a device
-            kind = "a folder" if path.is_dir() else "not a regular file"
-            raise InvalidParameterError("spec", str(path), f"a TOML file (this is {kind})")
+        if path.is_dir():
+            raise ModelLoadError(path, "a folder, not a sweep spec (a TOML file)")
+        if path.exists() and not path.is_file():  # a FIFO (it would block), a device
+            raise ModelLoadError(path, "not a regular file (a sweep spec is a TOML file)")
         try:
-            text = path.read_text()
+            size = path.stat().st_size
+            if size > MAX_SPEC_BYTES:
+                raise ModelLoadError(
+                    path, f"{size} bytes: a sweep spec is a small TOML file (<= {MAX_SPEC_BYTES})"
+                )
+            data = path.read_bytes()
         except OSError as err:
             raise ModelLoadError(path, f"file not readable ({err.strerror})") from err
-        return cls.loads(text, path)
+        return cls.loads(_decode(data, path), path)
 
     @classmethod
     def loads(cls, text: str, path: str | Path = "<spec>") -> SweepSpec:
         """Check a spec given as TOML text."""
+        if not isinstance(text, str):
+            raise InvalidParameterError("text", type(text).__name__, "TOML text (a str)")
         try:
             raw = tomllib.loads(text)
         except tomllib.TOMLDecodeError as err:
             raise ModelLoadError(Path(path), f"malformed TOML ({err})") from err
+        except RecursionError as err:
+            raise ModelLoadError(Path(path), "TOML nested too deeply to be a sweep spec") from err
         return cls.from_dict(raw, text)
+
+    def estimate(self) -> dict:
+        """What the sweep will need, before it runs: ``runs``, ``chunks``, ``run_bytes``
+        and ``chunk_bytes`` (the memory of one run's and one chunk's logs, per worker)
+        [bytes], and ``cpu_seconds`` (one core at :data:`STEP_SECONDS`) [s]."""
+        return _estimate(self.settings, len(self.runs()))
 
     def canonical(self) -> dict:
         """The checked spec as plain JSON data (what the hash covers)."""
@@ -336,6 +357,110 @@ class SweepSpec:
         for r in self.runs():
             groups.setdefault(r["saturation"], []).append(r)
         return [g[i : i + size] for g in groups.values() for i in range(0, len(g), size)]
+
+
+#: Largest spec file read [bytes] (a spec is a few lines; this refuses a wrong file early).
+MAX_SPEC_BYTES = 1 << 20
+#: Most runs in one sweep (the run table is held in memory; split larger studies).
+MAX_SWEEP_RUNS = 100_000
+#: Most memory of one chunk's logs on a worker [bytes] (a given ``chunk_size`` above it is
+#: refused; the default ``chunk_size`` keeps a chunk under a quarter of it).
+MAX_CHUNK_BYTES = MAX_LOG_BYTES
+#: Default runs per chunk when memory allows.
+CHUNK_RUNS = 25
+#: Wall time of one control step on one core of this project's 2-core reference machine
+#: with 4 plant sub-steps (compiled batch, TDE, metrics included) [s]: the time estimate.
+STEP_SECONDS = 25e-6
+
+
+def _decode(data: bytes, path: Path) -> str:
+    try:
+        return data.decode("utf-8-sig")  # a UTF-8 byte-order mark is allowed
+    except UnicodeDecodeError as err:
+        bom = {b"\xff\xfe": "UTF-16-LE", b"\xfe\xff": "UTF-16-BE"}.get(data[:2])
+        what = f"a {bom} file" if bom else f"byte 0x{data[err.start]:02x} at offset {err.start}"
+        raise ModelLoadError(path, f"not UTF-8 text ({what}); TOML files are UTF-8") from err
+
+
+@functools.lru_cache(maxsize=8)
+def _sizes(root: str) -> tuple[int, int]:
+    from ..model import load
+
+    model = load(root=root).model
+    return model.nq, model.nv
+
+
+def _run_bytes(settings: dict) -> float:
+    nq, nv = _sizes(settings["root"])
+    return run_bytes(nq, nv, settings["duration"] / 1e-3, settings["log_every"])
+
+
+def chunk_size_for(settings: dict) -> int:
+    """Runs per chunk by memory: :data:`CHUNK_RUNS`, fewer when a chunk's logs would
+    exceed a quarter of :data:`MAX_CHUNK_BYTES`."""
+    per = _run_bytes(settings)
+    return int(max(1, min(CHUNK_RUNS, (MAX_CHUNK_BYTES / 4) // per)))
+
+
+def _estimate(settings: dict, runs: float) -> dict:
+    per = _run_bytes(settings)
+    size = settings["chunk_size"] or chunk_size_for(settings)
+    steps = settings["duration"] / 1e-3 + 1
+    return {
+        "runs": int(runs) if math.isfinite(runs) else runs,
+        "chunks": math.ceil(runs / size) if math.isfinite(runs) else runs,
+        "run_bytes": per,
+        "chunk_bytes": per * min(size, runs),
+        "cpu_seconds": runs * steps * STEP_SECONDS * settings["plant_substeps"] / 4,
+    }
+
+
+def describe_estimate(e: dict) -> str:
+    """One line of :meth:`SweepSpec.estimate`."""
+    return (
+        f"{e['runs']} runs in {e['chunks']} chunks, {human_bytes(e['chunk_bytes'])} of logs per "
+        f"chunk and worker, about {e['cpu_seconds'] / 3600:.3g} core-hours"
+    )
+
+
+def _check_size(settings: dict, axes: dict) -> None:
+    """Refuse, before any work, a sweep too large for memory (its runs, a run, a chunk)."""
+    samples = 1 if settings["box"] is None else settings["samples"]
+    bound = float(samples) * math.prod(len(v) for v in axes.values())
+    e = _estimate(settings, bound)
+    if bound > MAX_SWEEP_RUNS:
+        raise InvalidParameterError(
+            "spec",
+            f"{bound:.0f} runs",
+            f"at most {MAX_SWEEP_RUNS} runs per sweep ({describe_estimate(e)}): fewer axis "
+            "values or samples, or split the study into several specs",
+        )
+    if settings["duration"] / 1e-3 > MAX_CONTROL_STEPS:
+        raise InvalidParameterError(
+            "sweep.duration",
+            settings["duration"],
+            f"at most {MAX_CONTROL_STEPS:.0e} control steps ({MAX_CONTROL_STEPS * 1e-3:.3g} s)",
+        )
+    if e["run_bytes"] > MAX_CHUNK_BYTES:
+        need = math.ceil(e["run_bytes"] * settings["log_every"] / MAX_CHUNK_BYTES)
+        raise InvalidParameterError(
+            "sweep.duration",
+            settings["duration"],
+            f"runs whose log fits in {human_bytes(MAX_CHUNK_BYTES)} (one run needs "
+            f"{human_bytes(e['run_bytes'])} at log_every={settings['log_every']}: "
+            f"log_every = {need} or more)",
+        )
+    if settings["chunk_size"] is None:
+        settings["chunk_size"] = chunk_size_for(settings)
+    elif e["chunk_bytes"] > MAX_CHUNK_BYTES:
+        fit = int(MAX_CHUNK_BYTES // e["run_bytes"])
+        raise InvalidParameterError(
+            "sweep.chunk_size",
+            settings["chunk_size"],
+            f"a chunk whose logs fit in {human_bytes(MAX_CHUNK_BYTES)} per worker (this one "
+            f"needs {human_bytes(e['chunk_bytes'])}: chunk_size <= {fit}, or leave it out to "
+            "size chunks by memory)",
+        )
 
 
 def scenario_of(settings: dict, saturation: bool = True) -> PaperScenario:

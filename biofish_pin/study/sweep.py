@@ -19,6 +19,8 @@ from __future__ import annotations
 import json
 import logging
 import os
+import signal
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -285,6 +287,12 @@ class _Cluster:
     def __enter__(self) -> Any:
         from dask.distributed import Client, LocalCluster
 
+        # SIGINT is ignored while the cluster starts: the worker processes inherit that
+        # (Python keeps an ignored SIGINT ignored), so Ctrl-C, which reaches the whole
+        # process group, never interrupts a worker (the client stops them on its way out)
+        # nor a half-built cluster; a Ctrl-C in those 1-2 s is dropped.
+        masked = threading.current_thread() is threading.main_thread()
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN) if masked else None
         try:
             if self.scheduler is None:
                 n = self.workers or os.cpu_count() or 1
@@ -298,14 +306,16 @@ class _Cluster:
                     dashboard_address=f"{LOOPBACK}:0",
                     scheduler_kwargs={"dashboard": False},
                     silence_logs=logging.ERROR,
-                    # Ctrl-C reaches the whole process group: the workers leave it to the
-                    # client, which stops them (no traceback from each worker)
-                    worker_kwargs={"preload": ["biofish_pin.study.worker_setup"]},
                 )
                 self.client = Client(self.cluster)
             else:
                 self.client = _connect(self.scheduler)
+            if masked:
+                signal.signal(signal.SIGINT, old)
+                masked = False
         except BaseException:
+            if masked:
+                signal.signal(signal.SIGINT, old)
             self.__exit__(None, None, None)
             raise
         return self.client
