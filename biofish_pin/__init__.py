@@ -39,6 +39,7 @@ from .exceptions import (
     InvalidParameterError,
     ModelLoadError,
     PluginError,
+    ResetNeeded,
     SimulationDiverged,
     StudyError,
 )
@@ -82,6 +83,7 @@ __all__ = [
     "PluginError",
     "Reference",
     "ReferenceSample",
+    "ResetNeeded",
     "RunStatus",
     "SimulationDiverged",
     "SimulationResult",

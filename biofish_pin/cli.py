@@ -361,6 +361,10 @@ def _sweep(args) -> int:
         return 2
     spec = SweepSpec.load(args.spec)
 
+    from .study.spec import describe_estimate
+
+    print(f"biofish sweep: {describe_estimate(spec.estimate())}", file=sys.stderr)
+
     def started(todo: int, total: int) -> None:
         if args.resume:
             print(

@@ -108,3 +108,8 @@ class PluginError(BiofishError, RuntimeError):
     def __init__(self, entry_point: str, reason: str) -> None:
         self.entry_point = entry_point
         super().__init__(f"plug-in {entry_point!r} is broken: {reason}")
+
+
+class ResetNeeded(BiofishError, RuntimeError):
+    """An environment was stepped before ``reset()``, after its episode ended (terminated
+    or truncated) or after ``close()``: call ``reset()`` (Gymnasium's contract)."""

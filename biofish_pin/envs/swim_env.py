@@ -33,7 +33,8 @@ import pinocchio as pin
 from gymnasium import spaces
 
 from .. import compiled
-from ..exceptions import InvalidParameterError
+from .._validation import check_positive
+from ..exceptions import InvalidParameterError, ResetNeeded
 from ..guidance import wrap
 from ..integrators import get_integrator
 from ..reference import ReferenceSample
@@ -42,6 +43,17 @@ from ..swim.cpg import GaitCommand
 from ..swim.scenario import TAIL, SwimScenario, build_swim, tail_segment
 
 ACTIONS = ("gait", "torque")
+#: Longest action period [s] (the step's reference segment is held in memory).
+MAX_ACTION_PERIOD = 60.0
+
+
+def check_seed(name: str, seed: Any) -> int | None:
+    """A reset seed: None or an integer >= 0."""
+    if seed is None:
+        return None
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InvalidParameterError(name, seed, "None or an integer >= 0")
+    return int(seed)
 
 
 class SwimEnv(gym.Env):
@@ -73,6 +85,15 @@ class SwimEnv(gym.Env):
     ) -> None:
         if action not in ACTIONS:
             raise InvalidParameterError("action", action, f"one of {ACTIONS}")
+        episode_seconds = check_positive("episode_seconds", episode_seconds)
+        action_period = check_positive("action_period", action_period)
+        energy_weight = check_positive("energy_weight", energy_weight, allow_zero=True)
+        if action_period > min(episode_seconds, MAX_ACTION_PERIOD):
+            raise InvalidParameterError(
+                "action_period",
+                action_period,
+                f"at most the episode ({episode_seconds:g} s) and {MAX_ACTION_PERIOD:g} s",
+            )
         self.scenario = SwimScenario(
             path=path, vehicle=vehicle, duration=episode_seconds, controller=controller
         )
@@ -108,6 +129,8 @@ class SwimEnv(gym.Env):
         self.session: compiled.Session | None = None  # the compiled loop of an episode
         self.s_path: float = 0.0  # path parameter of the closest point
         self.e = 0.0  # cross-track error [m]
+        self.needs_reset = True  # before the first reset, after an episode's end, closed
+        self.closed = False
 
     # ---------------------------------------------------------------- helpers
     def _obs(self) -> np.ndarray:
@@ -133,7 +156,7 @@ class SwimEnv(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict | None = None
     ) -> tuple[np.ndarray, dict]:
-        super().reset(seed=seed)
+        super().reset(seed=check_seed("seed", seed))
         L = self.L
         q = pin.neutral(self._model)
         start = self.setup.path.point(0.0)
@@ -148,8 +171,31 @@ class SwimEnv(gym.Env):
         self.setup.cpg.reset(GaitCommand(self.setup.gait.frequency, 0.0, 0.0))
         self.controller.reset()
         self.setup.actuator.reset()
+        if self.session is not None:
+            self.session.close()
         self.session = self._open_session()
+        self.needs_reset = self.closed = False
         return self._obs(), {"cross_track_m": self.e}
+
+    def close(self) -> None:
+        """Free the episode's compiled loop; :meth:`step` then needs a :meth:`reset`."""
+        if self.session is not None:
+            self.session.close()
+            self.session = None
+        self.needs_reset = self.closed = True
+        super().close()
+
+    def check_ready(self) -> None:
+        """Raise :class:`~biofish_pin.exceptions.ResetNeeded` unless the episode is live."""
+        if self.needs_reset:
+            why = (
+                "it is closed"
+                if self.closed
+                else "its episode ended"
+                if hasattr(self, "q")
+                else "it was never reset"
+            )
+            raise ResetNeeded(f"step() on an environment that needs reset() ({why})")
 
     def _open_session(self) -> compiled.Session | None:
         """A compiled session for the episode (gait actions with a compiled joint law), else
@@ -181,11 +227,13 @@ class SwimEnv(gym.Env):
 
     def command(self, action: Any) -> np.ndarray:
         """Check and clip an action; in gait mode, command the CPG with it."""
-        a = np.asarray(action, dtype=float)
+        expected = f"a finite real array of shape {self.action_space.shape}"
+        raw = np.asarray(action) if not isinstance(action, (str, bytes, dict)) else None
+        if raw is None or raw.dtype.kind not in "iuf":  # not bool, complex, str, object
+            raise InvalidParameterError("action", repr(action)[:60], expected)
+        a = raw.astype(float)
         if a.shape != self.action_space.shape or not np.isfinite(a).all():
-            raise InvalidParameterError(
-                "action", action, f"a finite array of shape {self.action_space.shape}"
-            )
+            raise InvalidParameterError("action", repr(action)[:60], expected)
         box = self.action_space
         assert isinstance(box, spaces.Box)  # set in __init__
         a = np.clip(a, box.low, box.high)
@@ -201,16 +249,19 @@ class SwimEnv(gym.Env):
         """Observation, reward, flags and info after the step's control steps."""
         self.k += 1
         if diverged:
+            self.needs_reset = True
             return np.zeros(12, np.float32), -100.0, True, False, {"diverged": True}
         obs = self._obs()
         progress = self._arc(s0, self.s_path) / self.L
         reward = progress - (self.e / self.L) ** 2 * self.dt - self.energy_weight * work
         terminated = abs(self.e) > 5.0 * self.L
         truncated = self.k >= self.max_steps
+        self.needs_reset = terminated or truncated
         info = {"cross_track_m": self.e, "tail_work_j": work, "progress_bl": progress}
         return obs, float(reward), bool(terminated), bool(truncated), info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        self.check_ready()
         a = self.command(action)
         if self.session is not None:  # the step's control steps on the compiled core
             s0 = self.s_path

@@ -19,8 +19,14 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .. import compiled
-from ..exceptions import BackendError, InvalidParameterError
-from .swim_env import SwimEnv
+from ..exceptions import BackendError, InvalidParameterError, ResetNeeded
+from ..resources import human_bytes
+from .swim_env import SwimEnv, check_seed
+
+#: Memory of one environment (its models, setup and compiled loop), measured [bytes].
+ENV_BYTES = 5_000_000
+#: Most environments of one vector environment (2.5 GB of models).
+MAX_ENVS = 512
 
 
 class SwimVectorEnv(VectorEnv):
@@ -37,6 +43,15 @@ class SwimVectorEnv(VectorEnv):
     def __init__(self, num_envs: int = 2, threads: int = 2, **kwargs: Any) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise InvalidParameterError("num_envs", num_envs, "an integer >= 1")
+        if num_envs > MAX_ENVS:
+            raise InvalidParameterError(
+                "num_envs",
+                num_envs,
+                f"at most {MAX_ENVS} (each environment holds its own models, about "
+                f"{human_bytes(ENV_BYTES)}: {num_envs} need {human_bytes(num_envs * ENV_BYTES)})",
+            )
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise InvalidParameterError("threads", threads, "an integer >= 1")
         if kwargs.get("action", "gait") != "gait":
             raise InvalidParameterError("action", kwargs["action"], "'gait' (torque: use make_vec)")
         if not compiled.available():
@@ -49,25 +64,48 @@ class SwimVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._done = np.zeros(num_envs, dtype=bool)
+        self._reset_once = self._closed = False
         if not compiled.has_compiled_controller(self.envs[0].controller):
             raise BackendError(self.envs[0].controller, "the joint law has no compiled form")
 
     def reset(self, *, seed: Any = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
-        seeds = (
-            seed
-            if isinstance(seed, (list, tuple))
-            else [None if seed is None else seed + i for i in range(self.num_envs)]
-        )
+        n = self.num_envs
+        if isinstance(seed, (list, tuple)):
+            if len(seed) != n:
+                raise InvalidParameterError("seed", seed, f"one seed per environment ({n})")
+            seeds = [check_seed(f"seed[{i}]", s) for i, s in enumerate(seed)]
+        else:
+            first = check_seed("seed", seed)
+            seeds = [None if first is None else first + i for i in range(n)]
         obs = []
         for i, env in enumerate(self.envs):
             o, _ = env.reset(seed=seeds[i])
             obs.append(o)
         self._done[:] = False
+        self._reset_once, self._closed = True, False
         return np.stack(obs), {}
 
+    def close_extras(self, **kwargs: Any) -> None:
+        """Close every environment (their compiled loops); :meth:`step` then raises."""
+        for env in self.envs:
+            env.close()
+        self._closed = True
+
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
-        actions = np.asarray(actions)
         n = self.num_envs
+        if self._closed or not self._reset_once:
+            raise ResetNeeded(
+                "step() on a vector environment that needs reset() "
+                f"({'it is closed' if self._closed else 'it was never reset'})"
+            )
+        shape = (n, *self.single_action_space.shape)
+        raw = None if isinstance(actions, (str, bytes, dict)) else np.asarray(actions)
+        if raw is None or raw.dtype.kind not in "iuf" or raw.shape != shape:
+            got = "" if raw is None else f" (shape {raw.shape}, dtype {raw.dtype})"
+            raise InvalidParameterError(
+                "actions", repr(actions)[:60] + got, f"a real array of shape {shape}"
+            )
+        actions = raw
         obs = np.zeros((n, 12), np.float32)
         rew, term, trunc = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
         live = []
