@@ -48,15 +48,17 @@ class DimensionError(BiofishError, ValueError):
 
 
 class ModelLoadError(BiofishError, ValueError):
-    """The robot description could not be found or parsed.
+    """A file (a robot description, a parameter sheet, a sweep spec) could not be found or
+    parsed.
 
     Attributes:
         path: The path that was tried.
+        what: what the file was meant to be.
     """
 
-    def __init__(self, path: Any, reason: str) -> None:
-        self.path = path
-        super().__init__(f"cannot load robot description {str(path)!r}: {reason}")
+    def __init__(self, path: Any, reason: str, what: str = "robot description") -> None:
+        self.path, self.what = path, what
+        super().__init__(f"cannot load {what} {str(path)!r}: {reason}")
 
 
 class BackendError(BiofishError, ValueError):

@@ -28,6 +28,8 @@ import sys
 import threading
 import time
 import warnings
+import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -425,7 +427,7 @@ def load_replay(path: str | Path) -> Replay:
         raise ReplayFileError(path, "no such file")
     try:
         data = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError) as err:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
         raise ReplayFileError(path, f"not a NumPy .npz file ({err})") from None
     if not hasattr(data, "files"):
         raise ReplayFileError(path, "a single array, expected an .npz archive with t and q")
@@ -438,6 +440,8 @@ def load_replay(path: str | Path) -> Replay:
             q_ref = np.asarray(data["q_ref"], dtype=float) if "q_ref" in data.files else None
         except (TypeError, ValueError) as err:
             raise ReplayFileError(path, f"non-numeric t, q or q_ref ({err})") from None
+        except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as err:
+            raise ReplayFileError(path, f"a damaged .npz archive ({err})") from None
         vehicle, root = _text_field(data, "vehicle"), _text_field(data, "root")
     if t.ndim != 1 or q.ndim != 2:
         raise ReplayFileError(path, f"t must be (N,) and q (N, nq); got {t.shape} and {q.shape}")

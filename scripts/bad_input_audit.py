@@ -2,8 +2,12 @@
 
 ``python scripts/bad_input_audit.py`` prints one line per case and the totals:
 tried / typed errors (a BiofishError, or the CLI's exit 2 with a one-line message) /
-tracebacks (any other exception) / silent accepts (no error although the input is bad).
-Every case here is bad input, so "accepted" is always a failure.
+tracebacks (any other exception) / silent accepts (no error although the input is bad) /
+hangs (no answer within :data:`TIME_LIMIT` seconds).  Every case here is bad input, so
+"accepted" is always a failure.  The surfaces: the paper scenario and its parts, the
+simulator, the CLI (reproduce, bench, view, sweep, sweep-report, swim), sweep specs and
+folders, the Gymnasium environments and the compiled API (Session, advance_batch,
+simulate_batch).
 """
 
 from __future__ import annotations
@@ -11,6 +15,8 @@ from __future__ import annotations
 import contextlib
 import io
 import math
+import os
+import signal
 import sys
 import tempfile
 from pathlib import Path
@@ -220,6 +226,267 @@ def cases():
     )
     for argv in cli:
         yield "biofish " + " ".join(argv), lambda argv=argv: _cli(argv)
+    yield from sweep_cases(tmp)
+    yield from swim_cases(tmp)
+    yield from env_cases()
+    yield from compiled_cases()
+
+
+SPEC = '[sweep]\nduration = 1.0\nlog_every = 5\n[axes]\ncontroller = ["tde"]\n'
+
+
+def sweep_cases(tmp: Path):
+    """Sweep specs, folders, schedulers and reports."""
+    from biofish_pin.study import SweepSpec
+
+    good = tmp / "good.toml"
+    good.write_text(SPEC)
+    specs = {
+        "latin1": "[sweep]\n# caf\xe9\n".encode("latin-1"),
+        "utf16": SPEC.encode("utf-16"),
+        "nested": ("a = " + "[" * 5000 + "]" * 5000 + "\n").encode(),
+        "huge_runs": b"[sweep]\nsamples = 1000000000\n",
+        "samples_float": b"[sweep]\nsamples = 1e9\n",
+        "samples_1e7": b"[sweep]\nsamples = 10000000\n",
+        "duration_max": b"[sweep]\nduration = 1e308\n",
+        "duration_long": b"[sweep]\nduration = 36000.0\nlog_every = 1\n",
+        "chunk_too_big": b"[sweep]\nduration = 600.0\nchunk_size = 25\nlog_every = 1\nsamples = 30\n",
+        "axes_product": b"[axes]\nkp = ["
+        + b",".join(str(1 + i).encode() for i in range(1000))
+        + b"]\nkd = ["
+        + b",".join(str(1 + i).encode() for i in range(1000))
+        + b"]\n",
+    }
+    for name, data in specs.items():
+        f = tmp / f"{name}.toml"
+        f.write_bytes(data)
+        yield (
+            f"biofish sweep <{name} spec>",
+            lambda f=f: _cli(["sweep", str(f), "--out", str(tmp / "o")]),
+        )
+    yield "SweepSpec.loads(bytes)", lambda: SweepSpec.loads(b"[sweep]")
+    yield "biofish sweep /dev/zero", lambda: _cli(["sweep", "/dev/zero", "--out", str(tmp / "o")])
+    fifo = tmp / "fifo.toml"
+    os.mkfifo(fifo)
+    yield "biofish sweep <a FIFO>", lambda: _cli(["sweep", str(fifo), "--out", str(tmp / "o")])
+    yield "biofish sweep <a folder>", lambda: _cli(["sweep", str(tmp), "--out", str(tmp / "o")])
+    yield (
+        "biofish sweep --out under a file",
+        lambda: _cli(["sweep", str(good), "--out", str(tmp / "file" / "sub")]),
+    )
+    yield (
+        "biofish sweep --out read-only (/proc)",
+        lambda: _cli(["sweep", str(good), "--out", "/proc/biofish-sweep"]),
+    )
+    chunky = tmp / "chunky"
+    chunky.mkdir()
+    (chunky / "chunks").write_text("a file where the chunk folder goes")
+    yield (
+        "biofish sweep chunks/ is a file",
+        lambda: _cli(["sweep", str(good), "--out", str(chunky)]),
+    )
+    yield "biofish sweep --out ''", lambda: _cli(["sweep", str(good), "--out", ""])
+    for address in (
+        "tcp://127.0.0.1:1",
+        "tcp://127.0.0.1:port",
+        "http://127.0.0.1:8786",
+        "tcp://:8786",
+        "127.0.0.1:8786",
+    ):
+        yield (
+            f"biofish sweep --scheduler {address}",
+            lambda a=address: _cli(
+                ["sweep", str(good), "--out", str(tmp / f"s{abs(hash(a))}"), "--scheduler", a]
+            ),
+        )
+    yield (
+        "biofish sweep --workers 64",
+        lambda: _cli(["sweep", str(good), "--out", str(tmp / "w"), "--workers", "64"]),
+    )
+    for name, data in {
+        "corrupt": b"PAR1 not really",
+        "empty": b"",
+    }.items():
+        d = tmp / f"report-{name}"
+        d.mkdir()
+        (d / "runs.parquet").write_bytes(data)
+        yield (
+            f"biofish sweep-report <{name} runs.parquet>",
+            lambda d=d: _cli(["sweep-report", str(d)]),
+        )
+    zero = tmp / "report-zero"
+    zero.mkdir()
+    import pandas as pd
+
+    pd.DataFrame(
+        {c: [] for c in ("run", "controller", "nominal", "diverged", "lemma1_max")}
+    ).to_parquet(zero / "runs.parquet")
+    yield "biofish sweep-report <zero-row runs.parquet>", lambda: _cli(["sweep-report", str(zero)])
+    np.savez(tmp / "good.npz", t=np.arange(3.0), q=np.zeros((3, 8)))
+    data = (tmp / "good.npz").read_bytes()
+    (tmp / "cut.npz").write_bytes(data[: len(data) // 2])
+    yield (
+        "biofish view --from <truncated npz>",
+        lambda: _cli(
+            ["view", "--from", str(tmp / "cut.npz"), "--html", str(tmp / "v.html"), "--no-serve"]
+        ),
+    )
+
+
+def swim_cases(tmp: Path):
+    """``biofish swim``: folders and durations."""
+    rep = tmp / "repro"
+    rep.mkdir()
+    (rep / "manifest.json").write_text('{"command": "reproduce"}')
+    for argv in (
+        ["swim", "--duration", "0.05", "--out", str(tmp / "sw1")],
+        ["swim", "--duration", "-1", "--out", str(tmp / "sw2")],
+        ["swim", "--duration", "1e308", "--out", str(tmp / "sw3")],
+        ["swim", "--out", ""],
+        ["swim", "--out", str(rep)],
+        ["swim", "--out", str(tmp / "file")],
+        ["swim", "--path", "spiral"],
+        ["swim", "--controller", "lqr"],
+    ):
+        yield "biofish " + " ".join(argv), lambda argv=argv: _cli(argv)
+
+
+def env_cases():
+    """The Gymnasium environments."""
+    from biofish_pin.envs import SwimEnv, SwimVectorEnv
+
+    env = SwimEnv()
+    yield "SwimEnv.step before reset", lambda: env.step(env.action_space.sample())
+    for kw in [
+        dict(action_period=1e9),
+        dict(action_period=0.0),
+        dict(episode_seconds=float("nan")),
+        dict(energy_weight=float("nan")),
+        dict(energy_weight=-1.0),
+        dict(action="fins"),
+        dict(path="spiral"),
+        dict(vehicle="whale"),
+        dict(controller="lqr"),
+    ]:
+        yield f"SwimEnv({kw})", lambda kw=kw: SwimEnv(**kw)
+    live = SwimEnv()
+    live.reset(seed=0)
+    for a in [
+        "abc",
+        {"f": 1.0},
+        np.array([1 + 1j, 0, 0]),
+        np.array([True, False, True]),
+        [1.0, 0.1],
+        np.full(3, np.nan),
+        None,
+    ]:
+        yield f"SwimEnv.step({a!r:.30})", lambda a=a: live.step(a)
+    yield "SwimEnv.reset(seed='s')", lambda: live.reset(seed="s")
+    yield "SwimEnv.reset(seed=-1)", lambda: live.reset(seed=-1)
+    short = SwimEnv(episode_seconds=0.2)
+
+    def after_truncation():
+        short.reset(seed=0)
+        for _ in range(3):
+            short.step(short.action_space.sample())
+
+    yield "SwimEnv.step after truncation", after_truncation
+
+    def after_close():
+        e = SwimEnv()
+        e.reset(seed=0)
+        e.close()
+        e.step(e.action_space.sample())
+
+    yield "SwimEnv.step after close", after_close
+    for kw in [
+        dict(num_envs=100000),
+        dict(num_envs=0),
+        dict(num_envs=2.5),
+        dict(threads=0),
+        dict(action="torque"),
+    ]:
+        yield f"SwimVectorEnv({kw})", lambda kw=kw: SwimVectorEnv(**kw)
+    vec = SwimVectorEnv(num_envs=2)
+    yield "SwimVectorEnv.step before reset", lambda: vec.step(vec.action_space.sample())
+    yield "SwimVectorEnv.reset(seed=[1])", lambda: vec.reset(seed=[1])
+    yield "SwimVectorEnv.reset(seed='s')", lambda: vec.reset(seed="s")
+    vec2 = SwimVectorEnv(num_envs=2)
+    vec2.reset(seed=0)
+    ok = vec2.action_space.sample()
+    for label, a in [
+        ("one row", ok[:1]),
+        ("three rows", np.vstack([ok, ok[:1]])),
+        ("strings", np.array([["a"] * 3] * 2)),
+        ("complex", ok.astype(complex)),
+        ("a dict", {"a": ok}),
+    ]:
+        yield f"SwimVectorEnv.step({label})", lambda a=a: vec2.step(a)
+
+    def vec_after_close():
+        v = SwimVectorEnv(num_envs=2)
+        v.reset(seed=0)
+        v.close()
+        v.step(v.action_space.sample())
+
+    yield "SwimVectorEnv.step after close", vec_after_close
+
+
+def compiled_cases():
+    """Session, advance_batch and simulate_batch."""
+    from biofish_pin import compiled
+    from biofish_pin.scenario import PaperScenario, build
+
+    setup = build(PaperScenario(duration=1.0))
+    sim = setup.simulator("tde", backend="compiled")
+    q0, v0 = setup.q0, setup.v0
+    for label, (q, v) in {
+        "q0 short": (q0[:3], v0),
+        "q0 2-D": (q0[None, :], v0),
+        "q0 None": (None, v0),
+        "q0 NaN": (np.full_like(q0, np.nan), v0),
+        "v0 str": (q0, "fast"),
+    }.items():
+        yield f"Session({label})", lambda q=q, v=v: compiled.Session(sim, q, v)
+    yield "Session(sim='x')", lambda: compiled.Session("x", q0, v0)
+    s = compiled.Session(sim, q0, v0)
+    ref = np.zeros((10, 8))
+    for label, args in {
+        "lists of unequal length": ([s], [ref, ref], [ref], [ref], [0.0]),
+        "zero-step segment": ([s], [ref[:0]], [ref[:0]], [ref[:0]], [0.0]),
+        "wrong width": ([s], [ref[:, :3]], [ref], [ref], [0.0]),
+        "NaN reference": ([s], [np.full((10, 8), np.nan)], [ref], [ref], [0.0]),
+        "not a list": (s, ref, ref, ref, 0.0),
+        "t0 NaN": ([s], [ref], [ref], [ref], [float("nan")]),
+        "a session twice": ([s, s], [ref, ref], [ref, ref], [ref, ref], [0.0, 0.0]),
+    }.items():
+        yield f"advance_batch({label})", lambda args=args: compiled.advance_batch(*args)
+
+    def use_after_close():
+        c = compiled.Session(sim, q0, v0)
+        c.close()
+        compiled.advance_batch([c], [ref], [ref], [ref], [0.0])
+
+    yield "advance_batch(closed session)", use_after_close
+    m = compiled.BatchMember(q0, v0)
+    for label, (members, duration) in {
+        "4000 members x 1 s": ([m] * 4000, 1.0),
+        "duration 1e-5": ([m], 1e-5),
+        "duration 1e308": ([m], 1e308),
+        "no members": ([], 1.0),
+        "a member that is a dict": ([{"q0": q0}], 1.0),
+        "q0 NaN member": ([compiled.BatchMember(np.full_like(q0, np.nan), v0)], 1.0),
+    }.items():
+        yield (
+            f"simulate_batch({label})",
+            lambda members=members, duration=duration: compiled.simulate_batch(
+                sim, members, duration
+            ),
+        )
+    yield (
+        "Simulator.run(36000 s, log_every=1)",
+        lambda: setup.simulator("tde", backend="compiled").run(q0, v0, 36000.0),
+    )
 
 
 class _Typed(Exception):
@@ -241,22 +508,40 @@ def _cli(argv):
     raise RuntimeError(f"exit {code}: {text[-200:]}")
 
 
+#: Seconds a case may take before it counts as a hang.
+TIME_LIMIT = 60
+
+
+class _Hang(Exception):
+    pass
+
+
+def _alarm(signum, frame):
+    raise _Hang
+
+
 def main_audit() -> int:
-    counts = {"typed": 0, "traceback": 0, "silent": 0}
+    counts = {"typed": 0, "traceback": 0, "silent": 0, "hang": 0}
+    signal.signal(signal.SIGALRM, _alarm)
     for label, fn in cases():
+        signal.alarm(TIME_LIMIT)
         try:
             fn()
             outcome, detail = "silent", "accepted"
+        except _Hang:
+            outcome, detail = "hang", f"no answer in {TIME_LIMIT} s"
         except (bf.BiofishError, _Typed) as err:
             outcome, detail = "typed", str(err).splitlines()[0][:110]
         except Exception as err:
             outcome, detail = "traceback", f"{type(err).__name__}: {err}"[:110]
+        finally:
+            signal.alarm(0)
         counts[outcome] += 1
-        print(f"{outcome:>9}  {label[:70]:<70}  {detail}")
+        print(f"{outcome:>9}  {label[:70]:<70}  {detail}", flush=True)
     tried = sum(counts.values())
     print(
         f"\ntried {tried} / typed errors {counts['typed']} / tracebacks {counts['traceback']}"
-        f" / silent accepts {counts['silent']}"
+        f" / silent accepts {counts['silent']} / hangs {counts['hang']}"
     )
     return 0 if counts["typed"] == tried else 1
 

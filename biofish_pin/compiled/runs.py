@@ -282,7 +282,9 @@ def advance_segmented(
     for p0 in range(0, n, stream.block):
         if not live:
             break
-        if stream.config.guided:
+        if stream.config.guided and p0 == 0:  # the guidance reads the state
+            q, v = np.array(members[0].q0), np.array(members[0].v0)
+        elif stream.config.guided:
             q, v = (np.array(x) for x in sessions[0].state())
         else:
             q = v = np.zeros(0)

@@ -265,18 +265,26 @@ class SweepSpec:
         """
         path = Path(path)
         if path.is_dir():
-            raise ModelLoadError(path, "a folder, not a sweep spec (a TOML file)")
+            raise ModelLoadError(
+                path, "a folder, not a sweep spec (a TOML file)", what="sweep spec"
+            )
         if path.exists() and not path.is_file():  # a FIFO (it would block), a device
-            raise ModelLoadError(path, "not a regular file (a sweep spec is a TOML file)")
+            raise ModelLoadError(
+                path, "not a regular file (a sweep spec is a TOML file)", what="sweep spec"
+            )
         try:
             size = path.stat().st_size
             if size > MAX_SPEC_BYTES:
                 raise ModelLoadError(
-                    path, f"{size} bytes: a sweep spec is a small TOML file (<= {MAX_SPEC_BYTES})"
+                    path,
+                    f"{size} bytes: a sweep spec is a small TOML file (<= {MAX_SPEC_BYTES})",
+                    what="sweep spec",
                 )
             data = path.read_bytes()
         except OSError as err:
-            raise ModelLoadError(path, f"file not readable ({err.strerror})") from err
+            raise ModelLoadError(
+                path, f"file not readable ({err.strerror})", what="sweep spec"
+            ) from err
         return cls.loads(_decode(data, path), path)
 
     @classmethod
@@ -287,9 +295,11 @@ class SweepSpec:
         try:
             raw = tomllib.loads(text)
         except tomllib.TOMLDecodeError as err:
-            raise ModelLoadError(Path(path), f"malformed TOML ({err})") from err
+            raise ModelLoadError(Path(path), f"malformed TOML ({err})", what="sweep spec") from err
         except RecursionError as err:
-            raise ModelLoadError(Path(path), "TOML nested too deeply to be a sweep spec") from err
+            raise ModelLoadError(
+                Path(path), "TOML nested too deeply to be a sweep spec", what="sweep spec"
+            ) from err
         return cls.from_dict(raw, text)
 
     def estimate(self) -> dict:
@@ -379,7 +389,9 @@ def _decode(data: bytes, path: Path) -> str:
     except UnicodeDecodeError as err:
         bom = {b"\xff\xfe": "UTF-16-LE", b"\xfe\xff": "UTF-16-BE"}.get(data[:2])
         what = f"a {bom} file" if bom else f"byte 0x{data[err.start]:02x} at offset {err.start}"
-        raise ModelLoadError(path, f"not UTF-8 text ({what}); TOML files are UTF-8") from err
+        raise ModelLoadError(
+            path, f"not UTF-8 text ({what}); TOML files are UTF-8", what="sweep spec"
+        ) from err
 
 
 @functools.lru_cache(maxsize=8)

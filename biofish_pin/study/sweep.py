@@ -252,6 +252,8 @@ def prepare(spec: SweepSpec, out: str | Path, resume: bool, lock: FolderLock | N
         InvalidParameterError: ``out`` holds something else, or a sweep without ``resume``.
         StudyError: resuming a folder of another spec, or a folder in use by another sweep.
     """
+    if isinstance(out, str) and not out.strip():
+        raise InvalidParameterError("out", out, "a folder path (it is empty)")
     out = Path(out)
     _check_folder(spec, out, resume)
     _create(out)

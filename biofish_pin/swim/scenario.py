@@ -478,8 +478,24 @@ def swim_metrics(setup: SwimSetup, result: SimulationResult, log: dict) -> dict:
     }
 
 
+#: Shortest swim :func:`run_swim` measures [s]: the metrics' steady window is the last third
+#: of the run (at least 2 s) and holds whole tail beats (0.6 Hz at the slowest).
+MIN_SWIM_DURATION = 6.0
+
+
 def run_swim(s: SwimScenario | None = None, *, log_every: int = 10) -> SwimOutcome:
-    """Run a swim scenario; divergence is recorded, not raised."""
+    """Run a swim scenario; divergence is recorded, not raised.
+
+    Raises:
+        InvalidParameterError: a duration shorter than :data:`MIN_SWIM_DURATION`.
+    """
+    if s is not None and s.duration < MIN_SWIM_DURATION:
+        raise InvalidParameterError(
+            "duration",
+            s.duration,
+            f"at least {MIN_SWIM_DURATION:g} s for the swim metrics (their steady window is the "
+            "last third of the run, at least 2 s, of whole tail beats)",
+        )
     setup = build_swim(s)
     ref = setup.reference
     assert isinstance(ref, SwimReference)  # build_swim's own
