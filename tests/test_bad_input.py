@@ -179,7 +179,8 @@ def test_memory_is_checked_before_allocating(fish):
         sim.run(bf.head_configuration(robot.model, Q0), np.zeros(8), week)
     assert "GB" in str(exc.value) or "TB" in str(exc.value)
     sparse = Simulator(plant, ctrl, PaperReference(robot.model), dt_control=1e-3, log_every=10**6)
-    assert sparse.log_bytes(week) < 1e6
+    # the log is tiny; what remains is one 65536-step block of streamed reference (12.6 MB)
+    assert sparse.log_bytes(week) < 13e6
 
 
 def test_decimated_log_matches_the_full_one(fish):
@@ -411,9 +412,9 @@ def test_a_spec_that_is_a_fifo_or_a_folder_is_refused_without_blocking(tmp_path)
 
     fifo = tmp_path / "spec.toml"
     os.mkfifo(fifo)
-    with pytest.raises(bf.InvalidParameterError, match="not a regular file"):
+    with pytest.raises(bf.ModelLoadError, match="not a regular file"):
         SweepSpec.load(fifo)  # reading a FIFO with no writer would block forever
-    with pytest.raises(bf.InvalidParameterError, match="a folder"):
+    with pytest.raises(bf.ModelLoadError, match="a folder"):
         SweepSpec.load(tmp_path)
 
 

@@ -74,8 +74,13 @@ def test_swim_refuses_a_reproduction_folder_before_simulating(tmp_path):
 
 def test_swim_writes_valid_json_and_a_manifest(tmp_path):
     out = tmp_path / "sw"
+    short = subprocess.run(
+        [*CLI, "swim", "--duration", "0.05", "--out", str(out)], capture_output=True, text=True
+    )
+    assert short.returncode == 2 and "at least 6 s" in short.stderr  # no metrics to give
+    assert not out.exists()
     proc = subprocess.run(
-        [*CLI, "swim", "--duration", "0.05", "--out", str(out), "--json"],
+        [*CLI, "swim", "--duration", "6", "--out", str(out), "--json"],
         capture_output=True,
         text=True,
     )
@@ -87,4 +92,3 @@ def test_swim_writes_valid_json_and_a_manifest(tmp_path):
     summary = json.loads((out / "summary.json").read_text(), parse_constant=refuse)
     assert rf.manifest_command(out) == "swim" and rf.verify(out) == []
     assert summary["files"]
-    assert None in summary["metrics"].values()  # a 50 ms run has metrics with no value: null

@@ -239,7 +239,7 @@ def test_swim_cli_writes_a_replay_the_viewer_reads(tmp_path):
     from biofish_pin.viewer import load_replay
 
     out = tmp_path / "swim"
-    assert cli.main(["swim", "--duration", "4", "--out", str(out), "--json"]) == 0
+    assert cli.main(["swim", "--duration", "6", "--out", str(out), "--json"]) == 0
     for name in ("top_view.png", "time_histories.png", "tail.png", "summary.json"):
         assert (out / name).stat().st_size > 0
     rep = load_replay(out / "swim.npz")
