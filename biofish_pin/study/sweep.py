@@ -213,7 +213,12 @@ class FolderLock:
     def __enter__(self) -> FolderLock:
         import fcntl
 
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as err:
+            raise StudyError(
+                f"cannot lock {self.path.parent} ({err.strerror}): a sweep folder must be writable"
+            ) from err
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -281,8 +286,11 @@ WORKER_TIMEOUT = 60.0
 class _Cluster:
     """A Dask client on a given scheduler, or on a LocalCluster it owns (closed on exit)."""
 
-    def __init__(self, scheduler: str | None, workers: int | None) -> None:
+    def __init__(
+        self, scheduler: str | None, workers: int | None, connect_timeout: float = 10.0
+    ) -> None:
         self.scheduler, self.workers = scheduler, workers
+        self.connect_timeout = connect_timeout
         self.cluster: Any = None
         self.client: Any = None
 
@@ -311,7 +319,7 @@ class _Cluster:
                 )
                 self.client = Client(self.cluster)
             else:
-                self.client = _connect(self.scheduler)
+                self.client = _connect(self.scheduler, self.connect_timeout)
             if masked:
                 signal.signal(signal.SIGINT, old)
                 masked = False
@@ -340,12 +348,13 @@ class _Cluster:
             quiet.setLevel(level)
 
 
-def _connect(address: str) -> Any:
-    """A client on the scheduler at ``address``; a typed error when there is none."""
+def _connect(address: str, timeout: float) -> Any:
+    """A client on the scheduler at ``address``; a typed error when there is none within
+    ``timeout`` [s]."""
     from dask.distributed import Client
 
     try:
-        return Client(address, timeout="10s")
+        return Client(address, timeout=f"{timeout}s")
     except (OSError, TimeoutError, ValueError) as err:
         raise StudyError(
             f"no Dask scheduler reachable at {address!r} ({type(err).__name__}: {err}); "
@@ -409,6 +418,7 @@ def run_sweep(
     on_start: Callable[[int, int], None] | None = None,
     report: bool = True,
     worker_timeout: float = WORKER_TIMEOUT,
+    connect_timeout: float = 10.0,
 ) -> SweepOutcome:
     """Run every chunk of ``spec`` not yet in ``out`` and gather ``out/runs.parquet``.
 
@@ -425,6 +435,7 @@ def run_sweep(
         report: write the figures and tables (:func:`biofish_pin.study.report.write_report`).
         worker_timeout: stop when the cluster has had no worker for this long [s] (all
             workers died); the finished chunks stay and ``resume`` continues.
+        connect_timeout: how long to try to reach ``scheduler`` [s].
 
     Raises:
         InvalidParameterError: bad arguments or a non-empty ``out`` without ``resume``.
@@ -437,6 +448,7 @@ def run_sweep(
         raise InvalidParameterError("spec", type(spec).__name__, "a SweepSpec")
     scheduler, workers = _check_scheduler(scheduler), _check_workers(workers, force_workers)
     worker_timeout = check_positive("worker_timeout", worker_timeout)
+    connect_timeout = check_positive("connect_timeout", connect_timeout)
     lock = FolderLock(Path(out))  # taken by prepare() once the folder exists
     try:
         out = prepare(spec, out, resume, lock)
@@ -457,7 +469,7 @@ def run_sweep(
         )
         try:
             if todo:
-                with _Cluster(scheduler, workers) as client:
+                with _Cluster(scheduler, workers, connect_timeout) as client:
                     _compute(
                         client, spec, out, chunks, todo, len(done), bar, on_chunk, worker_timeout
                     )
