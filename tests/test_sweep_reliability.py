@@ -216,7 +216,11 @@ def test_any_scheduler_text_is_accepted_only_as_an_address(text):
 def test_unreachable_scheduler_is_a_typed_error(tmp_path):
     with pytest.raises(StudyError, match="no Dask scheduler reachable"):
         run_sweep(
-            SweepSpec.loads(TINY), tmp_path / "u", scheduler="tcp://127.0.0.1:1", progress=False
+            SweepSpec.loads(TINY),
+            tmp_path / "u",
+            scheduler="tcp://127.0.0.1:1",
+            progress=False,
+            connect_timeout=1.0,
         )
 
 
