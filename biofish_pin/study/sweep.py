@@ -315,7 +315,7 @@ class _Cluster:
                     # Dask's default ":8787" would listen on every interface
                     dashboard_address=f"{LOOPBACK}:0",
                     scheduler_kwargs={"dashboard": False},
-                    silence_logs=logging.ERROR,
+                    silence_logs=logging.CRITICAL,  # failures reach the user as StudyError
                 )
                 self.client = Client(self.cluster)
             else:
@@ -323,10 +323,15 @@ class _Cluster:
             if masked:
                 signal.signal(signal.SIGINT, old)
                 masked = False
-        except BaseException:
+        except BaseException as err:
             if masked:
                 signal.signal(signal.SIGINT, old)
             self.__exit__(None, None, None)
+            if isinstance(err, Exception) and not isinstance(err, StudyError):
+                raise StudyError(
+                    f"the local Dask cluster did not start ({type(err).__name__}: {err}; a "
+                    "worker process died while starting?): nothing was computed, run it again"
+                ) from err
             raise
         return self.client
 
