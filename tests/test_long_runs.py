@@ -12,7 +12,6 @@ from biofish_pin import compiled
 from biofish_pin.compiled import BatchMember, runs, simulate_batch
 from biofish_pin.control import TDEController
 from biofish_pin.scenario import PaperScenario, build
-from biofish_pin.simulation import Simulator
 
 pytestmark = pytest.mark.skipif(not compiled.available(), reason="compiled core not built")
 
@@ -48,16 +47,7 @@ def test_a_streamed_reference_under_a_python_law(setup, monkeypatch):
 
     law = setup.controller("tde")
     law.__class__ = MyTDE
-    base = setup.simulator("tde", backend="compiled", log_every=3)
-    sim = Simulator(
-        base.plant,
-        law,
-        base.reference,
-        dt_control=1e-3,
-        dt_plant=base.dt_plant,
-        actuator=base.actuator,
-        log_every=3,
-    )
+    sim = setup.simulator(law, backend="compiled", log_every=3)
     whole, streamed = _streamed(monkeypatch, lambda: sim.run(setup.q0, setup.v0, 2.0))
     assert streamed.info["backend"] == "compiled+python-controller"
     _close(whole, streamed)

@@ -261,7 +261,6 @@ def _fish_tde_residual(tail="beating", coulomb=0.3, delay_steps=1, duration=20.0
     """Angular residual per coordinate (φ, θ, ψ) of TDE on the 0.5 m fish, last 7 s [rad]."""
     from biofish_pin.control import TDEController
     from biofish_pin.hydro import PaperDisturbance
-    from biofish_pin.simulation import Simulator
 
     s = PaperScenario(vehicle="fish", duration=duration, tail=tail)
     setup = build(s)
@@ -269,14 +268,7 @@ def _fish_tde_residual(tail="beating", coulomb=0.3, delay_steps=1, duration=20.0
     ctrl = TDEController(
         setup.robot.model, kp=18, kd=12, dt=1e-3, inertia=setup.nominal, delay_steps=delay_steps
     )
-    sim = Simulator(
-        setup.plant,
-        ctrl,
-        setup.reference,
-        dt_control=1e-3,
-        dt_plant=s.dt_plant,
-        actuator=setup.actuator,
-    )
+    sim = setup.simulator(ctrl)  # the scenario's sub-steps and actuator
     res = sim.run(setup.q0, setup.v0, duration)
     window = res.t >= res.t[-1] - 7.0
     return np.abs(res.head_error()[window, 3:]).max(axis=0)
