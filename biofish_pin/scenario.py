@@ -382,7 +382,7 @@ def _run_detached(args: tuple[PaperScenario, str, int, str]) -> RunOutcome:
     return out
 
 
-def check_log_size(scenario: PaperScenario, name: str, log_every: int = 1) -> int:
+def check_log_size(scenario: PaperScenario, name: str, log_every: int = 1) -> float:
     """The log size of a run [bytes]; raises the simulator's error if it would not fit."""
     sim = build(scenario).simulator(controller_name(name), log_every=log_every)
     return sim.check_log(scenario.duration)

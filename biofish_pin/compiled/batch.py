@@ -143,6 +143,8 @@ def simulate_batch(
     specs, layouts = [], []
     n = config.steps(duration)
     stream = None
+    refs: tuple[np.ndarray, ...] | None
+    logged: tuple[np.ndarray, ...]
     if n > runs.REFERENCE_BLOCK:  # a long run streams the reference shared by every member
         stream = ReferenceStream(config, n, t0, cp.nq, cp.nv)
         refs, logged = None, stream.logged

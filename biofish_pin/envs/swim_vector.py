@@ -98,7 +98,9 @@ class SwimVectorEnv(VectorEnv):
                 "step() on a vector environment that needs reset() "
                 f"({'it is closed' if self._closed else 'it was never reset'})"
             )
-        shape = (n, *self.single_action_space.shape)
+        single = self.single_action_space.shape
+        assert single is not None  # a Box
+        shape = (n, *single)
         raw = None if isinstance(actions, (str, bytes, dict)) else np.asarray(actions)
         if raw is None or raw.dtype.kind not in "iuf" or raw.shape != shape:
             got = "" if raw is None else f" (shape {raw.shape}, dtype {raw.dtype})"
