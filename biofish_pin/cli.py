@@ -391,7 +391,10 @@ def _sweep(args) -> int:
     except Stop as stop:
         print(f"biofish sweep: stopped by {stop}; finish with --resume", file=sys.stderr)
         return 128 + stop.signum
+    from . import controllers as laws
+
     t = res.table
+    tde = t["controller"].map(laws.in_tde_family).astype(bool)
     summary = {
         "out": str(res.out),
         "runs": res.runs,
@@ -401,7 +404,9 @@ def _sweep(args) -> int:
         "wall_s": res.wall_s,
         "sample_steps_per_second": res.sample_steps_per_second,
         "diverged": int(t["diverged"].sum()),
-        "lemma1_held": int((t["lemma1_max"] < 1.0).sum()),
+        "tracking_failed": int(t["tracking_failed"].sum()),
+        "tde_family_runs": int(tde.sum()),
+        "lemma1_held": int(((t["lemma1_max"] < 1.0) & tde).sum()),
     }
     if args.json:
         print(json.dumps(summary, indent=2))
@@ -409,7 +414,9 @@ def _sweep(args) -> int:
         print(
             f"{res.runs} runs ({res.computed} chunks computed, {res.skipped} already there) in "
             f"{res.wall_s:.1f} s, {summary['sample_steps_per_second']:.3g} sample-steps/s; "
-            f"{summary['diverged']} diverged; Lemma 1 held along {summary['lemma1_held']} runs; "
+            f"{summary['diverged']} diverged, {summary['tracking_failed']} bounded but "
+            f"beyond the tracking envelope; Lemma 1 held along {summary['lemma1_held']} of "
+            f"the {summary['tde_family_runs']} TDE-family runs; "
             f"{res.out / 'runs.parquet'}, report in {res.out / 'report'}"
         )
     return 0

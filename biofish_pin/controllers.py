@@ -182,7 +182,7 @@ registry.register(
         Param("filter_time_constant", None, "s", "low-pass on the acceleration (0: none)", low=0),
         Param("seed", 0, "", "seed of the measurement noise", "int", low=0),
     ),
-    options={"has_inertia": True},
+    options={"has_inertia": True, "family": "tde"},
 )
 registry.register(
     name="ctc_pd",
@@ -217,6 +217,16 @@ def translator_of(ctrl: Controller) -> Any:
     return None if entry is None else entry.translator
 
 
+def in_tde_family(name: str) -> bool:
+    """True for a registered law of the TDE family (``options["family"] == "tde"``, or a
+    :class:`TDEController` subclass): the laws Lemma 1 is about."""
+    entry = get(name)
+    cls = entry.cls
+    return entry.options.get("family") == "tde" or (
+        isinstance(cls, type) and issubclass(cls, TDEController)
+    )
+
+
 def has_inertia(ctrl: Controller) -> bool:
     """True for a law that reports a mass matrix M̄ (its Lemma-1 margin is logged)."""
     entry = registry.for_class(type(ctrl))
@@ -227,6 +237,7 @@ __all__ = [
     "build",
     "get",
     "has_inertia",
+    "in_tde_family",
     "label",
     "make_ctc_pd",
     "make_pd",

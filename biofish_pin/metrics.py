@@ -22,6 +22,11 @@ All take the head error in the paper's order (x, y, z [m], φ, θ, ψ [rad]),
     root-mean-square of each column over the whole run.
 ``control_energy(t, tau)``
     :math:`\int \tau^T\tau\,dt` (trapezoid) [N²·s, mixed units over all coordinates].
+``tracking_failure(linear, angular, envelope)``
+    a run that stays numerically bounded but has lost the task: its linear residual bound
+    above ``envelope[0]`` [m] or its angular one above ``envelope[1]`` [rad]
+    (:data:`TRACKING_ENVELOPE`: 0.05 m, 0.1 rad).  Separate from numerical divergence: a
+    diverged run is never "tracking failed".
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ from numpy.typing import ArrayLike
 
 from ._validation import check_positive
 from .exceptions import InvalidParameterError
+from .model import PAPER_COORDINATES, coordinate_names
 
 if TYPE_CHECKING:
     from .result import SimulationResult
@@ -45,9 +51,29 @@ RESIDUAL_WINDOW = 20.0
 #: Fewest samples a residual window may hold for the metrics to mean anything.
 MIN_WINDOW_SAMPLES = 10
 
+#: The envelope of :func:`tracking_failure`: residual bounds of 0.05 m (10 % of the fish's
+#: length, 3 % of the paper-scale vehicle's) and 0.1 rad (5.7°).  The paper's runs stay far
+#: inside (TDE: 0.6 mm, 0.25 mrad; CTC-PD: 6.6 mm, 0.8 mrad); a constant M̄ that lost the
+#: task ends at 0.39 rad.
+TRACKING_ENVELOPE = (0.05, 0.1)
+
 LINEAR = (0, 1, 2)
 ANGULAR = (3, 4, 5)
 ALL = (0, 1, 2, 3, 4, 5)
+
+
+def tracking_failure(
+    linear: float | None, angular: float | None, envelope: Sequence[float] = TRACKING_ENVELOPE
+) -> str | None:
+    """Why a bounded run has lost the task (None: it has not): a residual bound [m, rad]
+    beyond ``envelope`` ``(linear [m], angular [rad])``."""
+    lin_max, ang_max = envelope
+    out = []
+    if linear is not None and not linear <= lin_max:
+        out.append(f"linear residual {linear:.3g} m > {lin_max:g} m")
+    if angular is not None and not angular <= ang_max:
+        out.append(f"angular residual {angular:.3g} rad > {ang_max:g} rad")
+    return "; ".join(out) or None
 
 
 def residual_window(duration: float, window: float = RESIDUAL_WINDOW) -> float:
@@ -114,8 +140,14 @@ def summarize(
     window: float | None = None,
     diverged: bool = False,
     limits: ArrayLike | None = None,
+    tracking_envelope: Sequence[float] = TRACKING_ENVELOPE,
 ) -> dict:
     """Every metric of one run, JSON-ready (keys as in the CLI's ``--json``).
+
+    Per-coordinate values are dicts keyed by the coordinate's name: ``rms_error`` by the
+    paper's head coordinates (:data:`~biofish_pin.model.PAPER_COORDINATES`), the torques by
+    the model's velocity coordinates (:func:`~biofish_pin.model.coordinate_names`).
+    ``tracking_failed`` / ``tracking_failure``: :func:`tracking_failure` of a bounded run.
 
     Args:
         result: a :class:`~biofish_pin.simulation.SimulationResult`.
@@ -123,6 +155,8 @@ def summarize(
         diverged: the run was cut short by divergence (settling times are then None).
         limits: actuator torque limits ``(nv,)`` [N, N·m] (``inf``: none), reported
             beside the peak torques.
+        tracking_envelope: ``(linear [m], angular [rad])`` residual bounds beyond which a
+            bounded run has failed its task.
 
     Raises:
         InvalidParameterError: the residual window holds fewer than
@@ -153,13 +187,17 @@ def summarize(
         times = dict.fromkeys(times)
     lemma = result.lemma1
     peak = np.abs(result.tau).max(axis=0)
+    names = coordinate_names(result.model).v
     lim, frac = None, None
     if limits is not None:
         limits = np.asarray(limits, dtype=float)
-        lim = [float(x) if math.isfinite(x) else None for x in limits]
-        frac = [
-            float(p / x) if math.isfinite(x) else None for p, x in zip(peak, limits, strict=True)
-        ]
+        lim = {
+            n: float(x) if math.isfinite(x) else None for n, x in zip(names, limits, strict=True)
+        }
+        frac = {
+            n: float(p / x) if math.isfinite(x) else None
+            for n, p, x in zip(names, peak, limits, strict=True)
+        }
     out = {
         "convergence_time_s": times["all"],
         "convergence_time_linear_s": times["linear"],
@@ -167,8 +205,8 @@ def summarize(
         "converged": times["all"] is not None,
         "linear_residual_bound_m": residual_bound(t, err, LINEAR, window),
         "angular_residual_bound_rad": residual_bound(t, err, ANGULAR, window),
-        "rms_error": rms(err).tolist(),
-        "peak_abs_tau": peak.tolist(),
+        "rms_error": dict(zip(PAPER_COORDINATES, rms(err).tolist(), strict=True)),
+        "peak_abs_tau": dict(zip(names, peak.tolist(), strict=True)),
         "peak_head_force": float(peak[:3].max()),
         "peak_head_moment": float(peak[3:6].max()),
         "peak_joint_torque": float(peak[6:].max()) if peak.size > 6 else None,
@@ -185,4 +223,8 @@ def summarize(
         "duration_s": float(t[-1] - t[0]),
         "residual_window_s": float(window),
     }
+    linear, angular = out["linear_residual_bound_m"], out["angular_residual_bound_rad"]
+    why = None if diverged else tracking_failure(linear, angular, tracking_envelope)
+    out["tracking_failed"] = why is not None
+    out["tracking_failure"] = why
     return out

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -60,8 +61,45 @@ TRAILING_EDGE = "trailing_edge"
 #: of each paper coordinate (x, y, z, φ, θ, ψ): ``q_paper = q[PAPER_ORDER]``.
 PAPER_ORDER = np.array([0, 1, 2, 5, 4, 3])
 
-#: Names of the paper's six head coordinates, in the paper's order.
-PAPER_COORDINATES = ("x", "y", "z", "phi", "theta", "psi")
+#: Names of the paper's six head coordinates, in the paper's order: position [m], then the
+#: ZYX Euler angles roll φ, pitch θ, yaw ψ [rad] (the columns of every head pose and head
+#: error, ``SimulationResult.head_error()``).
+PAPER_COORDINATES = ("x", "y", "z", "roll", "pitch", "yaw")
+
+
+class CoordinateNames(NamedTuple):
+    """Names of a model's configuration (``q``, ``nq``) and velocity (``v``, ``nv``)
+    coordinates, in the model's order (:func:`coordinate_names`)."""
+
+    q: tuple[str, ...]
+    v: tuple[str, ...]
+
+
+def coordinate_names(model: pin.Model) -> CoordinateNames:
+    """The names of ``model``'s coordinates in model order.
+
+    The Euler root: ``x, y, z`` [m] then ``yaw, pitch, roll`` [rad] (the model's ZYX order;
+    ``v`` their rates).  The free-flyer root: ``x, y, z`` [m], ``qx, qy, qz, qw``, and ``v`` the
+    head twist in the head frame ``vx, vy, vz`` [m/s], ``wx, wy, wz`` [rad/s].  Then one name
+    per joint (``tail_joint_1`` → ``tail_1``; a joint of several coordinates gets ``_0``, ``_1``
+    …).
+    """
+    q: list[str] = []
+    v: list[str] = []
+    for j in range(1, model.njoints):
+        joint, name = model.joints[j], model.names[j]
+        if name == "root_joint" and joint.shortname() == "JointModelFreeFlyer":
+            q += ["x", "y", "z", "qx", "qy", "qz", "qw"]
+            v += ["vx", "vy", "vz", "wx", "wy", "wz"]
+            continue
+        if name == "root_joint" and joint.nq == 6 and joint.nv == 6:
+            q += ["x", "y", "z", "yaw", "pitch", "roll"]
+            v += ["x", "y", "z", "yaw", "pitch", "roll"]
+            continue
+        short = name.replace("_joint", "")
+        q += [short] if joint.nq == 1 else [f"{short}_{i}" for i in range(joint.nq)]
+        v += [short] if joint.nv == 1 else [f"{short}_{i}" for i in range(joint.nv)]
+    return CoordinateNames(tuple(q), tuple(v))
 
 
 def _euler_root() -> pin.JointModelComposite:

@@ -15,7 +15,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from . import controllers
-from .metrics import ALL, ANGULAR, LINEAR, better_time
+from .metrics import ALL, ANGULAR, LINEAR, TRACKING_ENVELOPE, better_time
 from .model import PAPER_COORDINATES
 from .scenario import PAPER_CONTROLLERS, PAPER_TABLE_III
 
@@ -32,6 +32,10 @@ ROWS = (
     ("joint_torque_limit", "Tail-joint torque limit (N·m)"),
     ("lemma1_max", "max Lemma-1 margin ‖M⁻¹M̄ − I‖₂"),
     ("diverged", "Diverged"),
+    (
+        "tracking_failed",
+        "Tracking failed (bounded, residual beyond {:g} m / {:g} rad)".format(*TRACKING_ENVELOPE),
+    ),
 )
 
 #: Measures on which "lower is better", compared by :func:`verdict`.

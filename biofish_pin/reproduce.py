@@ -22,6 +22,7 @@ import numpy as np
 from . import controllers as registry
 from . import metrics, report
 from .exceptions import InvalidParameterError
+from .model import PAPER_COORDINATES, coordinate_names
 from .results_folder import check_output_dir, json_safe, staged_folder
 from .scenario import (
     PAPER_CONTROLLERS,
@@ -38,8 +39,24 @@ def npz_name(controller: str) -> str:
 
 
 def _save_npz(out: Path, outcome: RunOutcome, scenario: PaperScenario) -> Path:
+    """The run file: the logged arrays in model order, the head pose and error in paper
+    order; ``q_names``, ``v_names`` and ``pose_names`` name the columns and ``columns`` maps
+    every array to its names (JSON)."""
     res = outcome.result
     path = out / npz_name(outcome.controller)
+    names = coordinate_names(res.model)
+    pose = list(PAPER_COORDINATES)
+    columns = {
+        "q": names.q,
+        "q_ref": names.q,
+        "v": names.v,
+        "tau": names.v,
+        "tau_cmd": names.v,
+        "error_tangent": names.v,
+        "error": pose,
+        "q_paper": pose,
+        "q_ref_paper": pose,
+    }
     np.savez(
         path,
         t=res.t,
@@ -57,6 +74,10 @@ def _save_npz(out: Path, outcome: RunOutcome, scenario: PaperScenario) -> Path:
         vehicle=np.array(scenario.vehicle),
         root=np.array(scenario.root),
         controller=np.array(outcome.controller),
+        q_names=np.array(names.q),
+        v_names=np.array(names.v),
+        pose_names=np.array(pose),
+        columns=np.array(json.dumps({k: list(v) for k, v in columns.items()})),
     )
     return path
 

@@ -14,6 +14,7 @@ Lemma-1/Theorem-1 evaluation import it without importing one another.
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -24,7 +25,7 @@ import numpy as np
 import pinocchio as pin
 
 from .exceptions import InvalidParameterError
-from .model import PAPER_ORDER, head_pose, is_euler_root
+from .model import PAPER_ORDER, coordinate_names, head_pose, is_euler_root
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -44,6 +45,10 @@ ARRAYS = (
     "error_rate",
     "lemma1",
 )
+#: The arrays of ``nq`` columns (the others have ``nv``, or are per sample).
+Q_ARRAYS = ("q", "q_ref")
+#: The arrays of one value per sample.
+SCALAR_ARRAYS = ("t", "lemma1")
 #: The states of a run.
 STATES = ("finished", "diverged")
 
@@ -234,11 +239,27 @@ class SimulationResult:
             "divergence_reason": np.array([s.reason for s in st]),
         }
 
+    def coordinates(self) -> dict[str, tuple[str, ...]]:
+        """The column names of each array (model order; :func:`~biofish_pin.model.coordinate_names`):
+        ``q``-sized arrays by the configuration names, the others by the velocity names."""
+        names = coordinate_names(self.model)
+        return {n: names.q if n in Q_ARRAYS else names.v for n in ARRAYS if n not in SCALAR_ARRAYS}
+
     def to_npz(self, path: str | Path, **extra: np.ndarray) -> Path:
         """Save every array, the status (and a batch's ``lengths``), plus ``extra``, to a
-        compressed ``.npz``."""
+        compressed ``.npz``; ``q_names`` and ``v_names`` name the columns of the ``q``-sized
+        and the other arrays (model order; ``columns`` maps each array to its names as
+        JSON)."""
         path = Path(path)
-        data = {**self.arrays(), **self.status_arrays(), **extra}
+        names = coordinate_names(self.model)
+        data = {
+            **self.arrays(),
+            **self.status_arrays(),
+            "q_names": np.array(names.q),
+            "v_names": np.array(names.v),
+            "columns": np.array(json.dumps({k: list(v) for k, v in self.coordinates().items()})),
+            **extra,
+        }
         if self.lengths is not None:
             data["lengths"] = self.lengths
         np.savez_compressed(path, **data)  # type: ignore[arg-type]
@@ -246,19 +267,21 @@ class SimulationResult:
 
     def to_dataframe(self) -> pd.DataFrame:
         """A :class:`pandas.DataFrame` indexed by time (a batch: by member and time), one
-        column per array component; a batch keeps each member's own samples only."""
+        column per array component named ``ARRAY_COORDINATE`` in model order (``q_yaw``,
+        ``error_tail_1``; :meth:`coordinates`); a batch keeps each member's own samples only."""
         import pandas as pd
 
         if self.is_batch:
             frames = [m.to_dataframe() for m in self.members()]
             return pd.concat(frames, keys=range(len(frames)), names=["member", "t"])
         cols = {}
+        names = self.coordinates()
         for name, arr in self.arrays().items():
             if name == "t":
                 continue
             if arr.ndim == 1:
                 cols[name] = arr
             else:
-                for j in range(arr.shape[1]):
-                    cols[f"{name}_{j}"] = arr[:, j]
+                for j, coord in enumerate(names[name]):
+                    cols[f"{name}_{coord}"] = arr[:, j]
         return pd.DataFrame(cols, index=pd.Index(self.t, name="t"))

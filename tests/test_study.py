@@ -46,7 +46,7 @@ nominal = ["uniform:0.8", "split:rigid=0.8,added_mass=0.7", "diagonal:0.8"]
 delay_steps = [1, 2]
 """  # TDE 3 x 2 x 4 = 24 runs, CTC-PD 3 x 4 = 12 (delay_steps does not apply): 36 runs
 
-METRIC_COLUMNS = [c for c in runner.METRICS if c not in ("rms_error", "divergence_reason")]
+METRIC_COLUMNS = [c for c in runner.METRICS if c not in ("divergence_reason", "tracking_failure")]
 
 
 def _spec(text=SMALL, **sweep):

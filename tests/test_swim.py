@@ -262,3 +262,29 @@ def test_cpg_segment_equals_step_by_step(cpg):
             np.testing.assert_allclose(dth[j], b, atol=1e-11)
             np.testing.assert_allclose(ddth[j], c, atol=1e-9)
     np.testing.assert_allclose(cpg.x, other.x, atol=1e-12)
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.1, 0.2, 0.3, 0.4])
+def test_wake_width_is_the_true_peak_to_peak_at_any_beat_grid(offset):
+    """A synthetic straight swim (heading 0.3 rad, with a lateral drift) of known
+    peak-to-peak 0.0365 m at 1.5 Hz: the excursion is within 0.5 % whatever the phase at which
+    the beat grid starts (a per-beat line fit gave 0.0335–0.0414 m)."""
+    from biofish_pin.swim.scenario import excursion_pp
+
+    f, A, U, th = 1.5, 0.0365, 0.17, 0.3
+    t = np.arange(0.0, 12.0, 0.01) + offset / f
+    local = np.column_stack([U * t, A / 2 * np.sin(2 * np.pi * f * t) + 0.01 * t])
+    R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    assert excursion_pp(t, local @ R.T, f) == pytest.approx(A, rel=5e-3)
+
+
+def test_wake_width_follows_a_curved_track():
+    """On a circle of radius 2 m the lateral excursion is still the oscillation's."""
+    from biofish_pin.swim.scenario import excursion_pp
+
+    f, A, r, U = 2.0, 0.03, 2.0, 0.2
+    t = np.arange(0.0, 20.0, 0.005)
+    phi = U * t / r
+    rad = r + A / 2 * np.sin(2 * np.pi * f * t)
+    P = np.column_stack([rad * np.cos(phi), rad * np.sin(phi)])
+    assert excursion_pp(t, P, f) == pytest.approx(A, rel=1e-2)

@@ -18,15 +18,18 @@ import numpy as np
 from .. import compiled, controllers, metrics
 from ..exceptions import BackendError, InvalidParameterError, SimulationDiverged
 from ..hydro import PaperDisturbance, UniformCurrent, default_water, load_hydro_params
-from ..model import head_configuration
+from ..model import PAPER_COORDINATES, head_configuration
 from ..plant import Plant
 from ..result import SimulationResult
 from ..scenario import TABLE_I_Q0, PaperScenario, ScenarioSetup, build
 from ..simulation import Simulator
-from .spec import AXES, CONTROLLER_AXES, POSE_NAMES, scenario_of
+from .spec import AXES, CONTROLLER_AXES, scenario_of
 
 #: The keys of a run that are not axes.
-_RUN_KEYS = ("run", "sample", *(f"dq0_{n}" for n in POSE_NAMES))
+_RUN_KEYS = ("run", "sample", *(f"dq0_{n}" for n in PAPER_COORDINATES))
+
+#: The RMS head-error columns, one per paper coordinate (``rms_error_x`` … ``rms_error_yaw``).
+RMS_COLUMNS = tuple(f"rms_error_{c}" for c in PAPER_COORDINATES)
 
 #: The metric columns of a row (names as in ``biofish reproduce --json``), then the
 #: Lemma-1 statistics over the logged steps.
@@ -34,11 +37,13 @@ METRICS = (
     "diverged",
     "divergence_time_s",
     "divergence_reason",
+    "tracking_failed",
+    "tracking_failure",
     "convergence_time_s",
     "converged",
     "linear_residual_bound_m",
     "angular_residual_bound_rad",
-    "rms_error",
+    *RMS_COLUMNS,
     "control_energy",
     "peak_head_force",
     "peak_head_moment",
@@ -47,6 +52,73 @@ METRICS = (
     "lemma1_mean",
     "lemma1_fraction_violated",
 )
+
+
+#: Every column of a sweep's run table: (unit, meaning).  Units are also in the Parquet
+#: schema metadata (``biofish.units``); null is "does not apply" or "does not exist".
+COLUMNS: dict[str, tuple[str, str]] = {
+    "controller": ("", "registered control law"),
+    "nominal": ("", "nominal family (biofish_pin.nominals), full precision"),
+    "delay_steps": ("", "TDE delay L (γ = L·1 ms); null for laws without one"),
+    "kp": ("1/s²", "K_P the law ran with (CTC-PD: K_p); null when not one number"),
+    "kd": ("1/s", "K_D the law ran with (CTC-PD: K_v); null when not one number"),
+    "noise_q": ("m, rad", "measurement noise std on q; null for laws without it"),
+    "noise_v": ("m/s, rad/s", "measurement noise std on v; null for laws without it"),
+    "filter_time_constant": ("s", "low-pass on the acceleration estimate; null without"),
+    "disturbance_scale": ("", "factor on the paper disturbance"),
+    "current_speed": ("m/s", "uniform current along world x"),
+    "saturation": ("", "tail joints limited to their URDF efforts"),
+    "sample": ("", "index of the initial pose (0..samples-1)"),
+    **{
+        f"dq0_{c}": ("m" if c in "xyz" else "rad", f"initial-pose offset of {c} from Table I")
+        for c in PAPER_COORDINATES
+    },
+    "run": ("", "run id, 0..N-1, each exactly once"),
+    "diverged": ("", "the run stopped on numerical divergence"),
+    "divergence_time_s": ("s", "time of the divergence; null when finished"),
+    "divergence_reason": ("", "why it diverged; null when finished"),
+    "tracking_failed": ("", "bounded but beyond the tracking envelope (metrics.TRACKING_ENVELOPE)"),
+    "tracking_failure": ("", "which residual left the envelope; null when tracking held"),
+    "convergence_time_s": ("s", "2 % settling time of the six head coordinates; null: not reached"),
+    "converged": ("", "convergence_time_s exists"),
+    "linear_residual_bound_m": ("m", "max |x, y, z error| over the final window"),
+    "angular_residual_bound_rad": ("rad", "max |roll, pitch, yaw error| over the final window"),
+    **{
+        f"rms_error_{c}": ("m" if c in "xyz" else "rad", f"RMS of the {c} error over the run")
+        for c in PAPER_COORDINATES
+    },
+    "control_energy": ("N²·s", "∫ τᵀτ dt over all coordinates (mixed units)"),
+    "peak_head_force": ("N", "max |τ₁..₃|"),
+    "peak_head_moment": ("N·m", "max |τ₄..₆|"),
+    "peak_joint_torque": ("N·m", "max |tail-joint torque|"),
+    "lemma1_max": ("", "max Lemma-1 margin ‖M⁻¹M̄ − I‖₂ over the logged steps; null without M̄"),
+    "lemma1_mean": ("", "mean Lemma-1 margin; null without M̄"),
+    "lemma1_fraction_violated": ("", "share of logged steps with margin ≥ 1; null without M̄"),
+    "wall_s": ("s", "wall time per run of its chunk (the chunk's time / its runs)"),
+}
+
+#: Integer columns that may be null (stored as nullable integers, never as floats).
+NULLABLE_INTS = ("delay_steps",)
+
+
+def frame(rows: list[dict]) -> Any:
+    """The rows as a :class:`pandas.DataFrame` with the column types of :data:`COLUMNS`
+    (nullable integers; a law's own parameters after the known columns)."""
+    import pandas as pd
+
+    table = pd.DataFrame(rows)
+    for c in NULLABLE_INTS:
+        if c in table:
+            table[c] = table[c].astype("Int64")
+    for c in ("run", "sample"):
+        table[c] = table[c].astype("int64")
+    known = [c for c in COLUMNS if c in table]
+    return table[known + [c for c in table.columns if c not in COLUMNS]]
+
+
+def units(columns: Any) -> dict[str, str]:
+    """The unit of each of ``columns`` (:data:`COLUMNS`; a law's own parameter: "")."""
+    return {c: COLUMNS[c][0] if c in COLUMNS else "" for c in columns}
 
 
 @functools.lru_cache(maxsize=64)
@@ -74,7 +146,7 @@ def _controller(scenario: PaperScenario, run: dict, seed: int) -> Any:
 
 def initial_state(setup: ScenarioSetup, run: dict) -> tuple[np.ndarray, np.ndarray]:
     """The run's perturbed Table I state ``(q0, v0)``."""
-    dq = np.array([run[f"dq0_{n}"] for n in POSE_NAMES])
+    dq = np.array([run[f"dq0_{n}"] for n in PAPER_COORDINATES])
     q0 = head_configuration(setup.robot.model, np.asarray(TABLE_I_Q0) + dq)
     return q0, setup.v0.copy()
 
@@ -98,29 +170,41 @@ def _python_plant(setup: ScenarioSetup, run: dict) -> Plant:
 
 
 def row(result: Any, diverged: bool, time_s: float, reason: str, limits: np.ndarray) -> dict:
-    """The metric columns of one finished or diverged run."""
+    """The metric columns of one finished or diverged run (None where a value does not
+    exist: the divergence time and reason of a finished run, the metrics of a run too
+    short for them)."""
     out: dict[str, Any] = dict.fromkeys(METRICS)
-    out.update(diverged=diverged, divergence_time_s=time_s if diverged else math.nan)
-    out["divergence_reason"] = reason
+    out.update(diverged=diverged, divergence_time_s=time_s if diverged else None)
+    out["divergence_reason"] = reason if diverged else None
+    m: dict = {}
     if len(result.t) >= 2:
         try:
             m = metrics.summarize(result, diverged=diverged, limits=limits)
-        except InvalidParameterError:  # a run too short for the metrics keeps NaN
+        except InvalidParameterError:  # a run too short for the metrics keeps None
             m = {}
-        for k in METRICS:
-            if k in m:
-                out[k] = m[k]
+    for k in METRICS:
+        if k in m:
+            out[k] = m[k]
+    for c, name in zip(PAPER_COORDINATES, RMS_COLUMNS, strict=True):
+        out[name] = m["rms_error"][c] if "rms_error" in m else None
     lem = result.lemma1[np.isfinite(result.lemma1)]
     if lem.size:
         out["lemma1_max"] = float(lem.max())
         out["lemma1_mean"] = float(lem.mean())
         out["lemma1_fraction_violated"] = float(np.mean(lem >= 1.0))
     out["converged"] = bool(out["converged"]) if out["converged"] is not None else False
-    for k in METRICS:
-        if out[k] is None and k not in ("rms_error", "divergence_reason"):
-            out[k] = math.nan
-    if out["rms_error"] is None:
-        out["rms_error"] = [math.nan] * result.v.shape[1]
+    out["tracking_failed"] = bool(out["tracking_failed"])
+    return out
+
+
+def gains_used(ctrl: Any) -> dict[str, float | None]:
+    """The ``kp`` and ``kd`` a law ran with (CTC-PD's ``kv`` as ``kd``): one number when the
+    law's gain is the same on every coordinate, else None (the law's own record holds it)."""
+    out: dict[str, float | None] = {}
+    for key, attrs in (("kp", ("kp",)), ("kd", ("kd", "kv"))):
+        value = next((getattr(ctrl, a) for a in attrs if hasattr(ctrl, a)), None)
+        arr = None if value is None else np.atleast_1d(np.asarray(value, dtype=float))
+        out[key] = float(arr[0]) if arr is not None and np.all(arr == arr[0]) else None
     return out
 
 
@@ -185,6 +269,7 @@ def run_chunk(settings: dict, runs: list[dict]) -> list[dict]:
             except SimulationDiverged as err:
                 outcomes.append((err.result, True, err.time, err.reason))
     wall = (time.perf_counter() - t_start) / len(runs)
-    for r, (result, dv, t_div, reason) in zip(runs, outcomes, strict=True):
-        rows.append(dict(r, **row(result, dv, t_div, reason, limits), wall_s=wall))
+    for r, c, (result, dv, t_div, reason) in zip(runs, ctrls, outcomes, strict=True):
+        used = dict(r, **gains_used(c))
+        rows.append(dict(used, **row(result, dv, t_div, reason, limits), wall_s=wall))
     return rows

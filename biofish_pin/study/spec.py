@@ -31,7 +31,7 @@ from .. import controllers, metrics, scaling
 from ..compiled import BACKENDS
 from ..exceptions import InvalidParameterError, ModelLoadError
 from ..loop import run_bytes
-from ..model import ROOTS
+from ..model import PAPER_COORDINATES, ROOTS
 from ..nominals import parse_nominal
 from ..resources import MAX_CONTROL_STEPS, MAX_LOG_BYTES, human_bytes
 from ..scenario import TABLE_I_Q0, TAILS, PaperScenario, controller_name
@@ -39,8 +39,6 @@ from ..scenario import TABLE_I_Q0, TAILS, PaperScenario, controller_name
 #: Half-widths of the default box of initial-pose perturbations around Table I:
 #: x, y, z [m] and the three Euler angles [rad].
 DEFAULT_BOX = (0.1, 0.1, 0.1, 0.1, 0.1, 0.1)
-#: Names of the six perturbed head coordinates (columns ``dq0_<name>`` of the results).
-POSE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
 #: Axes that are parameters of a control law (given to its factory when the law has them).
 CONTROLLER_AXES = ("kp", "kd", "delay_steps", "noise_q", "noise_v", "filter_time_constant")
 
@@ -354,7 +352,9 @@ class SweepSpec:
         for c in combos:
             for k in range(len(dq)):
                 row: dict[str, Any] = dict(c, sample=k)
-                row.update({f"dq0_{n}": float(x) for n, x in zip(POSE_NAMES, dq[k], strict=True)})
+                row.update(
+                    {f"dq0_{n}": float(x) for n, x in zip(PAPER_COORDINATES, dq[k], strict=True)}
+                )
                 out.append(row)
         for i, r in enumerate(out):
             r["run"] = i

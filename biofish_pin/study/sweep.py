@@ -32,7 +32,7 @@ from .._validation import check_positive
 from .._version import __version__
 from ..exceptions import InvalidParameterError, StudyError
 from ..results_folder import git_commit, manifest_command
-from .runner import run_chunk
+from .runner import frame, run_chunk, units
 from .spec import SweepSpec
 
 log = logging.getLogger(__name__)
@@ -78,6 +78,8 @@ def chunk_path(out: Path, index: int) -> Path:
 
 #: Key of the spec digest in the Parquet schema metadata of every chunk file.
 DIGEST_KEY = b"biofish.spec_sha256"
+#: Key of the column units (JSON, column → unit) in the Parquet schema metadata.
+UNITS_KEY = b"biofish.units"
 #: The lock file of a sweep folder (holds the pid of the process running the sweep).
 LOCK_FILE = ".lock"
 
@@ -135,10 +137,11 @@ def _write_atomic(frame: Any, path: Path, digest: str | None = None) -> None:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         table = pa.Table.from_pandas(frame, preserve_index=False)
+        meta = dict(table.schema.metadata or {})
+        meta[UNITS_KEY] = json.dumps(units(frame.columns), ensure_ascii=False).encode()
         if digest is not None:
-            meta = dict(table.schema.metadata or {})
             meta[DIGEST_KEY] = digest.encode()
-            table = table.replace_schema_metadata(meta)
+        table = table.replace_schema_metadata(meta)
         pq.write_table(table, tmp)
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
@@ -512,7 +515,6 @@ def _compute(
     worker_timeout: float,
 ) -> None:
     """Submit the chunks ``todo`` and write each as it lands; stop when no worker is left."""
-    import pandas as pd
     from dask.distributed import wait
 
     futures = {
@@ -536,7 +538,7 @@ def _compute(
                         f"chunk {i} failed ({type(err).__name__}: {err}); the {finished} "
                         f"finished chunk(s) are kept in {out / CHUNK_DIR}: fix and --resume"
                     ) from err
-                _write_atomic(pd.DataFrame(rows), chunk_path(out, i), spec.digest)
+                _write_atomic(frame(rows), chunk_path(out, i), spec.digest)
                 finished += 1
                 bar.update(len(chunks[i]))
                 if on_chunk is not None:

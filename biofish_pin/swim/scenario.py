@@ -405,29 +405,41 @@ def trailing_edge_positions(model: pin.Model, Q: np.ndarray) -> np.ndarray:
     return out
 
 
-def trailing_edge_excursion(model: pin.Model, t: np.ndarray, Q: np.ndarray, f: float) -> float:
-    """Mean peak-to-peak lateral excursion of the trailing edge per tail beat [m].
+def excursion_pp(t: np.ndarray, P: np.ndarray, f: float) -> float:
+    """Mean peak-to-peak lateral excursion per beat of a planar track ``P`` ``(N, 2)`` [m]
+    sampled at uniform times ``t`` [s], oscillating at ``f`` [Hz].
 
-    In the world frame, across each beat's mean swimming direction (the head's displacement
-    over the beat), with the beat's drift removed by a linear fit: the wake width that the
-    Strouhal number St = f·A/U uses (head recoil included, as in a real fish).
+    The mean track is the centred moving average of ``P`` over one period: it removes the
+    oscillation whatever its phase, and follows a curved or accelerating swim.  The lateral
+    signal is the deviation from it across the mean track's direction; its peak-to-peak is
+    averaged over the whole beats inside the window.  (Removing a straight line fitted over
+    each single beat, as before, biased A by 7–11 %: over exactly one period the fitted slope
+    follows the oscillation's phase.)
     """
-    P = trailing_edge_positions(model, Q)[:, :2]
-    period = 1.0 / f
-    out = []
-    k = 0
-    while t[0] + (k + 1) * period <= t[-1] + 1e-12:
-        w = (t >= t[0] + k * period) & (t < t[0] + (k + 1) * period)
-        k += 1
-        if w.sum() < 8:
-            continue
-        d = Q[w][-1, :2] - Q[w][0, :2]
-        n = np.array([-d[1], d[0]]) / max(float(np.linalg.norm(d)), 1e-12)
-        lat = P[w] @ n
-        tw = t[w]
-        lat = lat - np.polyval(np.polyfit(tw, lat, 1), tw)
-        out.append(float(np.ptp(lat)))
+    t, P = np.asarray(t, dtype=float), np.asarray(P, dtype=float)
+    if len(t) < 3:
+        return math.nan
+    dt = float(t[1] - t[0])
+    w = int(round(1.0 / (f * dt)))
+    if w < 8 or len(t) < 2 * w:
+        return math.nan
+    kernel = np.ones(w) / w
+    mean = np.column_stack([np.convolve(P[:, i], kernel, mode="valid") for i in range(2)])
+    lo = w // 2  # sample of P at the centre of the first window
+    dev = P[lo : lo + len(mean)] - mean
+    tangent = np.gradient(mean, axis=0)
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+    lat = dev[:, 0] * -tangent[:, 1] + dev[:, 1] * tangent[:, 0]
+    beats = len(lat) // w
+    out = [float(np.ptp(lat[k * w : (k + 1) * w])) for k in range(beats)]
     return float(np.mean(out)) if out else math.nan
+
+
+def trailing_edge_excursion(model: pin.Model, t: np.ndarray, Q: np.ndarray, f: float) -> float:
+    """Mean peak-to-peak lateral excursion of the trailing edge per tail beat [m]
+    (:func:`excursion_pp` of its world-frame track): the wake width that the Strouhal number
+    St = f·A/U uses (head recoil included, as in a real fish)."""
+    return excursion_pp(t, trailing_edge_positions(model, Q)[:, :2], f)
 
 
 def swim_metrics(setup: SwimSetup, result: SimulationResult, log: dict) -> dict:
