@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -198,7 +198,7 @@ def summarize(
             n: float(p / x) if math.isfinite(x) else None
             for n, p, x in zip(names, peak, limits, strict=True)
         }
-    out = {
+    out: dict[str, Any] = {
         "convergence_time_s": times["all"],
         "convergence_time_linear_s": times["linear"],
         "convergence_time_angular_s": times["angular"],
@@ -223,7 +223,8 @@ def summarize(
         "duration_s": float(t[-1] - t[0]),
         "residual_window_s": float(window),
     }
-    linear, angular = out["linear_residual_bound_m"], out["angular_residual_bound_rad"]
+    linear = residual_bound(t, err, LINEAR, window)
+    angular = residual_bound(t, err, ANGULAR, window)
     why = None if diverged else tracking_failure(linear, angular, tracking_envelope)
     out["tracking_failed"] = why is not None
     out["tracking_failure"] = why
