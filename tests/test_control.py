@@ -224,6 +224,40 @@ def test_theorem1_error_enters_bound():
     np.testing.assert_allclose(K.T @ rep.Theta + rep.Theta @ K, -np.eye(16), atol=1e-10)
     assert rep.entered and rep.entry_time is not None and rep.entry_time < 4.0
     assert rep.error_norm[-1] <= rep.bound
+    # the bound from the estimation error measured along the run: it holds at every sample,
+    # sits far below the worst-case level set and above the realised final error
+    assert (rep.error_norm <= rep.measured_bound * (1 + 1e-9)).all()
+    assert rep.final_error <= rep.bound_measured < 0.2 * rep.bound
+    assert rep.conservatism >= 1.0
+
+
+@pytest.mark.parametrize(("kp", "kd"), [(18.0, 12.0), (4.0, 4.0), (1.0, 0.5), (25.0, 10.0)])
+def test_closed_form_block_exponential_is_expm(kp, kd):
+    """Overdamped, critically damped (double eigenvalue), underdamped."""
+    import scipy.linalg
+
+    from biofish_pin.control.lemma import _block_exp
+
+    s = np.linspace(0.0, 4.0, 9)
+    B = np.array([[0.0, 1.0], [-kp, -kd]])
+    want = np.array([scipy.linalg.expm(B * x) for x in s])
+    np.testing.assert_allclose(_block_exp(kp, kd, s), want, atol=1e-13)
+
+
+def test_response_bound_is_the_exact_response_for_a_scalar_input():
+    """One coordinate, φ ≥ 0 on the velocity row: the bound is attained when the impulse
+    response's direction does not rotate, e.g. x0 = 0 and φ an impulse: h(t)·area."""
+    from biofish_pin.control.lemma import _response_bound
+
+    t = np.arange(0.0, 5.0, 1e-3)
+    phi = np.zeros_like(t)
+    phi[0] = 1.0 / 1e-3  # a unit impulse at t = 0
+    b = _response_bound(np.array([18.0]), np.array([12.0]), t, 0.0, phi)
+    import scipy.linalg
+
+    B = np.array([[0.0, 1.0], [-18.0, -12.0]])
+    h = np.array([np.linalg.norm(scipy.linalg.expm(B * x), 2) for x in t[::500]])
+    np.testing.assert_allclose(b[::500], h, rtol=1e-9)
 
 
 def test_bad_inputs_typed():

@@ -27,6 +27,7 @@ from scipy.linalg import lapack
 
 from .._validation import as_gain
 from ..exceptions import InvalidParameterError
+from ..metrics import residual_window
 
 if TYPE_CHECKING:
     from ..result import SimulationResult
@@ -90,6 +91,18 @@ class Theorem1Report:
         error_norm: :math:`\\|\\tilde x(t)\\|`, shape ``(N,)``.
         entered: whether the error ends inside the bound and stays.
         entry_time: first time after which :math:`\\|\\tilde x\\| \\le b` for good [s], or None.
+        window_start: start of the final window [s] (:func:`~biofish_pin.metrics.residual_window`).
+        xi_sup_final: :math:`\\sup\\|\\xi\\|` over the final window: the estimation error the
+            loop actually lives with once the start-up is over.
+        bound_final: the ultimate bound ``b`` computed from ``xi_sup_final`` (the same
+            formula): what Theorem 1 predicts from the measured steady estimation error.
+        final_error: :math:`\\max\\|\\tilde x\\|` over the final window (realised).
+        measured_bound: :math:`\\|e^{\\mathcal K t}\\|\\,\\|\\tilde x(0)\\| + \\int_0^t
+            \\|e^{\\mathcal K (t-s)}\\|\\,\\|\\phi(s)\\|\\,ds` at each sample, shape ``(N,)``: the bound
+            of the error dynamics :math:`\\dot{\\tilde x} = \\mathcal K\\tilde x + \\phi` driven by the
+            estimation error measured along the run (rigorous for a full log,
+            ``log_every = 1``; the integral is sampled at the logged steps).
+        bound_measured: ``measured_bound``'s maximum over the final window.
     """
 
     Theta: np.ndarray
@@ -100,6 +113,18 @@ class Theorem1Report:
     error_norm: np.ndarray
     entered: bool
     entry_time: float | None
+    window_start: float = float("nan")
+    xi_sup_final: float = float("nan")
+    bound_final: float = float("nan")
+    final_error: float = float("nan")
+    measured_bound: np.ndarray | None = None
+    bound_measured: float = float("nan")
+
+    @property
+    def conservatism(self) -> float:
+        """``bound_measured / final_error``: how far the bound from the measured estimation
+        error sits above the error realised over the same window (≥ 1 when it holds)."""
+        return self.bound_measured / self.final_error if self.final_error > 0 else float("inf")
 
 
 def theorem1_report(
@@ -109,6 +134,7 @@ def theorem1_report(
     Lambda: np.ndarray | None = None,
     rho_fraction: float = 0.5,
     skip: float = 0.0,
+    window: float | None = None,
 ) -> Theorem1Report:
     """Evaluate Theorem 1 on a :class:`~biofish_pin.simulation.SimulationResult`.
 
@@ -122,6 +148,16 @@ def theorem1_report(
         rho_fraction: :math:`\\rho` as a fraction of :math:`\\tfrac12\\lambda_{min}(\\Lambda)`, in (0, 1).
         skip: ignore the first ``skip`` seconds when taking :math:`\\sup\\|\\xi\\|` [s]
             (the start-up transient of the delay buffer).
+        window: the final window [s] of ``xi_sup_final``, ``bound_final`` and
+            ``final_error`` (default :func:`~biofish_pin.metrics.residual_window` of the run).
+
+    The worst-case ``bound`` (Theorem 1 as stated) takes the largest estimation error of the
+    run: a Lyapunov level set, conservative by the condition number of Θ and by
+    :math:`1/((1-\\rho)\\tfrac12\\lambda_{min}(\\Lambda))`, and set by the one-step spikes
+    of the estimation error (a delayed ``sign(x)`` term: large but 1 ms long).
+    ``bound_final`` is the same formula on the final window's largest estimation error.
+    ``measured_bound`` integrates the measured estimation error through the error
+    dynamics, so a short spike counts by its area, not its height.
     """
     if not 0.0 < rho_fraction < 1.0:
         raise InvalidParameterError("rho_fraction", rho_fraction, "a number in (0, 1)")
@@ -140,12 +176,22 @@ def theorem1_report(
     phi = np.hstack([np.zeros_like(lam_est), lam_est])
     xi = phi @ Theta.T
     mask = result.t >= skip
-    xi_sup = float(np.linalg.norm(xi[mask], axis=1).max())
+    xi_norm = np.linalg.norm(xi, axis=1)
+    xi_sup = float(xi_norm[mask].max())
     half_min = 0.5 * np.linalg.eigvalsh(Lam).min()
-    r = xi_sup / (half_min * (1.0 - rho_fraction))
     eig = np.linalg.eigvalsh(Theta)
-    b = r * np.sqrt(eig.max() / eig.min())
+    gain = np.sqrt(eig.max() / eig.min()) / (half_min * (1.0 - rho_fraction))
+    r = xi_sup / (half_min * (1.0 - rho_fraction))
+    b = xi_sup * gain
     norm = np.linalg.norm(x, axis=1)
+    t = result.t
+    if window is None:
+        window = residual_window(float(t[-1] - t[0]))
+    final = t >= t[-1] - window
+    xi_final = float(xi_norm[final].max())
+    measured = _response_bound(
+        as_gain("kp", kp, n), as_gain("kd", kd, n), t, norm[0], np.linalg.norm(phi, axis=1)
+    )
     V = 0.5 * np.einsum("ti,ij,tj->t", x, Theta, x)
     outside = np.nonzero(norm > b)[0]
     if outside.size == 0:
@@ -154,4 +200,61 @@ def theorem1_report(
         entered, entry = False, None
     else:
         entered, entry = True, float(result.t[outside[-1] + 1])
-    return Theorem1Report(Theta, V, xi_sup, r, b, norm, entered, entry)
+    return Theorem1Report(
+        Theta,
+        V,
+        xi_sup,
+        r,
+        b,
+        norm,
+        entered,
+        entry,
+        window_start=float(t[-1] - window),
+        xi_sup_final=xi_final,
+        bound_final=xi_final * gain,
+        final_error=float(norm[final].max()),
+        measured_bound=measured,
+        bound_measured=float(measured[final].max()),
+    )
+
+
+def _block_exp(p: float, d: float, s: np.ndarray) -> np.ndarray:
+    """:math:`e^{Bs}` for :math:`B = [[0, 1], [-p, -d]]` at every ``s``, ``(n, 2, 2)``
+    (closed form from B's eigenvalues; Sylvester's formula, or the Jordan form for a double
+    eigenvalue)."""
+    B = np.array([[0.0, 1.0], [-p, -d]])
+    disc = complex(d * d - 4.0 * p)
+    if abs(disc) < 1e-12 * max(1.0, d * d):
+        lam = -0.5 * d
+        e = np.exp(lam * s)[:, None, None]
+        return e * (np.eye(2) + (B - lam * np.eye(2)) * s[:, None, None])
+    root = np.sqrt(disc)
+    l1, l2 = 0.5 * (-d + root), 0.5 * (-d - root)
+    e1, e2 = np.exp(l1 * s), np.exp(l2 * s)
+    a0 = ((l1 * e2 - l2 * e1) / (l1 - l2)).real
+    a1 = ((e1 - e2) / (l1 - l2)).real
+    return a0[:, None, None] * np.eye(2) + a1[:, None, None] * B
+
+
+def _response_bound(
+    kp: np.ndarray, kd: np.ndarray, t: np.ndarray, x0: float, phi: np.ndarray
+) -> np.ndarray:
+    r""":math:`h(t)\,x_0 + (h * \phi)(t)` with :math:`h(s) = \|e^{\mathcal K s}\|_2` at the
+    samples ``t`` (uniform) and ``phi`` the norms of the input: the response bound of
+    :math:`\dot x = \mathcal K x + \phi`.  With diagonal gains :math:`\mathcal K` is n
+    independent 2×2 blocks, so :math:`h` is the largest of their norms (closed form)."""
+    n = len(t)
+    s = np.asarray(t, dtype=float) - float(t[0])
+    h = np.zeros(n)
+    for p_, d_ in {(float(a), float(b)) for a, b in zip(kp, kd, strict=True)}:
+        E = _block_exp(p_, d_, s)
+        fro2 = np.einsum("kij,kij->k", E, E)
+        det = E[:, 0, 0] * E[:, 1, 1] - E[:, 0, 1] * E[:, 1, 0]
+        sigma = np.sqrt(0.5 * (fro2 + np.sqrt(np.maximum(fro2**2 - 4.0 * det**2, 0.0))))
+        h = np.maximum(h, sigma)
+    if n < 2:
+        return h * x0
+    dt = float(t[1] - t[0])
+    size = 1 << int(np.ceil(np.log2(2 * n)))
+    conv = np.fft.irfft(np.fft.rfft(phi, size) * np.fft.rfft(h, size), size)[:n]
+    return h * x0 + dt * np.maximum(conv, 0.0)
