@@ -7,11 +7,22 @@ on the two tail joints, the passive head, the full water model.
 * **Observation** (``float32``, 12): body-frame linear velocity (3) [m/s] and angular velocity
   (3) [rad/s] of the head, heading error :math:`\mathrm{wrap}(\chi_p - \psi)` [rad] to the
   path tangent, cross-track error :math:`e` [body lengths], tail angles (2) [rad] and tail
-  rates (2) [rad/s].
+  rates (2) [rad/s].  The heading error is bounded, within :math:`[-\pi, \pi]`; the others
+  have no physical bound. The cross-track error ends the episode beyond 5 L, but it is
+  observed before the check.
 * **Action**: ``action="gait"`` (default) the three CPG commands, frequency [Hz], trailing-edge
   amplitude [m] and bias [rad] (clipped into the joint limits); ``action="torque"`` the two
   tail torques [N·m] within the URDF efforts, held over the step (the CPG and TDE are then
-  not used).
+  not used).  With ``normalize_actions=True`` (default) the action space is :math:`[-1, 1]`
+  per component, mapped affinely onto the physical box ``physical_action_space``:
+  :math:`a_{phys} = lo + (a + 1)(hi - lo)/2`.  For the gait on the fish: −1…1 is 0.6…3 Hz,
+  0…0.95 of the largest trailing-edge amplitude and −0.5…0.5 rad of bias, so the zero action
+  is a mid-range straight swim (1.8 Hz, half amplitude).  For torques: −1…1 is ± the effort
+  limit.  ``normalize_actions=False`` takes physical units.
+* **Rendering**: ``render_mode="rgb_array"``: a top view (world x, y) of the path, the head's
+  trail since the reset and the fish's body line, as an ``(H, W, 3)`` ``uint8`` image.  No
+  ``"human"`` mode: the environments run headless; ``biofish view`` replays a saved run in a
+  browser.
 * **Reward**: progress along the path over the step in body lengths, minus
   :math:`(e/L)^2\,\Delta t` and minus ``energy_weight`` times the tail's mechanical work over
   the step [J] (no regeneration): swim along the path, close to it, cheaply.
@@ -40,11 +51,51 @@ from ..integrators import get_integrator
 from ..reference import ReferenceSample
 from ..result import SimulationResult
 from ..swim.cpg import GaitCommand
-from ..swim.scenario import TAIL, SwimScenario, build_swim, tail_segment
+from ..swim.scenario import (
+    TAIL,
+    SwimScenario,
+    build_swim,
+    tail_segment,
+    trailing_edge_positions,
+)
 
 ACTIONS = ("gait", "torque")
 #: Longest action period [s] (the step's reference segment is held in memory).
 MAX_ACTION_PERIOD = 60.0
+
+
+def top_view(env: SwimEnv, size: tuple[int, int] = (400, 400)) -> np.ndarray:
+    """The rgb_array frame of ``env``: path (green), head trail (blue), body line (black)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(size[0] / 100, size[1] / 100), dpi=100)
+    canvas = FigureCanvasAgg(fig)
+    ax = fig.add_axes((0.08, 0.08, 0.9, 0.9))
+    path, L = env.setup.path, env.L
+    trail = np.array(env.trail)
+    here = trail[-1]
+    span = max(6.0 * L, float(np.ptp(trail, axis=0).max()) + 4.0 * L)
+    if path.period is not None:
+        ss = np.linspace(0.0, path.period, 400)
+    else:
+        s0 = env.s_path
+        ss = np.linspace(s0 - span, s0 + span, 200)
+    pts = np.array([path.point(x) for x in ss])
+    ax.plot(pts[:, 0], pts[:, 1], color="tab:green", lw=1.5)
+    ax.plot(trail[:, 0], trail[:, 1], color="tab:blue", lw=1.0)
+    body = trailing_edge_positions(env.setup.robot.model, env.q[None, :])[0, :2]
+    ax.plot([here[0], body[0]], [here[1], body[1]], color="black", lw=3)
+    ax.plot(*here, "o", color="black", ms=4)
+    centre = 0.5 * (trail.min(axis=0) + trail.max(axis=0))
+    half = 0.5 * span
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]", fontsize=7)
+    ax.tick_params(labelsize=6)
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
 
 
 def check_seed(name: str, seed: Any) -> int | None:
@@ -69,9 +120,11 @@ class SwimEnv(gym.Env):
         energy_weight: weight of the tail work in the reward [1/J].
         controller: the registered joint-level law that tracks the gait (``"gait"`` actions;
             ``bf.controllers.names()``).
+        normalize_actions: actions in :math:`[-1, 1]` (module docstring), else physical.
+        render_mode: None or ``"rgb_array"``.
     """
 
-    metadata = {"render_modes": []}  # noqa: RUF012 (gymnasium declares it so)
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}  # noqa: RUF012
 
     def __init__(
         self,
@@ -82,7 +135,20 @@ class SwimEnv(gym.Env):
         action_period: float = 0.1,
         energy_weight: float = 0.1,
         controller: str = "tde",
+        normalize_actions: bool = True,
+        render_mode: str | None = None,
     ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise InvalidParameterError(
+                "render_mode",
+                render_mode,
+                f"None or one of {self.metadata['render_modes']} (the environments run "
+                "headless: no 'human' window; biofish view replays a saved run)",
+            )
+        if not isinstance(normalize_actions, bool):
+            raise InvalidParameterError("normalize_actions", normalize_actions, "True or False")
+        self.render_mode = render_mode
+        self.normalize_actions = normalize_actions
         if action not in ACTIONS:
             raise InvalidParameterError("action", action, f"one of {ACTIONS}")
         episode_seconds = check_positive("episode_seconds", episode_seconds)
@@ -113,17 +179,24 @@ class SwimEnv(gym.Env):
         a_max = 0.95 * cpg.max_amplitude(0.0)
         if action == "gait":
             lo, hi = s.frequency_range
-            self.action_space = spaces.Box(
+            self.physical_action_space = spaces.Box(
                 np.array([lo, 0.0, -s.bias_max], np.float32),
                 np.array([hi, a_max, s.bias_max], np.float32),
                 dtype=np.float32,
             )
         else:
-            self.action_space = spaces.Box(
+            self.physical_action_space = spaces.Box(
                 -lim.astype(np.float32), lim.astype(np.float32), dtype=np.float32
             )
-        big = np.float32(np.inf)
-        self.observation_space = spaces.Box(-big, big, shape=(12,), dtype=np.float32)
+        n_act = self.physical_action_space.shape[0]
+        self.action_space = (
+            spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
+            if normalize_actions
+            else self.physical_action_space
+        )
+        high = np.full(12, np.inf, np.float32)
+        high[6] = np.float32(np.pi)  # the heading error is wrapped into [-pi, pi]
+        self.observation_space = spaces.Box(-high, high, dtype=np.float32)
         self._model = self.setup.robot.model
         self.controller = self.setup.controller()  # the scenario's joint law (registry name)
         self.session: compiled.Session | None = None  # the compiled loop of an episode
@@ -175,7 +248,17 @@ class SwimEnv(gym.Env):
             self.session.close()
         self.session = self._open_session()
         self.needs_reset = self.closed = False
+        self.trail = [self.q[:2].copy()]
         return self._obs(), {"cross_track_m": self.e}
+
+    def render(self) -> np.ndarray | None:
+        """A top view of the path, the head's trail and the body line (``render_mode``
+        ``"rgb_array"``: an ``(H, W, 3)`` ``uint8`` image; None without a render mode)."""
+        if self.render_mode is None:
+            return None
+        if not hasattr(self, "q"):
+            raise ResetNeeded("render() before reset(): there is no fish to draw yet")
+        return top_view(self)
 
     def close(self) -> None:
         """Free the episode's compiled loop; :meth:`step` then needs a :meth:`reset`."""
@@ -234,8 +317,9 @@ class SwimEnv(gym.Env):
         a = raw.astype(float)
         if a.shape != self.action_space.shape or not np.isfinite(a).all():
             raise InvalidParameterError("action", repr(action)[:60], expected)
-        box = self.action_space
-        assert isinstance(box, spaces.Box)  # set in __init__
+        box = self.physical_action_space
+        if self.normalize_actions:
+            a = box.low + (np.clip(a, -1.0, 1.0) + 1.0) * 0.5 * (box.high - box.low)
         a = np.clip(a, box.low, box.high)
         if self.action_mode == "gait":  # the amplitude is clipped into the joint limits
             cpg = self.setup.cpg
@@ -252,6 +336,7 @@ class SwimEnv(gym.Env):
             self.needs_reset = True
             return np.zeros(12, np.float32), -100.0, True, False, {"diverged": True}
         obs = self._obs()
+        self.trail.append(self.q[:2].copy())
         progress = self._arc(s0, self.s_path) / self.L
         reward = progress - (self.e / self.L) ** 2 * self.dt - self.energy_weight * work
         terminated = abs(self.e) > 5.0 * self.L

@@ -1,0 +1,101 @@
+"""Stable-Baselines3 on the compiled vector environment (``pip install biofish_pin[rl]``).
+
+:class:`SB3SwimVecEnv` presents a :class:`~biofish_pin.envs.swim_vector.SwimVectorEnv` as
+an SB3 ``VecEnv``, so ``PPO("MlpPolicy", SB3SwimVecEnv(8))`` trains on N fish stepped
+together in C++.  SB3 resets a finished member within the step that ended it, so the vector
+environment runs in Gymnasium's ``SAME_STEP`` autoreset mode.  The terminal observation then
+goes to ``infos[i]["terminal_observation"]``, and a time-limit end sets
+``infos[i]["TimeLimit.truncated"]``, as SB3 expects.
+
+Importing this module needs ``stable_baselines3`` (and so ``torch``), which the default
+install leaves out.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode
+from stable_baselines3.common.vec_env import VecEnv
+
+from .swim_vector import SwimVectorEnv
+
+#: Keys of the vector environment's ``info`` copied into each member's SB3 info dict.
+INFO_KEYS = ("cross_track_m", "tail_work_j", "progress_bl", "diverged")
+
+
+class SB3SwimVecEnv(VecEnv):
+    """``num_envs`` swimming fish as one SB3 ``VecEnv`` (module docstring).
+
+    Args:
+        num_envs: number of fish.
+        threads: worker threads of the compiled batch.
+        kwargs: passed to each :class:`~biofish_pin.envs.swim_env.SwimEnv`.
+    """
+
+    def __init__(self, num_envs: int = 8, threads: int = 2, **kwargs: Any) -> None:
+        self.venv = SwimVectorEnv(
+            num_envs, threads=threads, autoreset_mode=AutoresetMode.SAME_STEP, **kwargs
+        )
+        self._actions: np.ndarray | None = None
+        super().__init__(
+            num_envs, self.venv.single_observation_space, self.venv.single_action_space
+        )
+
+    def reset(self) -> np.ndarray:
+        seeds = self._seeds if any(s is not None for s in self._seeds) else None
+        obs, info = self.venv.reset(seed=seeds)
+        self.reset_infos = self._split(info)
+        self._reset_seeds()
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
+        assert self._actions is not None, "step_async first"
+        obs, rew, term, trunc, info = self.venv.step(self._actions)
+        infos = self._split(info)
+        done = term | trunc
+        for i in np.flatnonzero(done):
+            infos[i]["terminal_observation"] = info["final_obs"][i]
+            infos[i]["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+            for key in ("episode_return", "episode_length"):
+                infos[i][key] = info["final_info"][key][i]
+        return obs, rew.astype(np.float32), done, infos
+
+    def _split(self, info: dict) -> list[dict]:
+        out: list[dict] = [{} for _ in range(self.num_envs)]
+        for key in INFO_KEYS:
+            if key in info:
+                for i in np.flatnonzero(info[f"_{key}"]):
+                    out[i][key] = info[key][i].item()
+        return out
+
+    def close(self) -> None:
+        self.venv.close()
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        return [getattr(self.venv.envs[i], attr_name) for i in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        for i in self._get_indices(indices):
+            setattr(self.venv.envs[i], attr_name, value)
+
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any
+    ) -> list[Any]:
+        return [
+            getattr(self.venv.envs[i], method_name)(*method_args, **method_kwargs)
+            for i in self._get_indices(indices)
+        ]
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: Any = None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        frames = self.venv.render()
+        return list(frames) if frames is not None else [None] * self.num_envs
