@@ -29,6 +29,7 @@ from . import (
     references,
     registry,
     scaling,
+    stability,
 )
 from ._version import __version__
 from .control import ComputedTorquePD, PDController, TDEController, lemma1_margin, theorem1_report
@@ -119,5 +120,6 @@ __all__ = [
     "scale_inertias",
     "scaled_urdf_xml",
     "scaling",
+    "stability",
     "theorem1_report",
 ]
