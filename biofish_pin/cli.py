@@ -251,7 +251,9 @@ def _parser() -> argparse.ArgumentParser:
         "--path",
         choices=references.names(),
         default="line",
-        help="registered reference path to follow",
+        help="registered reference path to follow; the defaults are swimmable: the circle's "
+        "radius is 4 body lengths and the lemniscate keeps the paper's shape, scaled so that "
+        "its tightest turn is twice the fish's (2 x 2.1 body lengths)",
     )
     sw.add_argument(
         "--controller",
@@ -267,7 +269,9 @@ def _parser() -> argparse.ArgumentParser:
         "--duration",
         type=_positive,
         default=None,
-        help="simulated time [s] (default: 30 line, 80 circle, 200 lemniscate)",
+        help="simulated time [s] (default: about one lap, "
+        + ", ".join(f"{references.default_duration(n):g} {n}" for n in references.names())
+        + ")",
     )
     sw.add_argument("--out", default="swim", help="output folder")
     sw.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout")

@@ -190,15 +190,23 @@ class LOSGuidance:
 
     path: Path
     lookahead: float
+    integral_gain: float = 0.0
     s: float = 0.0
+    y_int: float = 0.0
 
     def __post_init__(self) -> None:
         self.lookahead = check_positive("lookahead", self.lookahead)
+        self.integral_gain = check_positive("integral_gain", self.integral_gain, allow_zero=True)
         if not isinstance(self.path, Path):
             raise InvalidParameterError("path", self.path, "a Path")
 
-    def update(self, xy: np.ndarray) -> tuple[float, PathPoint]:
-        """Desired course [rad] and the closest point, from the position ``xy`` [m]."""
+    def update(self, xy: np.ndarray, dt: float = 0.0) -> tuple[float, PathPoint]:
+        """Desired course [rad] and the closest point, from the position ``xy`` [m]; ``dt``
+        [s] advances the integral of integral LOS."""
         pp = self.path.closest(np.asarray(xy, float), self.s)
         self.s = pp.s
-        return pp.chi - math.atan(pp.e / self.lookahead), pp
+        d, sigma = self.lookahead, self.integral_gain
+        shifted = pp.e + sigma * self.y_int
+        if sigma > 0.0 and dt > 0.0:
+            self.y_int += dt * d * pp.e / (d * d + shifted * shifted)
+        return pp.chi - math.atan(shifted / d), pp

@@ -46,14 +46,18 @@ def make_lemniscate(s: Any) -> Lemniscate:
 #: The simulated time of a swim on a path whose entry gives none [s].
 DEFAULT_DURATION = 30.0
 
-# options["duration"]: the default simulated time [s], long enough for a lap
+# options["duration"]: the default simulated time [s], long enough for a lap (0.4 body
+# lengths/s); options["guidance"]: the LOS gains tuned on the path (SwimScenario's defaults):
+# integral LOS on the line and the circle (steady sideslip in a turn), plain LOS on the
+# lemniscate (its turns change sign).  With them the default swims reach a cross-track RMS
+# of 0.029, 0.021 and 0.067 body lengths (README, free swimming).
 registry.register(
     name="line",
     label="Line",
     factory=make_line,
     cls=StraightLine,
     doc="a straight line half a body length to the side of the start",
-    options={"duration": 30.0},
+    options={"duration": 40.0, "guidance": {"lookahead": 3.5, "cross_track_integral": 0.07}},
 )
 registry.register(
     name="circle",
@@ -61,15 +65,15 @@ registry.register(
     factory=make_circle,
     cls=Circle,
     doc="a circle through the start, tangent to +x",
-    options={"duration": 80.0},
+    options={"duration": 80.0, "guidance": {"lookahead": 3.5, "cross_track_integral": 0.07}},
 )
 registry.register(
     name="lemniscate",
     label="Lemniscate",
     factory=make_lemniscate,
     cls=Lemniscate,
-    doc="the paper's lemniscate (Table I, horizontal projection), scaled",
-    options={"duration": 200.0},
+    doc="the paper's lemniscate (Table I, horizontal projection), scaled to the fish's turn",
+    options={"duration": 1850.0, "guidance": {"lookahead": 2.0, "cross_track_integral": 0.0}},
 )
 
 

@@ -143,7 +143,10 @@ def test_joint_space_tde_outputs_only_tail_torques():
 @pytest.fixture(scope="module")
 def line_runs():
     return {
-        c: run_swim(SwimScenario(path="line", controller=c, duration=30.0)) for c in ("tde", "pd")
+        c: run_swim(
+            SwimScenario(path="line", controller=c, duration=bf.references.default_duration("line"))
+        )
+        for c in ("tde", "pd")
     }
 
 
@@ -157,16 +160,15 @@ def test_head_is_unactuated_and_tail_within_limits(line_runs):
 
 
 def test_line_following_converges(line_runs):
-    """From half a body length off the line, the cross-track error settles below 0.25 body
-    lengths (the tail-beat sway of the head is about 0.05 L and the path approach is
-    still finishing at 30 s) and keeps shrinking."""
+    """From half a body length off the line, integral LOS brings the fish onto it: over the
+    steady window the cross-track RMS is at most 0.1 body length (0.029 measured)."""
     for o in line_runs.values():
         e = np.abs(np.asarray(o.log["e"]))
         t = np.asarray(o.log["t"])
         L = o.setup.scenario.length
         assert e[0] == pytest.approx(0.5 * L, rel=1e-6)
-        assert o.metrics["cross_track_max_m"] < 0.25 * L
-        assert e[t > 25].mean() < e[(t > 10) & (t < 15)].mean()
+        assert o.metrics["cross_track_rms_m"] <= 0.1 * L
+        assert e[t > 30].mean() < e[(t > 10) & (t < 15)].mean()
 
 
 def test_tde_tracks_the_gait_better_than_pd(line_runs):
@@ -202,20 +204,41 @@ def test_steady_straight_swimming_balances_thrust_and_drag():
 
 @pytest.mark.slow
 def test_circle_reaches_its_radius():
-    o = run_swim(SwimScenario(path="circle", duration=80.0))
-    R = o.setup.path.radius
+    """The default circle (4 body lengths): integral LOS removes the steady offset that the
+    sideslip of the turn left under plain LOS (0.31 body lengths): RMS ≤ 0.1 L."""
+    o = run_swim(SwimScenario(path="circle", duration=bf.references.default_duration("circle")))
+    R, L = o.setup.path.radius, o.setup.scenario.length
     xy = o.result.q[o.result.t > 40, :2]
     r = np.linalg.norm(xy - o.setup.path.center, axis=1)
-    assert abs(r.mean() - R) < 0.1 * R, (r.mean(), R)
+    assert abs(r.mean() - R) < 0.1 * L, (r.mean(), R)
+    assert o.metrics["cross_track_rms_m"] <= 0.1 * L
     assert o.metrics["completed_laps"] >= 1
 
 
+def test_default_lemniscate_is_scaled_from_the_fishs_turn():
+    """The paper's shape, with loop tips twice as wide as the fish's tightest turn."""
+    from biofish_pin.swim.scenario import LEMNISCATE_TURN_FACTOR, build_swim
+
+    s = SwimScenario(path="lemniscate")
+    path = build_swim(s.replace(duration=1.0)).path
+    tip = path.min_radius() / s.length
+    assert tip == pytest.approx(LEMNISCATE_TURN_FACTOR * MIN_TURN_RADIUS, rel=1e-3)
+    ratio = path.point(math.pi / 4)[1] / path.point(math.pi / 4)[0]  # the Table I shape
+    assert ratio == pytest.approx(0.6 * math.sin(math.pi / 2) / (0.4 * math.sin(math.pi / 4)))
+
+
 @pytest.mark.slow
-def test_lemniscate_lap_completes():
-    o = run_swim(
-        SwimScenario(path="lemniscate", duration=bf.references.default_duration("lemniscate"))
-    )
-    assert not o.diverged and o.metrics["completed_laps"] >= 1
+def test_lemniscate_first_loop_is_followed():
+    """Over the first loop tip of the default lemniscate (the run's first 500 s: the
+    tightest turn comes at a quarter lap, about 420 s) the cross-track error stays within
+    0.1 body length RMS after the approach (the whole lap: ``biofish swim --path
+    lemniscate``, README)."""
+    o = run_swim(SwimScenario(path="lemniscate", duration=500.0))
+    L = o.setup.scenario.length
+    e = np.asarray(o.log["e"])
+    t = np.asarray(o.log["t"])
+    assert not o.diverged
+    assert np.sqrt(np.mean(e[t > 100] ** 2)) <= 0.1 * L
 
 
 def test_min_turn_radius_is_what_the_fish_turns():

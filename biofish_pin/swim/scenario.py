@@ -40,7 +40,7 @@ from ..actuator import Actuator
 from ..control import Controller, TDEController
 from ..exceptions import InvalidParameterError, SimulationDiverged
 from ..gait import TailGait, fit_tail_gait
-from ..guidance import LOSGuidance, Path, wrap
+from ..guidance import Lemniscate, LOSGuidance, Path, wrap
 from ..hydro import HydroParams, default_water, load_hydro_params
 from ..model import TAIL_JOINTS, TRAILING_EDGE, load
 from ..plant import Plant
@@ -49,11 +49,26 @@ from ..scenario import tail_stations
 from ..simulation import SimulationResult, Simulator
 from .cpg import GaitCommand, TailCPG
 
-SWIM_SCENARIO_VERSION = "1.1"  # 1.1: guidance state sampled at the guidance rate
+# 1.1: guidance state sampled at the guidance rate; 1.2: integral LOS, per-path guidance
+# defaults, the default lemniscate scaled from the fish's turn
+SWIM_SCENARIO_VERSION = "1.2"
 #: The tightest steady turn of the 0.5 m fish at the default bias limit (0.5 rad), measured
 #: by a constant-bias run (tests/test_swim.py) [body lengths]: paths tighter than this are
 #: refused.
 MIN_TURN_RADIUS = 2.1
+#: The default lemniscate's tightest turn, in multiples of :data:`MIN_TURN_RADIUS`.
+LEMNISCATE_TURN_FACTOR = 2.0
+#: Guidance gains of a path whose entry gives none (``options["guidance"]``).
+DEFAULT_GUIDANCE = {"lookahead": 2.0, "cross_track_integral": 0.0}
+
+
+def default_lemniscate_scale() -> float:
+    """Body lengths per paper metre of the default lemniscate: its loop tips turn at
+    :data:`LEMNISCATE_TURN_FACTOR` × :data:`MIN_TURN_RADIUS` body lengths."""
+    unit = Lemniscate((0.0, 0.0), 1.0).min_radius()  # [paper m per unit scale]
+    return LEMNISCATE_TURN_FACTOR * MIN_TURN_RADIUS / unit
+
+
 #: indices of the two tail joints in v (free-flyer root)
 TAIL = np.array([6, 7])
 
@@ -74,11 +89,17 @@ class SwimScenario:
         speed: desired surge speed [body lengths/s].
         radius: circle radius [body lengths] (at least :data:`MIN_TURN_RADIUS`).
         lemniscate_scale: the paper's lemniscate (x = 0.4 sin s, y = 0.6 sin 2s [m]) scaled by
-            this many body lengths per paper metre (12: a figure eight 9.6 by 14.4 body lengths
-            across).
-            Its two loop tips turn tighter (0.39 body lengths at 12) than the fish can
-            (:data:`MIN_TURN_RADIUS`): guidance cuts them, which the cross-track maximum shows.
-        lookahead: LOS lookahead Δ [body lengths].
+            this many body lengths per paper metre.  Default (None): the scale whose tightest
+            turn, at the loop tips, is :data:`LEMNISCATE_TURN_FACTOR` times the fish's
+            (:data:`MIN_TURN_RADIUS`), so that the paper's shape is swimmable: 129 body
+            lengths per paper metre, a figure eight 52 by 77 body lengths across, a lap of
+            674 body lengths.  (The earlier default, 12, had tips of 0.39 body lengths,
+            which guidance could only cut.)
+        lookahead: LOS lookahead Δ [body lengths] (default None: the path's, from its entry's
+            ``options["guidance"]``; 3.5 on the line and circle, 2 on the lemniscate).
+        cross_track_integral: σ of integral LOS (:class:`~biofish_pin.guidance.LOSGuidance`;
+            0: plain LOS; default None: the path's, 0.07 on the line and circle, 0 on the
+            lemniscate, whose turns change sign).
         joint_bandwidth: natural frequency of the joint loops [rad/s] (TDE: K_P = ω², K_D = 2ω;
             PD: the same on the nominal effective inertia at rest).
         heading_gain, heading_integral, yaw_rate_gain: k_ψ [rad/rad], k_iψ [1/s], k_r
@@ -100,8 +121,9 @@ class SwimScenario:
     amplitude: float | None = None
     speed: float = 0.4
     radius: float = 4.0
-    lemniscate_scale: float = 12.0
-    lookahead: float = 2.0
+    lemniscate_scale: float | None = None
+    lookahead: float | None = None
+    cross_track_integral: float | None = None
     joint_bandwidth: float = 40.0
     heading_gain: float = 0.6
     heading_integral: float = 0.15
@@ -118,8 +140,15 @@ class SwimScenario:
         vehicles = tuple(scaling.VEHICLE_LENGTHS)
         if self.vehicle not in vehicles:
             raise InvalidParameterError("vehicle", self.vehicle, f"one of {vehicles}")
-        object.__setattr__(self, "path", references.get(self.path).name)
+        entry = references.get(self.path)
+        object.__setattr__(self, "path", entry.name)
         object.__setattr__(self, "controller", controllers.get(self.controller).name)
+        guidance = {**DEFAULT_GUIDANCE, **entry.options.get("guidance", {})}
+        for name, value in guidance.items():
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, float(value))
+        if self.lemniscate_scale is None:
+            object.__setattr__(self, "lemniscate_scale", default_lemniscate_scale())
         for name in (
             "duration",
             "dt_control",
@@ -134,7 +163,13 @@ class SwimScenario:
             "nominal_scale",
         ):
             object.__setattr__(self, name, check_positive(name, getattr(self, name)))
-        for name in ("yaw_rate_gain", "heading_integral", "speed_gain", "speed_integral"):
+        for name in (
+            "yaw_rate_gain",
+            "heading_integral",
+            "speed_gain",
+            "speed_integral",
+            "cross_track_integral",
+        ):
             object.__setattr__(
                 self, name, check_positive(name, getattr(self, name), allow_zero=True)
             )
@@ -225,7 +260,9 @@ class SwimReference(StatefulReference):
         # start from a straight tail at rest: the amplitude filter ramps the beat up smoothly
         self.cpg.reset(GaitCommand(self.f0, 0.0, 0.0))
         self.cpg.command(GaitCommand(self.f0, self.amplitude, 0.0))
-        self.guidance = LOSGuidance(self.path, self.s.lookahead * self.s.length)
+        self.guidance = LOSGuidance(
+            self.path, self.s.lookahead * self.s.length, self.s.cross_track_integral
+        )
         self.integral = self.psi_integral = 0.0
         self.u_bar = self.r_bar = 0.0
         self.heading = np.array([1.0, 0.0])
@@ -248,7 +285,7 @@ class SwimReference(StatefulReference):
         self.r_bar += alpha * (r - self.r_bar)
         self.heading += alpha * (np.array([math.cos(psi), math.sin(psi)]) - self.heading)
         psi_bar = math.atan2(self.heading[1], self.heading[0])
-        chi_d, pp = self.guidance.update(q[:2])
+        chi_d, pp = self.guidance.update(q[:2], h)
         r_d = self.u_bar * self.path.curvature(pp.s)
         e_psi = wrap(chi_d - psi_bar)
         turn = (
