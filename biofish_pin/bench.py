@@ -168,7 +168,7 @@ def _env_rate(env: Any, n_envs: int, steps: int) -> float:
 
 def swim_benchmark(aba: float, duration: float = 5.0, env_steps: int = 20) -> dict:
     """The free-swimming loop (guidance every 20 ms over compiled segments, joint-space TDE),
-    the default 200 s lemniscate swim, and the Gymnasium environment, single and vectorised (2 environments in worker processes)."""
+    the default lemniscate swim (one lap, 1,850 s simulated), and the Gymnasium environment, single and vectorised (2 environments in worker processes)."""
     import gymnasium as gym
 
     from . import envs  # noqa: F401  (registers the environments)

@@ -29,7 +29,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pinocchio as pin
@@ -190,7 +190,9 @@ class SwimScenario:
                 self.radius,
                 f"a circle the fish can turn: radius >= {MIN_TURN_RADIUS} body lengths",
             )
-        if self.path == "lemniscate" and 0.4 * self.lemniscate_scale < 2 * MIN_TURN_RADIUS:
+        if self.path == "lemniscate" and 0.4 * cast(float, self.lemniscate_scale) < 2 * (
+            MIN_TURN_RADIUS
+        ):
             raise InvalidParameterError(
                 "lemniscate_scale",
                 self.lemniscate_scale,
@@ -260,8 +262,10 @@ class SwimReference(StatefulReference):
         # start from a straight tail at rest: the amplitude filter ramps the beat up smoothly
         self.cpg.reset(GaitCommand(self.f0, 0.0, 0.0))
         self.cpg.command(GaitCommand(self.f0, self.amplitude, 0.0))
-        self.guidance = LOSGuidance(
-            self.path, self.s.lookahead * self.s.length, self.s.cross_track_integral
+        self.guidance = LOSGuidance(  # resolved from the path's entry in __post_init__
+            self.path,
+            cast(float, self.s.lookahead) * self.s.length,
+            cast(float, self.s.cross_track_integral),
         )
         self.integral = self.psi_integral = 0.0
         self.u_bar = self.r_bar = 0.0
