@@ -70,7 +70,10 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "saturation": ("", "tail joints limited to their URDF efforts"),
     "sample": ("", "index of the initial pose (0..samples-1)"),
     **{
-        f"dq0_{c}": ("m" if c in "xyz" else "rad", f"initial-pose offset of {c} from Table I")
+        f"dq0_{c}": (
+            "m" if c in PAPER_COORDINATES[:3] else "rad",
+            f"initial-pose offset of {c} from Table I",
+        )
         for c in PAPER_COORDINATES
     },
     "run": ("", "run id, 0..N-1, each exactly once"),
@@ -84,7 +87,10 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "linear_residual_bound_m": ("m", "max |x, y, z error| over the final window"),
     "angular_residual_bound_rad": ("rad", "max |roll, pitch, yaw error| over the final window"),
     **{
-        f"rms_error_{c}": ("m" if c in "xyz" else "rad", f"RMS of the {c} error over the run")
+        f"rms_error_{c}": (
+            "m" if c in PAPER_COORDINATES[:3] else "rad",
+            f"RMS of the {c} error over the run",
+        )
         for c in PAPER_COORDINATES
     },
     "control_energy": ("N²·s", "∫ τᵀτ dt over all coordinates (mixed units)"),
