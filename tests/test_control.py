@@ -306,7 +306,12 @@ def test_result_exports(tmp_path):
     data = np.load(res.to_npz(tmp_path / "r.npz"))
     assert data["q"].shape == (201, 8) and data["t"].shape == (201,)
     df = res.to_dataframe()
-    assert len(df) == 201 and "tau_x" in df.columns and "tau_tail_2" in df.columns and df.index.name == "t"
+    assert (
+        len(df) == 201
+        and "tau_x" in df.columns
+        and "tau_tail_2" in df.columns
+        and df.index.name == "t"
+    )
     assert res.head_error().shape == (201, 6)
 
 
