@@ -55,6 +55,7 @@ class Session:
         run.update(log_every=1, lemma_every=0)
         spec = core_member(controller_spec(ctrl, 1), actuator_spec(config.actuator), run, q0, v0)
         self._core: Any = core.Session(self.plant, spec)
+        self._info = config.info("compiled")  # the run settings each segment's result carries
 
     def _live(self) -> Any:
         if self._core is None:
@@ -176,7 +177,7 @@ def advance_batch(
                 error=out["error"][:k],
                 error_rate=out["v"][:k] - seg["v_ref"][:k],
                 lemma1=out["lemma1"][:k],
-                info=s.config.info("compiled"),
+                info=dict(s._info),
                 model=s.config.plant.model,
                 status=status,
             )
