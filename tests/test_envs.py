@@ -228,3 +228,10 @@ def test_stable_baselines3_trains_on_the_vector_env():
     model.learn(total_timesteps=2048)
     assert len(model.ep_info_buffer) >= 8  # episodes ended and were reset by SB3's rules
     env.close()
+
+
+def test_an_environment_says_it_cannot_be_pickled():
+    import pickle
+
+    with pytest.raises(TypeError, match=r"cannot be pickled.*biofish_pin\.envs:biofish/Swim-v0"):
+        pickle.dumps(biofish_pin.envs.SwimEnv())

@@ -29,6 +29,12 @@ on the two tail joints, the passive head, the full water model.
 * **Termination**: the run diverges or :math:`|e| > 5 L`; **truncation** after
   ``episode_seconds``.
 
+**Pickling**: an environment cannot be pickled. It holds Pinocchio models and data and a
+compiled session, none of which pickle. To run environments in worker processes, hand the
+workers a way to build them: ``gymnasium.make_vec("biofish_pin.envs:biofish/Swim-v0", ...,
+vectorization_mode="async")`` or SB3's ``make_vec_env`` with the id, not an instance.
+``pickle.dumps(env)`` raises a ``TypeError`` that says so.
+
 ``reset(seed=)`` draws the start (a lateral offset within ±0.5 L and a heading within
 ±0.3 rad) from the environment's generator: the same seed gives the same episode.
 """
@@ -259,6 +265,13 @@ class SwimEnv(gym.Env):
         if not hasattr(self, "q"):
             raise ResetNeeded("render() before reset(): there is no fish to draw yet")
         return top_view(self)
+
+    def __reduce__(self) -> Any:
+        raise TypeError(
+            f"{type(self).__name__} cannot be pickled (it holds Pinocchio models and a compiled "
+            "session): build it in the worker, e.g. gymnasium.make_vec("
+            "'biofish_pin.envs:biofish/Swim-v0', vectorization_mode='async')"
+        )
 
     def close(self) -> None:
         """Free the episode's compiled loop; :meth:`step` then needs a :meth:`reset`."""
