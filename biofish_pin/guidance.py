@@ -12,6 +12,18 @@ A path is a curve :math:`p(s)` in the horizontal plane (world x, y) [m].  At the
 
 with the lookahead distance :math:`\Delta` [m].  For a straight line this makes
 :math:`e = 0` globally asymptotically stable for a vehicle that follows :math:`\chi_d`.
+
+A vehicle that holds the course but drifts (sideslip in a turn, a current) keeps a steady
+cross-track error under plain LOS: :math:`e = \Delta\,c/\sqrt{U^2 - c^2}` for a cross
+drift c at speed U.  Integral LOS (Børhaug, Pavlov & Pettersen, "Integral LOS control for
+path following of underactuated marine surface vessels in the presence of constant ocean
+currents", IEEE CDC 2008) removes it:
+
+.. math::  \chi_d = \chi_p - \arctan\frac{e + \sigma y_{int}}{\Delta}, \qquad
+           \dot y_{int} = \frac{\Delta\, e}{\Delta^2 + (e + \sigma y_{int})^2}
+
+with :math:`\sigma \ge 0` (``integral_gain``; 0 is plain LOS).  The integral grows slowly
+while the error is large (the denominator), which keeps it from winding up.
 """
 
 from __future__ import annotations

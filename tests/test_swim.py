@@ -311,3 +311,22 @@ def test_wake_width_follows_a_curved_track():
     rad = r + A / 2 * np.sin(2 * np.pi * f * t)
     P = np.column_stack([rad * np.cos(phi), rad * np.sin(phi)])
     assert excursion_pp(t, P, f) == pytest.approx(A, rel=1e-2)
+
+
+@pytest.mark.parametrize("sigma", [0.0, 0.5])
+def test_integral_los_removes_the_steady_offset_of_a_cross_current(sigma):
+    """A vehicle that steers its heading to the LOS course but drifts with a cross current
+    c: plain LOS settles at e = Δ·c/√(U² − c²) off the line; integral LOS settles on it."""
+    from biofish_pin.guidance import StraightLine
+
+    U, c, delta, dt = 1.0, 0.2, 2.0, 0.01
+    g = LOSGuidance(StraightLine((0.0, 0.0), 0.0), delta, integral_gain=sigma)
+    xy = np.array([0.0, 1.0])
+    for _ in range(int(400 / dt)):
+        chi, _ = g.update(xy, dt)
+        xy = xy + dt * (U * np.array([math.cos(chi), math.sin(chi)]) + np.array([0.0, c]))
+    e = g.path.closest(xy, g.s).e
+    if sigma == 0.0:
+        assert e == pytest.approx(delta * c / math.sqrt(U * U - c * c), rel=1e-3)
+    else:
+        assert abs(e) < 1e-3
