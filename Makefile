@@ -6,7 +6,7 @@ PYTHON ?= python3
 PY     := $(VENV)/bin/python
 PYTEST_ARGS ?= -n 2 --dist worksteal --durations=15
 
-.PHONY: install test lint reproduce bench clean
+.PHONY: install test lint reproduce bench docs clean
 
 install: $(VENV)/.installed
 
@@ -35,5 +35,9 @@ reproduce: install
 bench: install
 	$(VENV)/bin/biofish bench
 
+# the documentation site, offline, warnings as errors (tests/test_docs.py builds it too)
+docs: install
+	$(VENV)/bin/sphinx-build -W --keep-going -b html docs docs/_build/html
+
 clean:
-	rm -rf $(VENV) results .pytest_cache
+	rm -rf $(VENV) results .pytest_cache docs/_build

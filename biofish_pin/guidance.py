@@ -61,9 +61,11 @@ class Path:
     name = "path"
 
     def point(self, s: float) -> np.ndarray:
+        """The path's point :math:`p(s)` ``(2,)`` [m] at parameter ``s``."""
         raise NotImplementedError
 
     def tangent(self, s: float) -> np.ndarray:
+        """The derivative :math:`dp/ds` ``(2,)`` [m per unit of s] at ``s``."""
         raise NotImplementedError
 
     def closest(self, xy: np.ndarray, s_guess: float) -> PathPoint:

@@ -41,7 +41,7 @@ from .result import SimulationResult
 #: Default time between two guidance updates [s] (real AUV guidance runs at 10–50 Hz).
 GUIDANCE_PERIOD = 0.02
 
-__all__ = ["GUIDANCE_PERIOD", "SimulationResult", "Simulator"]
+__all__ = ["GUIDANCE_PERIOD", "Simulator"]  # SimulationResult: biofish_pin.result
 
 
 class Simulator:

@@ -46,6 +46,7 @@ class SB3SwimVecEnv(VecEnv):
         )
 
     def reset(self) -> np.ndarray:
+        """Reset every fish (the seeds given to ``seed()``); the observations."""
         seeds = self._seeds if any(s is not None for s in self._seeds) else None
         obs, info = self.venv.reset(seed=seeds)
         self.reset_infos = self._split(info)
@@ -53,9 +54,11 @@ class SB3SwimVecEnv(VecEnv):
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
+        """Hold the actions for the next :meth:`step_wait`."""
         self._actions = np.asarray(actions)
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
+        """Step every fish; a finished one is reset at once (SB3's rule)."""
         assert self._actions is not None, "step_async first"
         obs, rew, term, trunc, info = self.venv.step(self._actions)
         infos = self._split(info)
@@ -76,26 +79,32 @@ class SB3SwimVecEnv(VecEnv):
         return out
 
     def close(self) -> None:
+        """Close the vector environment and its compiled loops."""
         self.venv.close()
 
     def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        """An attribute of each fish's environment."""
         return [getattr(self.venv.envs[i], attr_name) for i in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        """Set an attribute on each fish's environment."""
         for i in self._get_indices(indices):
             setattr(self.venv.envs[i], attr_name, value)
 
     def env_method(
         self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any
     ) -> list[Any]:
+        """Call a method of each fish's environment."""
         return [
             getattr(self.venv.envs[i], method_name)(*method_args, **method_kwargs)
             for i in self._get_indices(indices)
         ]
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: Any = None) -> list[bool]:
+        """False: the fish are not Gymnasium-wrapped."""
         return [False for _ in self._get_indices(indices)]
 
     def get_images(self) -> Sequence[np.ndarray | None]:
+        """One rgb_array frame per fish (None without a render mode)."""
         frames = self.venv.render()
         return list(frames) if frames is not None else [None] * self.num_envs

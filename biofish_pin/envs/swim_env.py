@@ -235,6 +235,8 @@ class SwimEnv(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict | None = None
     ) -> tuple[np.ndarray, dict]:
+        """Start an episode: the start pose drawn from the environment's generator (seeded by
+        ``seed``, an integer >= 0); returns ``(obs, info)``."""
         super().reset(seed=check_seed("seed", seed))
         L = self.L
         q = pin.neutral(self._model)
@@ -359,6 +361,14 @@ class SwimEnv(gym.Env):
         return obs, float(reward), bool(terminated), bool(truncated), info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """Hold ``action`` for ``action_period`` [s]; returns ``(obs, reward, terminated,
+        truncated, info)`` (module docstring).
+
+        Raises:
+            ResetNeeded: before :meth:`reset`, after the episode ended, or after :meth:`close`.
+            InvalidParameterError: an action that is not a finite real array of the
+                action space's shape.
+        """
         self.check_ready()
         a = self.command(action)
         if self.session is not None:  # the step's control steps on the compiled core

@@ -73,6 +73,7 @@ class SweepOutcome:
 
 
 def chunk_path(out: Path, index: int) -> Path:
+    """The file of chunk ``index`` in the sweep folder ``out``."""
     return out / CHUNK_DIR / f"chunk-{index:06d}.parquet"
 
 

@@ -68,6 +68,7 @@ class SteadySwim:
     result: SimulationResult
 
     def as_dict(self) -> dict:
+        """The figures as JSON data (the run itself left out)."""
         return {k: v for k, v in self.__dict__.items() if k != "result"}
 
 

@@ -51,6 +51,7 @@ class GaitCommand:
     bias: float = 0.0
 
     def as_array(self) -> np.ndarray:
+        """``(frequency [Hz], amplitude [m], bias [rad])``."""
         return np.array([self.frequency, self.amplitude, self.bias])
 
 

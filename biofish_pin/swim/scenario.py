@@ -211,9 +211,11 @@ class SwimScenario:
         return scaling.vehicle_length(self.vehicle)
 
     def replace(self, **changes: Any) -> SwimScenario:
+        """A copy with ``changes``, checked again."""
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict:
+        """Every setting as JSON data, with the vehicle length ``length_m`` [m]."""
         d = dataclasses.asdict(self)
         d["frequency_range"] = list(self.frequency_range)
         d["length_m"] = self.length

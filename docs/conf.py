@@ -1,0 +1,65 @@
+"""Sphinx configuration of the biofish_pin documentation site (``make docs``).
+
+The site is built offline from the repository: the API reference comes from the docstrings
+(autodoc + napoleon, Google style), the pages are Markdown (MyST).  Warnings are errors
+(``-W``), and a public name without a docstring is a warning (``_require_docstrings``).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from biofish_pin import __version__  # noqa: E402
+
+project = "biofish_pin"
+author = "the biofish_pin developers"
+copyright = "2026, the biofish_pin developers"
+release = version = __version__
+
+extensions = [
+    "sphinx.ext.autodoc",
+    "sphinx.ext.napoleon",
+    "sphinx.ext.mathjax",
+    "myst_parser",
+]
+source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
+exclude_patterns = ["_build", "figures/README*"]
+myst_enable_extensions = ["dollarmath", "amsmath"]
+myst_heading_anchors = 3
+
+autodoc_mock_imports = ["stable_baselines3"]  # the optional "rl" extra
+autodoc_default_options = {"members": True, "undoc-members": True, "show-inheritance": True}
+autodoc_member_order = "bysource"
+autodoc_typehints = "description"
+napoleon_google_docstring = True
+napoleon_numpy_docstring = False
+napoleon_use_ivar = True  # "Attributes:" as fields, not second targets beside the members
+
+html_theme = "alabaster"
+html_title = f"biofish_pin {release}"
+
+
+def _require_docstrings(app, what, name, obj, options, lines):
+    """A public class, function or method without a docstring fails the build (-W)."""
+    from sphinx.util import logging
+
+    short = name.rsplit(".", 1)[-1]
+    if what in ("class", "function", "method") and not short.startswith("_") and not lines:
+        logging.getLogger(__name__).warning("public %s %s has no docstring", what, name)
+
+
+def _skip_foreign(app, what, name, obj, skip, options):
+    """Document a name only in the module that defines it (not typing names it imports)."""
+    module = getattr(obj, "__module__", None)
+    if what == "module" and isinstance(module, str) and not module.startswith("biofish_pin"):
+        return True
+    return None
+
+
+def setup(app):
+    app.connect("autodoc-process-docstring", _require_docstrings)
+    app.connect("autodoc-skip-member", _skip_foreign)
