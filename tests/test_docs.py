@@ -47,3 +47,12 @@ def test_a_public_name_without_a_docstring_is_a_warning():
         conf._require_docstrings(None, "function", "biofish_pin.x.g", None, None, ["Doc."])
     warned = [c.args for c in get.return_value.warning.call_args_list]
     assert warned == [("public %s %s has no docstring", "function", "biofish_pin.x.f")]
+
+
+def test_the_readme_is_the_five_minute_tour():
+    """The README stays short; the manual is the site (every moved page is in its toctree)."""
+    root = DOCS.parent
+    assert len((root / "README.md").read_text().splitlines()) <= 300
+    index = (DOCS / "index.md").read_text()
+    pages = {p.stem for p in DOCS.glob("*.md")} - {"index"}
+    assert all(f"\n{name}\n" in index for name in pages), pages

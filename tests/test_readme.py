@@ -1,5 +1,6 @@
-"""The README's examples run as written: every ```python block after a ``<!-- tested -->``
-marker is executed, in order, in one namespace, so no example goes stale."""
+"""The examples of the README and of the documentation pages run as written: every ```python
+block after a ``<!-- tested -->`` marker is executed, in order (the README, then the docs
+pages by name), in one namespace, so no example goes stale."""
 
 from __future__ import annotations
 
@@ -10,12 +11,14 @@ import pytest
 
 import biofish_pin as bf
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+PAGES = [README, *sorted((ROOT / "docs").glob("*.md"))]
 _BLOCK = re.compile(r"<!-- tested -->\s*```python\n(.*?)```", re.S)
 
 
 def _blocks() -> list[str]:
-    return _BLOCK.findall(README.read_text(encoding="utf-8"))
+    return [b for page in PAGES for b in _BLOCK.findall(page.read_text(encoding="utf-8"))]
 
 
 def test_the_readme_has_tested_examples():
@@ -37,7 +40,7 @@ def clean_registries():
 def test_the_readme_examples_run(clean_registries):
     namespace: dict = {}
     for code in _blocks():
-        exec(compile(code, str(README), "exec"), namespace)
+        exec(compile(code, "<README and docs>", "exec"), namespace)
     # what the extension examples promise
     assert "ctc_const" in bf.controllers.names()
     assert "fouling_drag" in bf.force_models.names()
