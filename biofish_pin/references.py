@@ -50,14 +50,19 @@ DEFAULT_DURATION = 30.0
 # lengths/s); options["guidance"]: the LOS gains tuned on the path (SwimScenario's defaults):
 # integral LOS on the line and the circle (steady sideslip in a turn), plain LOS on the
 # lemniscate (its turns change sign).  With them the default swims reach a cross-track RMS
-# of 0.029, 0.021 and 0.067 body lengths (README, free swimming).
+# of 0.029, 0.021 and 0.067 body lengths (docs/free_swimming.md).
+#: Integral LOS, tuned on the line and the circle: lookahead Δ [body lengths] and σ.
+INTEGRAL_LOS = {"lookahead": 3.5, "cross_track_integral": 0.07}
+#: Plain LOS, for paths whose turns change sign.
+PLAIN_LOS = {"lookahead": 2.0, "cross_track_integral": 0.0}
+
 registry.register(
     name="line",
     label="Line",
     factory=make_line,
     cls=StraightLine,
     doc="a straight line half a body length to the side of the start",
-    options={"duration": 40.0, "guidance": {"lookahead": 3.5, "cross_track_integral": 0.07}},
+    options={"duration": 40.0, "guidance": INTEGRAL_LOS},
 )
 registry.register(
     name="circle",
@@ -65,7 +70,7 @@ registry.register(
     factory=make_circle,
     cls=Circle,
     doc="a circle through the start, tangent to +x",
-    options={"duration": 80.0, "guidance": {"lookahead": 3.5, "cross_track_integral": 0.07}},
+    options={"duration": 80.0, "guidance": INTEGRAL_LOS},
 )
 registry.register(
     name="lemniscate",
@@ -73,7 +78,7 @@ registry.register(
     factory=make_lemniscate,
     cls=Lemniscate,
     doc="the paper's lemniscate (Table I, horizontal projection), scaled to the fish's turn",
-    options={"duration": 1850.0, "guidance": {"lookahead": 2.0, "cross_track_integral": 0.0}},
+    options={"duration": 1850.0, "guidance": PLAIN_LOS},
 )
 
 

@@ -58,8 +58,8 @@ SWIM_SCENARIO_VERSION = "1.2"
 MIN_TURN_RADIUS = 2.1
 #: The default lemniscate's tightest turn, in multiples of :data:`MIN_TURN_RADIUS`.
 LEMNISCATE_TURN_FACTOR = 2.0
-#: Guidance gains of a path whose entry gives none (``options["guidance"]``).
-DEFAULT_GUIDANCE = {"lookahead": 2.0, "cross_track_integral": 0.0}
+#: Guidance gains of a path whose entry gives none (``options["guidance"]``): plain LOS.
+DEFAULT_GUIDANCE = references.PLAIN_LOS
 
 
 def default_lemniscate_scale() -> float:
