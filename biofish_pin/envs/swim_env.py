@@ -104,6 +104,16 @@ def top_view(env: SwimEnv, size: tuple[int, int] = (400, 400)) -> np.ndarray:
     return np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
 
 
+def real_array(name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """``value`` as a float array of ``shape``; real numbers only (not bool, complex, text,
+    a dict or objects), else an :class:`InvalidParameterError` naming what came."""
+    raw = None if isinstance(value, (str, bytes, dict)) else np.asarray(value)
+    if raw is None or raw.dtype.kind not in "iuf" or raw.shape != shape:
+        got = "" if raw is None else f" (shape {raw.shape}, dtype {raw.dtype})"
+        raise InvalidParameterError(name, repr(value)[:60] + got, f"a real array of shape {shape}")
+    return raw.astype(float)
+
+
 def check_seed(name: str, seed: Any) -> int | None:
     """A reset seed: None or an integer >= 0."""
     if seed is None:
@@ -325,13 +335,11 @@ class SwimEnv(gym.Env):
 
     def command(self, action: Any) -> np.ndarray:
         """Check and clip an action; in gait mode, command the CPG with it."""
-        expected = f"a finite real array of shape {self.action_space.shape}"
-        raw = np.asarray(action) if not isinstance(action, (str, bytes, dict)) else None
-        if raw is None or raw.dtype.kind not in "iuf":  # not bool, complex, str, object
-            raise InvalidParameterError("action", repr(action)[:60], expected)
-        a = raw.astype(float)
-        if a.shape != self.action_space.shape or not np.isfinite(a).all():
-            raise InvalidParameterError("action", repr(action)[:60], expected)
+        shape = self.action_space.shape
+        assert shape is not None  # a Box
+        a = real_array("action", action, shape)
+        if not np.isfinite(a).all():
+            raise InvalidParameterError("action", repr(action)[:60], "finite values")
         box = self.physical_action_space
         if self.normalize_actions:
             a = box.low + (np.clip(a, -1.0, 1.0) + 1.0) * 0.5 * (box.high - box.low)

@@ -34,7 +34,7 @@ from gymnasium.vector.utils import batch_space
 from .. import compiled
 from ..exceptions import BackendError, InvalidParameterError, ResetNeeded
 from ..resources import human_bytes
-from .swim_env import SwimEnv, check_seed
+from .swim_env import SwimEnv, check_seed, real_array
 
 #: Memory of one environment (its models, setup and compiled loop), measured [bytes].
 ENV_BYTES = 5_000_000
@@ -155,14 +155,7 @@ class SwimVectorEnv(VectorEnv):
         n = self.num_envs
         single = self.single_action_space.shape
         assert single is not None  # a Box
-        shape = (n, *single)
-        raw = None if isinstance(actions, (str, bytes, dict)) else np.asarray(actions)
-        if raw is None or raw.dtype.kind not in "iuf" or raw.shape != shape:
-            got = "" if raw is None else f" (shape {raw.shape}, dtype {raw.dtype})"
-            raise InvalidParameterError(
-                "actions", repr(actions)[:60] + got, f"a real array of shape {shape}"
-            )
-        return raw
+        return real_array("actions", actions, (n, *single))
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         if self._closed or not self._reset_once:

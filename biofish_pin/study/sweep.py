@@ -333,8 +333,8 @@ class _Cluster:
             self.__exit__(None, None, None)
             if isinstance(err, Exception) and not isinstance(err, StudyError):
                 raise StudyError(
-                    f"the local Dask cluster did not start ({type(err).__name__}: {err}; a "
-                    "worker process died while starting?): nothing was computed, run it again"
+                    f"the Dask cluster did not start ({type(err).__name__}: {err}; a worker "
+                    "process died while starting?): nothing was computed, run it again"
                 ) from err
             raise
         return self.client
