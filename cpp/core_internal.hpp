@@ -8,6 +8,7 @@
 #include <pinocchio/multibody/model.hpp>
 
 #include <memory>
+#include <utility>
 #include <vector>
 
 namespace biofish {
@@ -19,8 +20,12 @@ inline pin::SE3 to_se3(const Mat4& T) {
   return pin::SE3(T.topLeftCorner<3, 3>(), T.topRightCorner<3, 1>());
 }
 
+// The columns of a frame's Jacobian its supporting joints move: (first column, count) spans
+using ColumnSpans = std::vector<std::pair<int, int>>;
+
 struct LinkModel {
   pin::FrameIndex frame;
+  ColumnSpans cols;
   double volume;
   Mat6 MA;
   Vec6 Dl, Dq;
@@ -29,10 +34,13 @@ struct LinkModel {
 class PlantModel {
  public:
   pin::Model model;
-  pin::Model buoyancy;  // point masses rho V_k at the centres, gravity reversed (restoring.py)
+  // restoring.py's buoyancy model (point masses rho V_k at the centres, gravity reversed) is
+  // a point force rho V_k (-g) at each centre: Q_b = sum_k J_k^T (R_k^T rho V_k (-g), 0)
+  Vec3 minus_g = Vec3::Zero();  // -g [m/s^2]
   WaterSpec water;
   std::vector<LinkModel> links;
   std::vector<pin::FrameIndex> fin_frames;  // one per water.fins
+  std::vector<ColumnSpans> fin_cols;
   bool euler = false;       // the root is model.py's Euler composite
   bool free_flyer = false;  // the root is a free flyer
   std::shared_ptr<const ExternalForces> external;
@@ -41,7 +49,7 @@ class PlantModel {
 class PlantWorkspace {
  public:
   explicit PlantWorkspace(const PlantModel& p)
-      : data(p.model), bdata(p.buoyancy), nv(p.model.nv) {
+      : data(p.model), nv(p.model.nv) {
     const std::size_t n = p.links.size();
     J.assign(n, Mat6X::Zero(6, nv));
     vel.assign(n, Vec6::Zero());
@@ -59,12 +67,11 @@ class PlantWorkspace {
     Mf = Mat::Zero(nv, nv);
     Mrb = Mat::Zero(nv, nv);
     Q0 = Vec::Zero(nv);
-    a0 = Vec::Zero(nv);
     current_mean = p.water.current_mean;
     current_amp = p.water.current_amp;
     current_omega = p.water.current_omega;
   }
-  pin::Data data, bdata;
+  pin::Data data;
   int nv;
   std::vector<Mat6X> J;
   std::vector<Vec6> vel, acc, vr, dnu;
@@ -74,7 +81,7 @@ class PlantWorkspace {
   std::vector<Eigen::Matrix3d> R_f;
   Mat Mf, Mrb;  // fluid part and rigid-body part of the mass matrix
   Mat Mx;       // the external (Python) force models' mass matrix
-  Vec Q0, a0, Qx;
+  Vec Q0, Qx;
   bool kinematics_ready = false;  // crba, frame Jacobians and M_f done at the next q (simulate)
   Vec3 current_mean, current_amp;
   double current_omega = 0.0, disturbance_scale = 1.0;

@@ -55,6 +55,20 @@ static pin::JointModel make_joint(const JointSpec& js) {
   throw std::invalid_argument("unknown joint type");
 }
 
+// The Jacobian columns joint i's supporting joints move, as contiguous spans
+static ColumnSpans support_columns(const pin::Model& m, pin::JointIndex i) {
+  ColumnSpans spans;
+  for (const pin::JointIndex j : m.supports[i]) {
+    if (j == 0) continue;
+    const int c0 = m.idx_vs[j], n = m.nvs[j];
+    if (!spans.empty() && spans.back().first + spans.back().second == c0)
+      spans.back().second += n;
+    else
+      spans.emplace_back(c0, n);
+  }
+  return spans;
+}
+
 std::shared_ptr<const PlantModel> make_plant(const PlantSpec& spec) {
   auto p = std::make_shared<PlantModel>();
   pin::Model& m = p->model;
@@ -80,25 +94,18 @@ std::shared_ptr<const PlantModel> make_plant(const PlantSpec& spec) {
       const pin::Frame f("hydro_" + std::to_string(k), ls.frame.parent,
                          to_se3(ls.frame.placement), pin::OP_FRAME);
       const pin::FrameIndex fid = m.addFrame(f, false);
-      p->links.push_back({fid, ls.volume, ls.added_mass, ls.linear_damping, ls.quadratic_damping});
+      p->links.push_back({fid, support_columns(m, ls.frame.parent), ls.volume, ls.added_mass,
+                          ls.linear_damping, ls.quadratic_damping});
     }
     for (std::size_t k = 0; k < w.fins.size(); ++k) {
       const FrameSpec& fs = w.fins[k].frame;
       const pin::Frame fin("fin_" + std::to_string(k), fs.parent, to_se3(fs.placement),
                            pin::OP_FRAME);
       p->fin_frames.push_back(m.addFrame(fin, false));
+      p->fin_cols.push_back(support_columns(m, fs.parent));
     }
   }
-  // the buoyancy model (hydro/restoring.py: _buoyancy_model)
-  p->buoyancy = m;
-  for (pin::JointIndex i = 1; i < (pin::JointIndex)p->buoyancy.njoints; ++i)
-    p->buoyancy.inertias[i] = pin::Inertia::Zero();
-  for (const LinkModel& l : p->links) {
-    const pin::Frame& f = m.frames[l.frame];
-    p->buoyancy.inertias[f.parentJoint] +=
-        pin::Inertia(w.density * l.volume, f.placement.translation(), Eigen::Matrix3d::Zero());
-  }
-  p->buoyancy.gravity = pin::Motion(-spec.gravity, Vec3::Zero());
+  p->minus_g = -spec.gravity;
   return p;
 }
 
@@ -134,32 +141,59 @@ static void current_at(const PlantWorkspace& ws, double t, Vec3& u, Vec3& du) {
   du = ws.current_amp * (ws.current_omega * std::cos(wt));
 }
 
-static void frame_jacobians(const PlantModel& p, PlantWorkspace& ws) {
-  const pin::Model& m = p.model;
-  for (std::size_t k = 0; k < p.links.size(); ++k) {
-    ws.R[k] = pin::updateFramePlacement(m, ws.data, p.links[k].frame).rotation();
-    ws.J[k].setZero();
-    pin::getFrameJacobian(m, ws.data, p.links[k].frame, pin::LOCAL, ws.J[k]);
-  }
-  for (std::size_t f = 0; f < p.fin_frames.size(); ++f) {
-    ws.R_f[f] = pin::updateFramePlacement(m, ws.data, p.fin_frames[f]).rotation();
-    ws.Jf[f].setZero();
-    pin::getFrameJacobian(m, ws.data, p.fin_frames[f], pin::LOCAL, ws.Jf[f]);
+// The LOCAL Jacobian of a frame at oMf from the WORLD joint Jacobians data.J (crba fills
+// them): v_f = R^T (v_0 - p x w_0), w_f = R^T w_0 on the supporting columns, zero elsewhere
+// (the same numbers as pin::getFrameJacobian(LOCAL), in two 3x3 products per span)
+static void local_jacobian(const pin::Data& d, const pin::SE3& oMf, const ColumnSpans& cols,
+                           Mat6X& J) {
+  const Eigen::Matrix3d Rt = oMf.rotation().transpose();
+  const Vec3& p = oMf.translation();
+  Eigen::Matrix3d P;
+  P << 0.0, -p[2], p[1], p[2], 0.0, -p[0], -p[1], p[0], 0.0;
+  const Eigen::Matrix3d RtP = Rt * P;
+  J.setZero();
+  for (const auto& [c0, n] : cols) {
+    const auto Jw = d.J.middleCols(c0, n);
+    J.block(0, c0, 3, n).noalias() = Rt * Jw.topRows<3>() - RtP * Jw.bottomRows<3>();
+    J.block(3, c0, 3, n).noalias() = Rt * Jw.bottomRows<3>();
   }
 }
 
-// returns true when the water is still at t
-static bool fluid_update(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const Vec& v,
-                         double t) {
+static void frame_jacobians(const PlantModel& p, PlantWorkspace& ws) {
   const pin::Model& m = p.model;
-  // the frame Jacobians come from kinematics() at the same q, just before
-  pin::forwardKinematics(m, ws.data, q, v, ws.a0);
+  for (std::size_t k = 0; k < p.links.size(); ++k) {
+    const pin::SE3& oMf = pin::updateFramePlacement(m, ws.data, p.links[k].frame);
+    ws.R[k] = oMf.rotation();
+    local_jacobian(ws.data, oMf, p.links[k].cols, ws.J[k]);
+  }
+  for (std::size_t f = 0; f < p.fin_frames.size(); ++f) {
+    const pin::SE3& oMf = pin::updateFramePlacement(m, ws.data, p.fin_frames[f]);
+    ws.R_f[f] = oMf.rotation();
+    local_jacobian(ws.data, oMf, p.fin_cols[f], ws.Jf[f]);
+  }
+}
+
+// The LOCAL spatial acceleration of a frame at zero generalized acceleration, from the
+// nonLinearEffects pass just before (its a_gf[i] = a_i + X_i0 (-g)): the acceleration a
+// forwardKinematics(q, v, 0) would give, with no second pass over the tree
+static Vec6 frame_acceleration(const PlantModel& p, const pin::Data& d, pin::FrameIndex fid) {
+  const pin::Frame& fr = p.model.frames[fid];
+  const pin::JointIndex i = fr.parentJoint;
+  pin::Motion a = d.a_gf[i];
+  a.linear() -= d.oMi[i].rotation().transpose() * p.minus_g;  // X_i0 (-g)
+  return fr.placement.actInv(a).toVector();
+}
+
+// returns true when the water is still at t
+// returns true when the water is still at t; the frame Jacobians and placements come from
+// kinematics() at the same q, the accelerations from the nonLinearEffects pass at (q, v)
+static bool fluid_update(const PlantModel& p, PlantWorkspace& ws, const Vec& v, double t) {
   Vec3 uw, duw;
   current_at(ws, t, uw, duw);
   const bool still = !(uw.any() || duw.any());
   for (std::size_t k = 0; k < p.links.size(); ++k) {
-    ws.acc[k] = pin::getFrameAcceleration(m, ws.data, p.links[k].frame, pin::LOCAL).toVector();
-    ws.vel[k] = ws.J[k] * v;
+    ws.acc[k] = frame_acceleration(p, ws.data, p.links[k].frame);
+    ws.vel[k].noalias() = ws.J[k] * v;
     if (still) {
       ws.vr[k] = ws.vel[k];
       ws.dnu[k].setZero();
@@ -168,8 +202,8 @@ static bool fluid_update(const PlantModel& p, PlantWorkspace& ws, const Vec& q, 
     }
   }
   for (std::size_t f = 0; f < p.fin_frames.size(); ++f) {
-    ws.vel_f[f] = ws.Jf[f] * v;
-    ws.acc_f[f] = pin::getFrameAcceleration(m, ws.data, p.fin_frames[f], pin::LOCAL).toVector();
+    ws.vel_f[f].noalias() = ws.Jf[f] * v;
+    ws.acc_f[f] = frame_acceleration(p, ws.data, p.fin_frames[f]);
     if (still) {
       ws.vr_f[f] = ws.vel_f[f];
       ws.dnu_f[f].setZero();
@@ -215,11 +249,11 @@ static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, c
   const pin::Model& m = p.model;
   ws.Q0.setZero();
   const int broken = w.broken_term;
-  if (w.restoring && broken != 4)  // restoring.py
-    ws.Q0 -= pin::computeGeneralizedGravity(p.buoyancy, ws.bdata, q);
   for (std::size_t k = 0; k < p.links.size(); ++k) {
     const LinkModel& l = p.links[k];
     Vec6 f = Vec6::Zero();
+    if (w.restoring && broken != 4)  // restoring.py: buoyancy rho V (-g) at the centre
+      f.head<3>() = (w.density * l.volume) * (ws.R[k].transpose() * p.minus_g);
     if (w.added_mass) {  // added_mass.py
       const Vec6 h = l.MA * ws.vr[k];
       const double sc = broken == 1 ? -1.0 : 1.0;
@@ -314,7 +348,7 @@ static Vec assemble(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const
   ws.kinematics_ready = false;
   Vec b = pin::nonLinearEffects(m, ws.data, q, v);
   if (p.water.present) {
-    const bool still = fluid_update(p, ws, q, v, t);
+    const bool still = fluid_update(p, ws, v, t);
     fluid_force(p, ws, q, v, t, still);
     b -= ws.Q0;
   }
