@@ -74,6 +74,10 @@ struct ControllerState {
   // joint space (tde.py: actuated): S the actuated, H the other coordinates
   std::vector<int> S, H;
   int m = 0;  // size of the law's coordinates (nv, or |S|)
+  // the q index of each coordinate of S when every one is on a vector-space joint (nq = nv:
+  // revolute, prismatic, ...), whose difference is q - q_ref; empty otherwise
+  std::vector<int> qS;
+  Mat MSS, MSH, MHH, X;  // effective()'s blocks (preallocated: a step makes no allocation)
 
   void reset() {
     const ControllerSpec& c = *spec;
@@ -82,6 +86,13 @@ struct ControllerState {
     for (int i = 0; i < nv; ++i)
       if (std::find(S.begin(), S.end(), i) == S.end()) H.push_back(i);
     m = S.empty() ? nv : static_cast<int>(S.size());
+    qS.clear();
+    const pin::Model& md = model->model;
+    for (const int i : S)
+      for (pin::JointIndex j = 1; j < static_cast<pin::JointIndex>(md.njoints); ++j)
+        if (md.idx_vs[j] <= i && i < md.idx_vs[j] + md.nvs[j] && md.nqs[j] == md.nvs[j])
+          qS.push_back(md.idx_qs[j] + (i - md.idx_vs[j]));
+    if (qS.size() != S.size()) qS.clear();
     tau_buf = Mat::Zero(c.delay_steps, m);
     macc_buf = Mat::Zero(c.delay_steps, m);
     count = 0;
@@ -259,17 +270,21 @@ struct ControllerState {
         if (c.adapt == 1) adapt_update(acc, prev_w);
       }
     }
-    errors(q, v, qr, vr);
-    Mbar = inertia(q);
     Vec kp = c.kp, kd = c.kd, aref = Eigen::Map<const Vec>(ar, nv);
-    if (!S.empty()) {
-      Mbar = effective(Mbar);
+    if (S.empty()) {
+      errors(q, v, qr, vr);
+      Mbar = inertia(q);
+    } else {  // the law on S only: its errors, gains, reference and effective inertia
       Vec es(m), des(m), kps(m), kds(m), as(m);
-      for (int i = 0; i < m; ++i) {
-        es[i] = e[S[i]], des[i] = de[S[i]], kps[i] = kp[S[i]], kds[i] = kd[S[i]];
-        as[i] = aref[S[i]];
+      if (qS.empty()) {
+        errors(q, v, qr, vr);
+        for (int i = 0; i < m; ++i) es[i] = e[S[i]], des[i] = de[S[i]];
+      } else {  // vector-space joints: q - q_ref, no difference over the whole configuration
+        for (int i = 0; i < m; ++i) es[i] = q[qS[i]] - qr[qS[i]], des[i] = v[S[i]] - vr[S[i]];
       }
+      for (int i = 0; i < m; ++i) kps[i] = kp[S[i]], kds[i] = kd[S[i]], as[i] = aref[S[i]];
       e = es, de = des, kp = kps, kd = kds, aref = as;
+      effective(inertia(q), Mbar);
     }
     if (c.adapt == 1) Mbar = scale.asDiagonal() * Mbar;
     const Vec u = auxiliary(kp, kd);
@@ -295,18 +310,25 @@ struct ControllerState {
     return full;
   }
 
-  // M seen at the actuated coordinates: M_SS - M_SH M_HH^-1 M_HS (tde.py: effective_inertia)
-  Mat effective(const Mat& M) const {
+  // M seen at the actuated coordinates: M_SS - M_SH M_HH^-1 M_HS (tde.py: effective_inertia),
+  // with M_HH's Cholesky factor (a mass matrix block is symmetric positive definite)
+  void effective(const Mat& M, Mat& out) {
     const int h = static_cast<int>(H.size());
-    Mat MSS(m, m), MSH(m, h), MHH(h, h);
+    MSS.resize(m, m), MSH.resize(m, h), MHH.resize(h, h);
     for (int i = 0; i < m; ++i) {
       for (int j = 0; j < m; ++j) MSS(i, j) = M(S[i], S[j]);
       for (int j = 0; j < h; ++j) MSH(i, j) = M(S[i], H[j]);
     }
     for (int i = 0; i < h; ++i)
       for (int j = 0; j < h; ++j) MHH(i, j) = M(H[i], H[j]);
-    const Mat X = MHH.partialPivLu().solve(Mat(MSH.transpose()));
-    return MSS - MSH * X;
+    X = MSH.transpose();
+    const Eigen::LLT<Mat> llt(MHH);
+    if (llt.info() == Eigen::Success)
+      llt.solveInPlace(X);
+    else  // not positive definite (a degenerate nominal): the pivoted LU, as NumPy's solve
+      X = MHH.partialPivLu().solve(X);
+    out = MSS;
+    out.noalias() -= MSH * X;
   }
 
   void applied(const Vec& tau) {

@@ -9,7 +9,7 @@ import biofish_pin as bf
 from biofish_pin import compiled, hydro
 from biofish_pin.actuator import Actuator
 from biofish_pin.control import ComputedTorquePD, PDController, TDEController
-from biofish_pin.exceptions import BackendError
+from biofish_pin.exceptions import BackendError, InvalidParameterError
 from biofish_pin.plant import Plant
 from biofish_pin.reference import PaperReference
 from biofish_pin.scenario import PaperScenario, build
@@ -470,3 +470,30 @@ def test_a_session_in_segments_equals_one_run():
             np.testing.assert_allclose(out.t, whole.t[a:b], rtol=0, atol=1e-12)
     for s in sessions:
         np.testing.assert_array_equal(s.state[0], whole.q[n])
+
+
+def test_advance_into_reused_logs_equals_advance_batch():
+    """The environments' fast path (preallocated logs, no tracking error, no result built)
+    writes the same segments as advance_batch, log after log into the same arrays."""
+    robot, plant, nominal = _fish("freeflyer")
+    m = robot.model
+    gait = bf.gait.TailGait(np.array([0.2, 0.4]), np.array([0.0, -1.0]), 2 * np.pi * 1.5)
+    ref = PaperReference(m, gait, amplitudes=np.zeros(6), rates=np.ones(6))
+    kp, kd = np.r_[np.zeros(6), 900.0, 900.0], np.r_[np.zeros(6), 60.0, 60.0]
+    ctrl = TDEController(m, kp=kp, kd=kd, dt=1e-3, inertia=nominal, actuated=[6, 7])
+    act = Actuator(8, limits=np.r_[np.full(6, np.inf), 40.0, 40.0], passive=range(6))
+    sim = Simulator(plant, ctrl, ref, dt_control=1e-3, dt_plant=5e-4, actuator=act)
+    q0 = bf.head_configuration(m, np.zeros(6))
+    a, b = compiled.Session(sim, q0, np.zeros(8)), compiled.Session(sim, q0, np.zeros(8))
+    log = compiled.SegmentLog(b, 100, error=False)
+    assert log.error is None
+    for k in range(3):
+        qr, vr, ar = ref.sample_many(1e-3 * np.arange(100 * k, 100 * (k + 1)))
+        want = compiled.advance_batch([a], [qr], [vr], [ar], [0.1 * k])
+        ((rows, status),) = compiled.advance_into([b], [qr], [vr], [ar], [0.1 * k], [log])
+        assert rows == 100 and not status.diverged
+        for field in ("q", "v", "a", "tau", "tau_cmd"):
+            np.testing.assert_array_equal(getattr(log, field), getattr(want, field)[0])
+        np.testing.assert_array_equal(a.state[0], b.state[0])
+    with pytest.raises(InvalidParameterError, match="control steps per segment"):
+        compiled.SegmentLog(b, 0)

@@ -94,6 +94,29 @@ def test_vector_env_on_the_compiled_core_equals_the_single_env():
     vec.close()
 
 
+def test_compiled_env_step_equals_its_python_loop():
+    """The fast path of Swim-v0 (the step's control steps on the compiled core, logged into
+    reused arrays) against the environment's own Python loop of the same steps."""
+    from biofish_pin import compiled
+
+    if not compiled.available():
+        pytest.skip("compiled core not built")
+    fast = gym.make("biofish/Swim-v0", episode_seconds=1.0).unwrapped
+    slow = gym.make("biofish/Swim-v0", episode_seconds=1.0).unwrapped
+    slow._open_session = lambda: None  # the readable reference: Python control steps
+    fast.reset(seed=4)
+    slow.reset(seed=4)
+    assert fast.session is not None and slow.session is None
+    rng = np.random.default_rng(0)
+    for _ in range(4):
+        a = rng.uniform(-0.6, 0.6, 3).astype(np.float32)
+        of, rf, *_, inf = fast.step(a)
+        os_, rs, *_, ins = slow.step(a)
+        np.testing.assert_allclose(of, os_, rtol=1e-6, atol=1e-7)
+        assert rf == pytest.approx(rs, rel=1e-6, abs=1e-9)
+        assert inf["tail_work_j"] == pytest.approx(ins["tail_work_j"], rel=1e-6, abs=1e-12)
+
+
 # ---------------------------------------------------------------- the vector API
 
 

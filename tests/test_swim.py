@@ -287,6 +287,33 @@ def test_cpg_segment_equals_step_by_step(cpg):
     np.testing.assert_allclose(cpg.x, other.x, atol=1e-12)
 
 
+def test_cpg_segments_of_many_equal_each_alone(cpg):
+    """The vector environment's one product over many CPGs gives each CPG's own segment and
+    leaves each in its own state; a CPG of another oscillator is computed on its own."""
+    import copy
+
+    from biofish_pin.swim.cpg import segments
+
+    other = TailCPG(TailGait(np.array([0.1, 0.3]), np.array([0.0, -1.0]), 9.0), 0.05, [0.6, 0.9])
+    states = [copy.deepcopy(cpg) for _ in range(3)]
+    commands = (GaitCommand(2.0, 0.07, 0.2), GaitCommand(1.0, 0.03, -0.3), GaitCommand(3.0, 0.0))
+    for c, command in zip(states, commands, strict=True):
+        c.command(command)
+        c.step(0.37)  # different filter states and phases
+    for last in (states[2], other):
+        group = copy.deepcopy([*states[:2], last])
+        solo = copy.deepcopy(group)
+        th, dth, ddth = segments(group, 80, 1e-3)
+        assert th.shape == (3, 80, 2)
+        for i, c in enumerate(solo):
+            a, b, d = c.segment(80, 1e-3)
+            np.testing.assert_allclose(th[i], a, rtol=0, atol=1e-14)
+            np.testing.assert_allclose(dth[i], b, rtol=0, atol=1e-13)
+            np.testing.assert_allclose(ddth[i], d, rtol=0, atol=1e-11)
+            np.testing.assert_allclose(group[i].x, c.x, rtol=0, atol=1e-14)
+            assert group[i].phase == pytest.approx(c.phase, abs=1e-14)
+
+
 @pytest.mark.parametrize("offset", [0.0, 0.1, 0.2, 0.3, 0.4])
 def test_wake_width_is_the_true_peak_to_peak_at_any_beat_grid(offset):
     """A synthetic straight swim (heading 0.3 rad, with a lateral drift) of known

@@ -13,7 +13,8 @@ into numbers for the extension module ``biofish_pin._core`` and its results back
 * :mod:`~biofish_pin.compiled.batch`: :func:`simulate_batch`, B loops of one true plant that
   differ in initial state, controller, disturbance scale and current, over a thread pool;
 * :mod:`~biofish_pin.compiled.session`: :class:`Session`, :func:`advance_batch`, loops
-  advanced segment by segment (the Gymnasium vector environment).
+  advanced segment by segment; :func:`advance_into` and :class:`SegmentLog`, the same into
+  reused arrays with no result built (the Gymnasium environments' step).
 
 What has a compiled form: every force model and controller whose registry entry has a
 translator (:mod:`biofish_pin.force_models`, :mod:`biofish_pin.controllers`: the built-ins),
@@ -32,7 +33,7 @@ from __future__ import annotations
 from ._ext import BACKENDS, available, check_backend
 from .batch import BatchMember, ReducedBatch, simulate_batch
 from .runs import check_supported, run, unsupported
-from .session import Session, advance_batch
+from .session import SegmentLog, Session, advance_batch, advance_into
 from .translate import (
     BROKEN_CONTROL_TERMS,
     BROKEN_TERMS,
@@ -49,9 +50,11 @@ __all__ = [
     "BROKEN_TERMS",
     "BatchMember",
     "ReducedBatch",
+    "SegmentLog",
     "Session",
     "actuator_spec",
     "advance_batch",
+    "advance_into",
     "available",
     "check_backend",
     "check_supported",

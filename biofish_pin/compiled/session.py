@@ -95,7 +95,7 @@ def advance_batch(
         the plant sub-steps, ``tau_cmd``, the given reference and the error), and
         ``status[i]`` says whether it diverged (the session should then be reset).
     """
-    core = require()
+    require()
     if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
         raise InvalidParameterError("threads", threads, "an integer >= 1")
     lists: dict[str, Any] = {
@@ -119,7 +119,7 @@ def advance_batch(
             raise InvalidParameterError(f"sessions[{i}]", "a session twice", "distinct sessions")
     checked = []
     for i, (s, qr, vr, ar, t) in enumerate(zip(sessions, q_ref, v_ref, a_ref, t0, strict=True)):
-        qr, vr, ar = (np.asarray(x, dtype=float) for x in (qr, vr, ar))
+        qr, vr, ar = (np.ascontiguousarray(x, dtype=float) for x in (qr, vr, ar))
         n = qr.shape[0] if qr.ndim == 2 else 0
         for name, x, width in (("q_ref", qr, s.nq), ("v_ref", vr, s.nv), ("a_ref", ar, s.nv)):
             if x.ndim != 2 or x.shape != (n, width) or n < 1:
@@ -127,59 +127,102 @@ def advance_batch(
             if not np.isfinite(x).all():
                 raise InvalidParameterError(f"{name}[{i}]", "non-finite", "finite references")
         checked.append((qr, vr, ar, check_finite(f"t0[{i}]", t)))
-    segments: list[dict[str, Any]] = []
-    outs: list[dict[str, np.ndarray]] = []
-    for s, (qr, vr, ar, t) in zip(sessions, checked, strict=True):
-        n = len(qr)
-        out = {
-            "q": np.zeros((n, s.nq)),
-            "v": np.zeros((n, s.nv)),
-            "a": np.zeros((n, s.nv)),
-            "tau": np.zeros((n, s.nv)),
-            "tau_cmd": np.zeros((n, s.nv)),
-            "lemma1": np.full(n, np.nan),
-            "error": np.zeros((n, s.nv)),
-        }
-        segments.append(
-            {
-                "q_ref": np.ascontiguousarray(qr, dtype=float),
-                "v_ref": np.ascontiguousarray(vr, dtype=float),
-                "a_ref": np.ascontiguousarray(ar, dtype=float),
-                "t0": float(t),
-            }
-        )
-        outs.append(out)
-    if any(s.plant.external for s in sessions):  # force models in Python: one thread
-        threads = 1
-    bound = [
-        core.Segment(g["q_ref"], g["v_ref"], g["a_ref"], g["t0"], core_log(out))
-        for g, out in zip(segments, outs, strict=True)
-    ]
-    statuses = core.advance_batch([s._live() for s in sessions], bound, threads)
+    logs = [SegmentLog(s, len(qr)) for s, (qr, _, _, _) in zip(sessions, checked, strict=True)]
+    statuses = advance_into(
+        sessions,
+        [c[0] for c in checked],
+        [c[1] for c in checked],
+        [c[2] for c in checked],
+        [c[3] for c in checked],
+        logs,
+        threads=threads,
+    )
     res = []
-    for s, seg, out, (rows, code, step, time, reason) in zip(
-        sessions, segments, outs, statuses, strict=True
-    ):
-        k = int(rows)
-        dt = s.config.dt_control
-        status = FINISHED if code == 0 else RunStatus("diverged", time, step, reason or "diverged")
+    for s, (qr, vr, ar, t), log, (k, status) in zip(sessions, checked, logs, statuses, strict=True):
         res.append(
             SimulationResult(
-                t=seg["t0"] + dt * np.arange(k),
-                q=out["q"][:k],
-                v=out["v"][:k],
-                a=out["a"][:k],
-                tau=out["tau"][:k],
-                tau_cmd=out["tau_cmd"][:k],
-                q_ref=seg["q_ref"][:k],
-                v_ref=seg["v_ref"][:k],
-                a_ref=seg["a_ref"][:k],
-                error=out["error"][:k],
-                error_rate=out["v"][:k] - seg["v_ref"][:k],
-                lemma1=out["lemma1"][:k],
+                t=t + s.config.dt_control * np.arange(k),
+                q=log.q[:k],
+                v=log.v[:k],
+                a=log.a[:k],
+                tau=log.tau[:k],
+                tau_cmd=log.tau_cmd[:k],
+                q_ref=qr[:k],
+                v_ref=vr[:k],
+                a_ref=ar[:k],
+                error=log.error[:k],  # type: ignore[index]
+                error_rate=log.v[:k] - vr[:k],
+                lemma1=log.lemma1[:k],
                 info=dict(s._info),
                 model=s.config.plant.model,
                 status=status,
             )
         )
     return SimulationResult.stack(res)
+
+
+class SegmentLog:
+    r"""The arrays one session's segments of ``n`` control steps are logged into, bound to
+    the core once and reused: each segment overwrites the last (copy what must outlive it).
+
+    Attributes:
+        q: ``(n, nq)`` configuration at the start of each step [m, rad].
+        v: ``(n, nv)`` velocity at the start of each step [m/s, rad/s].
+        a: ``(n, nv)`` mean acceleration over each step [m/s², rad/s²].
+        tau: ``(n, nv)`` applied generalized force, mean over the plant sub-steps [N, N·m].
+        tau_cmd: ``(n, nv)`` commanded generalized force [N, N·m].
+        lemma1: ``(n,)`` Lemma-1 margin (NaN: not logged in a segment).
+        error: ``(n, nv)`` tracking error :math:`q \ominus q_r` [m, rad], or None when built
+            with ``error=False`` (the core then skips it: one configuration difference less
+            per step).
+    """
+
+    def __init__(self, session: Session, n: int, *, error: bool = True) -> None:
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise InvalidParameterError("n", n, "an integer >= 1 (control steps per segment)")
+        nq, nv = session.nq, session.nv
+        self.n = int(n)
+        self.q = np.zeros((n, nq))
+        self.v = np.zeros((n, nv))
+        self.a = np.zeros((n, nv))
+        self.tau = np.zeros((n, nv))
+        self.tau_cmd = np.zeros((n, nv))
+        self.lemma1 = np.full(n, np.nan)
+        self.error = np.zeros((n, nv)) if error else None
+        arrays = {k: getattr(self, k) for k in ("q", "v", "a", "tau", "tau_cmd", "lemma1")}
+        self.core = core_log({**arrays, "error": self.error})  # type: ignore[dict-item]
+
+
+def advance_into(
+    sessions: list[Session],
+    q_ref: list[np.ndarray],
+    v_ref: list[np.ndarray],
+    a_ref: list[np.ndarray],
+    t0: list[float],
+    logs: list[SegmentLog],
+    *,
+    threads: int = 2,
+) -> list[tuple[int, RunStatus]]:
+    """:func:`advance_batch` into preallocated logs, with no result built: the loop of a
+    vector environment's step.  The references must be C-contiguous float arrays of
+    ``(n, nq)``, ``(n, nv)``, ``(n, nv)`` with ``n`` the log's length (the core checks the
+    shapes); :func:`advance_batch` checks everything and is the API for other callers.
+
+    Returns:
+        per session, the rows written and its :class:`~biofish_pin.result.RunStatus`.
+    """
+    core = require()
+    if any(s.plant.external for s in sessions):  # force models in Python: one thread
+        threads = 1
+    bound = [
+        core.Segment(qr, vr, ar, float(t), log.core)
+        for qr, vr, ar, t, log in zip(q_ref, v_ref, a_ref, t0, logs, strict=True)
+    ]
+    statuses = core.advance_batch([s._live() for s in sessions], bound, threads)
+    return [
+        (
+            int(rows),
+            FINISHED if code == 0 else RunStatus("diverged", time, step, reason or "diverged"),
+        )
+        for rows, code, step, time, reason in statuses
+    ]

@@ -55,7 +55,7 @@ from ..exceptions import InvalidParameterError, ResetNeeded
 from ..guidance import wrap
 from ..integrators import get_integrator
 from ..reference import ReferenceSample
-from ..result import SimulationResult
+from ..result import RunStatus
 from ..swim.cpg import GaitCommand
 from ..swim.scenario import (
     TAIL,
@@ -216,6 +216,7 @@ class SwimEnv(gym.Env):
         self._model = self.setup.robot.model
         self.controller = self.setup.controller()  # the scenario's joint law (registry name)
         self.session: compiled.Session | None = None  # the compiled loop of an episode
+        self.log: compiled.SegmentLog | None = None  # its step's log, reused from step to step
         self.s_path: float = 0.0  # path parameter of the closest point
         self.e = 0.0  # cross-track error [m]
         self.needs_reset = True  # before the first reset, after an episode's end, closed
@@ -313,25 +314,31 @@ class SwimEnv(gym.Env):
         if not compiled.has_compiled_controller(self.controller):
             return None
         sim = self.setup.simulator(self.controller)
-        return compiled.Session(sim, self.q, self.v) if sim.uses_compiled() else None
+        if not sim.uses_compiled():
+            return None
+        session = compiled.Session(sim, self.q, self.v)
+        # the step's log, reused by every step (no tracking error: the env does not read it)
+        self.log = compiled.SegmentLog(session, self.n_inner, error=False)
+        return session
 
     def segment(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The joint references of the step's control steps (the CPG advances by them)."""
         s = self.scenario
         return tail_segment(self.setup.cpg, self.q, self.v, self.n_inner, s.dt_control)
 
-    def advanced(
-        self, out: SimulationResult, s0: float
-    ) -> tuple[np.ndarray, float, bool, bool, dict]:
-        """Observation, reward, flags and info once the session has run a step's segment
-        (``out``: that segment, one member of :func:`biofish_pin.compiled.advance_batch`)."""
+    def advanced(self, status: RunStatus, s0: float) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """Observation, reward, flags and info once the session has run a step's segment into
+        :attr:`log` (``status``: the segment's, from :func:`biofish_pin.compiled.advance_into`;
+        ``s0``: the path parameter before the step)."""
         assert self.session is not None
         self.q, self.v = self.session.state
         dt = self.scenario.dt_control
         self.t += self.n_inner * dt
-        v_after = np.vstack([out.v[1:], self.v[None, :]])
-        work = float(np.abs(out.tau[:, TAIL] * v_after[:, TAIL]).sum()) * dt
-        return self.outcome(s0, work, bool(out.status.diverged))
+        log = self.log  # rows: the state at the start of each step, the torque applied over it
+        assert log is not None
+        tail_v = np.vstack([log.v[1:, TAIL], self.v[None, TAIL]])
+        work = float(np.abs(log.tau[:, TAIL] * tail_v).sum()) * dt
+        return self.outcome(s0, work, status.diverged)
 
     def command(self, action: Any) -> np.ndarray:
         """Check and clip an action; in gait mode, command the CPG with it."""
@@ -379,11 +386,13 @@ class SwimEnv(gym.Env):
         """
         self.check_ready()
         a = self.command(action)
-        if self.session is not None:  # the step's control steps on the compiled core
+        if self.session is not None and self.log is not None:  # on the compiled core
             s0 = self.s_path
             qr, vr, ar = self.segment()
-            out = compiled.advance_batch([self.session], [qr], [vr], [ar], [self.t], threads=1)
-            return self.advanced(out[0], s0)
+            ((_, status),) = compiled.advance_into(
+                [self.session], [qr], [vr], [ar], [self.t], [self.log], threads=1
+            )
+            return self.advanced(status, s0)
         s, setup = self.scenario, self.setup
         plant, act, model = setup.plant, setup.actuator, self._model
         s0, work = self.s_path, 0.0

@@ -34,6 +34,7 @@ from gymnasium.vector.utils import batch_space
 from .. import compiled
 from ..exceptions import BackendError, InvalidParameterError, ResetNeeded
 from ..resources import human_bytes
+from ..swim.scenario import tail_segments
 from .swim_env import SwimEnv, check_seed, real_array
 
 #: Memory of one environment (its models, setup and compiled loop), measured [bytes].
@@ -181,18 +182,26 @@ class SwimVectorEnv(VectorEnv):
             env.command(actions[i])
             live.append(i)
         if live:
-            segs = [self.envs[i].segment() for i in live]
-            s0 = [self.envs[i].s_path for i in live]
-            outs = compiled.advance_batch(
-                [self.envs[i].session for i in live],  # type: ignore[misc]
-                [x[0] for x in segs],
-                [x[1] for x in segs],
-                [x[2] for x in segs],
-                [self.envs[i].t for i in live],
+            envs = [self.envs[i] for i in live]
+            qr, vr, ar = tail_segments(
+                [e.setup.cpg for e in envs],
+                np.array([e.q for e in envs]),
+                np.array([e.v for e in envs]),
+                envs[0].n_inner,
+                envs[0].scenario.dt_control,
+            )
+            s0 = [e.s_path for e in envs]
+            statuses = compiled.advance_into(
+                [e.session for e in envs],  # type: ignore[misc]
+                list(qr),
+                list(vr),
+                list(ar),
+                [e.t for e in envs],
+                [e.log for e in envs],  # type: ignore[misc]
                 threads=self.threads,
             )
-            for i, out, start in zip(live, outs.members(), s0, strict=True):
-                obs, rew[i], term[i], trunc[i], info = self.envs[i].advanced(out, start)
+            for i, (_, status), start in zip(live, statuses, s0, strict=True):
+                obs, rew[i], term[i], trunc[i], info = self.envs[i].advanced(status, start)
                 info = dict(info, diverged=bool(info.get("diverged", False)))
                 self._return[i] += rew[i]
                 self._length[i] += 1

@@ -25,6 +25,7 @@ the commands) with the matrix exponential of the augmented system (:func:`scipy.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -178,8 +179,15 @@ class TailCPG:
 
     def segment(self, n: int, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The next ``n`` samples, one every ``h`` [s] (commands held), as ``(n, 2)`` arrays of
-        angles, rates and accelerations; the CPG ends ``n`` steps later.  The same numbers as
-        ``n`` calls of :meth:`sample` then :meth:`step`, vectorised (powers of the exact step)."""
+        angles [rad], rates [rad/s] and accelerations [rad/s²]; the CPG ends ``n`` steps
+        later.  The same numbers as ``n`` calls of :meth:`sample` then :meth:`step`,
+        vectorised (powers of the exact step); :func:`segments` for many CPGs at once."""
+        th, dth, ddth = segments([self], n, h)
+        return th[0], dth[0], ddth[0]
+
+    def powers(self, n: int, h: float) -> np.ndarray:
+        """The ``(n + 1, 5, 5)`` powers :math:`E^k` of the exact step of ``h`` [s] of the
+        augmented state (x, x', x'', phase, held command), cached per ``(n, h)``."""
         key = (int(n), float(h))
         if key not in self._powers:
             Ez, Ep = self._discrete(float(h))
@@ -190,34 +198,18 @@ class TailCPG:
             for k in range(n):
                 P[k + 1] = E @ P[k]
             self._powers[key] = P
-        P = self._powers[key]
-        Z = np.empty((3, 5))
-        Z[:, :3] = self.x
-        Z[:, 3] = 0.0
-        Z[0, 3] = self.phase
-        Z[:, 4] = self.target
-        traj = np.einsum("kij,cj->kci", P, Z)  # (n+1, channel, state)
-        f, df = traj[:-1, 0, 0], traj[:-1, 0, 1]
-        A, dA, ddA = traj[:-1, 1, 0], traj[:-1, 1, 1], traj[:-1, 1, 2]
-        b, db, ddb = traj[:-1, 2, 0], traj[:-1, 2, 1], traj[:-1, 2, 2]
-        phase = traj[:-1, 0, 3]
-        w, dw = 2.0 * np.pi * f, 2.0 * np.pi * df
-        arg = phase[:, None] + self.psi[None, :]
-        sn, cs = np.sin(arg), np.cos(arg)
-        gain = (self.a / self.A0)[None, :]
-        beta = self.beta[None, :]
-        th = beta * b[:, None] + A[:, None] * gain * sn
-        dth = beta * db[:, None] + dA[:, None] * gain * sn + A[:, None] * gain * w[:, None] * cs
-        ddth = (
-            beta * ddb[:, None]
-            + ddA[:, None] * gain * sn
-            + 2.0 * dA[:, None] * gain * w[:, None] * cs
-            + A[:, None] * gain * dw[:, None] * cs
-            - A[:, None] * gain * (w * w)[:, None] * sn
+        return self._powers[key]
+
+    def same_oscillator(self, other: TailCPG) -> bool:
+        """True when ``other`` has this CPG's gait, amplitude scale, bias split and filter
+        (only the state and commands may differ): their segments can be computed together."""
+        return (
+            self.A0 == other.A0
+            and self.rate == other.rate
+            and np.array_equal(self.a, other.a)
+            and np.array_equal(self.psi, other.psi)
+            and np.array_equal(self.beta, other.beta)
         )
-        self.x = traj[-1, :, :3].copy()
-        self.phase = float(traj[-1, 0, 3]) % (2.0 * np.pi)
-        return th, dth, ddth
 
     @property
     def current(self) -> GaitCommand:
@@ -241,3 +233,50 @@ class TailCPG:
             - A * k * w * w * s
         )
         return th, dth, ddth
+
+
+def segments(
+    cpgs: Sequence[TailCPG], n: int, h: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The next ``n`` samples of each CPG, one every ``h`` [s] (commands held), as
+    ``(len(cpgs), n, 2)`` arrays of angles [rad], rates [rad/s] and accelerations [rad/s²];
+    each CPG ends ``n`` steps later.  CPGs of one oscillator (:meth:`TailCPG.same_oscillator`:
+    the environments of a vector environment) share one product with the powers of the
+    exact step; others are computed one by one."""
+    first = cpgs[0]
+    if not all(first.same_oscillator(c) for c in cpgs[1:]):
+        parts = [segments([c], n, h) for c in cpgs]
+        th, dth, ddth = (np.concatenate([p[k] for p in parts]) for k in range(3))
+        return th, dth, ddth
+    B = len(cpgs)
+    P = first.powers(n, h)
+    Z = np.zeros((B, 3, 5))  # per CPG and channel: (x, x', x'', phase, held command)
+    for i, c in enumerate(cpgs):
+        Z[i, :, :3] = c.x
+        Z[i, 0, 3] = c.phase
+        Z[i, :, 4] = c.target
+    # traj[k, b*3 + channel, state] = P[k] @ Z[b, channel]
+    traj = (Z.reshape(B * 3, 5) @ P.transpose(0, 2, 1)).reshape(n + 1, B, 3, 5)
+    f, df = traj[:-1, :, 0, 0].T, traj[:-1, :, 0, 1].T  # (B, n)
+    A, dA, ddA = (traj[:-1, :, 1, j].T for j in range(3))
+    b, db, ddb = (traj[:-1, :, 2, j].T for j in range(3))
+    phase = traj[:-1, :, 0, 3].T
+    w, dw = 2.0 * np.pi * f, 2.0 * np.pi * df
+    sn = np.sin(phase[..., None] + first.psi)  # (B, n, 2)
+    cs = np.cos(phase[..., None] + first.psi)
+    gain, beta = first.a / first.A0, first.beta
+    Ag, dAg, ddAg = A[..., None] * gain, dA[..., None] * gain, ddA[..., None] * gain
+    wc = w[..., None] * cs
+    th = beta * b[..., None] + Ag * sn
+    dth = beta * db[..., None] + dAg * sn + Ag * wc
+    ddth = (
+        beta * ddb[..., None]
+        + ddAg * sn
+        + 2.0 * dAg * wc
+        + Ag * dw[..., None] * cs
+        - Ag * (w * w)[..., None] * sn
+    )
+    for i, c in enumerate(cpgs):
+        c.x = traj[-1, i, :, :3].copy()
+        c.phase = float(traj[-1, i, 0, 3]) % (2.0 * np.pi)
+    return th, dth, ddth

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, cast
 
@@ -47,7 +48,7 @@ from ..plant import Plant
 from ..reference import StatefulReference
 from ..scenario import check_sensing, tail_stations
 from ..simulation import SimulationResult, Simulator
-from .cpg import GaitCommand, TailCPG
+from .cpg import GaitCommand, TailCPG, segments
 
 # 1.1: guidance state sampled at the guidance rate; 1.2: integral LOS, per-path guidance
 # defaults, the default lemniscate scaled from the fish's turn
@@ -238,13 +239,25 @@ def tail_segment(
     cpg: TailCPG, q: np.ndarray, v: np.ndarray, n: int, dt: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The CPG's next ``n`` tail samples, one every ``dt`` [s] (the CPG then ends ``n`` steps
-    later), as joint references; the head part is the measured head state ``(q, v)`` at the
-    segment's start (the head is unactuated: no law tracks it)."""
-    th, dth, ddth = cpg.segment(n, dt)
-    qr = np.repeat(q[None, :], n, axis=0)
-    vr = np.repeat(v[None, :], n, axis=0)
-    ar = np.zeros((n, v.size))
-    qr[:, 7:9], vr[:, 6:8], ar[:, 6:8] = th, dth, ddth
+    later), as joint references ``(n, nq)``, ``(n, nv)``, ``(n, nv)``; the head part is the
+    measured head state ``(q, v)`` at the segment's start (the head is unactuated: no law
+    tracks it)."""
+    qr, vr, ar = tail_segments([cpg], q[None, :], v[None, :], n, dt)
+    return qr[0], vr[0], ar[0]
+
+
+def tail_segments(
+    cpgs: Sequence[TailCPG], q: np.ndarray, v: np.ndarray, n: int, dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`tail_segment` of many fish at once: ``q`` ``(B, nq)`` and ``v`` ``(B, nv)``
+    their states, references ``(B, n, nq)``, ``(B, n, nv)``, ``(B, n, nv)`` (one product for
+    CPGs of one oscillator, :func:`biofish_pin.swim.cpg.segments`)."""
+    th, dth, ddth = segments(cpgs, n, dt)
+    B = len(cpgs)
+    qr = np.repeat(q[:, None, :], n, axis=1)
+    vr = np.repeat(v[:, None, :], n, axis=1)
+    ar = np.zeros((B, n, v.shape[1]))
+    qr[:, :, 7:9], vr[:, :, 6:8], ar[:, :, 6:8] = th, dth, ddth
     return qr, vr, ar
 
 
