@@ -20,6 +20,7 @@ in the same process, which does not depend on the machine:
 
 from __future__ import annotations
 
+import math
 import time
 import timeit
 from typing import Any
@@ -152,23 +153,30 @@ def run_benchmark(
     return out
 
 
-def _env_rate(env: Any, n_envs: int, steps: int) -> float:
-    """Environment steps per second over ``steps`` seeded random actions (closes ``env``)."""
+def _env_rate(env: Any, n_envs: int, steps: int, repeats: int = 3, warmup: int = 10) -> float:
+    """Environment steps per second: the best of ``repeats`` windows of ``steps`` seeded
+    random actions after ``warmup`` steps (the best window is the machine at its quietest:
+    a shared 2-vCPU machine varies by up to 1.7x from run to run); closes ``env``."""
     env.reset(seed=0)
     env.action_space.seed(0)
-    actions = [env.action_space.sample() for _ in range(steps)]
-    t0 = time.perf_counter()
-    for a in actions:
-        env.step(a)
-    rate = n_envs * steps / (time.perf_counter() - t0)
-    if n_envs > 1:
-        env.close()
-    return rate
+    for _ in range(warmup):
+        env.step(env.action_space.sample())
+    best = math.inf
+    for _ in range(repeats):
+        actions = [env.action_space.sample() for _ in range(steps)]
+        t0 = time.perf_counter()
+        for a in actions:
+            env.step(a)
+        best = min(best, time.perf_counter() - t0)
+    env.close()
+    return n_envs * steps / best
 
 
-def swim_benchmark(aba: float, duration: float = 5.0, env_steps: int = 20) -> dict:
+def swim_benchmark(aba: float, duration: float = 5.0, env_steps: int = 50) -> dict:
     """The free-swimming loop (guidance every 20 ms over compiled segments, joint-space TDE),
-    the default lemniscate swim (one lap, 1,850 s simulated), and the Gymnasium environment, single and vectorised (2 environments in worker processes)."""
+    the default lemniscate swim (one lap, 1,850 s simulated), and the Gymnasium
+    environments: ``Swim-v0`` alone, two in worker processes, and ``SwimVector-v0`` x8 on
+    the compiled batch (each the best of three windows of ``env_steps`` steps)."""
     import gymnasium as gym
 
     from . import envs  # noqa: F401  (registers the environments)
@@ -186,6 +194,7 @@ def swim_benchmark(aba: float, duration: float = 5.0, env_steps: int = 20) -> di
     lem.simulator(log_every=10).run(lem.q0, lem.v0, lem.scenario.duration, progress=False)
     lemniscate_wall = time.perf_counter() - t0
     env = gym.make("biofish/Swim-v0")
+    inner = getattr(env.unwrapped, "n_inner", 1)
     env_rate = _env_rate(env, 1, env_steps)
     vec = gym.make_vec("biofish/Swim-v0", num_envs=2, vectorization_mode="async")
     vec_rate = _env_rate(vec, 2, env_steps)
@@ -195,8 +204,6 @@ def swim_benchmark(aba: float, duration: float = 5.0, env_steps: int = 20) -> di
             "biofish/SwimVector-v0", num_envs=8, vectorization_mode="vector_entry_point"
         )
         fast = _env_rate(cv, 8, env_steps)
-    inner = getattr(env.unwrapped, "n_inner", 1)
-    env.close()
     return {
         "backend": "compiled" if sim.uses_compiled() else "python",
         "guidance_period_s": setup.scenario.guidance_period,

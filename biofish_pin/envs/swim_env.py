@@ -344,18 +344,28 @@ class SwimEnv(gym.Env):
         """Check and clip an action; in gait mode, command the CPG with it."""
         shape = self.action_space.shape
         assert shape is not None  # a Box
-        a = real_array("action", action, shape)
+        a = self.physical(real_array("action", action, shape))
+        if self.action_mode == "gait":
+            self.gait(a)
+        return a
+
+    def physical(self, a: np.ndarray) -> np.ndarray:
+        """Real actions (any leading shape: one per environment of a vector environment) in
+        the physical box: the affine map from :math:`[-1, 1]` when normalized, then
+        clipped; an :class:`InvalidParameterError` for a non-finite one."""
         if not np.isfinite(a).all():
-            raise InvalidParameterError("action", repr(action)[:60], "finite values")
+            raise InvalidParameterError("action", repr(a)[:60], "finite values")
         box = self.physical_action_space
         if self.normalize_actions:
             a = box.low + (np.clip(a, -1.0, 1.0) + 1.0) * 0.5 * (box.high - box.low)
-        a = np.clip(a, box.low, box.high)
-        if self.action_mode == "gait":  # the amplitude is clipped into the joint limits
-            cpg = self.setup.cpg
-            amp = min(float(a[1]), 0.999 * cpg.max_amplitude(float(a[2])))
-            cpg.command(GaitCommand(float(a[0]), amp, float(a[2])))
-        return a
+        return np.clip(a, box.low, box.high)
+
+    def gait(self, a: np.ndarray) -> None:
+        """Command the CPG with a physical gait action (frequency [Hz], amplitude [m], bias
+        [rad]); the amplitude is clipped into the joint limits at that bias."""
+        cpg = self.setup.cpg
+        amp = min(float(a[1]), 0.999 * cpg.max_amplitude(float(a[2])))
+        cpg.command(GaitCommand(float(a[0]), amp, float(a[2])))
 
     def outcome(
         self, s0: float, work: float, diverged: bool

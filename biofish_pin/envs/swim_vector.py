@@ -164,7 +164,7 @@ class SwimVectorEnv(VectorEnv):
                 "step() on a vector environment that needs reset() "
                 f"({'it is closed' if self._closed else 'it was never reset'})"
             )
-        actions = self._check_actions(actions)
+        actions = self.envs[0].physical(self._check_actions(actions))
         n = self.num_envs
         rew, term, trunc = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
         infos: dict = {}
@@ -179,7 +179,7 @@ class SwimVectorEnv(VectorEnv):
                     f"member {i}'s episode ended: reset it with "
                     "reset(options={'reset_mask': mask}) (autoreset disabled)"
                 )
-            env.command(actions[i])
+            env.gait(actions[i])
             live.append(i)
         if live:
             envs = [self.envs[i] for i in live]

@@ -255,28 +255,27 @@ def segments(
         Z[i, :, :3] = c.x
         Z[i, 0, 3] = c.phase
         Z[i, :, 4] = c.target
-    # traj[k, b*3 + channel, state] = P[k] @ Z[b, channel]
-    traj = (Z.reshape(B * 3, 5) @ P.transpose(0, 2, 1)).reshape(n + 1, B, 3, 5)
-    f, df = traj[:-1, :, 0, 0].T, traj[:-1, :, 0, 1].T  # (B, n)
-    A, dA, ddA = (traj[:-1, :, 1, j].T for j in range(3))
-    b, db, ddb = (traj[:-1, :, 2, j].T for j in range(3))
-    phase = traj[:-1, :, 0, 3].T
-    w, dw = 2.0 * np.pi * f, 2.0 * np.pi * df
-    sn = np.sin(phase[..., None] + first.psi)  # (B, n, 2)
-    cs = np.cos(phase[..., None] + first.psi)
+    # one product: X[k, i, b, c] = (P[k] @ Z[b, c])[i], state i of channel c of CPG b at k
+    X = (P.reshape(-1, 5) @ Z.reshape(-1, 5).T).reshape(n + 1, 5, B, 3)
+    traj = X[:-1].transpose(2, 0, 3, 1)  # (B, n, channel, state)
+    f, df = traj[..., 0, 0], traj[..., 0, 1]
+    A, dA, ddA = traj[..., 1, 0], traj[..., 1, 1], traj[..., 1, 2]
+    b, db, ddb = traj[..., 2, 0], traj[..., 2, 1], traj[..., 2, 2]
+    arg = traj[..., 0, 3, None] + first.psi  # (B, n, 2)
+    sn, cs = np.sin(arg), np.cos(arg)
+    w = 2.0 * np.pi * f
     gain, beta = first.a / first.A0, first.beta
-    Ag, dAg, ddAg = A[..., None] * gain, dA[..., None] * gain, ddA[..., None] * gain
+    Ag, dAg = A[..., None] * gain, dA[..., None] * gain
     wc = w[..., None] * cs
     th = beta * b[..., None] + Ag * sn
     dth = beta * db[..., None] + dAg * sn + Ag * wc
     ddth = (
         beta * ddb[..., None]
-        + ddAg * sn
-        + 2.0 * dAg * wc
-        + Ag * dw[..., None] * cs
-        - Ag * (w * w)[..., None] * sn
+        + (ddA[..., None] * gain - Ag * (w * w)[..., None]) * sn
+        + (2.0 * dAg * w[..., None] + Ag * (2.0 * np.pi * df)[..., None]) * cs
     )
+    end = X[-1].transpose(1, 2, 0)  # (B, channel, state) after the n steps
     for i, c in enumerate(cpgs):
-        c.x = traj[-1, i, :, :3].copy()
-        c.phase = float(traj[-1, i, 0, 3]) % (2.0 * np.pi)
+        c.x = end[i, :, :3].copy()
+        c.phase = float(end[i, 0, 3]) % (2.0 * np.pi)
     return th, dth, ddth
