@@ -220,7 +220,7 @@ struct ControllerState {
       const Eigen::Map<const Vec> aref(ar, nv);
       const Vec cmd = aref - (c.kd.array() * de.array()).matrix() - (c.kp.array() * e.array()).matrix();
       Mbar = c.inertia_mode == 1 ? c.inertia : Mat(nominal_ws->data.M);
-      return Mbar * cmd + b;
+      return Mbar.lazyProduct(cmd) + b;
     }
     // TDE
     if (c.noise_q) {
@@ -265,7 +265,7 @@ struct ControllerState {
         }
         const long slot = count % c.delay_steps;
         tau_buf.row(slot) = prev_tau.transpose();
-        macc_buf.row(slot) = (prev_Mbar * (acc - prev_aref)).transpose();
+        macc_buf.row(slot) = prev_Mbar.lazyProduct(acc - prev_aref).transpose();
         ++count;
         if (c.adapt == 1) adapt_update(acc, prev_w);
       }
@@ -288,7 +288,9 @@ struct ControllerState {
     }
     if (c.adapt == 1) Mbar = scale.asDiagonal() * Mbar;
     const Vec u = auxiliary(kp, kd);
-    Vec tau = Mbar * u;
+    // coefficient-based products: Eigen's GEMM kernel costs more than the arithmetic at
+    // these sizes (it showed in a perf profile of the step)
+    Vec tau = Mbar.lazyProduct(u);
     if (count >= c.delay_steps) {
       const long slot = ((count - c.delay_steps) % c.delay_steps + c.delay_steps) % c.delay_steps;
       tau += (tau_buf.row(slot) - macc_buf.row(slot)).transpose();
@@ -328,7 +330,7 @@ struct ControllerState {
     else  // not positive definite (a degenerate nominal): the pivoted LU, as NumPy's solve
       X = MHH.partialPivLu().solve(X);
     out = MSS;
-    out.noalias() -= MSH * X;
+    out.noalias() -= MSH.lazyProduct(X);
   }
 
   void applied(const Vec& tau) {
