@@ -287,6 +287,22 @@ def test_cpg_segment_equals_step_by_step(cpg):
     np.testing.assert_allclose(cpg.x, other.x, atol=1e-12)
 
 
+def test_heading_is_the_yaw_of_the_rotation():
+    """The closed-form heading of the observation and the guidance is atan2(R10, R00) of the
+    quaternion's rotation, for any attitude."""
+    import pinocchio as pin
+
+    from biofish_pin.swim.scenario import heading
+
+    rng = np.random.default_rng(5)
+    q = np.zeros(9)
+    for _ in range(200):
+        quat = pin.Quaternion(*rng.normal(size=4)).normalized()
+        q[3:7] = quat.coeffs()
+        R = quat.toRotationMatrix()
+        assert heading(q) == pytest.approx(np.arctan2(R[1, 0], R[0, 0]), abs=1e-12)
+
+
 def test_cpg_segments_of_many_equal_each_alone(cpg):
     """The vector environment's one product over many CPGs gives each CPG's own segment and
     leaves each in its own state; a CPG of another oscillator is computed on its own."""

@@ -61,6 +61,7 @@ from ..swim.scenario import (
     TAIL,
     SwimScenario,
     build_swim,
+    heading,
     tail_segment,
     trailing_edge_positions,
 )
@@ -225,13 +226,13 @@ class SwimEnv(gym.Env):
     # ---------------------------------------------------------------- helpers
     def _obs(self) -> np.ndarray:
         q, v = self.q, self.v
-        R = pin.Quaternion(q[3:7]).toRotationMatrix()
-        psi = math.atan2(R[1, 0], R[0, 0])
+        psi = heading(q)
         pp = self.setup.path.closest(q[:2], self.s_path)
         self.s_path, self.e = pp.s, pp.e
-        return np.concatenate([v[:6], [wrap(pp.chi - psi), pp.e / self.L], q[7:9], v[6:8]]).astype(
-            np.float32
-        )
+        obs = np.empty(12, np.float32)
+        obs[:6], obs[6], obs[7] = v[:6], wrap(pp.chi - psi), pp.e / self.L
+        obs[8:10], obs[10:12] = q[7:9], v[6:8]
+        return obs
 
     def _arc(self, s0: float, s1: float) -> float:
         path = self.setup.path
@@ -336,8 +337,11 @@ class SwimEnv(gym.Env):
         self.t += self.n_inner * dt
         log = self.log  # rows: the state at the start of each step, the torque applied over it
         assert log is not None
-        tail_v = np.vstack([log.v[1:, TAIL], self.v[None, TAIL]])
-        work = float(np.abs(log.tau[:, TAIL] * tail_v).sum()) * dt
+        # the power of each step at its end velocity: the next row's v, the last at self.v
+        work = (
+            float(np.abs(log.tau[:-1, TAIL] * log.v[1:, TAIL]).sum())
+            + float(np.abs(log.tau[-1, TAIL] * self.v[TAIL]).sum())
+        ) * dt
         return self.outcome(s0, work, status.diverged)
 
     def command(self, action: Any) -> np.ndarray:

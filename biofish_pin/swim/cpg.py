@@ -103,9 +103,18 @@ class TailCPG:
                 "bias_split", bias_split, "non-negative shares summing to 1"
             )
         self.max_frequency = check_positive("max_frequency", max_frequency)
+        for x in (self.a, self.psi, self.limits, self.beta):
+            x.setflags(write=False)  # the oscillator is fixed; its state and commands move
+        # per joint (bias share, amplitude per metre of trailing-edge amplitude, limit) as
+        # floats: a command is checked at every environment step
+        self._joints = tuple(
+            zip(self.beta.tolist(), (self.a / self.A0).tolist(), self.limits.tolist(), strict=True)
+        )
+        self._key = (self.A0, self.rate, self.a.tobytes(), self.psi.tobytes(), self.beta.tobytes())
         self._F = _filter_matrix(self.rate)
         self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._powers: dict[tuple[int, float], np.ndarray] = {}
+        self._row_powers: dict[tuple[int, float], tuple[np.ndarray, np.ndarray]] = {}
         first = command or GaitCommand(gait.frequency, tip_amplitude, 0.0)
         self.check(first)
         self.initial = first  #: the command the CPG starts at rest on (reset's default)
@@ -125,9 +134,9 @@ class TailCPG:
         if A < 0.0:
             raise InvalidParameterError("amplitude", A, "a trailing-edge amplitude >= 0 [m]")
         b = check_finite("bias", command.bias)
-        peak = np.abs(self.beta * b) + (A / self.A0) * self.a
-        if np.any(peak > self.limits):
-            i = int(np.argmax(peak / self.limits))
+        peak = [abs(beta * b) + A * gain for beta, gain, _ in self._joints]
+        if any(p > lim for p, (_, _, lim) in zip(peak, self._joints, strict=True)):
+            i = max(range(len(peak)), key=lambda k: peak[k] / self._joints[k][2])
             raise InvalidParameterError(
                 "amplitude" if abs(b) < 1e-12 else "amplitude/bias",
                 (A, b),
@@ -139,8 +148,8 @@ class TailCPG:
     def max_amplitude(self, bias: float = 0.0) -> float:
         """The largest trailing-edge amplitude [m] whose tail angles stay within the joint
         limits at ``bias`` [rad] (0 when the bias alone reaches a limit)."""
-        room = self.limits - np.abs(self.beta * bias)
-        return float(max(0.0, np.min(room / (self.a / self.A0))))
+        b = float(bias)
+        return max(0.0, min((lim - abs(beta * b)) / gain for beta, gain, lim in self._joints))
 
     def command(self, command: GaitCommand) -> None:
         """Set new targets (checked); the filters move the actual values smoothly."""
@@ -200,16 +209,20 @@ class TailCPG:
             self._powers[key] = P
         return self._powers[key]
 
+    def segment_powers(self, n: int, h: float) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`powers` laid out for row states: ``(5, 5 n)`` with column ``n i + k`` the
+        map of a state onto state ``i`` at step ``k < n``, and ``(5, 5)`` onto step ``n``."""
+        key = (int(n), float(h))
+        if key not in self._row_powers:
+            P = self.powers(n, h)
+            rows = np.ascontiguousarray(P[:-1].transpose(2, 1, 0).reshape(5, 5 * n))
+            self._row_powers[key] = (rows, np.ascontiguousarray(P[-1].T))
+        return self._row_powers[key]
+
     def same_oscillator(self, other: TailCPG) -> bool:
         """True when ``other`` has this CPG's gait, amplitude scale, bias split and filter
         (only the state and commands may differ): their segments can be computed together."""
-        return (
-            self.A0 == other.A0
-            and self.rate == other.rate
-            and np.array_equal(self.a, other.a)
-            and np.array_equal(self.psi, other.psi)
-            and np.array_equal(self.beta, other.beta)
-        )
+        return other is self or self._key == other._key
 
     @property
     def current(self) -> GaitCommand:
@@ -249,19 +262,19 @@ def segments(
         th, dth, ddth = (np.concatenate([p[k] for p in parts]) for k in range(3))
         return th, dth, ddth
     B = len(cpgs)
-    P = first.powers(n, h)
     Z = np.zeros((B, 3, 5))  # per CPG and channel: (x, x', x'', phase, held command)
     for i, c in enumerate(cpgs):
         Z[i, :, :3] = c.x
         Z[i, 0, 3] = c.phase
         Z[i, :, 4] = c.target
-    # one product: X[k, i, b, c] = (P[k] @ Z[b, c])[i], state i of channel c of CPG b at k
-    X = (P.reshape(-1, 5) @ Z.reshape(-1, 5).T).reshape(n + 1, 5, B, 3)
-    traj = X[:-1].transpose(2, 0, 3, 1)  # (B, n, channel, state)
-    f, df = traj[..., 0, 0], traj[..., 0, 1]
-    A, dA, ddA = traj[..., 1, 0], traj[..., 1, 1], traj[..., 1, 2]
-    b, db, ddb = traj[..., 2, 0], traj[..., 2, 1], traj[..., 2, 2]
-    arg = traj[..., 0, 3, None] + first.psi  # (B, n, 2)
+    # one product: Y[b, c, i] = state i of channel c of CPG b over the n steps (contiguous)
+    Pm, Pn = first.segment_powers(n, h)
+    Zf = Z.reshape(B * 3, 5)
+    Y = (Zf @ Pm).reshape(B, 3, 5, n)
+    f, df = Y[:, 0, 0], Y[:, 0, 1]
+    A, dA, ddA = Y[:, 1, 0], Y[:, 1, 1], Y[:, 1, 2]
+    b, db, ddb = Y[:, 2, 0], Y[:, 2, 1], Y[:, 2, 2]
+    arg = Y[:, 0, 3, :, None] + first.psi  # (B, n, 2)
     sn, cs = np.sin(arg), np.cos(arg)
     w = 2.0 * np.pi * f
     gain, beta = first.a / first.A0, first.beta
@@ -274,7 +287,7 @@ def segments(
         + (ddA[..., None] * gain - Ag * (w * w)[..., None]) * sn
         + (2.0 * dAg * w[..., None] + Ag * (2.0 * np.pi * df)[..., None]) * cs
     )
-    end = X[-1].transpose(1, 2, 0)  # (B, channel, state) after the n steps
+    end = (Zf @ Pn).reshape(B, 3, 5)  # each channel's state after the n steps
     for i, c in enumerate(cpgs):
         c.x = end[i, :, :3].copy()
         c.phase = float(end[i, 0, 3]) % (2.0 * np.pi)

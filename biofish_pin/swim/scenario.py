@@ -235,6 +235,13 @@ def make_path(s: SwimScenario) -> Path:
     return references.build(s.path, s)
 
 
+def heading(q: np.ndarray) -> float:
+    r"""The head's heading [rad]: the yaw :math:`\mathrm{atan2}(R_{10}, R_{00})` of its
+    rotation, from the free-flyer quaternion ``q[3:7]`` (x, y, z, w; unit) in closed form."""
+    x, y, z, w = q[3:7].tolist()
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
 def tail_segment(
     cpg: TailCPG, q: np.ndarray, v: np.ndarray, n: int, dt: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -302,7 +309,7 @@ class SwimReference(StatefulReference):
         h = n * dt  # time to the next update [s]
         R = pin.Quaternion(q[3:7]).toRotationMatrix()
         u = float(v[0])  # surge speed in the head frame [m/s]
-        psi = math.atan2(R[1, 0], R[0, 0])
+        psi = heading(q)
         r = float((R @ v[3:6])[2])
         # period means: first-order averages over one tail-beat period, at the guidance rate
         alpha = min(1.0, h * max(cpg.current.frequency, 1e-3))
