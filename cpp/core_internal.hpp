@@ -29,7 +29,7 @@ struct LinkModel {
   double volume;
   Mat6 MA;
   Vec6 Dl, Dq;
-  Mat6 LA = Mat6::Zero();  // a factor MA = LA LA^T (MA symmetric positive semidefinite)
+  int lead = 0;  // the Jacobian's nonzero columns lie in 0..lead-1
 };
 
 class PlantModel {
@@ -42,8 +42,6 @@ class PlantModel {
   std::vector<LinkModel> links;
   std::vector<pin::FrameIndex> fin_frames;  // one per water.fins
   std::vector<ColumnSpans> fin_cols;
-  // every link's added mass has its factor LA: M_f = B^T B with B the stacked LA_k^T J_k
-  bool added_mass_factored = false;
   bool euler = false;       // the root is model.py's Euler composite
   bool free_flyer = false;  // the root is a free flyer
   std::shared_ptr<const ExternalForces> external;
@@ -68,7 +66,6 @@ class PlantWorkspace {
     dnu_f.assign(nf, Vec6::Zero());
     R_f.assign(nf, Eigen::Matrix3d::Identity());
     Mf = Mat::Zero(nv, nv);
-    B = Eigen::MatrixXd::Zero(6 * static_cast<Eigen::Index>(n), nv);
     Mrb = Mat::Zero(nv, nv);
     Q0 = Vec::Zero(nv);
     current_mean = p.water.current_mean;
@@ -84,7 +81,6 @@ class PlantWorkspace {
   std::vector<Vec6> vel_f, acc_f, vr_f, dnu_f;
   std::vector<Eigen::Matrix3d> R_f;
   Mat Mf, Mrb;  // fluid part and rigid-body part of the mass matrix
-  Eigen::MatrixXd B;  // the stacked LA_k^T J_k (6 rows per link), allocated once
   Mat Mx;       // the external (Python) force models' mass matrix
   Vec Q0, Qx;
   bool kinematics_ready = false;  // crba, frame Jacobians and M_f done at the next q (simulate)

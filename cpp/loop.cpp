@@ -325,9 +325,12 @@ struct ControllerState {
       for (int j = 0; j < h; ++j) MHH(i, j) = M(H[i], H[j]);
     X = MSH.transpose();
     const Eigen::LLT<Mat> llt(MHH);
-    if (llt.info() == Eigen::Success)
-      llt.solveInPlace(X);
-    else  // not positive definite (a degenerate nominal): the pivoted LU, as NumPy's solve
+    if (llt.info() == Eigen::Success) {
+      for (int j = 0; j < m; ++j) {  // column by column: the matrix solve's blocked kernels
+        auto col = X.col(j);          // cost more than the arithmetic at these sizes
+        llt.solveInPlace(col);
+      }
+    } else  // not positive definite (a degenerate nominal): the pivoted LU, as NumPy's solve
       X = MHH.partialPivLu().solve(X);
     out = MSS;
     out.noalias() -= MSH.lazyProduct(X);

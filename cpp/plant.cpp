@@ -11,8 +11,6 @@
 #include <pinocchio/algorithm/rnea.hpp>
 #include <pinocchio/math/rpy.hpp>
 
-#include <Eigen/Eigenvalues>
-
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -108,19 +106,9 @@ std::shared_ptr<const PlantModel> make_plant(const PlantSpec& spec) {
     }
   }
   p->minus_g = -spec.gravity;
-  // M_A = V D V^T with D >= 0 (to rounding): LA = V D^1/2.  A link whose added mass is not
-  // positive semidefinite (no physical one) keeps the direct products J^T M_A J
-  p->added_mass_factored = !p->links.empty();
-  for (LinkModel& l : p->links) {
-    const Eigen::SelfAdjointEigenSolver<Mat6> es(0.5 * (l.MA + l.MA.transpose()));
-    const Vec6 d = es.eigenvalues();
-    const double tol = 1e-12 * std::max(1.0, d.cwiseAbs().maxCoeff());
-    const bool psd = (l.MA - l.MA.transpose()).cwiseAbs().maxCoeff() <= tol && d.minCoeff() >= -tol;
-    if (!psd) {
-      p->added_mass_factored = false;
-      continue;
-    }
-    l.LA = es.eigenvectors() * d.cwiseMax(0.0).cwiseSqrt().asDiagonal();
+  for (LinkModel& l : p->links) {  // the leading columns a link's Jacobian can fill
+    l.lead = 0;
+    for (const auto& [c0, n] : l.cols) l.lead = std::max(l.lead, c0 + n);
   }
   return p;
 }
@@ -238,16 +226,15 @@ static void fluid_mass(const PlantModel& p, PlantWorkspace& ws) {
   ws.Mf.setZero();
   // lazyProduct: coefficient-based products, which beat Eigen's GEMM kernel at these sizes
   // (the GEMM path was 7 % of the step in a perf profile)
-  if (w.added_mass && p.added_mass_factored) {  // one product: sum_k J_k^T LA_k LA_k^T J_k
-    for (std::size_t k = 0; k < p.links.size(); ++k)
-      ws.B.middleRows<6>(6 * k).noalias() = p.links[k].LA.transpose().lazyProduct(ws.J[k]);
-    ws.Mf.noalias() = ws.B.transpose().lazyProduct(ws.B);
-  } else if (w.added_mass) {
+  // on each link's leading columns only: its Jacobian is zero past the last column of its
+  // supporting joints (the head's block is 6x6 of the fish's 8x8)
+  if (w.added_mass)
     for (std::size_t k = 0; k < p.links.size(); ++k) {
-      const Mat6X MAJ = p.links[k].MA.lazyProduct(ws.J[k]);
-      ws.Mf.noalias() += ws.J[k].transpose().lazyProduct(MAJ);
+      const int c = p.links[k].lead;
+      const auto Jk = ws.J[k].leftCols(c);
+      const Mat6X MAJ = p.links[k].MA.lazyProduct(Jk);
+      ws.Mf.topLeftCorner(c, c).noalias() += Jk.transpose().lazyProduct(MAJ);
     }
-  }
   if (w.lighthill && w.broken_term != 7)
     for (std::size_t f = 0; f < w.fins.size(); ++f) {
       const auto Jy = ws.Jf[f].row(1);
