@@ -153,21 +153,28 @@ def run_benchmark(
     return out
 
 
-def _env_rate(env: Any, n_envs: int, steps: int, repeats: int = 3, warmup: int = 10) -> float:
+def _env_rate(env: Any, n_envs: int, steps: int, repeats: int = 5, warmup: int = 10) -> float:
     """Environment steps per second: the best of ``repeats`` windows of ``steps`` seeded
     random actions after ``warmup`` steps (the best window is the machine at its quietest:
-    a shared 2-vCPU machine varies by up to 1.7x from run to run); closes ``env``."""
+    a shared 2-vCPU machine varies by up to 1.7x from run to run).  An episode that ends is
+    reset outside the timed steps; closes ``env``."""
     env.reset(seed=0)
     env.action_space.seed(0)
+
+    def step(a: Any) -> float:
+        t0 = time.perf_counter()
+        out = env.step(a)
+        dt = time.perf_counter() - t0
+        if n_envs == 1 and (out[2] or out[3]):  # a vector environment resets its own
+            env.reset()
+        return dt
+
     for _ in range(warmup):
-        env.step(env.action_space.sample())
+        step(env.action_space.sample())
     best = math.inf
     for _ in range(repeats):
         actions = [env.action_space.sample() for _ in range(steps)]
-        t0 = time.perf_counter()
-        for a in actions:
-            env.step(a)
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, sum(step(a) for a in actions))
     env.close()
     return n_envs * steps / best
 
@@ -176,7 +183,7 @@ def swim_benchmark(aba: float, duration: float = 5.0, env_steps: int = 50) -> di
     """The free-swimming loop (guidance every 20 ms over compiled segments, joint-space TDE),
     the default lemniscate swim (one lap, 1,850 s simulated), and the Gymnasium
     environments: ``Swim-v0`` alone, two in worker processes, and ``SwimVector-v0`` x8 on
-    the compiled batch (each the best of three windows of ``env_steps`` steps)."""
+    the compiled batch (each the best of five windows of ``env_steps`` steps)."""
     import gymnasium as gym
 
     from . import envs  # noqa: F401  (registers the environments)
