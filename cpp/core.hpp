@@ -99,6 +99,8 @@ struct WaterSpec {
   // 1 added-mass Coriolis sign, 2 quadratic damping, 3 Lighthill w omega x n, 4 buoyancy,
   // 5 Froude-Krylov frame, 6 disturbance sign(x), 7 fin virtual mass
   // 8 (controller) the fluid part of a TDE nominal M-bar taken from the plant's own pass
+  // 14 the gravity term of the frame accelerations taken from the nonLinearEffects pass,
+  // 15 the p x w term of the frame Jacobians taken from crba's world Jacobians
   int broken_term = 0;
 };
 

@@ -149,9 +149,9 @@ static void current_at(const PlantWorkspace& ws, double t, Vec3& u, Vec3& du) {
 // them): v_f = R^T (v_0 - p x w_0), w_f = R^T w_0 on the supporting columns, zero elsewhere
 // (the same numbers as pin::getFrameJacobian(LOCAL), in two 3x3 products per span)
 static void local_jacobian(const pin::Data& d, const pin::SE3& oMf, const ColumnSpans& cols,
-                           Mat6X& J) {
+                           Mat6X& J, bool broken) {
   const Eigen::Matrix3d Rt = oMf.rotation().transpose();
-  const Vec3& p = oMf.translation();
+  const Vec3 p = broken ? Vec3::Zero() : Vec3(oMf.translation());  // test hook 15
   Eigen::Matrix3d P;
   P << 0.0, -p[2], p[1], p[2], 0.0, -p[0], -p[1], p[0], 0.0;
   const Eigen::Matrix3d RtP = Rt * P;
@@ -168,12 +168,12 @@ static void frame_jacobians(const PlantModel& p, PlantWorkspace& ws) {
   for (std::size_t k = 0; k < p.links.size(); ++k) {
     const pin::SE3& oMf = pin::updateFramePlacement(m, ws.data, p.links[k].frame);
     ws.R[k] = oMf.rotation();
-    local_jacobian(ws.data, oMf, p.links[k].cols, ws.J[k]);
+    local_jacobian(ws.data, oMf, p.links[k].cols, ws.J[k], p.water.broken_term == 15);
   }
   for (std::size_t f = 0; f < p.fin_frames.size(); ++f) {
     const pin::SE3& oMf = pin::updateFramePlacement(m, ws.data, p.fin_frames[f]);
     ws.R_f[f] = oMf.rotation();
-    local_jacobian(ws.data, oMf, p.fin_cols[f], ws.Jf[f]);
+    local_jacobian(ws.data, oMf, p.fin_cols[f], ws.Jf[f], p.water.broken_term == 15);
   }
 }
 
@@ -184,7 +184,8 @@ static Vec6 frame_acceleration(const PlantModel& p, const pin::Data& d, pin::Fra
   const pin::Frame& fr = p.model.frames[fid];
   const pin::JointIndex i = fr.parentJoint;
   pin::Motion a = d.a_gf[i];
-  a.linear() -= d.oMi[i].rotation().transpose() * p.minus_g;  // X_i0 (-g)
+  if (p.water.broken_term != 14)  // test hook 14
+    a.linear() -= d.oMi[i].rotation().transpose() * p.minus_g;  // X_i0 (-g)
   return fr.placement.actInv(a).toVector();
 }
 

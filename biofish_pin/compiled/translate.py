@@ -228,6 +228,8 @@ BROKEN_TERMS = {
     5: "Froude–Krylov frame",
     6: "disturbance sign(x)",
     7: "fin virtual mass",
+    14: "gravity term of the frame accelerations from the nonLinearEffects pass",
+    15: "p × ω term of the frame Jacobians from CRBA's world Jacobians",
 }
 #: Test hooks that break the controller side of the core (the plant is unchanged): 8 through
 #: ``compiled_plant(plant, broken_term=8)``, the others as ``"broken_term"`` in a controller's
