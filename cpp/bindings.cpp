@@ -18,6 +18,8 @@
 
 #include <algorithm>
 #include <atomic>
+#include <condition_variable>
+#include <deque>
 #include <exception>
 #include <mutex>
 #include <optional>
@@ -205,12 +207,18 @@ struct Segment {
   Log log;
 };
 
-static std::vector<Status> advance_batch(std::vector<Session*> sessions,
-                                         std::vector<Segment*> segments, int threads) {
+// The runs of a batch of segments, checked, with their logs bound (advance_batch, Advance)
+struct SegmentRuns {
+  std::vector<RunSpec> runs;
+  std::vector<RunOut> outs;
+};
+
+static SegmentRuns prepare_segments(const std::vector<Session*>& sessions,
+                                    const std::vector<Segment*>& segments) {
   if (sessions.size() != segments.size())
     throw std::invalid_argument("one segment per session");
-  std::vector<RunSpec> runs;
-  std::vector<RunOut> outs(sessions.size());
+  SegmentRuns b;
+  b.outs.resize(sessions.size());
   for (std::size_t i = 0; i < sessions.size(); ++i) {
     Session* s = sessions[i];
     for (std::size_t j = 0; j < i; ++j)
@@ -235,18 +243,107 @@ static std::vector<Status> advance_batch(std::vector<Session*> sessions,
     } else {
       r.log_every = 1, r.lemma_every = 0, r.advance_only = true, r.p0 = 0;
     }
-    g.log.bind(rows, nq, nv, outs[i]);
-    runs.push_back(r);
+    g.log.bind(rows, nq, nv, b.outs[i]);
+    b.runs.push_back(r);
   }
-  run_pool(sessions.size(), threads, [&](std::size_t i) {
-    Session& s = *sessions[i];
-    simulate(*s.plant, s.spec.controller, s.spec.actuator, runs[i], s.spec.q0, s.spec.v0,
-             s.spec.water, outs[i], s.state.get());
-  });
+  return b;
+}
+
+static void advance_session(Session& s, const RunSpec& run, RunOut& out) {
+  simulate(*s.plant, s.spec.controller, s.spec.actuator, run, s.spec.q0, s.spec.v0,
+           s.spec.water, out, s.state.get());
+}
+
+static std::vector<Status> advance_batch(std::vector<Session*> sessions,
+                                         std::vector<Segment*> segments, int threads) {
+  SegmentRuns b = prepare_segments(sessions, segments);
+  run_pool(sessions.size(), threads,
+           [&](std::size_t i) { advance_session(*sessions[i], b.runs[i], b.outs[i]); });
   std::vector<Status> res;
-  for (const RunOut& o : outs) res.push_back(status_of(o));
+  for (const RunOut& o : b.outs) res.push_back(status_of(o));
   return res;
 }
+
+// advance_batch as an iterator over the members in the order they finish: `threads` worker
+// threads (which take the GIL only for a Python force model) run the segments while Python reads
+// each finished member (its log, its state) as it comes, so the caller's per-member work
+// overlaps the others' control steps.  The object holds the sessions and the references
+// alive; leaving it before the end (or an error in one member) still runs every member's
+// segment, so each session has advanced by exactly its segment, and joins the workers.
+class Advance {
+ public:
+  Advance(nb::list sessions, nb::list segments, int threads)
+      : keep_sessions_(sessions), keep_segments_(segments) {
+    for (nb::handle h : sessions) sessions_.push_back(nb::cast<Session*>(h));
+    for (nb::handle h : segments) segments_.push_back(nb::cast<Segment*>(h));
+    b_ = prepare_segments(sessions_, segments_);
+    count_ = sessions_.size();
+    errors_.resize(count_);
+    const int nt = std::max(1, std::min<int>(threads, static_cast<int>(count_)));
+    for (int k = 0; k < nt; ++k) pool_.emplace_back([this] { work(); });
+  }
+  Advance(const Advance&) = delete;
+  Advance& operator=(const Advance&) = delete;
+  ~Advance() { join(); }
+
+  // (index, status) of the next member to finish; StopIteration after the last
+  std::tuple<std::size_t, Status> next() {
+    if (delivered_ == count_) {
+      join();
+      throw nb::stop_iteration();
+    }
+    std::size_t i;
+    {
+      nb::gil_scoped_release release;
+      std::unique_lock<std::mutex> g(lock_);
+      ready_.wait(g, [this] { return !done_.empty(); });
+      i = done_.front();
+      done_.pop_front();
+    }
+    ++delivered_;
+    if (errors_[i]) {
+      join();
+      std::rethrow_exception(errors_[i]);
+    }
+    return {i, status_of(b_.outs[i])};
+  }
+
+  // waits for every member's segment (idempotent)
+  void join() {
+    if (pool_.empty()) return;
+    nb::gil_scoped_release release;
+    for (auto& th : pool_) th.join();
+    pool_.clear();
+  }
+
+ private:
+  void work() {
+    for (std::size_t i = next_++; i < count_; i = next_++) {
+      try {
+        advance_session(*sessions_[i], b_.runs[i], b_.outs[i]);
+      } catch (...) {
+        errors_[i] = std::current_exception();
+      }
+      {
+        const std::lock_guard<std::mutex> g(lock_);
+        done_.push_back(i);
+      }
+      ready_.notify_one();
+    }
+  }
+
+  nb::list keep_sessions_, keep_segments_;
+  std::vector<Session*> sessions_;
+  std::vector<Segment*> segments_;
+  SegmentRuns b_;
+  std::size_t count_ = 0, delivered_ = 0;
+  std::vector<std::exception_ptr> errors_;
+  std::atomic<std::size_t> next_{0};
+  std::mutex lock_;
+  std::condition_variable ready_;
+  std::deque<std::size_t> done_;
+  std::vector<std::thread> pool_;
+};
 
 // A loop whose law runs in Python: the plant, actuator, sub-steps, logs and guard in C++.
 struct PyStepper {
@@ -483,6 +580,12 @@ NB_MODULE(_core, mod) {
           nb::arg("p0") = -1, nb::arg("last") = false);
   mod.def("advance_batch", &advance_batch, nb::arg("sessions"), nb::arg("segments"),
           nb::arg("threads") = 1);
+  nb::class_<Advance>(mod, "Advance")
+      .def(nb::init<nb::list, nb::list, int>(), nb::arg("sessions"), nb::arg("segments"),
+           nb::arg("threads") = 1)
+      .def("__iter__", [](nb::handle self) { return self; })
+      .def("__next__", &Advance::next)
+      .def("join", &Advance::join);
 
   nb::class_<PyStepper>(mod, "Stepper")
       .def("__init__",

@@ -14,6 +14,7 @@
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <utility>
 
 namespace biofish {
 
@@ -152,15 +153,13 @@ static void local_jacobian(const pin::Data& d, const pin::SE3& oMf, const Column
                            Mat6X& J, bool broken) {
   const Eigen::Matrix3d Rt = oMf.rotation().transpose();
   const Vec3 p = broken ? Vec3::Zero() : Vec3(oMf.translation());  // test hook 15
-  Eigen::Matrix3d P;
-  P << 0.0, -p[2], p[1], p[2], 0.0, -p[0], -p[1], p[0], 0.0;
-  const Eigen::Matrix3d RtP = Rt * P;
   J.setZero();
-  for (const auto& [c0, n] : cols) {
-    const auto Jw = d.J.middleCols(c0, n);
-    J.block(0, c0, 3, n).noalias() = Rt * Jw.topRows<3>() - RtP * Jw.bottomRows<3>();
-    J.block(3, c0, 3, n).noalias() = Rt * Jw.bottomRows<3>();
-  }
+  for (const auto& [c0, n] : cols)  // column by column: fixed-size 3-vector products
+    for (int c = c0; c < c0 + n; ++c) {
+      const Vec3 lin = d.J.col(c).head<3>(), ang = d.J.col(c).tail<3>();
+      J.col(c).head<3>().noalias() = Rt * (lin - p.cross(ang));
+      J.col(c).tail<3>().noalias() = Rt * ang;
+    }
 }
 
 static void frame_jacobians(const PlantModel& p, PlantWorkspace& ws) {
@@ -221,25 +220,44 @@ static bool fluid_update(const PlantModel& p, PlantWorkspace& ws, const Vec& v, 
 
 // ---------------------------------------------------------------- force models
 
+// M.topLeftCorner(C, C) += J_C^T M_A J_C for the first C columns J_C of a link's Jacobian, in
+// fixed-size coefficient-based products (C known at compile time: Eigen unrolls and vectorises
+// them; its plain product takes the GEMM kernel from 8 columns on)
+template <int C>
+static void add_link_mass(Mat& M, const Mat6X& J, const Mat6& MA) {
+  const Eigen::Matrix<double, 6, C> Jc = J.leftCols<C>();
+  const Eigen::Matrix<double, 6, C> W = MA.lazyProduct(Jc);
+  M.topLeftCorner<C, C>().noalias() += Jc.transpose().lazyProduct(W);
+}
+
+template <int... Cs>
+static void add_link_mass(Mat& M, const Mat6X& J, const Mat6& MA, int c,
+                          std::integer_sequence<int, Cs...>) {
+  const bool fixed = ((c == Cs + 1 ? (add_link_mass<Cs + 1>(M, J, MA), true) : false) || ...);
+  if (!fixed) {  // a link behind more than 12 coordinates: the dynamic-size product
+    const auto Jc = J.leftCols(c);
+    const Mat6X W = MA.lazyProduct(Jc);
+    M.topLeftCorner(c, c).noalias() += Jc.transpose().lazyProduct(W);
+  }
+}
+
 // M_f: added mass (hydro/added_mass.py: mass) and the fin's virtual mass (lighthill.py: mass)
+// sum_k J_k^T M_A,k J_k + sum_f m_L,f J_y,f^T J_y,f, each link's term on its leading columns
+// only (its Jacobian is zero past them: the head's block is 6x6 of the fish's 8x8) in
+// fixed-size products.  Dynamic-size products (Eigen's GEMM kernel, coefficient-based
+// lazyProduct) and rank-1 updates of the lower triangle measured 2-3x the instructions.
 static void fluid_mass(const PlantModel& p, PlantWorkspace& ws) {
   const WaterSpec& w = p.water;
-  ws.Mf.setZero();
-  // lazyProduct: coefficient-based products, which beat Eigen's GEMM kernel at these sizes
-  // (the GEMM path was 7 % of the step in a perf profile)
-  // on each link's leading columns only: its Jacobian is zero past the last column of its
-  // supporting joints (the head's block is 6x6 of the fish's 8x8)
+  Mat& Mf = ws.Mf;
+  Mf.setZero();
   if (w.added_mass)
-    for (std::size_t k = 0; k < p.links.size(); ++k) {
-      const int c = p.links[k].lead;
-      const auto Jk = ws.J[k].leftCols(c);
-      const Mat6X MAJ = p.links[k].MA.lazyProduct(Jk);
-      ws.Mf.topLeftCorner(c, c).noalias() += Jk.transpose().lazyProduct(MAJ);
-    }
+    for (std::size_t k = 0; k < p.links.size(); ++k)
+      add_link_mass(Mf, ws.J[k], p.links[k].MA, p.links[k].lead,
+                    std::make_integer_sequence<int, 12>{});
   if (w.lighthill && w.broken_term != 7)
     for (std::size_t f = 0; f < w.fins.size(); ++f) {
       const auto Jy = ws.Jf[f].row(1);
-      ws.Mf.noalias() += w.fins[f].mL * Jy.transpose() * Jy;
+      Mf.noalias() += w.fins[f].mL * Jy.transpose() * Jy;
     }
 }
 

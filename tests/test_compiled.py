@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+import os
+
 import numpy as np
 import pytest
 
@@ -51,6 +54,29 @@ def test_plant_acceleration_matches_python(root, only, rng):
         np.testing.assert_allclose(
             cp.augmented_mass_matrix(q), plant.augmented_mass_matrix(q), rtol=1e-13, atol=1e-13
         )
+
+
+def test_coupled_added_mass_matches_python(rng):
+    """Full symmetric PSD added-mass matrices (coupled surge-pitch terms, one of rank 4) take
+    the compiled eigen-mode path of M_f; the diagonal ones of the default fish its row path."""
+    robot = bf.load("freeflyer", length=1.6)
+    params = hydro.load_hydro_params(length=1.6)
+    links = []
+    for k, link in enumerate(params.links):
+        A = rng.normal(size=(6, 4 if k == 1 else 6))
+        links.append(dataclasses.replace(link, added_mass=0.05 * A @ A.T + link.added_mass))
+    coupled = dataclasses.replace(params, links=tuple(links))
+    plant = Plant(robot, _water(coupled, "added_mass"), params=coupled)
+    cp = compiled.compiled_plant(plant)
+    for _ in range(50):
+        q, v = random_state(robot.model, rng)
+        tau, t = 10.0 * rng.normal(size=8), float(rng.uniform(0, 10))
+        a_py = plant.forward_dynamics(q, v, tau, t)
+        np.testing.assert_allclose(
+            cp.forward_dynamics(q, v, tau, t), a_py, rtol=1e-11, atol=1e-11 * np.abs(a_py).max()
+        )
+        M = plant.augmented_mass_matrix(q)
+        np.testing.assert_allclose(cp.augmented_mass_matrix(q), M, rtol=1e-12, atol=1e-13)
 
 
 def test_rigid_plant_matches_aba(rng):
@@ -447,19 +473,23 @@ def test_joint_space_tde_and_passive_head_match_python():
 
 
 def test_a_session_in_segments_equals_one_run():
-    """Advancing a session segment by segment is the same closed loop as one long run."""
+    """Advancing a session segment by segment is the same closed loop as one long run, to the
+    bit.  The control period is binary-exact (2^-10 s), so a segment's times t0 + k dt are the
+    long run's p dt exactly (with 1 ms they differ in the last bit from some steps on, and the
+    disturbance's sin(w t) would carry that into the state)."""
     robot, plant, nominal = _fish("euler")
     m = robot.model
-    ctrl = TDEController(m, kp=18, kd=12, dt=1e-3, inertia=nominal, delay_steps=3)
-    sim = Simulator(plant, ctrl, PaperReference(m), dt_control=1e-3, backend="compiled")
+    dt = 2.0**-10
+    ctrl = TDEController(m, kp=18, kd=12, dt=dt, inertia=nominal, delay_steps=3)
+    sim = Simulator(plant, ctrl, PaperReference(m), dt_control=dt, backend="compiled")
     q0 = bf.head_configuration(m, Q0_PAPER)
-    whole = sim.run(q0, np.zeros(8), 0.6)  # 601 samples: 600 integrated steps
     n = 600
-    qr, vr, ar = PaperReference(m).sample_many(1e-3 * np.arange(n))
+    whole = sim.run(q0, np.zeros(8), n * dt)  # 601 samples: 600 integrated steps
+    qr, vr, ar = PaperReference(m).sample_many(dt * np.arange(n))
     sessions = [compiled.Session(sim, q0, np.zeros(8)) for _ in range(2)]
     for a, b in ((0, 150), (150, 400), (400, 600)):
         outs = compiled.advance_batch(
-            sessions, [qr[a:b]] * 2, [vr[a:b]] * 2, [ar[a:b]] * 2, [a * 1e-3] * 2, threads=2
+            sessions, [qr[a:b]] * 2, [vr[a:b]] * 2, [ar[a:b]] * 2, [a * dt] * 2, threads=2
         )
         assert outs.ntraces == 2
         for out in outs.members():
@@ -470,6 +500,101 @@ def test_a_session_in_segments_equals_one_run():
             np.testing.assert_allclose(out.t, whole.t[a:b], rtol=0, atol=1e-12)
     for s in sessions:
         np.testing.assert_array_equal(s.state[0], whole.q[n])
+
+
+def _swim_sessions(n, plant=None):
+    """n sessions of the free-flyer fish's tail law, their references and a twin of each."""
+    robot, fish, nominal = _fish("freeflyer")
+    m = robot.model
+    gait = bf.gait.TailGait(np.array([0.2, 0.4]), np.array([0.0, -1.0]), 2 * np.pi * 1.5)
+    ref = PaperReference(m, gait, amplitudes=np.zeros(6), rates=np.ones(6))
+    kp, kd = np.r_[np.zeros(6), 900.0, 900.0], np.r_[np.zeros(6), 60.0, 60.0]
+    ctrl = TDEController(m, kp=kp, kd=kd, dt=1e-3, inertia=nominal, actuated=[6, 7])
+    act = Actuator(8, limits=np.r_[np.full(6, np.inf), 40.0, 40.0], passive=range(6))
+    sim = Simulator(plant or fish, ctrl, ref, dt_control=1e-3, dt_plant=5e-4, actuator=act)
+    starts = [bf.head_configuration(m, np.r_[0.0, 0.0, 0.0, 0.0, 0.0, 0.1 * i]) for i in range(n)]
+    mine = [compiled.Session(sim, q0, np.zeros(8)) for q0 in starts]
+    twins = [compiled.Session(sim, q0, np.zeros(8)) for q0 in starts]
+    refs = ref.sample_many(1e-3 * np.arange(100))
+    return mine, twins, refs
+
+
+def _os_threads():
+    return len(os.listdir("/proc/self/task"))
+
+
+def test_advance_each_yields_every_member_once_as_advance_into():
+    """Each member comes once, in the order it finishes, with the rows advance_into writes;
+    its log and state are final when it comes; the worker threads are gone at the end."""
+    sessions, twins, (qr, vr, ar) = _swim_sessions(5)
+    logs = [compiled.SegmentLog(s, 100, error=False) for s in sessions]
+    want_logs = [compiled.SegmentLog(s, 100, error=False) for s in twins]
+    n, threads0 = len(sessions), _os_threads()
+    want = compiled.advance_into(twins, [qr] * n, [vr] * n, [ar] * n, [0.0] * n, want_logs)
+    seen = []
+    for i, rows, status in compiled.advance_each(
+        sessions, [qr] * n, [vr] * n, [ar] * n, [0.0] * n, logs, threads=2
+    ):
+        seen.append(i)
+        assert (rows, status) == want[i]
+        for field in ("q", "v", "a", "tau", "tau_cmd"):
+            np.testing.assert_array_equal(getattr(logs[i], field), getattr(want_logs[i], field))
+        np.testing.assert_array_equal(sessions[i].state[0], twins[i].state[0])
+    assert sorted(seen) == list(range(n))
+    assert not np.allclose(logs[0].q, logs[4].q)  # the members differ
+    assert _os_threads() == threads0
+
+
+def test_advance_each_left_early_still_advances_every_session():
+    """A break after the first member (and a generator dropped half-way) still runs every
+    member's segment: each session has advanced by exactly its segment, threads joined."""
+    sessions, twins, (qr, vr, ar) = _swim_sessions(4)
+    n, threads0 = len(sessions), _os_threads()
+    logs = [compiled.SegmentLog(s, 100, error=False) for s in sessions]
+    compiled.advance_into(
+        twins,
+        [qr] * n,
+        [vr] * n,
+        [ar] * n,
+        [0.0] * n,
+        [compiled.SegmentLog(s, 100, error=False) for s in twins],
+    )
+    for _ in compiled.advance_each(sessions, [qr] * n, [vr] * n, [ar] * n, [0.0] * n, logs):
+        break
+    for s, t in zip(sessions, twins, strict=True):
+        np.testing.assert_array_equal(s.state[0], t.state[0])
+    it = compiled.advance_each(sessions, [qr] * n, [vr] * n, [ar] * n, [0.1] * n, logs)
+    next(it)
+    del it  # the generator's close joins the workers
+    assert _os_threads() == threads0
+
+
+class _FailsAfter(hydro.ForceModel):
+    """A Python force model that raises at its ``calls``-th evaluation."""
+
+    def __init__(self, calls):
+        self.left = calls
+
+    def force(self, ctx, t):
+        self.left -= 1
+        if self.left < 0:
+            raise RuntimeError("the user's force model failed")
+        return np.zeros(ctx.model.nv)
+
+    def scaled(self, s):
+        return self
+
+
+def test_advance_each_raises_a_members_python_error():
+    """An error in a Python force model surfaces at that member's turn, the others run."""
+    robot = bf.load("freeflyer", length=1.6)
+    params = hydro.load_hydro_params(length=1.6)
+    failing = Plant(robot, hydro.default_water(params) + _FailsAfter(250), params=params)
+    sessions, _, (qr, vr, ar) = _swim_sessions(2, plant=failing)
+    logs = [compiled.SegmentLog(s, 100, error=False) for s in sessions]
+    with pytest.raises(RuntimeError, match="force model failed"):
+        for _ in compiled.advance_each(sessions, [qr] * 2, [vr] * 2, [ar] * 2, [0.0] * 2, logs):
+            pass
 
 
 def test_advance_into_reused_logs_equals_advance_batch():

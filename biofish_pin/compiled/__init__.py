@@ -33,7 +33,7 @@ from __future__ import annotations
 from ._ext import BACKENDS, available, check_backend
 from .batch import BatchMember, ReducedBatch, simulate_batch
 from .runs import check_supported, run, unsupported
-from .session import SegmentLog, Session, advance_batch, advance_into
+from .session import SegmentLog, Session, advance_batch, advance_each, advance_into
 from .translate import (
     BROKEN_CONTROL_TERMS,
     BROKEN_TERMS,
@@ -54,6 +54,7 @@ __all__ = [
     "Session",
     "actuator_spec",
     "advance_batch",
+    "advance_each",
     "advance_into",
     "available",
     "check_backend",

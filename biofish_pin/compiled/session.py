@@ -4,6 +4,7 @@ C++), and many of them at once over threads (:func:`advance_batch`)."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -212,17 +213,64 @@ def advance_into(
         per session, the rows written and its :class:`~biofish_pin.result.RunStatus`.
     """
     core = require()
-    if any(s.plant.external for s in sessions):  # force models in Python: one thread
-        threads = 1
-    bound = [
+    threads = _threads(sessions, threads)
+    statuses = core.advance_batch(
+        [s._live() for s in sessions], _segments(core, q_ref, v_ref, a_ref, t0, logs), threads
+    )
+    return [
+        (int(rows), _status(code, step, time, reason))
+        for rows, code, step, time, reason in statuses
+    ]
+
+
+def advance_each(
+    sessions: list[Session],
+    q_ref: list[np.ndarray],
+    v_ref: list[np.ndarray],
+    a_ref: list[np.ndarray],
+    t0: list[float],
+    logs: list[SegmentLog],
+    *,
+    threads: int = 2,
+) -> Iterator[tuple[int, int, RunStatus]]:
+    """:func:`advance_into` member by member, in the order the members finish: yields
+    ``(index, rows, status)`` as soon as session ``index`` has run its segment, while the
+    worker threads run the others, so what the caller does with one member (a vector
+    environment's observation and reward) overlaps the others' control steps.  Session
+    ``index`` and its log may be read from the moment it is yielded; the others not before
+    their turn.  Leaving the loop early (``break``, an exception, an error in one member's
+    Python force model, raised at its turn) still runs every member's segment and waits for
+    them: each session has then advanced by exactly its segment."""
+    core = require()
+    threads = _threads(sessions, threads)
+    run = core.Advance(
+        [s._live() for s in sessions], _segments(core, q_ref, v_ref, a_ref, t0, logs), threads
+    )
+    try:
+        for i, (rows, code, step, time, reason) in run:
+            yield int(i), int(rows), _status(code, step, time, reason)
+    finally:
+        run.join()
+
+
+def _threads(sessions: list[Session], threads: int) -> int:
+    # force models in Python take the GIL at every plant evaluation: one thread
+    return 1 if any(s.plant.external for s in sessions) else threads
+
+
+def _segments(
+    core: Any,
+    q_ref: list[np.ndarray],
+    v_ref: list[np.ndarray],
+    a_ref: list[np.ndarray],
+    t0: list[float],
+    logs: list[SegmentLog],
+) -> list[Any]:
+    return [
         core.Segment(qr, vr, ar, float(t), log.core)
         for qr, vr, ar, t, log in zip(q_ref, v_ref, a_ref, t0, logs, strict=True)
     ]
-    statuses = core.advance_batch([s._live() for s in sessions], bound, threads)
-    return [
-        (
-            int(rows),
-            FINISHED if code == 0 else RunStatus("diverged", time, step, reason or "diverged"),
-        )
-        for rows, code, step, time, reason in statuses
-    ]
+
+
+def _status(code: int, step: int, time: float, reason: str) -> RunStatus:
+    return FINISHED if code == 0 else RunStatus("diverged", time, step, reason or "diverged")

@@ -3,9 +3,10 @@
 Each environment is a :class:`~biofish_pin.envs.swim_env.SwimEnv` (same observation, action,
 reward, start and seeding); only its control steps run elsewhere.  For every environment the
 step's CPG segment (the tail references of its ``action_period``) is computed in Python, then
-all N segments run in C++ (:func:`biofish_pin.compiled.advance_batch`) over a thread pool with
-the GIL released: the joint-space TDE, the passive head, the actuator and the plant keep their
-state from one step to the next exactly as in one long run.  The gait-command action only
+all N segments run in C++ (:func:`biofish_pin.compiled.advance_each`) on worker threads with
+the GIL released, and each member's observation and reward are computed as soon as it has run,
+while the workers run the others.  The joint-space TDE, the passive head, the actuator and
+the plant keep their state from one step to the next exactly as in one long run.  The gait-command action only
 (``biofish/SwimTorque-v0`` has no controller to compile).
 
 The Gymnasium 1.x vector API, in full:
@@ -191,7 +192,8 @@ class SwimVectorEnv(VectorEnv):
                 envs[0].scenario.dt_control,
             )
             s0 = [e.s_path for e in envs]
-            statuses = compiled.advance_into(
+            # each member's outcome as soon as it has run, while the workers run the others
+            for j, _, status in compiled.advance_each(
                 [e.session for e in envs],  # type: ignore[misc]
                 list(qr),
                 list(vr),
@@ -199,9 +201,9 @@ class SwimVectorEnv(VectorEnv):
                 [e.t for e in envs],
                 [e.log for e in envs],  # type: ignore[misc]
                 threads=self.threads,
-            )
-            for i, (_, status), start in zip(live, statuses, s0, strict=True):
-                obs, rew[i], term[i], trunc[i], info = self.envs[i].advanced(status, start)
+            ):
+                i = live[j]
+                obs, rew[i], term[i], trunc[i], info = envs[j].advanced(status, s0[j])
                 info = dict(info, diverged=bool(info.get("diverged", False)))
                 self._return[i] += rew[i]
                 self._length[i] += 1
