@@ -30,6 +30,12 @@ struct LinkModel {
   Mat6 MA;
   Vec6 Dl, Dq;
   int lead = 0;  // the Jacobian's nonzero columns lie in 0..lead-1
+  // a frame on a free-flyer root only (the head): its LOCAL Jacobian J0 is constant (the
+  // free flyer's velocity is its own body twist), and so is its added-mass term MA0 =
+  // J0^T M_A J0 on the leading columns
+  bool fixed = false;
+  Mat6X J0;
+  Mat6 MA0 = Mat6::Zero();
 };
 
 class PlantModel {
@@ -53,6 +59,8 @@ class PlantWorkspace {
       : data(p.model), nv(p.model.nv) {
     const std::size_t n = p.links.size();
     J.assign(n, Mat6X::Zero(6, nv));
+    for (std::size_t k = 0; k < n; ++k)
+      if (p.links[k].fixed) J[k] = p.links[k].J0;
     vel.assign(n, Vec6::Zero());
     acc.assign(n, Vec6::Zero());
     vr.assign(n, Vec6::Zero());

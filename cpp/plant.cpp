@@ -70,6 +70,26 @@ static ColumnSpans support_columns(const pin::Model& m, pin::JointIndex i) {
   return spans;
 }
 
+// The links whose frame a free-flyer root alone moves (the head): their LOCAL Jacobian is the
+// same at every q (Pinocchio's, at the neutral configuration), and so is J0^T M_A J0
+static void fix_root_frames(PlantModel& p) {
+  const pin::Model& m = p.model;
+  if (m.njoints < 2 || m.parents[1] != 0 || m.joints[1].shortname() != "JointModelFreeFlyer")
+    return;
+  pin::Data d(m);
+  const Vec q0 = pin::neutral(m);
+  pin::computeJointJacobians(m, d, q0);
+  pin::framesForwardKinematics(m, d, q0);
+  for (LinkModel& l : p.links) {
+    if (m.frames[l.frame].parentJoint != 1 || l.lead != 6) continue;
+    l.fixed = true;
+    l.J0 = Mat6X::Zero(6, m.nv);
+    pin::getFrameJacobian(m, d, l.frame, pin::LOCAL, l.J0);
+    const Mat6 J6 = l.J0.leftCols<6>();
+    l.MA0 = J6.transpose() * l.MA * J6;
+  }
+}
+
 std::shared_ptr<const PlantModel> make_plant(const PlantSpec& spec) {
   auto p = std::make_shared<PlantModel>();
   pin::Model& m = p->model;
@@ -111,6 +131,7 @@ std::shared_ptr<const PlantModel> make_plant(const PlantSpec& spec) {
     l.lead = 0;
     for (const auto& [c0, n] : l.cols) l.lead = std::max(l.lead, c0 + n);
   }
+  fix_root_frames(*p);
   return p;
 }
 
@@ -167,7 +188,8 @@ static void frame_jacobians(const PlantModel& p, PlantWorkspace& ws) {
   for (std::size_t k = 0; k < p.links.size(); ++k) {
     const pin::SE3& oMf = pin::updateFramePlacement(m, ws.data, p.links[k].frame);
     ws.R[k] = oMf.rotation();
-    local_jacobian(ws.data, oMf, p.links[k].cols, ws.J[k], p.water.broken_term == 15);
+    if (!p.links[k].fixed)  // else ws.J[k] holds the constant J0
+      local_jacobian(ws.data, oMf, p.links[k].cols, ws.J[k], p.water.broken_term == 15);
   }
   for (std::size_t f = 0; f < p.fin_frames.size(); ++f) {
     const pin::SE3& oMf = pin::updateFramePlacement(m, ws.data, p.fin_frames[f]);
@@ -244,16 +266,20 @@ static void add_link_mass(Mat& M, const Mat6X& J, const Mat6& MA, int c,
 // M_f: added mass (hydro/added_mass.py: mass) and the fin's virtual mass (lighthill.py: mass)
 // sum_k J_k^T M_A,k J_k + sum_f m_L,f J_y,f^T J_y,f, each link's term on its leading columns
 // only (its Jacobian is zero past them: the head's block is 6x6 of the fish's 8x8) in
-// fixed-size products.  Dynamic-size products (Eigen's GEMM kernel, coefficient-based
+// fixed-size products; a link on a free-flyer root alone adds its constant block.  Dynamic-size products (Eigen's GEMM kernel, coefficient-based
 // lazyProduct) and rank-1 updates of the lower triangle measured 2-3x the instructions.
 static void fluid_mass(const PlantModel& p, PlantWorkspace& ws) {
   const WaterSpec& w = p.water;
   Mat& Mf = ws.Mf;
   Mf.setZero();
   if (w.added_mass)
-    for (std::size_t k = 0; k < p.links.size(); ++k)
-      add_link_mass(Mf, ws.J[k], p.links[k].MA, p.links[k].lead,
-                    std::make_integer_sequence<int, 12>{});
+    for (std::size_t k = 0; k < p.links.size(); ++k) {
+      if (p.links[k].fixed)
+        Mf.topLeftCorner<6, 6>() += p.links[k].MA0;
+      else
+        add_link_mass(Mf, ws.J[k], p.links[k].MA, p.links[k].lead,
+                      std::make_integer_sequence<int, 12>{});
+    }
   if (w.lighthill && w.broken_term != 7)
     for (std::size_t f = 0; f < w.fins.size(); ++f) {
       const auto Jy = ws.Jf[f].row(1);
