@@ -120,3 +120,29 @@ def paper_disturbance_head(x, linear, coulomb, amplitude, frequency, t, nv):  # 
         sg = 1.0 if xi > 0.0 else (-1.0 if xi < 0.0 else 0.0)
         out[i] = linear * xi + coulomb * sg - s
     return out
+
+
+@njit(cache=True)
+def cpg_joint_samples(Y, psi, gain, beta, q_ref, v_ref, a_ref, iq, iv):  # pragma: no cover
+    """The tail CPG's joint angles, rates and accelerations from its filter and phase states
+    ``Y[b, c, i, k]`` (:func:`biofish_pin.swim.cpg.segments` is the NumPy twin), written into
+    ``q_ref[b, k, iq + j]``, ``v_ref[b, k, iv + j]``, ``a_ref[b, k, iv + j]``."""
+    B, _, _, n = Y.shape
+    two_pi = 2.0 * np.pi
+    for b in range(B):
+        for k in range(n):
+            f, df = Y[b, 0, 0, k], Y[b, 0, 1, k]
+            A, dA, ddA = Y[b, 1, 0, k], Y[b, 1, 1, k], Y[b, 1, 2, k]
+            bb, db, ddb = Y[b, 2, 0, k], Y[b, 2, 1, k], Y[b, 2, 2, k]
+            w = two_pi * f
+            for j in range(psi.shape[0]):
+                arg = Y[b, 0, 3, k] + psi[j]
+                sn, cs = np.sin(arg), np.cos(arg)
+                Ag, dAg = A * gain[j], dA * gain[j]
+                q_ref[b, k, iq + j] = beta[j] * bb + Ag * sn
+                v_ref[b, k, iv + j] = beta[j] * db + dAg * sn + Ag * (w * cs)
+                a_ref[b, k, iv + j] = (
+                    beta[j] * ddb
+                    + (ddA * gain[j] - Ag * (w * w)) * sn
+                    + (2.0 * dAg * w + Ag * (two_pi * df)) * cs
+                )

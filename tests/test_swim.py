@@ -330,6 +330,38 @@ def test_cpg_segments_of_many_equal_each_alone(cpg):
             assert group[i].phase == pytest.approx(c.phase, abs=1e-14)
 
 
+def test_compiled_cpg_kernel_equals_its_numpy_twin(cpg):
+    """tail_segments' compiled kernel writes what the NumPy segments() computes, into the
+    tail columns only (the head columns keep the measured head state), and moves the CPGs
+    the same; a CPG of another oscillator falls back to the NumPy path."""
+    import copy
+
+    from biofish_pin.swim.cpg import segments
+    from biofish_pin.swim.scenario import tail_segments
+
+    other = TailCPG(TailGait(np.array([0.1, 0.3]), np.array([0.0, -1.0]), 9.0), 0.05, [0.6, 0.9])
+    rng = np.random.default_rng(3)
+    states = [copy.deepcopy(cpg) for _ in range(4)]
+    for c, f in zip(states, (0.7, 1.9, 2.6, 4.2), strict=True):
+        c.command(GaitCommand(f, 0.9 * c.max_amplitude(0.1) * rng.uniform(), 0.1))
+        c.step(rng.uniform(0.05, 2.0))  # filters mid-way, phases apart
+    for group in (states, [*states[:3], other]):
+        fast, ref = copy.deepcopy(group), copy.deepcopy(group)
+        q, v = rng.normal(size=(len(group), 9)), rng.normal(size=(len(group), 8))
+        qr, vr, ar = tail_segments(fast, q, v, 120, 1e-3)
+        th, dth, ddth = segments(ref, 120, 1e-3)
+        np.testing.assert_allclose(qr[:, :, 7:9], th, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(vr[:, :, 6:8], dth, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(ar[:, :, 6:8], ddth, rtol=0, atol=1e-11)
+        assert np.abs(ddth).max() > 1.0  # a real test: the tails accelerate
+        np.testing.assert_array_equal(qr[:, :, :7], np.repeat(q[:, None, :7], 120, axis=1))
+        np.testing.assert_array_equal(vr[:, :, :6], np.repeat(v[:, None, :6], 120, axis=1))
+        assert not ar[:, :, :6].any()
+        for a, b in zip(fast, ref, strict=True):
+            np.testing.assert_array_equal(a.x, b.x)
+            assert a.phase == b.phase
+
+
 @pytest.mark.parametrize("offset", [0.0, 0.1, 0.2, 0.3, 0.4])
 def test_wake_width_is_the_true_peak_to_peak_at_any_beat_grid(offset):
     """A synthetic straight swim (heading 0.3 rad, with a lateral drift) of known

@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import expm
 
+from .. import _kernels
 from .._validation import as_vector, check_finite, check_positive
 from ..exceptions import InvalidParameterError
 from ..gait import TailGait
@@ -248,6 +249,26 @@ class TailCPG:
         return th, dth, ddth
 
 
+def _advance_states(cpgs: Sequence[TailCPG], n: int, h: float) -> np.ndarray:
+    """The ``(B, 3, 5, n)`` states of CPGs of one oscillator over the next ``n`` steps of
+    ``h`` [s] (``Y[b, c, i, k]``: state i of channel c of CPG b at step k, in one product
+    with the powers of the exact step); each CPG is moved ``n`` steps on."""
+    first, B = cpgs[0], len(cpgs)
+    Z = np.zeros((B, 3, 5))  # per CPG and channel: (x, x', x'', phase, held command)
+    for i, c in enumerate(cpgs):
+        Z[i, :, :3] = c.x
+        Z[i, 0, 3] = c.phase
+        Z[i, :, 4] = c.target
+    Pm, Pn = first.segment_powers(n, h)
+    Zf = Z.reshape(B * 3, 5)
+    Y = (Zf @ Pm).reshape(B, 3, 5, n)
+    end = (Zf @ Pn).reshape(B, 3, 5)  # each channel's state after the n steps
+    for i, c in enumerate(cpgs):
+        c.x = end[i, :, :3].copy()
+        c.phase = float(end[i, 0, 3]) % (2.0 * np.pi)
+    return Y
+
+
 def segments(
     cpgs: Sequence[TailCPG], n: int, h: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -255,22 +276,14 @@ def segments(
     ``(len(cpgs), n, 2)`` arrays of angles [rad], rates [rad/s] and accelerations [rad/s²];
     each CPG ends ``n`` steps later.  CPGs of one oscillator (:meth:`TailCPG.same_oscillator`:
     the environments of a vector environment) share one product with the powers of the
-    exact step; others are computed one by one."""
+    exact step; others are computed one by one.  In NumPy: the readable reference of
+    :func:`segments_into`'s compiled kernel."""
     first = cpgs[0]
     if not all(first.same_oscillator(c) for c in cpgs[1:]):
         parts = [segments([c], n, h) for c in cpgs]
         th, dth, ddth = (np.concatenate([p[k] for p in parts]) for k in range(3))
         return th, dth, ddth
-    B = len(cpgs)
-    Z = np.zeros((B, 3, 5))  # per CPG and channel: (x, x', x'', phase, held command)
-    for i, c in enumerate(cpgs):
-        Z[i, :, :3] = c.x
-        Z[i, 0, 3] = c.phase
-        Z[i, :, 4] = c.target
-    # one product: Y[b, c, i] = state i of channel c of CPG b over the n steps (contiguous)
-    Pm, Pn = first.segment_powers(n, h)
-    Zf = Z.reshape(B * 3, 5)
-    Y = (Zf @ Pm).reshape(B, 3, 5, n)
+    Y = _advance_states(cpgs, n, h)
     f, df = Y[:, 0, 0], Y[:, 0, 1]
     A, dA, ddA = Y[:, 1, 0], Y[:, 1, 1], Y[:, 1, 2]
     b, db, ddb = Y[:, 2, 0], Y[:, 2, 1], Y[:, 2, 2]
@@ -287,8 +300,30 @@ def segments(
         + (ddA[..., None] * gain - Ag * (w * w)[..., None]) * sn
         + (2.0 * dAg * w[..., None] + Ag * (2.0 * np.pi * df)[..., None]) * cs
     )
-    end = (Zf @ Pn).reshape(B, 3, 5)  # each channel's state after the n steps
-    for i, c in enumerate(cpgs):
-        c.x = end[i, :, :3].copy()
-        c.phase = float(end[i, 0, 3]) % (2.0 * np.pi)
     return th, dth, ddth
+
+
+def segments_into(
+    cpgs: Sequence[TailCPG],
+    n: int,
+    h: float,
+    q_ref: np.ndarray,
+    v_ref: np.ndarray,
+    a_ref: np.ndarray,
+    iq: int,
+    iv: int,
+) -> None:
+    """:func:`segments` written into joint references: the angles into
+    ``q_ref[:, :, iq:iq + 2]``, rates into ``v_ref[:, :, iv:iv + 2]``, accelerations into
+    ``a_ref[:, :, iv:iv + 2]`` (each ``(len(cpgs), n, width)``), by one compiled kernel
+    (:func:`biofish_pin._kernels.cpg_joint_samples`) instead of some thirty NumPy calls: a
+    vector environment's step computes its eight segments here before any runs."""
+    first = cpgs[0]
+    if not all(first.same_oscillator(c) for c in cpgs[1:]):
+        th, dth, ddth = segments(cpgs, n, h)
+        q_ref[:, :, iq : iq + 2], v_ref[:, :, iv : iv + 2], a_ref[:, :, iv : iv + 2] = th, dth, ddth
+        return
+    Y = _advance_states(cpgs, n, h)
+    _kernels.cpg_joint_samples(
+        Y, first.psi, first.a / first.A0, first.beta, q_ref, v_ref, a_ref, iq, iv
+    )

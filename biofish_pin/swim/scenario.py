@@ -48,7 +48,7 @@ from ..plant import Plant
 from ..reference import StatefulReference
 from ..scenario import check_sensing, tail_stations
 from ..simulation import SimulationResult, Simulator
-from .cpg import GaitCommand, TailCPG, segments
+from .cpg import GaitCommand, TailCPG, segments_into
 
 # 1.1: guidance state sampled at the guidance rate; 1.2: integral LOS, per-path guidance
 # defaults, the default lemniscate scaled from the fish's turn
@@ -258,13 +258,12 @@ def tail_segments(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`tail_segment` of many fish at once: ``q`` ``(B, nq)`` and ``v`` ``(B, nv)``
     their states, references ``(B, n, nq)``, ``(B, n, nv)``, ``(B, n, nv)`` (one product for
-    CPGs of one oscillator, :func:`biofish_pin.swim.cpg.segments`)."""
-    th, dth, ddth = segments(cpgs, n, dt)
+    CPGs of one oscillator and one compiled kernel, :func:`biofish_pin.swim.cpg.segments_into`)."""
     B = len(cpgs)
     qr = np.repeat(q[:, None, :], n, axis=1)
     vr = np.repeat(v[:, None, :], n, axis=1)
     ar = np.zeros((B, n, v.shape[1]))
-    qr[:, :, 7:9], vr[:, :, 6:8], ar[:, :, 6:8] = th, dth, ddth
+    segments_into(cpgs, n, dt, qr, vr, ar, 7, 6)
     return qr, vr, ar
 
 
