@@ -232,11 +232,14 @@ def test_async_workers_find_the_environment_by_its_module_qualified_id():
     assert out.stdout.strip() == "(2, 12)"
 
 
-def test_stable_baselines3_trains_on_the_vector_env():
+def test_stable_baselines3_trains_on_the_vector_env(tmp_path, monkeypatch):
     """With the ``rl`` extra: SB3's checker on the single env, a few thousand PPO steps."""
     pytest.importorskip("stable_baselines3")
+    import tempfile
     import warnings
 
+    # SB3's silent logger makes an SB3-<date> folder in the temporary directory: keep it here
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_checker import check_env as sb3_check
     from stable_baselines3.common.vec_env import VecMonitor
