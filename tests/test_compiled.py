@@ -502,8 +502,8 @@ def test_a_session_in_segments_equals_one_run():
         np.testing.assert_array_equal(s.state[0], whole.q[n])
 
 
-def _swim_sessions(n, plant=None):
-    """n sessions of the free-flyer fish's tail law, their references and a twin of each."""
+def _tail_loop(plant=None):
+    """The free-flyer fish's tail law on its passive head: (simulator, reference, model)."""
     robot, fish, nominal = _fish("freeflyer")
     m = robot.model
     gait = bf.gait.TailGait(np.array([0.2, 0.4]), np.array([0.0, -1.0]), 2 * np.pi * 1.5)
@@ -512,11 +512,16 @@ def _swim_sessions(n, plant=None):
     ctrl = TDEController(m, kp=kp, kd=kd, dt=1e-3, inertia=nominal, actuated=[6, 7])
     act = Actuator(8, limits=np.r_[np.full(6, np.inf), 40.0, 40.0], passive=range(6))
     sim = Simulator(plant or fish, ctrl, ref, dt_control=1e-3, dt_plant=5e-4, actuator=act)
+    return sim, ref, m
+
+
+def _swim_sessions(n, plant=None):
+    """n sessions of the tail law from different headings, a twin of each, one segment."""
+    sim, ref, m = _tail_loop(plant)
     starts = [bf.head_configuration(m, np.r_[0.0, 0.0, 0.0, 0.0, 0.0, 0.1 * i]) for i in range(n)]
     mine = [compiled.Session(sim, q0, np.zeros(8)) for q0 in starts]
     twins = [compiled.Session(sim, q0, np.zeros(8)) for q0 in starts]
-    refs = ref.sample_many(1e-3 * np.arange(100))
-    return mine, twins, refs
+    return mine, twins, ref.sample_many(1e-3 * np.arange(100))
 
 
 def _os_threads():
@@ -542,7 +547,7 @@ def test_advance_each_yields_every_member_once_as_advance_into():
         np.testing.assert_array_equal(sessions[i].state[0], twins[i].state[0])
     assert sorted(seen) == list(range(n))
     assert not np.allclose(logs[0].q, logs[4].q)  # the members differ
-    assert _os_threads() == threads0
+    assert _os_threads() <= threads0  # the workers are joined (another library's may end)
 
 
 def test_advance_each_left_early_still_advances_every_session():
@@ -566,7 +571,7 @@ def test_advance_each_left_early_still_advances_every_session():
     it = compiled.advance_each(sessions, [qr] * n, [vr] * n, [ar] * n, [0.1] * n, logs)
     next(it)
     del it  # the generator's close joins the workers
-    assert _os_threads() == threads0
+    assert _os_threads() <= threads0  # the workers are joined (another library's may end)
 
 
 class _FailsAfter(hydro.ForceModel):
@@ -600,14 +605,7 @@ def test_advance_each_raises_a_members_python_error():
 def test_advance_into_reused_logs_equals_advance_batch():
     """The environments' fast path (preallocated logs, no tracking error, no result built)
     writes the same segments as advance_batch, log after log into the same arrays."""
-    robot, plant, nominal = _fish("freeflyer")
-    m = robot.model
-    gait = bf.gait.TailGait(np.array([0.2, 0.4]), np.array([0.0, -1.0]), 2 * np.pi * 1.5)
-    ref = PaperReference(m, gait, amplitudes=np.zeros(6), rates=np.ones(6))
-    kp, kd = np.r_[np.zeros(6), 900.0, 900.0], np.r_[np.zeros(6), 60.0, 60.0]
-    ctrl = TDEController(m, kp=kp, kd=kd, dt=1e-3, inertia=nominal, actuated=[6, 7])
-    act = Actuator(8, limits=np.r_[np.full(6, np.inf), 40.0, 40.0], passive=range(6))
-    sim = Simulator(plant, ctrl, ref, dt_control=1e-3, dt_plant=5e-4, actuator=act)
+    sim, ref, m = _tail_loop()
     q0 = bf.head_configuration(m, np.zeros(6))
     a, b = compiled.Session(sim, q0, np.zeros(8)), compiled.Session(sim, q0, np.zeros(8))
     log = compiled.SegmentLog(b, 100, error=False)
