@@ -266,8 +266,10 @@ static void add_link_mass(Mat& M, const Mat6X& J, const Mat6& MA, int c,
 // M_f: added mass (hydro/added_mass.py: mass) and the fin's virtual mass (lighthill.py: mass)
 // sum_k J_k^T M_A,k J_k + sum_f m_L,f J_y,f^T J_y,f, each link's term on its leading columns
 // only (its Jacobian is zero past them: the head's block is 6x6 of the fish's 8x8) in
-// fixed-size products; a link on a free-flyer root alone adds its constant block.  Dynamic-size products (Eigen's GEMM kernel, coefficient-based
-// lazyProduct) and rank-1 updates of the lower triangle measured 2-3x the instructions.
+// fixed-size products; a link on a free-flyer root alone adds its constant block.
+// Dynamic-size products (Eigen's GEMM kernel, coefficient-based lazyProduct) and rank-1
+// updates of the lower triangle measured 2-3x the instructions (callgrind; the step's time
+// barely moved: docs/benchmark.md).
 static void fluid_mass(const PlantModel& p, PlantWorkspace& ws) {
   const WaterSpec& w = p.water;
   Mat& Mf = ws.Mf;
