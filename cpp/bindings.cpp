@@ -264,12 +264,18 @@ static std::vector<Status> advance_batch(std::vector<Session*> sessions,
   return res;
 }
 
-// advance_batch as an iterator over the members in the order they finish: `threads` worker
-// threads (which take the GIL only for a Python force model) run the segments while Python reads
-// each finished member (its log, its state) as it comes, so the caller's per-member work
-// overlaps the others' control steps.  The object holds the sessions and the references
-// alive; leaving it before the end (or an error in one member) still runs every member's
-// segment, so each session has advanced by exactly its segment, and joins the workers.
+// advance_batch as an iterator over the members in the order they finish, so the caller's
+// per-member work (in Python) overlaps the others' control steps.  The caller's thread is one
+// of the `threads` workers: at each next() it first hands out a member that has finished, and
+// only when there is none runs the next unclaimed member itself (with the GIL released);
+// `threads - 1` worker threads (which take the GIL only for a Python force model) run the
+// others.  So as many threads are runnable as there are workers, and a finished member is
+// read at once: with a waiting caller beside `threads` busy workers, the scheduler let it wait
+// for a core until the workers were done (measured: the first member of eight handed out at
+// 1.5-2 ms of a 2.4 ms batch).  With one thread no thread is started.  The object holds the
+// sessions and the references alive; leaving it before the end (or an error in one member)
+// still runs every member's segment, so each session has advanced by exactly its segment,
+// and joins the workers.
 class Advance {
  public:
   Advance(nb::list sessions, nb::list segments, int threads)
@@ -280,7 +286,7 @@ class Advance {
     count_ = sessions_.size();
     errors_.resize(count_);
     const int nt = std::max(1, std::min<int>(threads, static_cast<int>(count_)));
-    for (int k = 0; k < nt; ++k) pool_.emplace_back([this] { work(); });
+    for (int k = 1; k < nt; ++k) pool_.emplace_back([this] { work(); });
   }
   Advance(const Advance&) = delete;
   Advance& operator=(const Advance&) = delete;
@@ -288,47 +294,63 @@ class Advance {
 
   // (index, status) of the next member to finish; StopIteration after the last
   std::tuple<std::size_t, Status> next() {
-    if (delivered_ == count_) {
-      join();
-      throw nb::stop_iteration();
+    for (;;) {
+      if (delivered_ == count_) {
+        join();
+        throw nb::stop_iteration();
+      }
+      std::size_t i = count_;
+      {
+        const std::lock_guard<std::mutex> g(lock_);
+        if (!done_.empty()) {
+          i = done_.front();
+          done_.pop_front();
+        }
+      }
+      if (i == count_) {  // none finished: run one here, or wait for a worker's
+        nb::gil_scoped_release release;
+        if (!run_one()) {
+          std::unique_lock<std::mutex> g(lock_);
+          ready_.wait(g, [this] { return !done_.empty(); });
+        }
+        continue;
+      }
+      ++delivered_;
+      if (errors_[i]) {
+        join();
+        std::rethrow_exception(errors_[i]);
+      }
+      return {i, status_of(b_.outs[i])};
     }
-    std::size_t i;
-    {
-      nb::gil_scoped_release release;
-      std::unique_lock<std::mutex> g(lock_);
-      ready_.wait(g, [this] { return !done_.empty(); });
-      i = done_.front();
-      done_.pop_front();
-    }
-    ++delivered_;
-    if (errors_[i]) {
-      join();
-      std::rethrow_exception(errors_[i]);
-    }
-    return {i, status_of(b_.outs[i])};
   }
 
-  // waits for every member's segment (idempotent)
+  // runs every member not yet claimed here, then waits for the workers (idempotent)
   void join() {
-    if (pool_.empty()) return;
     nb::gil_scoped_release release;
+    work();
     for (auto& th : pool_) th.join();
     pool_.clear();
   }
 
  private:
+  // claims and runs the next member; false when every member has been claimed
+  bool run_one() {
+    const std::size_t i = next_++;
+    if (i >= count_) return false;
+    try {
+      advance_session(*sessions_[i], b_.runs[i], b_.outs[i]);
+    } catch (...) {
+      errors_[i] = std::current_exception();
+    }
+    {
+      const std::lock_guard<std::mutex> g(lock_);
+      done_.push_back(i);
+    }
+    ready_.notify_one();
+    return true;
+  }
   void work() {
-    for (std::size_t i = next_++; i < count_; i = next_++) {
-      try {
-        advance_session(*sessions_[i], b_.runs[i], b_.outs[i]);
-      } catch (...) {
-        errors_[i] = std::current_exception();
-      }
-      {
-        const std::lock_guard<std::mutex> g(lock_);
-        done_.push_back(i);
-      }
-      ready_.notify_one();
+    while (run_one()) {
     }
   }
 

@@ -550,6 +550,28 @@ def test_advance_each_yields_every_member_once_as_advance_into():
     assert _os_threads() <= threads0  # the workers are joined (another library's may end)
 
 
+def test_advance_each_runs_members_on_the_calling_thread():
+    """The caller's thread is one of the workers: threads=1 starts no thread and hands the
+    members out in order; threads=2 starts one thread; both advance as advance_into."""
+    for threads in (1, 2):
+        sessions, twins, (qr, vr, ar) = _swim_sessions(4)
+        n, threads0 = len(sessions), _os_threads()
+        logs = [compiled.SegmentLog(s, 100, error=False) for s in sessions]
+        twin_logs = [compiled.SegmentLog(s, 100, error=False) for s in twins]
+        compiled.advance_into(twins, [qr] * n, [vr] * n, [ar] * n, [0.0] * n, twin_logs)
+        order, started = [], []
+        for i, _, _ in compiled.advance_each(
+            sessions, [qr] * n, [vr] * n, [ar] * n, [0.0] * n, logs, threads=threads
+        ):
+            order.append(i)
+            started.append(_os_threads() - threads0)
+        assert max(started) <= threads - 1
+        if threads == 1:
+            assert order == list(range(n))
+        for s, t in zip(sessions, twins, strict=True):
+            np.testing.assert_array_equal(s.state[0], t.state[0])
+
+
 def test_advance_each_left_early_still_advances_every_session():
     """A break after the first member (and a generator dropped half-way) still runs every
     member's segment: each session has advanced by exactly its segment, threads joined."""

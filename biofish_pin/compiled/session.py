@@ -236,7 +236,10 @@ def advance_each(
     """:func:`advance_into` member by member, in the order the members finish: yields
     ``(index, rows, status)`` as soon as session ``index`` has run its segment, while the
     worker threads run the others, so what the caller does with one member (a vector
-    environment's observation and reward) overlaps the others' control steps.  Session
+    environment's observation and reward) overlaps the others' control steps.  The calling
+    thread is one of the ``threads`` workers: when no member is waiting to be handed out, it
+    runs the next one itself (the GIL released), so ``threads - 1`` threads are started and
+    none with ``threads=1``.  Session
     ``index`` and its log may be read from the moment it is yielded; the others not before
     their turn.  Leaving the loop early (``break``, an exception, an error in one member's
     Python force model, raised at its turn) still runs every member's segment and waits for
