@@ -3,9 +3,9 @@
 Each environment is a :class:`~biofish_pin.envs.swim_env.SwimEnv` (same observation, action,
 reward, start and seeding); only its control steps run elsewhere.  For every environment the
 step's CPG segment (the tail references of its ``action_period``) is computed in Python, then
-all N segments run in C++ (:func:`biofish_pin.compiled.advance_each`) on worker threads with
-the GIL released, and each member's observation and reward are computed as soon as it has run,
-while the workers run the others.  The joint-space TDE, the passive head, the actuator and
+all N segments run in C++ (:func:`biofish_pin.compiled.advance_each`) with the GIL released,
+on the calling thread and ``threads - 1`` workers, and each member's observation and reward
+are computed as soon as it has run, while the other threads run the next members.  The joint-space TDE, the passive head, the actuator and
 the plant keep their state from one step to the next exactly as in one long run.  The gait-command action only
 (``biofish/SwimTorque-v0`` has no controller to compile).
 
