@@ -552,8 +552,8 @@ def test_advance_each_yields_every_member_once_as_advance_into():
 
 def test_advance_each_runs_members_on_the_calling_thread():
     """The caller's thread is one of the workers: threads=1 starts no thread and hands the
-    members out in order; threads=2 starts one thread; both advance as advance_into."""
-    for threads in (1, 2):
+    members out in order; threads=2 starts one thread, 3 two; all advance as advance_into."""
+    for threads in (1, 2, 3):
         sessions, twins, (qr, vr, ar) = _swim_sessions(4)
         n, threads0 = len(sessions), _os_threads()
         logs = [compiled.SegmentLog(s, 100, error=False) for s in sessions]
