@@ -24,6 +24,7 @@
 #include <mutex>
 #include <optional>
 #include <stdexcept>
+#include <system_error>
 #include <thread>
 
 namespace nb = nanobind;
@@ -147,7 +148,13 @@ static void run_pool(std::size_t count, int threads, F&& job) {
     };
     const int nt = std::max(1, std::min<int>(threads, (int)count));
     std::vector<std::thread> pool;
-    for (int k = 1; k < nt; ++k) pool.emplace_back(worker);
+    for (int k = 1; k < nt; ++k) {
+      try {
+        pool.emplace_back(worker);
+      } catch (const std::system_error&) {  // no thread to be had: the caller does the rest
+        break;
+      }
+    }
     worker();
     for (auto& th : pool) th.join();
   }
@@ -286,7 +293,13 @@ class Advance {
     count_ = sessions_.size();
     errors_.resize(count_);
     const int nt = std::max(1, std::min<int>(threads, static_cast<int>(count_)));
-    for (int k = 1; k < nt; ++k) pool_.emplace_back([this] { work(); });
+    for (int k = 1; k < nt; ++k) {
+      try {
+        pool_.emplace_back([this] { work(); });
+      } catch (const std::system_error&) {  // no thread to be had: the caller runs the rest
+        break;
+      }
+    }
   }
   Advance(const Advance&) = delete;
   Advance& operator=(const Advance&) = delete;

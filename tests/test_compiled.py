@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -570,6 +574,67 @@ def test_advance_each_runs_members_on_the_calling_thread():
             assert order == list(range(n))
         for s, t in zip(sessions, twins, strict=True):
             np.testing.assert_array_equal(s.state[0], t.state[0])
+
+
+_NO_THREADS = r"""
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <errno.h>
+#include <pthread.h>
+static int fail = 0;
+void biofish_fail_threads(int on) { fail = on; }
+int pthread_create(pthread_t *t, const pthread_attr_t *a, void *(*f)(void *), void *arg) {
+  static int (*real)(pthread_t *, const pthread_attr_t *, void *(*)(void *), void *);
+  if (fail) return EAGAIN;
+  if (!real) real = dlsym(RTLD_NEXT, "pthread_create");
+  return real(t, a, f, arg);
+}
+"""
+
+_WITHOUT_THREADS = """
+import ctypes, numpy as np
+from biofish_pin import compiled
+from tests.test_compiled import _swim_sessions
+n = 4
+def logs(ss):
+    return [compiled.SegmentLog(s, 100, error=False) for s in ss]
+each, twins, (qr, vr, ar) = _swim_sessions(n)
+pooled, _, _ = _swim_sessions(n)
+refs = ([qr] * n, [vr] * n, [ar] * n, [0.0] * n)
+compiled.advance_into(twins, *refs, logs(twins), threads=1)
+ctypes.CDLL(None).biofish_fail_threads(1)
+got = sorted(i for i, _, _ in compiled.advance_each(each, *refs, logs(each), threads=2))
+compiled.advance_into(pooled, *refs, logs(pooled), threads=2)
+ctypes.CDLL(None).biofish_fail_threads(0)
+assert got == list(range(n)), got
+for ss in (each, pooled):
+    for s, t in zip(ss, twins):
+        np.testing.assert_array_equal(s.state[0], t.state[0])
+print("advanced without threads")
+"""
+
+
+def test_a_batch_with_no_thread_to_be_had_runs_on_the_caller(tmp_path):
+    """When the system gives no thread (pthread_create fails, made so by an LD_PRELOAD shim),
+    advance_each and advance_into run every member on the calling thread, not abort."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler to build the pthread_create shim")
+    src, lib = tmp_path / "no_threads.c", tmp_path / "no_threads.so"
+    src.write_text(_NO_THREADS)
+    subprocess.run([cc, "-shared", "-fPIC", "-o", str(lib), str(src), "-ldl"], check=True)
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, LD_PRELOAD=str(lib))
+    out = subprocess.run(
+        [sys.executable, "-c", _WITHOUT_THREADS],
+        cwd=root,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.stdout.strip() == "advanced without threads"
 
 
 def test_advance_each_left_early_still_advances_every_session():
