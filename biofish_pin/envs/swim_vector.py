@@ -5,8 +5,9 @@ reward, start and seeding); only its control steps run elsewhere.  For every env
 step's CPG segment (the tail references of its ``action_period``) is computed in Python, then
 all N segments run in C++ (:func:`biofish_pin.compiled.advance_each`) with the GIL released,
 on the calling thread and ``threads - 1`` workers, and each member's observation and reward
-are computed as soon as it has run, while the other threads run the next members.  The joint-space TDE, the passive head, the actuator and
-the plant keep their state from one step to the next exactly as in one long run.  The gait-command action only
+are computed as soon as it has run, while the other threads run the next members.  The
+joint-space TDE, the passive head, the actuator and the plant keep their state from one step
+to the next exactly as in one long run.  The gait-command action only
 (``biofish/SwimTorque-v0`` has no controller to compile).
 
 The Gymnasium 1.x vector API, in full:
@@ -49,7 +50,7 @@ class SwimVectorEnv(VectorEnv):
 
     Args:
         num_envs: number of environments.
-        threads: worker threads of the compiled batch.
+        threads: threads of the compiled batch, the calling thread one of them.
         autoreset_mode: a :class:`gymnasium.vector.AutoresetMode` (or its value,
             ``"NextStep"``, ``"SameStep"``, ``"Disabled"``).
         kwargs: passed to each :class:`SwimEnv` (``path``, ``vehicle``, ``episode_seconds``,
