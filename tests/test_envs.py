@@ -261,3 +261,31 @@ def test_an_environment_says_it_cannot_be_pickled():
 
     with pytest.raises(TypeError, match=r"cannot be pickled.*biofish_pin\.envs:biofish/Swim-v0"):
         pickle.dumps(biofish_pin.envs.SwimEnv())
+
+
+def test_the_vector_timeline_benchmark_orders_its_stamps():
+    """``benchmarks/vector_env_timeline.py`` runs: per step, the batch starts after the
+    gait commands, each member is handed out after the batch starts and done with before
+    the next is handed out, and the last before the step returns."""
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "vector_env_timeline.py"
+    out = subprocess.run(
+        [sys.executable, str(script), "--envs", "3", "--steps", "6", "--show", "6"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    steps = [ln for ln in out.stdout.splitlines() if ln.strip().startswith("batch at")]
+    assert steps, out.stdout
+    for line in steps:
+        nums = [int(x) for x in re.findall(r"\d+", line)]
+        start, stamps, step = nums[0], nums[1:-1], nums[-1]
+        assert len(stamps) == 2 * 3, line
+        assert 0 < start <= stamps[0], line
+        assert stamps == sorted(stamps) and stamps[-1] <= step, line
+    assert "median over" in out.stdout
