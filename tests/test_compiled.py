@@ -594,29 +594,32 @@ int pthread_create(pthread_t *t, const pthread_attr_t *a, void *(*f)(void *), vo
 _WITHOUT_THREADS = """
 import ctypes, numpy as np
 from biofish_pin import compiled
-from tests.test_compiled import _swim_sessions
+from tests.test_compiled import _swim_sessions, _tail_loop
 n = 4
 def logs(ss):
     return [compiled.SegmentLog(s, 100, error=False) for s in ss]
 each, twins, (qr, vr, ar) = _swim_sessions(n)
-pooled, _, _ = _swim_sessions(n)
 refs = ([qr] * n, [vr] * n, [ar] * n, [0.0] * n)
 compiled.advance_into(twins, *refs, logs(twins), threads=1)
+sim, _, _ = _tail_loop()
+members = [compiled.BatchMember(t.state[0], t.state[1]) for t in twins]
+alone = compiled.simulate_batch(sim, members, 0.05, threads=1)
 ctypes.CDLL(None).biofish_fail_threads(1)
 got = sorted(i for i, _, _ in compiled.advance_each(each, *refs, logs(each), threads=2))
-compiled.advance_into(pooled, *refs, logs(pooled), threads=2)
+pooled = compiled.simulate_batch(sim, members, 0.05, threads=2)  # the core's thread pool
 ctypes.CDLL(None).biofish_fail_threads(0)
 assert got == list(range(n)), got
-for ss in (each, pooled):
-    for s, t in zip(ss, twins):
-        np.testing.assert_array_equal(s.state[0], t.state[0])
+for s, t in zip(each, twins):
+    np.testing.assert_array_equal(s.state[0], t.state[0])
+np.testing.assert_array_equal(pooled.q, alone.q)
 print("advanced without threads")
 """
 
 
 def test_a_batch_with_no_thread_to_be_had_runs_on_the_caller(tmp_path):
     """When the system gives no thread (pthread_create fails, made so by an LD_PRELOAD shim),
-    advance_each and advance_into run every member on the calling thread, not abort."""
+    advance_each and simulate_batch (the core's thread pool) run every member on the calling
+    thread, not abort."""
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
         pytest.skip("no C compiler to build the pthread_create shim")

@@ -212,15 +212,10 @@ def advance_into(
     Returns:
         per session, the rows written and its :class:`~biofish_pin.result.RunStatus`.
     """
-    core = require()
-    threads = _threads(sessions, threads)
-    statuses = core.advance_batch(
-        [s._live() for s in sessions], _segments(core, q_ref, v_ref, a_ref, t0, logs), threads
-    )
-    return [
-        (int(rows), _status(code, step, time, reason))
-        for rows, code, step, time, reason in statuses
-    ]
+    out: list[tuple[int, RunStatus]] = [(0, FINISHED)] * len(sessions)
+    for i, rows, status in advance_each(sessions, q_ref, v_ref, a_ref, t0, logs, threads=threads):
+        out[i] = (rows, status)
+    return out
 
 
 def advance_each(
