@@ -6,20 +6,33 @@ PYTHON ?= python3
 PY     := $(VENV)/bin/python
 PYTEST_ARGS ?= -n 2 --dist worksteal --durations=15
 
-.PHONY: install test lint reproduce bench docs clean
+.PHONY: install lock test lint reproduce bench docs clean
 
 install: $(VENV)/.installed
 
-# The build requirements (pyproject.toml's [build-system]) go into the venv first and the
-# package builds without isolation, so its CMake build folder (build/<wheel tag>) stays valid:
-# a rebuild after a change compiles only what changed, and the packaging test builds its wheel
-# from the same objects.
-$(VENV)/.installed: pyproject.toml cpp/CMakeLists.txt $(wildcard cpp/*.cpp cpp/*.hpp)
+# Two stages. $(VENV)/.locked: a new environment holding exactly requirements.lock (every
+# package at its locked version, each file checked against its hash); it is made anew whenever
+# the lock changes, so nothing from an older install survives. $(VENV)/.installed: the package
+# itself, built without isolation from the locked build requirements, so its CMake build
+# folder (build/<wheel tag>) stays valid: a change to cpp/ recompiles only what changed, and
+# the packaging test builds its wheel from the same objects.
+$(VENV)/.locked: requirements.lock
+	rm -rf $(VENV)
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -c "import subprocess, sys, tomllib; reqs = tomllib.load(open('pyproject.toml', 'rb'))['build-system']['requires']; subprocess.run([sys.executable, '-m', 'pip', 'install', '--quiet', *reqs], check=True)"
-	$(PY) -m pip install --quiet --no-build-isolation -e '.[dev]'
+	$(PY) -m pip install --quiet --require-hashes --no-deps -r requirements.lock
+	$(PY) -m pip check
 	touch $@
+
+$(VENV)/.installed: $(VENV)/.locked pyproject.toml cpp/CMakeLists.txt $(wildcard cpp/*.cpp cpp/*.hpp)
+	$(PY) -m pip install --quiet --no-build-isolation --no-deps -e .
+	touch $@
+
+# regenerate requirements.lock from pyproject.toml on purpose (docs/testing.md):
+#   make lock                          keep every locked version that still fits
+#   make lock LOCK_ARGS=--upgrade      move everything to the newest release
+#   make lock LOCK_ARGS="--upgrade-package mypy"
+lock: install
+	$(PY) scripts/lock.py $(LOCK_ARGS)
 
 lint: install
 	$(VENV)/bin/ruff check .

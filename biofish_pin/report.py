@@ -11,6 +11,7 @@ import csv
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -195,18 +196,27 @@ def _every(n: int, max_points: int = 6000) -> slice:
     return slice(None, None, max(1, n // max_points))
 
 
-STYLES: dict[str, dict] = {
-    "tde": dict(color="tab:blue", lw=2.2, ls="-", zorder=4),
-    "ctc_pd": dict(color="tab:red", lw=1.2, ls="--", zorder=3),
+class LineStyle(TypedDict):
+    """The keyword arguments of ``Axes.plot`` that draw one controller's line."""
+
+    color: str
+    lw: float
+    ls: str
+    zorder: int
+
+
+STYLES: dict[str, LineStyle] = {
+    "tde": LineStyle(color="tab:blue", lw=2.2, ls="-", zorder=4),
+    "ctc_pd": LineStyle(color="tab:red", lw=1.2, ls="--", zorder=3),
 }
 
 
-def style_of(name: str) -> dict:
+def style_of(name: str) -> LineStyle:
     """The line style of a controller (the paper's two fixed; others from the colour cycle)."""
     if name in STYLES:
-        return STYLES[name]
+        return LineStyle(**STYLES[name])
     k = list(controllers.names()).index(name) if name in controllers.registry else 0
-    return dict(color=f"C{(k + 2) % 10}", lw=1.4, ls="-.", zorder=2)
+    return LineStyle(color=f"C{(k + 2) % 10}", lw=1.4, ls="-.", zorder=2)
 
 
 def trajectory_figure(results: dict, title_suffix: str = "") -> Figure:
@@ -363,7 +373,7 @@ def family_torque_figure(results: dict, vehicle: str, span: float = 1.0) -> Figu
         names = coordinate_names(res.model).v
         k = names.index(CHATTER_COORDINATE) if CHATTER_COORDINATE in names else 3
         keep = res.t >= t_end - span
-        style = dict(style_of(name), lw=0.9, ls="-")
+        style: LineStyle = {**style_of(name), "lw": 0.9, "ls": "-"}
         ax.plot(res.t[keep], res.tau[keep, k], label=controllers.label(name), **style)
     ax.set_xlabel("time [s]")
     ax.set_ylabel(f"τ ({CHATTER_COORDINATE}) [N·m]")

@@ -273,7 +273,7 @@ def compiled_plant(plant: Plant, *, broken_term: int = 0) -> Any:
     return cp
 
 
-_CONTROLLER_DEFAULTS = {"delay_steps": 1, "estimator": 0, "alpha": 1.0, "dt": 1.0}
+_CONTROLLER_DEFAULTS: dict[str, float] = {"delay_steps": 1, "estimator": 0, "alpha": 1.0, "dt": 1.0}
 
 
 def controller_spec(ctrl: Controller, n_steps: int) -> dict:
@@ -286,9 +286,10 @@ def controller_spec(ctrl: Controller, n_steps: int) -> dict:
     translate = controllers.translator_of(ctrl)
     if translate is None:
         raise BackendError(ctrl, f"{type(ctrl).__name__} has no compiled translator")
-    spec = dict(_CONTROLLER_DEFAULTS, **translate(ctrl, n_steps))
+    # the translator's numbers, matrices and plants over the defaults (not all floats)
+    spec: dict[str, Any] = {**_CONTROLLER_DEFAULTS, **translate(ctrl, n_steps)}
     if "unsupported" in spec:
-        raise BackendError(ctrl, spec["unsupported"])
+        raise BackendError(ctrl, str(spec["unsupported"]))
     spec["inertia_mode"] = 1 if spec.get("inertia") is not None else 0
     nominal = spec.get("nominal")
     if isinstance(nominal, Plant):
