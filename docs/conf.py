@@ -5,7 +5,8 @@ The site is built offline from the repository: the API reference comes from the 
 (``docs/tutorials/``, MyST notebooks) and the notebooks (``notebooks/``, copied into
 ``docs/rendered_notebooks/`` when the build starts) are executed by myst-nb at every build,
 the notebooks in their quick mode (``BIOFISH_NB_FAST=1``): a page whose code fails fails the
-build.  Warnings are errors (``-W``), and a public name without a docstring is a warning
+build. Their kernels run on the ``ipc`` transport (``biofish_pin.jupyter_ipc``), so two builds
+at once cannot race for a port.  Warnings are errors (``-W``), and a public name without a docstring is a warning
 (``_require_docstrings``).
 """
 
@@ -20,6 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from biofish_pin import __version__  # noqa: E402
+from biofish_pin.jupyter_ipc import PROVISIONER_ENV, PROVISIONER_NAME  # noqa: E402
 
 project = "biofish_pin"
 author = "the biofish_pin developers"
@@ -39,6 +41,8 @@ NOTEBOOKS = ROOT / "notebooks"
 RENDERED = Path(__file__).resolve().parent / "rendered_notebooks"
 os.environ["BIOFISH_NB_FAST"] = "1"  # the notebooks' quick mode (the kernels inherit it)
 os.environ.pop("MPLBACKEND", None)  # the kernels keep their inline backend
+# every kernel on Unix-domain sockets: a build cannot lose a port to another build's kernel
+os.environ[PROVISIONER_ENV] = PROVISIONER_NAME
 nb_execution_mode = "force"
 nb_execution_in_temp = True
 nb_execution_timeout = 900
