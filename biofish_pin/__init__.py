@@ -35,6 +35,7 @@ from . import (
     stability,
 )
 from ._version import __version__
+from .actuator import Actuator
 from .control import ComputedTorquePD, PDController, TDEController, lemma1_margin, theorem1_report
 from .dynamics import coriolis_matrix, gravity, kinetic_energy, mass_matrix, nle
 from .exceptions import (
@@ -72,6 +73,7 @@ __all__ = [
     "PAPER_COORDINATES",
     "PAPER_ORDER",
     "URDF_PATH",
+    "Actuator",
     "BiofishError",
     "ComputedTorquePD",
     "DimensionError",

@@ -16,9 +16,11 @@ import pytest
 import biofish_pin
 
 ROOT = Path(__file__).resolve().parents[1]
-PAGES = [ROOT / "README.md"] + sorted(
-    p for p in (ROOT / "docs").rglob("*.md") if "_build" not in p.parts and p.name != "changelog.md"
-)
+DOCS = (ROOT / "docs").rglob("*.md")
+PAGES = [
+    ROOT / "README.md",
+    *sorted(p for p in DOCS if "_build" not in p.parts and p.name != "changelog.md"),
+]
 IDENT = r"[A-Za-z_][A-Za-z0-9_]*"
 ALIAS = re.compile(rf"(?<![\w.])bf((?:\.{IDENT})+)")
 DOTTED = re.compile(rf"(?<![\w./])biofish_pin((?:\.{IDENT})+)")
@@ -44,10 +46,11 @@ def resolve(name: str) -> object:
         for attr in parts[1:]:
             obj = getattr(obj, attr)
         return obj
+    for module, needs in OPTIONAL.items():
+        if name == module or name.startswith(module + "."):
+            pytest.importorskip(needs)
     for k in range(len(parts), 0, -1):  # the longest importable module, then attributes
         module = ".".join(parts[:k])
-        if module in OPTIONAL:
-            pytest.importorskip(OPTIONAL[module])
         try:
             obj = importlib.import_module(module)
         except ModuleNotFoundError as exc:
@@ -76,8 +79,12 @@ def test_a_named_api_resolves(page, name):
 
 
 def test_a_missing_name_is_caught():
-    """The resolver fails on the name the README once used for a module (bf.Actuator)."""
+    """The resolver fails on names that are not there (the README once named bf.Actuator
+    while only the module bf.actuator was public; docs/reproduction.md named a verify()
+    in the wrong module)."""
     with pytest.raises(AttributeError):
-        resolve("bf.Actuator")
+        resolve("bf.NoSuchName")
+    with pytest.raises(AttributeError):
+        resolve("biofish_pin.reproduce.verify")
     with pytest.raises(AttributeError):
         resolve("biofish_pin.scaling.NoSuchName")

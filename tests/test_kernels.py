@@ -16,11 +16,7 @@ import sys
 from importlib.metadata import entry_points
 from pathlib import Path
 
-import pytest
-
-pytest.importorskip("nbclient")
-
-from biofish_pin.jupyter_ipc import PROVISIONER_ENV, PROVISIONER_NAME, IPCProvisioner  # noqa: E402
+from biofish_pin.jupyter_ipc import PROVISIONER_ENV, PROVISIONER_NAME, IPCProvisioner
 
 ROOT = Path(__file__).resolve().parents[1]
 
