@@ -27,11 +27,16 @@ import nbformat
 from nbclient import NotebookClient
 
 CELL = '''
-import json, os, psutil
+import json, os, socket, psutil
 from ipykernel.kernelapp import IPKernelApp
 app = IPKernelApp.instance()
+info = json.load(open(app.connection_file))
+channels = [info[k] for k in ("shell_port", "iopub_port", "stdin_port", "control_port", "hb_port")]
+conns = psutil.Process().net_connections(kind="all")
+listening = {c.laddr.port for c in conns if c.family == socket.AF_INET and c.status == "LISTEN"}
+unix = {c.laddr for c in conns if c.family == socket.AF_UNIX and str(c.laddr).startswith(app.ip)}
 print(json.dumps({"transport": app.transport, "ip": app.ip, "pid": os.getpid(),
-                  "tcp": len(psutil.Process().net_connections(kind="tcp"))}))
+                  "tcp_channels": len(set(channels) & listening), "unix_channels": len(unix)}))
 '''
 
 async def one():
@@ -54,7 +59,7 @@ def test_the_provisioner_is_registered_under_its_name():
 
 def test_two_builds_worth_of_kernels_start_at_once_on_unix_sockets(tmp_path):
     """Two processes start four kernels each at the same moment; every one runs, on its own
-    sockets, without a single TCP socket, and leaves no socket folder behind."""
+    sockets, no channel on a TCP port, and leaves no socket folder behind."""
     env = {**os.environ, PROVISIONER_ENV: PROVISIONER_NAME, "TMPDIR": str(tmp_path)}
     script = tmp_path / "build.py"
     script.write_text(BUILD)
@@ -76,7 +81,8 @@ def test_two_builds_worth_of_kernels_start_at_once_on_unix_sockets(tmp_path):
         reports += json.loads(out.splitlines()[-1])
     assert len(reports) == 8
     assert {r["transport"] for r in reports} == {"ipc"}
-    assert all(r["tcp"] == 0 for r in reports), reports
+    # the five channels on the kernel's own sockets; none on a TCP port chosen beforehand
+    assert all(r["unix_channels"] == 5 and r["tcp_channels"] == 0 for r in reports), reports
     folders = {Path(r["ip"]).parent for r in reports}
     assert len(folders) == 8 and all(Path(r["ip"]).is_absolute() for r in reports)
     assert not any(f.exists() for f in folders)  # removed at shutdown
@@ -98,7 +104,7 @@ def test_without_the_provisioner_the_kernels_listen_on_tcp(tmp_path):
         check=True,
     ).stdout
     (report,) = json.loads(out.splitlines()[-1])
-    assert report["transport"] == "tcp" and report["tcp"] >= 5
+    assert report["transport"] == "tcp" and report["tcp_channels"] == 5
 
 
 def test_the_docs_build_selects_the_provisioner():
