@@ -33,6 +33,7 @@ from . import (
     sensing,
     sensors,
     stability,
+    vehicles,
 )
 from ._version import __version__
 from .actuator import Actuator
@@ -67,6 +68,7 @@ from .reference import PaperReference, Reference, ReferenceSample, SinusoidRefer
 from .result import RunStatus, SimulationResult
 from .scenario import PaperScenario, build_scenario
 from .simulation import Simulator
+from .vehicles import Vehicle
 
 __all__ = [
     "LINK_NAMES",
@@ -97,6 +99,7 @@ __all__ = [
     "SinusoidReference",
     "StudyError",
     "TDEController",
+    "Vehicle",
     "__version__",
     "build_scenario",
     "control",
@@ -130,4 +133,5 @@ __all__ = [
     "sensors",
     "stability",
     "theorem1_report",
+    "vehicles",
 ]

@@ -322,6 +322,16 @@ def _parser() -> argparse.ArgumentParser:
         formatter_class=_Formatter,
     )
     sr.add_argument("dir", help="the sweep folder")
+
+    vh = sub.add_parser(
+        "vehicles",
+        help="the registered vehicles",
+        description="List every registered vehicle (built-ins and plug-ins of the entry-point "
+        "group biofish_pin.vehicles) with its mass, length, degrees of freedom, actuators and "
+        "source.",
+        formatter_class=_Formatter,
+    )
+    vh.add_argument("--json", action="store_true", help="print the list as JSON")
     return p
 
 
@@ -440,6 +450,25 @@ def _bench(args) -> int:
     else:
         for k, val in res.items():
             print(f"{k:>24}: {val:.4g}" if isinstance(val, float) else f"{k:>24}: {val}")
+    return 0
+
+
+def _vehicles(args) -> int:
+    from .vehicles import catalogue
+
+    rows = catalogue()
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    for r in rows:
+        if "error" in r:
+            print(f"{r['name']}: broken ({r['error']})")
+            continue
+        print(
+            f"{r['name'].replace('_', '-')}: {r['label']}, {r['mass_kg']:.4g} kg, {r['length_m']:.4g} m, "
+            f"{r['base_dof']} + {r['joint_dof']} DOF, actuators: "
+            f"{', '.join(r['actuators']) or 'none'}\n    source: {r['source']}"
+        )
     return 0
 
 
@@ -585,6 +614,7 @@ def main(argv: list[str] | None = None) -> int:
             "sweep": _sweep,
             "sweep-report": _sweep_report,
             "swim": _swim,
+            "vehicles": _vehicles,
         }
         return commands[args.command](args)
     except BiofishError as err:

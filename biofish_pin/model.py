@@ -25,6 +25,7 @@ The plant is ours, built from the sourced parameter sheet
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from pathlib import Path
 from typing import NamedTuple
 
@@ -126,10 +127,9 @@ def _scale_vector_attr(elem: ET.Element, attr: str, f: float) -> None:
 def scaled_urdf_xml(length: float | None = None, urdf_path: str | Path | None = None) -> str:
     """Return the URDF text of the fish geometrically scaled to ``length`` [m].
 
-    Lengths (joint and inertial origins, collision boxes, mesh scales) scale by
-    :math:`k`, masses by :math:`k^3`, rotational inertias by :math:`k^5`, joint
-    velocity limits by :math:`k^{-1/2}` and effort limits by :math:`k^4`
-    (:mod:`biofish_pin.scaling`).  ``length=None`` returns the file unchanged.
+    The fish's reference length is 0.5 m (:data:`biofish_pin.scaling.REFERENCE_LENGTH`);
+    :func:`scaled_description_xml` scales any description by a length ratio.
+    ``length=None`` returns the file unchanged.
 
     Raises:
         ModelLoadError: the file is missing or is not valid XML.
@@ -137,16 +137,32 @@ def scaled_urdf_xml(length: float | None = None, urdf_path: str | Path | None = 
     """
     path = Path(urdf_path) if urdf_path is not None else URDF_PATH
     k = scaling.length_ratio(length)
+    return scaled_description_xml(path, None if length is None else k)
+
+
+def scaled_description_xml(path: str | Path, k: float | None = None) -> str:
+    """Return the URDF text of ``path`` geometrically scaled by the length ratio ``k``.
+
+    Lengths (joint and inertial origins, collision boxes, cylinders, spheres, mesh scales)
+    scale by :math:`k`, masses by :math:`k^3`, rotational inertias by :math:`k^5`, joint
+    velocity limits by :math:`k^{-1/2}` and effort limits by :math:`k^4`
+    (:mod:`biofish_pin.scaling`).  ``k=None`` returns the file unchanged.
+
+    Raises:
+        ModelLoadError: the file is missing or is not valid XML.
+    """
+    path = Path(path)
     try:
         text = path.read_text()
-    except OSError as err:
-        raise ModelLoadError(path, f"file not readable ({err.strerror})") from err
+    except (OSError, UnicodeDecodeError) as err:
+        raise ModelLoadError(path, f"file not readable ({err})") from err
     try:
         root: ET.Element = ET.fromstring(text)
     except ET.ParseError as err:
         raise ModelLoadError(path, f"malformed XML ({err})") from err
-    if length is None:
+    if k is None:
         return text
+    k = check_positive("k", k)
     f_m, f_i = scaling.factor("mass", k), scaling.factor("inertia", k)
     for origin in root.iter("origin"):
         _scale_vector_attr(origin, "xyz", k)
@@ -170,6 +186,47 @@ def scaled_urdf_xml(length: float | None = None, urdf_path: str | Path | None = 
     return ET.tostring(root, encoding="unicode")
 
 
+def load_description(
+    path: str | Path, root: str = "freeflyer", *, k: float | None = None, scale: float = 1.0
+) -> pin.RobotWrapper:
+    """Load any URDF tree as a floating-base :class:`pinocchio.RobotWrapper`.
+
+    The root joint (``"freeflyer"``: SE(3), or ``"euler"``: PX·PY·PZ·RZ·RY·RX, named
+    ``root_joint``) carries the description's root link. Meshes are resolved relative to
+    the file's folder.
+
+    Args:
+        path: the URDF.
+        root: the floating base's parametrisation.
+        k: geometric length ratio (:func:`scaled_description_xml`); None keeps the file's.
+        scale: factor on every mass and rotational inertia (lengths kept).
+
+    Raises:
+        InvalidParameterError: unknown ``root``, bad ``scale`` or ``k``.
+        ModelLoadError: missing or malformed URDF.
+    """
+    if root not in ROOTS:
+        raise InvalidParameterError("root", root, f"one of {ROOTS}")
+    scale = check_positive("scale", scale)
+    path = Path(path)
+    xml = scaled_description_xml(path, k)
+    root_joint = pin.JointModelFreeFlyer() if root == "freeflyer" else _euler_root()
+    try:
+        model = pin.buildModelFromXML(xml, root_joint, "root_joint")
+        package_dirs = [str(path.parent)]
+        # Meshes are referenced relative to the URDF's directory.
+        xml_abs = xml.replace('filename="meshes/', f'filename="{path.parent}/meshes/')
+        collision = pin.buildGeomFromUrdfString(
+            model, xml_abs, pin.COLLISION, package_dirs=package_dirs
+        )
+        visual = pin.buildGeomFromUrdfString(model, xml_abs, pin.VISUAL, package_dirs=package_dirs)
+    except (RuntimeError, ValueError) as err:
+        raise ModelLoadError(path, str(err)) from err
+    if scale != 1.0:
+        model = scale_inertias(model, scale)
+    return pin.RobotWrapper(model, collision, visual)
+
+
 def load(
     root: str = "freeflyer",
     scale: float = 1.0,
@@ -186,8 +243,9 @@ def load(
             ``scale=0.8`` is the paper's nominal model.
         length: body length of a geometrically scaled vehicle [m]
             (:func:`scaled_urdf_xml`); ``None`` keeps the 0.5 m fish.
-        urdf_path: another URDF to load instead of ``urdf/biofish.urdf``;
-            its meshes are resolved relative to its directory.
+        urdf_path: another fish URDF to load instead of ``urdf/biofish.urdf`` (with the
+            fish's tail joints and trailing edge); its meshes are resolved relative to its
+            directory. Any other vehicle: :func:`biofish_pin.vehicles.from_file`.
 
     Returns:
         The robot wrapper; ``robot.model.name`` is ``"biofish"``.
@@ -200,27 +258,17 @@ def load(
         raise InvalidParameterError("root", root, f"one of {ROOTS}")
     scale = check_positive("scale", scale)
     path = Path(urdf_path) if urdf_path is not None else URDF_PATH
-    xml = scaled_urdf_xml(length, path)
-    root_joint = pin.JointModelFreeFlyer() if root == "freeflyer" else _euler_root()
-    try:
-        model = pin.buildModelFromXML(xml, root_joint, "root_joint")
-        package_dirs = [str(path.parent)]
-        # Meshes are referenced relative to the URDF's directory.
-        xml_abs = xml.replace('filename="meshes/', f'filename="{path.parent}/meshes/')
-        collision = pin.buildGeomFromUrdfString(
-            model, xml_abs, pin.COLLISION, package_dirs=package_dirs
-        )
-        visual = pin.buildGeomFromUrdfString(model, xml_abs, pin.VISUAL, package_dirs=package_dirs)
-    except (RuntimeError, ValueError) as err:
-        raise ModelLoadError(path, str(err)) from err
+    k = None if length is None else scaling.length_ratio(length)
+    robot = load_description(path, root, k=k, scale=scale)
+    model = robot.model
     missing = [n for n in (*TAIL_JOINTS,) if not model.existJointName(n)]
     if missing or not model.existFrame(TRAILING_EDGE):
         raise ModelLoadError(
-            path, f"not a biofish description (missing {missing or TRAILING_EDGE})"
+            path,
+            f"not a biofish description (missing {missing or TRAILING_EDGE}); "
+            "load other vehicles with biofish_pin.vehicles.from_file",
         )
-    if scale != 1.0:
-        model = scale_inertias(model, scale)
-    return pin.RobotWrapper(model, collision, visual)
+    return robot
 
 
 def scale_inertias(model: pin.Model, scale: float) -> pin.Model:
@@ -238,9 +286,17 @@ def scale_inertias(model: pin.Model, scale: float) -> pin.Model:
     return out
 
 
-def link_joint_ids(model: pin.Model) -> list[int]:
-    """Return the joint index carrying each hydrodynamic link of :data:`LINK_NAMES`."""
-    return [model.frames[model.getFrameId(name, pin.BODY)].parentJoint for name in LINK_NAMES]
+def link_frame_id(model: pin.Model, name: str) -> int:
+    """The BODY frame of the link called ``name`` (a typed error when the model has none)."""
+    if not model.existFrame(name, pin.BODY):
+        bodies = [f.name for f in model.frames if f.type == pin.BODY]
+        raise InvalidParameterError("link", name, f"a link of the model, one of {bodies}")
+    return model.getFrameId(name, pin.BODY)
+
+
+def link_joint_ids(model: pin.Model, names: Sequence[str] = LINK_NAMES) -> list[int]:
+    """Return the joint index carrying each link of ``names`` (default: the fish's)."""
+    return [model.frames[link_frame_id(model, name)].parentJoint for name in names]
 
 
 def is_euler_root(model: pin.Model) -> bool:

@@ -94,7 +94,9 @@ class Plant:
                 self.ctx = context
             else:
                 centers = np.array([p.center for p in params.links])
-                self.ctx = FluidContext(self.model, centers, current, frames=water.frames)
+                self.ctx = FluidContext(
+                    self.model, centers, current, frames=water.frames, links=params.link_names
+                )
 
     def clone(self) -> Plant:
         """A plant with this one's model and force models and a workspace of its own.

@@ -349,7 +349,11 @@ def build(scenario: PaperScenario | None = None) -> ScenarioSetup:
     current = UniformCurrent(s.current)
     plant = Plant(robot, default_water(params, disturbance=disturbance), current=current)
     actuator = Actuator.from_model(robot.model) if s.actuator_limits else Actuator(robot.model.nv)
-    gait = fit_tail_gait(params.gait, L, tail_stations(robot)) if s.tail == "beating" else None
+    gait = (
+        fit_tail_gait(params.require_gait(), L, tail_stations(robot))
+        if s.tail == "beating"
+        else None
+    )
     reference = PaperReference(robot.model, gait)
     q0 = head_configuration(robot.model, np.array(s.q0))
     # the nominal fish knows no current: its own fluid context, in still water

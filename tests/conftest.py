@@ -33,19 +33,20 @@ def rng():
 
 
 def random_state(model, rng, v_scale=1.0):
-    """A random configuration within the tail joint limits and a random velocity."""
+    """A random configuration within the joint limits and a random velocity (any vehicle:
+    the floating base first, free-flyer or Euler, then its joints)."""
     import pinocchio as pin
 
     q = pin.randomConfiguration(model)
-    q[: model.nq - 2] = 0.0
-    if model.nq == 9:
-        q[:3] = rng.uniform(-1, 1, 3)
+    free = model.nq == model.nv + 1
+    base = 7 if free else 6
+    q[:3] = rng.uniform(-1, 1, 3)
+    if free:
         quat = rng.normal(size=4)
         q[3:7] = quat / np.linalg.norm(quat)
     else:
-        q[:3] = rng.uniform(-1, 1, 3)
         q[3:6] = rng.uniform([-np.pi, -1.2, -np.pi], [np.pi, 1.2, np.pi])
-    lo, hi = model.lowerPositionLimit[-2:], model.upperPositionLimit[-2:]
-    q[-2:] = rng.uniform(lo, hi)
+    lo, hi = model.lowerPositionLimit[base:], model.upperPositionLimit[base:]
+    q[base:] = rng.uniform(lo, hi)
     v = v_scale * rng.normal(size=model.nv)
     return q, v

@@ -27,7 +27,7 @@ def default_water(
     restoring: bool = True,
     added_mass: bool = True,
     damping: bool = True,
-    lighthill: bool = True,
+    lighthill: bool | None = None,
     froude_krylov: bool = True,
     disturbance: PaperDisturbance | None = None,
 ) -> ForceModelSum:
@@ -35,7 +35,9 @@ def default_water(
 
     Args:
         params: hydrodynamic parameters (:func:`load_hydro_params`).
-        restoring, added_mass, damping, lighthill, froude_krylov: include that plug-in.
+        restoring, added_mass, damping, froude_krylov: include that plug-in.
+        lighthill: include Lighthill's tail thrust (None: when the vehicle has a fin; True
+            for a vehicle without one is a typed error).
         disturbance: an extra disturbance model (e.g. :class:`PaperDisturbance`).
     """
     models: list[ForceModel] = []
@@ -45,7 +47,7 @@ def default_water(
         models.append(AddedMass(params))
     if damping:
         models.append(Damping(params))
-    if lighthill:
+    if lighthill or (lighthill is None and params.fin is not None):
         models.append(LighthillThrust(params))
     if froude_krylov:
         models.append(FroudeKrylov(params))

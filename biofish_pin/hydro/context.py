@@ -26,12 +26,13 @@ with :meth:`FluidContext.generalized`, and to Pinocchio ``fext`` (one
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 
 import numpy as np
 import pinocchio as pin
 
-from ..exceptions import InvalidParameterError
-from ..model import LINK_NAMES, link_joint_ids
+from ..exceptions import DimensionError, InvalidParameterError
+from ..model import link_frame_id, link_joint_ids
 from .current import Current, UniformCurrent
 
 
@@ -51,11 +52,13 @@ class FluidContext:
     velocity and acceleration directly; the caller's model is not modified.
 
     Args:
-        model: the fish model (either root, any size).
+        model: the vehicle's model (any floating-base tree, either root, any size).
         centers: centre of buoyancy of each link in its link frame [m],
-            shape ``(n_links, 3)``, in :data:`~biofish_pin.model.LINK_NAMES` order.
+            shape ``(n_links, 3)``, in ``links`` order.
         current: the water's velocity field; still water when omitted.
-        frames: names of extra frames to track (e.g. ``"trailing_edge"``).
+        frames: names of extra frames to track (e.g. a fish's trailing edge).
+        links: the names of the wetted links (the description's own), one per row of
+            ``centers`` (:attr:`~biofish_pin.hydro.HydroParams.link_names`).
     """
 
     def __init__(
@@ -64,20 +67,25 @@ class FluidContext:
         centers: np.ndarray,
         current: Current | None = None,
         frames: tuple[str, ...] = (),
+        *,
+        links: Sequence[str],
     ) -> None:
         self.model = model.copy()
         model = self.model
         self.current = current if current is not None else UniformCurrent()
-        self.joint_ids = link_joint_ids(model)
-        self.n_links = len(LINK_NAMES)
+        self.links = tuple(links)
+        self.n_links = len(self.links)
         centers = np.asarray(centers, dtype=float)
+        if centers.shape != (self.n_links, 3):
+            raise DimensionError("centers", centers.shape, (self.n_links, 3))
+        self.joint_ids = link_joint_ids(model, self.links)
         self._jMc = []
         self.center_ids = []
-        for k in range(self.n_links):
-            body = model.frames[model.getFrameId(LINK_NAMES[k], pin.BODY)]
+        for k, name in enumerate(self.links):
+            body = model.frames[link_frame_id(model, name)]
             jMc = body.placement * pin.SE3(np.eye(3), centers[k])
             self._jMc.append(jMc)
-            frame = pin.Frame(f"{LINK_NAMES[k]}_hydro", body.parentJoint, jMc, pin.OP_FRAME)
+            frame = pin.Frame(f"{name}_hydro", body.parentJoint, jMc, pin.OP_FRAME)
             self.center_ids.append(model.addFrame(frame, False))
         self.frame_ids = {}
         for name in frames:

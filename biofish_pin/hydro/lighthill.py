@@ -41,10 +41,10 @@ class LighthillThrust(ForceModel):
 
     def __init__(self, params: HydroParams) -> None:
         self.params = params
-        self.fin = params.fin
-        self.frames = (params.fin.frame,)
-        self.m = params.fin.virtual_mass(params.density)  # [kg/m]
-        self.mL = self.m * params.fin.chord  # [kg]
+        self.fin = params.require_fin()
+        self.frames = (self.fin.frame,)
+        self.m = self.fin.virtual_mass(params.density)  # [kg/m]
+        self.mL = self.m * self.fin.chord  # [kg]
         self.enabled = True
 
     def _local_force(self, ctx: FluidContext, a: np.ndarray | None) -> np.ndarray:

@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike
 from .. import scaling
 from .._validation import check_positive, real_array
 from ..exceptions import DimensionError, InvalidParameterError, ModelLoadError
-from ..model import LINK_NAMES, URDF_DIR
+from ..model import URDF_DIR
 
 #: Default sidecar file.
 HYDRO_PATH = URDF_DIR / "biofish_hydro.toml"
@@ -234,26 +234,59 @@ class HydroParams:
 
     Attributes:
         density: water density ρ [kg/m³].
-        links: per-link coefficients, in :data:`biofish_pin.model.LINK_NAMES` order.
-        fin: caudal-fin (Lighthill) parameters.
-        gait: default tail-beat gait.
-        length: body length of the vehicle these numbers describe [m].
+        links: per-link coefficients, one per wetted link of the description, each named by
+            the description's own link name (:attr:`LinkHydroParams.name`), in the sidecar's
+            order.
+        fin: caudal-fin (Lighthill) parameters; None for a vehicle without a tail fin.
+        gait: default tail-beat gait; None for a vehicle that does not swim with its tail.
+        length: reference length of the vehicle these numbers describe [m] (the length a
+            geometric scaling ``length=`` is measured against).
+        dry: links of the description declared dry (they have mass but no water).
     """
 
     density: float
     links: tuple[LinkHydroParams, ...]
-    fin: FinParams
-    gait: GaitParams
+    fin: FinParams | None = None
+    gait: GaitParams | None = None
     length: float = scaling.REFERENCE_LENGTH
+    dry: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "density", check_positive("density", self.density))
+        object.__setattr__(self, "length", check_positive("length", self.length))
+        names = [p.name for p in self.links]
+        twice = sorted({n for n in names if names.count(n) > 1} | (set(names) & set(self.dry)))
+        if twice:
+            raise InvalidParameterError("links", twice, "each link named once (wet or dry)")
+
+    @property
+    def link_names(self) -> tuple[str, ...]:
+        """The wetted links' names, in :attr:`links` order."""
+        return tuple(p.name for p in self.links)
+
+    def link(self, name: str) -> LinkHydroParams:
+        """The coefficients of the link called ``name``."""
+        for p in self.links:
+            if p.name == name:
+                return p
+        raise InvalidParameterError("link", name, f"one of {list(self.link_names)}")
+
+    def require_fin(self) -> FinParams:
+        """The tail fin, or a typed error for a vehicle that has none."""
+        if self.fin is None:
+            raise InvalidParameterError("fin", None, "a vehicle with a [fin] table (a fish)")
+        return self.fin
+
+    def require_gait(self) -> GaitParams:
+        """The tail-beat gait, or a typed error for a vehicle that has none."""
+        if self.gait is None:
+            raise InvalidParameterError("gait", None, "a vehicle with a [gait] table (a fish)")
+        return self.gait
 
     def scaled(self, s: float) -> HydroParams:
         """Every hydrodynamic coefficient times ``s`` (the nominal model for ``s = 0.8``)."""
-        return dataclasses.replace(
-            self, links=tuple(p.scaled(s) for p in self.links), fin=self.fin.scaled(s)
-        )
+        fin = None if self.fin is None else self.fin.scaled(s)
+        return dataclasses.replace(self, links=tuple(p.scaled(s) for p in self.links), fin=fin)
 
     def scaled_parts(
         self, *, added_mass: float = 1.0, damping: float = 1.0, restoring: float = 1.0
@@ -263,11 +296,75 @@ class HydroParams:
             p.scaled_parts(added_mass=added_mass, damping=damping, restoring=restoring)
             for p in self.links
         )
-        return dataclasses.replace(self, links=links, fin=self.fin.scaled(added_mass))
+        fin = None if self.fin is None else self.fin.scaled(added_mass)
+        return dataclasses.replace(self, links=links, fin=fin)
+
+    def resized(self, k: float) -> HydroParams:
+        """Geometrically scaled by length ratio ``k`` (Froude powers): the vehicle of length
+        ``k * self.length``."""
+        k = check_positive("k", k)
+        if k == 1.0:
+            return self
+        return dataclasses.replace(
+            self,
+            links=tuple(p.resized(k) for p in self.links),
+            fin=None if self.fin is None else self.fin.resized(k),
+            gait=None if self.gait is None else self.gait.resized(k),
+            length=k * self.length,
+        )
+
+
+#: The keys of one ``[links.<name>]`` table of a sidecar (``dry = true`` stands alone).
+LINK_KEYS = ("volume", "center", "added_mass", "linear_damping", "quadratic_damping")
+
+
+def _link_table(path: Path, name: str, table: object) -> LinkHydroParams | None:
+    """One ``[links.<name>]`` table: the link's coefficients, or None for ``dry = true``."""
+    if not isinstance(table, dict):
+        raise ModelLoadError(path, f"[links.{name}] is not a table")
+    if "dry" in table:
+        if table["dry"] is not True or len(table) != 1:
+            raise ModelLoadError(
+                path, f"[links.{name}]: dry must be true and alone (a dry link has no water)"
+            )
+        return None
+    unknown = sorted(set(table) - set(LINK_KEYS))
+    missing = [k for k in LINK_KEYS if k not in table]
+    if unknown or missing:
+        raise ModelLoadError(
+            path,
+            f"[links.{name}]: "
+            + "; ".join(
+                ([f"unknown keys {unknown}"] if unknown else [])
+                + ([f"missing keys {missing}"] if missing else [])
+            )
+            + f" (expected {list(LINK_KEYS)}, or dry = true)",
+        )
+    return LinkHydroParams(name=name, **table)
+
+
+def _table(path: Path, raw: dict, key: str, cls: type) -> object:
+    value = raw.get(key)
+    if value is None:
+        return None
+    if not isinstance(value, dict):
+        raise ModelLoadError(path, f"[{key}] is not a table")
+    return cls(**value)
 
 
 def load_hydro_params(length: float | None = None, path: str | Path | None = None) -> HydroParams:
-    """Read the hydrodynamic sidecar, optionally scaled to a vehicle of ``length`` [m].
+    """Read a hydrodynamic sidecar, optionally scaled to a vehicle of ``length`` [m].
+
+    The sidecar (TOML) has ``[water] density``, an optional ``[vehicle] length`` (the
+    reference length [m] of the description; 0.5 m when absent, the fish's), one
+    ``[links.<name>]`` table per link of the description, keyed by the description's own
+    link names (the coefficients :data:`LINK_KEYS`, or ``dry = true``), and, for a fish,
+    ``[fin]`` and ``[gait]``. Which links a description needs is checked against the
+    description itself (:func:`biofish_pin.vehicles.check_sidecar`).
+
+    Args:
+        length: body length of the geometrically scaled vehicle [m] (None: as described).
+        path: the sidecar (default: the fish's, ``urdf/biofish_hydro.toml``).
 
     Raises:
         ModelLoadError: the file is missing or malformed.
@@ -278,27 +375,32 @@ def load_hydro_params(length: float | None = None, path: str | Path | None = Non
         raw = tomllib.loads(path.read_text())
     except OSError as err:
         raise ModelLoadError(path, f"file not readable ({err.strerror})") from err
-    except tomllib.TOMLDecodeError as err:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ModelLoadError(path, f"malformed TOML ({err})") from err
     if not isinstance(raw.get("links"), dict) or not isinstance(raw.get("water"), dict):
         raise ModelLoadError(path, "expected [water] and [links.<name>] tables")
+    vehicle = raw.get("vehicle", {})
+    if not isinstance(vehicle, dict):
+        raise ModelLoadError(path, "[vehicle] is not a table")
     try:
-        links = tuple(LinkHydroParams(name=n, **raw["links"][n]) for n in LINK_NAMES)
+        tables = {name: _link_table(path, name, t) for name, t in raw["links"].items()}
         params = HydroParams(
             density=raw["water"]["density"],
-            links=links,
-            fin=FinParams(**raw.get("fin", {})),
-            gait=GaitParams(**raw.get("gait", {})),
+            links=tuple(p for p in tables.values() if p is not None),
+            fin=_table(path, raw, "fin", FinParams),  # type: ignore[arg-type]
+            gait=_table(path, raw, "gait", GaitParams),  # type: ignore[arg-type]
+            length=vehicle.get("length", scaling.REFERENCE_LENGTH),
+            dry=tuple(name for name, p in tables.items() if p is None),
         )
     except (KeyError, TypeError) as err:
         raise ModelLoadError(path, f"missing or unexpected entry {err}") from err
-    k = scaling.length_ratio(length)
-    if k == 1.0:
+    if not params.links:
+        raise ModelLoadError(path, "no wetted link (every [links.<name>] is dry)")
+    if length is None:
         return params
-    return dataclasses.replace(
-        params,
-        links=tuple(p.resized(k) for p in params.links),
-        fin=params.fin.resized(k),
-        gait=params.gait.resized(k),
-        length=k * scaling.REFERENCE_LENGTH,
-    )
+    length = check_positive("length", length)
+    if "length" not in vehicle:
+        raise InvalidParameterError(
+            "length", length, f"a sidecar with [vehicle] length to scale from ({path} has none)"
+        )
+    return params.resized(length / params.length)

@@ -14,7 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from .._validation import check_positive
-from ..model import LINK_NAMES
+from ..model import link_frame_id
 from .base import ForceModel
 from .context import FluidContext
 from .params import HydroParams
@@ -64,9 +64,9 @@ class Buoyancy(ForceModel):
             mb = model.copy()
             for i in range(1, mb.njoints):
                 mb.inertias[i] = pin.Inertia.Zero()
-            for k, name in enumerate(LINK_NAMES):
-                body = mb.frames[mb.getFrameId(name, pin.BODY)]
-                center = body.placement.act(self.params.links[k].center)
+            for k, link in enumerate(self.params.links):
+                body = mb.frames[link_frame_id(mb, link.name)]
+                center = body.placement.act(link.center)
                 mb.inertias[body.parentJoint] += pin.Inertia(
                     self._rho * self._volumes[k], center, np.zeros((3, 3))
                 )

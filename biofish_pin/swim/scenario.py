@@ -440,14 +440,14 @@ def build_swim(s: SwimScenario | None = None, params: HydroParams | None = None)
     nominal = Plant(
         load("freeflyer", s.nominal_scale, length=L), default_water(params.scaled(s.nominal_scale))
     )
-    gait = fit_tail_gait(params.gait, L, tail_stations(robot))
+    gait = fit_tail_gait(params.require_gait(), L, tail_stations(robot))
     limits = np.array(
         [model.upperPositionLimit[model.joints[model.getJointId(j)].idx_q] for j in TAIL_JOINTS]
     )
-    A = s.amplitude if s.amplitude is not None else params.gait.tip_amplitude
+    A = s.amplitude if s.amplitude is not None else params.require_gait().tip_amplitude
     cpg = TailCPG(
         gait,
-        params.gait.tip_amplitude,
+        params.require_gait().tip_amplitude,
         limits,
         max_frequency=s.frequency_range[1],
         command=GaitCommand(gait.frequency, A, 0.0),

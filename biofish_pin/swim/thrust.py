@@ -23,7 +23,7 @@ from ..simulation import Simulator
 
 def gait_at(params: HydroParams, robot, frequency: float) -> TailGait:
     """The fitted tail gait of the vehicle at tail-beat ``frequency`` [Hz]."""
-    g = dataclasses.replace(params.gait, frequency=frequency)
+    g = dataclasses.replace(params.require_gait(), frequency=frequency)
     return fit_tail_gait(g, params.length, tail_stations(robot))
 
 
@@ -63,7 +63,7 @@ def free_swim(
     """
     params = params or load_hydro_params()
     robot = load("freeflyer", length=params.length)
-    gait = gait_at(params, robot, frequency or params.gait.frequency)
+    gait = gait_at(params, robot, frequency or params.require_gait().frequency)
     k = params.length / 0.5
     kp = np.r_[np.zeros(6), np.full(2, tail_kp * k**4)]
     kd = np.r_[np.zeros(6), np.full(2, tail_kd * k**4.5)]

@@ -1,0 +1,190 @@
+"""Vehicles: a registry of descriptions, and any user's description from its files.
+
+A vehicle is a robot description plus its water (:class:`Vehicle`): ``bf.vehicles.names()``,
+``get(name)``, ``register(...)``, ``build(name, root=..., length=...)``, and
+:func:`from_file` for a description of one's own (URDF + a sidecar keyed by the URDF's own
+link names, ``<stem>_hydro.toml`` by default). Third-party packages add vehicles through the
+entry-point group ``biofish_pin.vehicles`` (an :class:`~biofish_pin.registry.Entry` whose
+factory takes ``root=`` and ``length=`` and returns a :class:`Vehicle`).
+
+Built-ins:
+
+* ``fish``: the 0.5 m carangiform fish (head, two tail joints), ``urdf/biofish.urdf``;
+* ``paper_scale`` (``paper-scale``): the same fish scaled geometrically to 1.6 m, the
+  reproduction's vehicle;
+* ``fish3``: a 0.5 m fish with three tail joints (the fish's peduncle in two segments),
+  ``urdf/fish3.urdf``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, cast
+
+from ..exceptions import InvalidParameterError
+from ..hydro.params import HYDRO_PATH
+from ..model import URDF_DIR, URDF_PATH
+from ..registry import Entry, Param, Registry
+from .vehicle import JointMotor, Vehicle, check_sidecar, default_sidecar, from_description
+
+#: The fish's sources, in one sentence (docs/physics.md has every number).
+FISH_SOURCE = (
+    "ours: a 0.5 m carangiform fish from published recipes (Fossen-form hydrodynamics, "
+    "Lighthill tail thrust), docs/physics.md"
+)
+
+_OPTIONS = (
+    Param("root", "freeflyer", "", "the floating base: freeflyer or euler", kind="str"),
+    Param("length", None, "m", "geometric scaling to this body length", low=0.0, strict=True),
+)
+
+
+def _adapt(name: str, obj: Any, origin: str) -> Entry:
+    return Entry(name, obj, params=_OPTIONS, cls=Vehicle, origin=origin)
+
+
+registry = Registry("vehicle", "biofish_pin.vehicles", base=Vehicle, adapt=_adapt)
+names, get, register, unregister, _build, label = registry.api()
+
+
+def _files(
+    urdf: Path, hydro: Path, default_length: float | None, name: str, source: str
+) -> Callable[..., Vehicle]:
+    """The factory of a vehicle made of a URDF and its sidecar."""
+
+    def make(root: str = "freeflyer", length: float | None = None) -> Vehicle:
+        return from_description(
+            urdf,
+            hydro,
+            root=root,
+            length=length if length is not None else default_length,
+            name=name,
+            source=source,
+        )
+
+    return make
+
+
+register(
+    Entry(
+        "fish",
+        _files(URDF_PATH, HYDRO_PATH, None, "fish", FISH_SOURCE),
+        label="fish (0.5 m)",
+        params=_OPTIONS,
+        cls=Vehicle,
+        doc="the 0.5 m carangiform fish: head and two tail joints",
+    )
+)
+register(
+    Entry(
+        "paper_scale",
+        _files(URDF_PATH, HYDRO_PATH, 1.6, "paper-scale", FISH_SOURCE + ", scaled to 1.6 m"),
+        label="paper-scale (1.6 m)",
+        params=_OPTIONS,
+        cls=Vehicle,
+        doc="the fish scaled geometrically to 1.6 m (Froude similarity)",
+    )
+)
+register(
+    Entry(
+        "fish3",
+        _files(
+            URDF_DIR / "fish3.urdf",
+            URDF_DIR / "fish3_hydro.toml",
+            None,
+            "fish3",
+            FISH_SOURCE + "; the peduncle split into two equal segments",
+        ),
+        label="fish3 (0.5 m)",
+        params=_OPTIONS,
+        cls=Vehicle,
+        doc="a 0.5 m fish with three tail joints",
+    )
+)
+
+
+def build(name: str, **options: Any) -> Vehicle:
+    """The registered vehicle ``name`` with its options (``root=``, ``length=`` [m]).
+
+    Raises:
+        InvalidParameterError: an unknown name or option.
+        PluginError: a plug-in vehicle that failed.
+    """
+    return cast(Vehicle, _build(name, **options))  # the registry checked the type
+
+
+def from_file(path: str | Path, hydro: str | Path | None = None, **options: Any) -> Vehicle:
+    """A vehicle from a description file of one's own (URDF, with its sidecar).
+
+    Args:
+        path: the description.
+        hydro: the sidecar (default ``<stem>_hydro.toml`` beside the description).
+        options: ``root=`` (``"freeflyer"``/``"euler"``), ``length=`` [m], ``name=``,
+            ``source=``.
+    """
+    unknown = sorted(set(options) - {"root", "length", "name", "source"})
+    if unknown:
+        raise InvalidParameterError("option", unknown, "root, length, name or source")
+    return from_description(path, hydro, **options)
+
+
+def resolve(vehicle: str | Path | Vehicle, **options: Any) -> Vehicle:
+    """A :class:`Vehicle` from a registered name, a description's path or a vehicle."""
+    if isinstance(vehicle, Vehicle):
+        return vehicle
+    if isinstance(vehicle, Path) or (isinstance(vehicle, str) and vehicle.endswith(".urdf")):
+        return from_file(vehicle, **options)
+    return build(str(vehicle), **options)
+
+
+def catalogue() -> list[dict[str, Any]]:
+    """One row per registered vehicle (built at its defaults): name, label, mass and
+    displaced mass [kg], length [m], nq, nv, the base's and the joints' DOF, its actuators,
+    wetted and dry links, and its source. A plug-in that fails is a row with its error."""
+    rows: list[dict[str, Any]] = []
+    for entry in registry:
+        try:
+            v = build(entry.name)
+        except Exception as err:  # one broken plug-in must not hide the others
+            rows.append({"name": entry.name, "label": entry.label, "error": str(err)})
+            continue
+        rows.append(
+            {
+                "name": entry.name,
+                "label": entry.label,
+                "mass_kg": v.mass,
+                "displaced_mass_kg": v.displaced_mass,
+                "length_m": v.length,
+                "nq": v.model.nq,
+                "nv": v.model.nv,
+                "base_dof": v.base_dof,
+                "joint_dof": v.model.nv - v.base_dof,
+                "actuators": [m.joint for m in v.actuators],
+                "links": list(v.params.link_names),
+                "dry_links": list(v.params.dry),
+                "base_frame": v.base_frame,
+                "source": v.source,
+                "origin": entry.origin,
+            }
+        )
+    return rows
+
+
+__all__ = [
+    "FISH_SOURCE",
+    "JointMotor",
+    "Vehicle",
+    "build",
+    "catalogue",
+    "check_sidecar",
+    "default_sidecar",
+    "from_file",
+    "get",
+    "label",
+    "names",
+    "register",
+    "registry",
+    "resolve",
+    "unregister",
+]

@@ -1,0 +1,245 @@
+"""A vehicle: a robot description, its water, its floating base, its actuators and sources.
+
+:class:`Vehicle` is what every other layer reads instead of a hard-wired fish: the model
+(Pinocchio), the hydrodynamic parameters keyed by the description's own link names
+(:class:`~biofish_pin.hydro.HydroParams`), the base frame, the reference length, the
+actuators and where each number comes from. :func:`from_description` builds one from a URDF
+and its sidecar after checking that the two describe the same links
+(:func:`check_sidecar`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from .._validation import check_positive
+from ..exceptions import InvalidParameterError, ModelLoadError
+from ..hydro import Current, HydroParams, default_water, load_hydro_params
+from ..model import ROOTS, load_description, scale_inertias, scaled_description_xml, total_mass
+from ..plant import Plant
+
+#: The name of the floating base's joint in every vehicle model.
+ROOT_JOINT = "root_joint"
+
+
+@dataclass(frozen=True)
+class JointMotor:
+    """A motor on one joint of the description: its generalized force enters ``tau`` directly.
+
+    Attributes:
+        joint: the joint's name in the description.
+        index: the joint's velocity index in the model (``idx_v``).
+        effort: the joint's effort limit [N·m] (revolute) or [N] (prismatic); ``inf`` when the
+            description gives none.
+    """
+
+    joint: str
+    index: int
+    effort: float
+
+
+def link_masses(xml: str) -> dict[str, float]:
+    """Each link's ``<inertial><mass>`` [kg] in a URDF text (0 for a link without one)."""
+    root = ET.fromstring(xml)
+    out = {}
+    for link in root.iter("link"):
+        mass = link.find("inertial/mass")
+        out[link.get("name", "")] = float(mass.get("value", 0.0)) if mass is not None else 0.0
+    return out
+
+
+def check_sidecar(path: Path, masses: dict[str, float], params: HydroParams) -> None:
+    """The sidecar describes exactly the description's links: every link with mass is wet
+    (has a ``[links.<name>]`` table) or declared dry; every sidecar link is a link of the
+    description. Massless links (frames) need nothing.
+
+    Raises:
+        ModelLoadError: naming each link that breaks the rule.
+    """
+    declared = set(params.link_names) | set(params.dry)
+    unknown = sorted(declared - set(masses))
+    if unknown:
+        raise ModelLoadError(
+            path, f"links {unknown} are not links of the description (it has {sorted(masses)})"
+        )
+    forgotten = sorted(n for n, m in masses.items() if m > 0.0 and n not in declared)
+    if forgotten:
+        raise ModelLoadError(
+            path,
+            f"links {forgotten} have mass but no water: give each a [links.<name>] table "
+            "or declare it dry (dry = true)",
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class Vehicle:
+    """One vehicle, ready to simulate.
+
+    Attributes:
+        name: the vehicle's name (its registry name, or the description's file stem).
+        robot: the Pinocchio robot wrapper (model, collision and visual geometry).
+        params: the water: density, per-link coefficients keyed by link name, fin and gait
+            for a fish.
+        root: ``"freeflyer"`` or ``"euler"``, the floating base's parametrisation.
+        description: the robot description file (URDF), when there is one.
+        sidecar: the hydrodynamic sidecar file, when there is one.
+        source: where the numbers come from (a sentence, with references).
+        declares_length: the sidecar gives a reference length, so the vehicle can be scaled.
+    """
+
+    name: str
+    robot: pin.RobotWrapper
+    params: HydroParams
+    root: str = "freeflyer"
+    description: Path | None = None
+    sidecar: Path | None = None
+    source: str = ""
+    declares_length: bool = True
+
+    @property
+    def model(self) -> pin.Model:
+        """The Pinocchio model (floating base ``root_joint`` first)."""
+        return self.robot.model
+
+    @property
+    def length(self) -> float:
+        """The vehicle's reference length [m]."""
+        return self.params.length
+
+    @property
+    def base_frame(self) -> str:
+        """The link carried by the floating base (the first BODY frame on ``root_joint``)."""
+        model = self.model
+        jid = model.getJointId(ROOT_JOINT)
+        for f in model.frames:
+            if f.type == pin.BODY and f.parentJoint == jid:
+                return str(f.name)
+        raise ModelLoadError(self.description or self.name, "no link on the floating base")
+
+    @property
+    def base_dof(self) -> int:
+        """The floating base's velocity dimension (6)."""
+        return int(self.model.joints[self.model.getJointId(ROOT_JOINT)].nv)
+
+    @property
+    def mass(self) -> float:
+        """The rigid-body mass [kg]."""
+        return total_mass(self.model)
+
+    @property
+    def displaced_mass(self) -> float:
+        """The mass of the displaced water ρ Σ V_k [kg] (equal to :attr:`mass` when neutral)."""
+        return float(self.params.density * sum(p.volume for p in self.params.links))
+
+    @property
+    def actuators(self) -> tuple[JointMotor, ...]:
+        """A motor on every joint after the floating base, in model order."""
+        model = self.model
+        out = []
+        for j in range(1, model.njoints):
+            if model.names[j] == ROOT_JOINT:
+                continue
+            joint = model.joints[j]
+            for i in range(joint.nv):
+                effort = float(model.effortLimit[joint.idx_v + i])
+                out.append(
+                    JointMotor(
+                        joint=str(model.names[j]),
+                        index=int(joint.idx_v + i),
+                        effort=effort if effort > 0 else np.inf,
+                    )
+                )
+        return tuple(out)
+
+    def actuator_matrix(self, q: np.ndarray | None = None) -> np.ndarray:
+        """``B(q)`` of shape ``(nv, n_actuators)``: actuator outputs → generalized force.
+
+        Joint motors give constant unit columns (``q`` is not needed for them).
+        """
+        motors = self.actuators
+        B = np.zeros((self.model.nv, len(motors)))
+        for k, motor in enumerate(motors):
+            B[motor.index, k] = 1.0
+        return B
+
+    def plant(self, current: Current | None = None, **water: Any) -> Plant:
+        """A :class:`~biofish_pin.Plant` in the vehicle's water (``water``: the switches of
+        :func:`~biofish_pin.hydro.default_water`; ``current``: the water's velocity)."""
+        return Plant(self.robot, default_water(self.params, **water), current=current)
+
+    def nominal(self, scale: float) -> Vehicle:
+        """The vehicle with every mass, inertia and hydrodynamic coefficient times ``scale``
+        (the paper's nominal model is ``scale = 0.8``)."""
+        scale = check_positive("scale", scale)
+        model = scale_inertias(self.model, scale)
+        robot = pin.RobotWrapper(model, self.robot.collision_model, self.robot.visual_model)
+        return dataclasses.replace(self, robot=robot, params=self.params.scaled(scale))
+
+    def __repr__(self) -> str:
+        return (
+            f"Vehicle({self.name!r}, {self.mass:.4g} kg, {self.length:g} m, nv={self.model.nv}, "
+            f"{len(self.actuators)} actuators)"
+        )
+
+
+def default_sidecar(description: Path) -> Path:
+    """``<stem>_hydro.toml`` beside the description."""
+    return description.with_name(f"{description.stem}_hydro.toml")
+
+
+def from_description(
+    path: str | Path,
+    hydro: str | Path | None = None,
+    *,
+    root: str = "freeflyer",
+    length: float | None = None,
+    name: str | None = None,
+    source: str = "",
+) -> Vehicle:
+    """A vehicle from a URDF and its hydrodynamic sidecar.
+
+    Args:
+        path: the URDF (any floating-base tree; the floating base carries its root link).
+        hydro: the sidecar (default ``<stem>_hydro.toml`` beside the URDF).
+        root: ``"freeflyer"`` or ``"euler"``.
+        length: geometric scaling to this body length [m] (refused when the sidecar
+            declares no ``[vehicle] length``).
+        name: the vehicle's name (default: the file's stem).
+        source: where the numbers come from.
+
+    Raises:
+        ModelLoadError: a file is missing or malformed, or the two disagree about the links.
+        InvalidParameterError: a bad option.
+    """
+    path = Path(path)
+    if root not in ROOTS:
+        raise InvalidParameterError("root", root, f"one of {ROOTS}")
+    if path.suffix.lower() != ".urdf":
+        raise ModelLoadError(path, f"expected a URDF description (.urdf), not {path.suffix!r}")
+    sidecar = Path(hydro) if hydro is not None else default_sidecar(path)
+    described = load_hydro_params(path=sidecar)
+    check_sidecar(sidecar, link_masses(scaled_description_xml(path)), described)
+    if length is None:
+        params, k = described, None
+    else:  # refused when the sidecar declares no length
+        params = load_hydro_params(length=length, path=sidecar)
+        k = params.length / described.length
+    robot = load_description(path, root, k=k)
+    return Vehicle(
+        name=name or path.stem,
+        robot=robot,
+        params=params,
+        root=root,
+        description=path,
+        sidecar=sidecar,
+        source=source,
+        declares_length="length" in tomllib.loads(sidecar.read_text()).get("vehicle", {}),
+    )
