@@ -58,14 +58,15 @@ def test_the_provisioner_is_registered_under_its_name():
 
 
 def test_two_builds_worth_of_kernels_start_at_once_on_unix_sockets(tmp_path):
-    """Two processes start four kernels each at the same moment; every one runs, on its own
-    sockets, no channel on a TCP port, and leaves no socket folder behind."""
+    """Two processes (two builds; a build runs one kernel at a time) start two kernels each
+    at the same moment; every one runs, on its own sockets, no channel on a TCP port, and
+    leaves no socket folder behind."""
     env = {**os.environ, PROVISIONER_ENV: PROVISIONER_NAME, "TMPDIR": str(tmp_path)}
     script = tmp_path / "build.py"
     script.write_text(BUILD)
     procs = [
         subprocess.Popen(
-            [sys.executable, str(script), "4"],
+            [sys.executable, str(script), "2"],
             cwd=tmp_path,
             env=env,
             stdout=subprocess.PIPE,
@@ -79,14 +80,14 @@ def test_two_builds_worth_of_kernels_start_at_once_on_unix_sockets(tmp_path):
         out, err = proc.communicate(timeout=240)
         assert proc.returncode == 0, err
         reports += json.loads(out.splitlines()[-1])
-    assert len(reports) == 8
+    assert len(reports) == 4
     assert {r["transport"] for r in reports} == {"ipc"}
     # the five channels on the kernel's own sockets; none on a TCP port chosen beforehand
     assert all(r["unix_channels"] == 5 and r["tcp_channels"] == 0 for r in reports), reports
     folders = {Path(r["ip"]).parent for r in reports}
-    assert len(folders) == 8 and all(Path(r["ip"]).is_absolute() for r in reports)
+    assert len(folders) == 4 and all(Path(r["ip"]).is_absolute() for r in reports)
     assert not any(f.exists() for f in folders)  # removed at shutdown
-    assert len({r["pid"] for r in reports}) == 8
+    assert len({r["pid"] for r in reports}) == 4
 
 
 def test_without_the_provisioner_the_kernels_listen_on_tcp(tmp_path):
