@@ -13,7 +13,6 @@ at once cannot race for a port.  Warnings are errors (``-W``), and a public name
 from __future__ import annotations
 
 import os
-import shutil
 import sys
 from pathlib import Path
 
@@ -81,12 +80,24 @@ def _skip_foreign(app, what, name, obj, skip, options):
 
 
 def _copy_notebooks(app):
-    """The notebooks of ``notebooks/`` into the site (their outputs are made by the build)."""
+    """The notebooks of ``notebooks/`` into the site (their outputs are made by the build).
+
+    Each copy is replaced atomically and only when it differs, and only notebooks that are no
+    longer in ``notebooks/`` are removed: a second build running at the same time never sees
+    a notebook missing or half written."""
     RENDERED.mkdir(exist_ok=True)
+    sources = {nb.name: nb for nb in NOTEBOOKS.glob("*.ipynb")}
     for old in RENDERED.glob("*.ipynb"):
-        old.unlink()
-    for nb in sorted(NOTEBOOKS.glob("*.ipynb")):
-        shutil.copy2(nb, RENDERED / nb.name)
+        if old.name not in sources:
+            old.unlink(missing_ok=True)
+    for name, nb in sorted(sources.items()):
+        target = RENDERED / name
+        data = nb.read_bytes()
+        if target.is_file() and target.read_bytes() == data:
+            continue
+        tmp = RENDERED / f".{name}.{os.getpid()}.tmp"
+        tmp.write_bytes(data)
+        os.replace(tmp, target)
 
 
 def setup(app):
