@@ -49,6 +49,9 @@ URDF_PATH = URDF_DIR / "biofish.urdf"
 #: Supported roots.
 ROOTS = ("freeflyer", "euler")
 
+#: The name of the floating base's joint in every vehicle model.
+ROOT_JOINT = "root_joint"
+
 #: Names of the hydrodynamic bodies (links) in kinematic order.
 LINK_NAMES = ("head", "peduncle", "caudal")
 
@@ -115,6 +118,13 @@ def _euler_root() -> pin.JointModelComposite:
     ):
         root.addJoint(joint)
     return root
+
+
+def root_joint_model(root: str) -> pin.JointModel:
+    """The floating base's joint: ``"freeflyer"`` (SE(3)) or ``"euler"`` (PX·PY·PZ·RZ·RY·RX)."""
+    if root not in ROOTS:
+        raise InvalidParameterError("root", root, f"one of {ROOTS}")
+    return pin.JointModelFreeFlyer() if root == "freeflyer" else _euler_root()
 
 
 def _scale_vector_attr(elem: ET.Element, attr: str, f: float) -> None:
@@ -210,9 +220,9 @@ def load_description(
     scale = check_positive("scale", scale)
     path = Path(path)
     xml = scaled_description_xml(path, k)
-    root_joint = pin.JointModelFreeFlyer() if root == "freeflyer" else _euler_root()
+    root_joint = root_joint_model(root)
     try:
-        model = pin.buildModelFromXML(xml, root_joint, "root_joint")
+        model = pin.buildModelFromXML(xml, root_joint, ROOT_JOINT)
         package_dirs = [str(path.parent)]
         # Meshes are referenced relative to the URDF's directory.
         xml_abs = xml.replace('filename="meshes/', f'filename="{path.parent}/meshes/')

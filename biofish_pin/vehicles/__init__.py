@@ -26,7 +26,8 @@ from ..exceptions import InvalidParameterError
 from ..hydro.params import HYDRO_PATH
 from ..model import URDF_DIR, URDF_PATH
 from ..registry import Entry, Param, Registry
-from .vehicle import JointMotor, Vehicle, check_sidecar, default_sidecar, from_description
+from .actuation import JointMotor, LiftDragSurface, Thruster
+from .vehicle import Vehicle, check_sidecar, default_sidecar, from_description
 
 #: The fish's sources, in one sentence (docs/physics.md has every number).
 FISH_SOURCE = (
@@ -115,17 +116,20 @@ def build(name: str, **options: Any) -> Vehicle:
 
 
 def from_file(path: str | Path, hydro: str | Path | None = None, **options: Any) -> Vehicle:
-    """A vehicle from a description file of one's own (URDF, with its sidecar).
+    """A vehicle from a description file of one's own: a URDF with its sidecar, or an SDF
+    (gz-sim) model with its Hydrodynamics, Thruster and LiftDrag systems
+    (:mod:`biofish_pin.vehicles.sdf`).
 
     Args:
-        path: the description.
-        hydro: the sidecar (default ``<stem>_hydro.toml`` beside the description).
-        options: ``root=`` (``"freeflyer"``/``"euler"``), ``length=`` [m], ``name=``,
-            ``source=``.
+        path: the description (``.urdf`` or ``.sdf``).
+        hydro: the URDF's sidecar (default ``<stem>_hydro.toml`` beside it).
+        options: ``root=`` (``"freeflyer"``/``"euler"``), ``length=`` [m] (URDF),
+            ``name=``, ``source=``, ``fluid_density=`` [kg/m³] (SDF: the world's).
     """
-    unknown = sorted(set(options) - {"root", "length", "name", "source"})
+    known = {"root", "length", "name", "source", "fluid_density"}
+    unknown = sorted(set(options) - known)
     if unknown:
-        raise InvalidParameterError("option", unknown, "root, length, name or source")
+        raise InvalidParameterError("option", unknown, f"some of {sorted(known)}")
     return from_description(path, hydro, **options)
 
 
@@ -133,7 +137,9 @@ def resolve(vehicle: str | Path | Vehicle, **options: Any) -> Vehicle:
     """A :class:`Vehicle` from a registered name, a description's path or a vehicle."""
     if isinstance(vehicle, Vehicle):
         return vehicle
-    if isinstance(vehicle, Path) or (isinstance(vehicle, str) and vehicle.endswith(".urdf")):
+    if isinstance(vehicle, Path) or (
+        isinstance(vehicle, str) and vehicle.lower().endswith((".urdf", ".sdf"))
+    ):
         return from_file(vehicle, **options)
     return build(str(vehicle), **options)
 
@@ -174,6 +180,8 @@ def catalogue() -> list[dict[str, Any]]:
 __all__ = [
     "FISH_SOURCE",
     "JointMotor",
+    "LiftDragSurface",
+    "Thruster",
     "Vehicle",
     "build",
     "catalogue",

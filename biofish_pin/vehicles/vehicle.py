@@ -22,28 +22,18 @@ import pinocchio as pin
 
 from .._validation import check_positive
 from ..exceptions import InvalidParameterError, ModelLoadError
-from ..hydro import Current, HydroParams, default_water, load_hydro_params
-from ..model import ROOTS, load_description, scale_inertias, scaled_description_xml, total_mass
+from ..hydro import Current, HydroParams, UniformCurrent, default_water, load_hydro_params
+from ..model import (
+    ROOT_JOINT,
+    ROOTS,
+    load_description,
+    scale_inertias,
+    scaled_description_xml,
+    total_mass,
+)
 from ..plant import Plant
-
-#: The name of the floating base's joint in every vehicle model.
-ROOT_JOINT = "root_joint"
-
-
-@dataclass(frozen=True)
-class JointMotor:
-    """A motor on one joint of the description: its generalized force enters ``tau`` directly.
-
-    Attributes:
-        joint: the joint's name in the description.
-        index: the joint's velocity index in the model (``idx_v``).
-        effort: the joint's effort limit [N·m] (revolute) or [N] (prismatic); ``inf`` when the
-            description gives none.
-    """
-
-    joint: str
-    index: int
-    effort: float
+from .actuation import JointMotor, LiftDragSurface, Thruster
+from .sdf import read_sdf, write_sdf
 
 
 def link_masses(xml: str) -> dict[str, float]:
@@ -93,6 +83,11 @@ class Vehicle:
         sidecar: the hydrodynamic sidecar file, when there is one.
         source: where the numbers come from (a sentence, with references).
         declares_length: the sidecar gives a reference length, so the vehicle can be scaled.
+        thrusters: its thrusters (each with its pose on a link).
+        surfaces: its lifting surfaces (gz LiftDrag), listed; their forces come with the
+            actuator layer.
+        default_current: the water's velocity in the world [m/s] when ``plant()`` is given
+            none (gz Hydrodynamics' ``default_current``); None: still water.
     """
 
     name: str
@@ -103,6 +98,9 @@ class Vehicle:
     sidecar: Path | None = None
     source: str = ""
     declares_length: bool = True
+    thrusters: tuple[Thruster, ...] = ()
+    surfaces: tuple[LiftDragSurface, ...] = ()
+    default_current: tuple[float, float, float] | None = None
 
     @property
     def model(self) -> pin.Model:
@@ -140,10 +138,10 @@ class Vehicle:
         return float(self.params.density * sum(p.volume for p in self.params.links))
 
     @property
-    def actuators(self) -> tuple[JointMotor, ...]:
-        """A motor on every joint after the floating base, in model order."""
+    def actuators(self) -> tuple[JointMotor | Thruster, ...]:
+        """A motor on every joint after the floating base (model order), then the thrusters."""
         model = self.model
-        out = []
+        out: list[JointMotor | Thruster] = []
         for j in range(1, model.njoints):
             if model.names[j] == ROOT_JOINT:
                 continue
@@ -154,25 +152,41 @@ class Vehicle:
                     JointMotor(
                         joint=str(model.names[j]),
                         index=int(joint.idx_v + i),
-                        effort=effort if effort > 0 else np.inf,
+                        effort=effort if 0 < effort < 1e300 else np.inf,
                     )
                 )
-        return tuple(out)
+        return (*out, *self.thrusters)
 
     def actuator_matrix(self, q: np.ndarray | None = None) -> np.ndarray:
         """``B(q)`` of shape ``(nv, n_actuators)``: actuator outputs → generalized force.
 
-        Joint motors give constant unit columns (``q`` is not needed for them).
+        A joint motor's column is constant (a unit column); a thruster's is
+        :math:`J_f(q)^T [d; 0]`, the generalized force of a unit thrust [N] along its axis
+        ``d`` at its pose (``q`` defaults to the neutral configuration).
         """
+        model = self.model
         motors = self.actuators
-        B = np.zeros((self.model.nv, len(motors)))
+        B = np.zeros((model.nv, len(motors)))
+        data = None
         for k, motor in enumerate(motors):
-            B[motor.index, k] = 1.0
+            if isinstance(motor, JointMotor):
+                B[motor.index, k] = 1.0
+                continue
+            if data is None:
+                data = model.createData()
+                qq = pin.neutral(model) if q is None else np.asarray(q, dtype=float)
+                pin.computeJointJacobians(model, data, qq)
+                pin.updateFramePlacements(model, data)
+            fid = model.getFrameId(motor.frame)
+            J = pin.getFrameJacobian(model, data, fid, pin.LOCAL)
+            B[:, k] = J[:3].T @ motor.direction
         return B
 
     def plant(self, current: Current | None = None, **water: Any) -> Plant:
         """A :class:`~biofish_pin.Plant` in the vehicle's water (``water``: the switches of
         :func:`~biofish_pin.hydro.default_water`; ``current``: the water's velocity)."""
+        if current is None and self.default_current is not None:
+            current = UniformCurrent(self.default_current)
         return Plant(self.robot, default_water(self.params, **water), current=current)
 
     def nominal(self, scale: float) -> Vehicle:
@@ -182,6 +196,11 @@ class Vehicle:
         model = scale_inertias(self.model, scale)
         robot = pin.RobotWrapper(model, self.robot.collision_model, self.robot.visual_model)
         return dataclasses.replace(self, robot=robot, params=self.params.scaled(scale))
+
+    def to_sdf(self, path: str | Path) -> Path:
+        """Write the vehicle as an SDF (gz-sim) model; :func:`from_description` of that file
+        gives the same dynamics (:func:`~biofish_pin.vehicles.sdf.write_sdf`)."""
+        return write_sdf(self, path)
 
     def __repr__(self) -> str:
         return (
@@ -203,8 +222,9 @@ def from_description(
     length: float | None = None,
     name: str | None = None,
     source: str = "",
+    fluid_density: float = 1000.0,
 ) -> Vehicle:
-    """A vehicle from a URDF and its hydrodynamic sidecar.
+    """A vehicle from a URDF and its hydrodynamic sidecar, or from an SDF (gz-sim) file.
 
     Args:
         path: the URDF (any floating-base tree; the floating base carries its root link).
@@ -214,6 +234,7 @@ def from_description(
             declares no ``[vehicle] length``).
         name: the vehicle's name (default: the file's stem).
         source: where the numbers come from.
+        fluid_density: for an SDF, the water density [kg/m³] its buoyancy is computed in.
 
     Raises:
         ModelLoadError: a file is missing or malformed, or the two disagree about the links.
@@ -222,8 +243,28 @@ def from_description(
     path = Path(path)
     if root not in ROOTS:
         raise InvalidParameterError("root", root, f"one of {ROOTS}")
+    if path.suffix.lower() == ".sdf":
+        if hydro is not None or length is not None:
+            raise InvalidParameterError(
+                "hydro/length", (hydro, length), "none for an SDF (its water is in the file)"
+            )
+        sdf = read_sdf(path, root=root, fluid_density=fluid_density)
+        return Vehicle(
+            name=name or sdf.name,
+            robot=sdf.robot,
+            params=sdf.params,
+            root=root,
+            description=path,
+            source=source or f"SDF description {path.name}",
+            declares_length=False,
+            thrusters=sdf.thrusters,
+            surfaces=sdf.surfaces,
+            default_current=sdf.default_current,
+        )
     if path.suffix.lower() != ".urdf":
-        raise ModelLoadError(path, f"expected a URDF description (.urdf), not {path.suffix!r}")
+        raise ModelLoadError(
+            path, f"expected a URDF (.urdf) or SDF (.sdf) description, not {path.suffix!r}"
+        )
     sidecar = Path(hydro) if hydro is not None else default_sidecar(path)
     described = load_hydro_params(path=sidecar)
     check_sidecar(sidecar, link_masses(scaled_description_xml(path)), described)

@@ -1,0 +1,91 @@
+"""What a vehicle is driven and lifted by: joint motors, thrusters, lifting surfaces.
+
+Each is a description with its pose on a link of the vehicle (numbers in SI units, vectors in
+the link's frame); :meth:`biofish_pin.vehicles.Vehicle.actuator_matrix` maps the actuators'
+outputs to generalized forces. Their dynamics (rotor lag, thrust curves, allocation) and the
+lifting surfaces' forces come with the actuator layer; a vehicle read from SDF lists them
+already, with their parameters.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class JointMotor:
+    """A motor on one joint of the description: its generalized force enters ``tau`` directly.
+
+    Attributes:
+        joint: the joint's name in the description.
+        index: the joint's velocity index in the model (``idx_v``).
+        effort: the joint's effort limit [N·m] (revolute) or [N] (prismatic); ``inf`` when the
+            description gives none.
+    """
+
+    joint: str
+    index: int
+    effort: float
+
+
+@dataclass(frozen=True)
+class Thruster:
+    """A gz-sim thruster: thrust :math:`C_T \\rho D^4 \\omega|\\omega|` along ``direction``.
+
+    Attributes:
+        joint: the propeller joint's name in the SDF.
+        link: the link it pushes (the joint's parent).
+        position: where it pushes, in the link frame [m].
+        direction: the unit thrust axis, in the link frame.
+        thrust_coefficient: C_T [-].
+        propeller_diameter: D [m].
+        fluid_density: ρ [kg/m³].
+        min_command, max_command: the command limits (gz ``min_thrust_cmd``,
+            ``max_thrust_cmd``) [N].
+    """
+
+    joint: str
+    link: str
+    position: np.ndarray
+    direction: np.ndarray
+    thrust_coefficient: float
+    propeller_diameter: float
+    fluid_density: float = 1000.0
+    min_command: float = -1000.0
+    max_command: float = 1000.0
+
+    @property
+    def frame(self) -> str:
+        """The name of its operational frame in the model."""
+        return f"{self.joint}_thruster"
+
+
+@dataclass(frozen=True)
+class LiftDragSurface:
+    """A gz-sim LiftDrag surface (lift and drag at its angle of attack, with stall).
+
+    Attributes:
+        link: the link it acts on.
+        cp: the centre of pressure in the link frame [m].
+        forward, upward: the surface's forward and upward unit vectors in the link frame.
+        area: its area [m²].
+        a0: zero-lift angle of attack [rad]; cla, cda: lift and drag slopes [1/rad];
+        alpha_stall: the stall angle [rad]; cla_stall, cda_stall: the slopes past it [1/rad].
+        fluid_density: ρ [kg/m³].
+    """
+
+    link: str
+    cp: np.ndarray
+    forward: np.ndarray
+    upward: np.ndarray
+    area: float
+    a0: float = 0.0
+    cla: float = 1.0
+    cda: float = 0.01
+    alpha_stall: float = 0.5 * math.pi
+    cla_stall: float = 0.0
+    cda_stall: float = 1.0
+    fluid_density: float = 1.2
