@@ -50,3 +50,19 @@ def random_state(model, rng, v_scale=1.0):
     q[base:] = rng.uniform(lo, hi)
     v = v_scale * rng.normal(size=model.nv)
     return q, v
+
+
+def assert_compiled_matches(plant, rng, count=20, rtol=1e-10):
+    """The compiled twin of ``plant`` gives its accelerations to ``rtol`` at ``count`` random
+    states, torques and times (any vehicle)."""
+    from biofish_pin import compiled
+
+    model = plant.model
+    cp = compiled.compiled_plant(plant)
+    for _ in range(count):
+        q, v = random_state(model, rng)
+        tau, t = rng.normal(size=model.nv), float(rng.uniform(0, 5))
+        a = plant.forward_dynamics(q, v, tau, t)
+        np.testing.assert_allclose(
+            cp.forward_dynamics(q, v, tau, t), a, rtol=rtol, atol=rtol * np.abs(a).max()
+        )

@@ -15,7 +15,7 @@ import biofish_pin as bf
 from biofish_pin import compiled, hydro, vehicles
 from biofish_pin.exceptions import InvalidParameterError, ModelLoadError
 
-from .conftest import random_state
+from .conftest import assert_compiled_matches, random_state
 
 # A torpedo-like vehicle of a user's own: a hull, a rudder on a hinge, a massless sensor frame
 USER_URDF = """<?xml version="1.0"?>
@@ -228,15 +228,7 @@ def test_compiled_equals_python_on_every_vehicle(name, root, tmp_path, rng):
         vehicle = vehicles.build(name, root=root)
     current = hydro.SinusoidalCurrent(mean=[0.2, -0.1, 0.05], amplitude=[0.1, 0.05, 0.0])
     for cur in (None, current):
-        plant = vehicle.plant(current=cur)
-        cp = compiled.compiled_plant(plant)
-        for _ in range(20):
-            q, v = random_state(vehicle.model, rng)
-            tau, t = rng.normal(size=vehicle.model.nv), float(rng.uniform(0, 5))
-            a_py = plant.forward_dynamics(q, v, tau, t)
-            np.testing.assert_allclose(
-                cp.forward_dynamics(q, v, tau, t), a_py, rtol=1e-10, atol=1e-10 * np.abs(a_py).max()
-            )
+        assert_compiled_matches(vehicle.plant(current=cur), rng)
 
 
 @pytest.mark.skipif(not compiled.available(), reason="compiled core not built")

@@ -14,7 +14,7 @@ from biofish_pin import compiled, vehicles
 from biofish_pin.exceptions import InvalidParameterError, ModelLoadError
 from biofish_pin.vehicles.sdf import SDFWarning
 
-from .conftest import random_state
+from .conftest import assert_compiled_matches, random_state
 
 # written for these tests from gz-sim's conventions (no third-party file)
 AUV = """<sdf version="1.9">
@@ -141,15 +141,7 @@ def test_a_thrusters_column_is_its_wrench_on_the_base(auv):
 def test_compiled_equals_python_on_the_sdf_vehicle(tmp_path, root, rng):
     with pytest.warns(SDFWarning):
         auv = vehicles.from_file(_write(tmp_path), root=root, fluid_density=1025.0)
-    plant = auv.plant()
-    cp = compiled.compiled_plant(plant)
-    for _ in range(20):
-        q, v = random_state(auv.model, rng)
-        tau, t = rng.normal(size=auv.model.nv), float(rng.uniform(0, 5))
-        a = plant.forward_dynamics(q, v, tau, t)
-        np.testing.assert_allclose(
-            cp.forward_dynamics(q, v, tau, t), a, rtol=1e-10, atol=1e-10 * np.abs(a).max()
-        )
+    assert_compiled_matches(auv.plant(), rng)
 
 
 @pytest.mark.parametrize("name", ["sdf", "fish", "fish3", "paper_scale"])

@@ -604,6 +604,15 @@ def _fin(path: Path, values: dict[str, str] | None) -> Any:
         raise ModelLoadError(path, f"{LIGHTHILL}: {err}") from err
 
 
+def _plugin(parent: Any, filename: str, name: str, values: list[tuple[str, Any]]) -> None:
+    """A ``<plugin>`` with one child element per ``(tag, value)`` (numbers as ``repr``)."""
+    from lxml import etree
+
+    plugin = etree.SubElement(parent, "plugin", filename=filename, name=name)
+    for key, value in values:
+        etree.SubElement(plugin, key).text = value if isinstance(value, str) else repr(value)
+
+
 def _text(value: Any) -> str:
     return " ".join(repr(float(x)) for x in np.atleast_1d(value))
 
@@ -723,16 +732,19 @@ def write_sdf(vehicle: Any, path: str | Path) -> Path:
         etree.SubElement(e, "child").text = f"{t.joint}_propeller"
         ax = etree.SubElement(e, "axis")
         etree.SubElement(ax, "xyz").text = _text(t.direction)  # the joint frame has the link's axes
-        plugin = etree.SubElement(out, "plugin", filename="gz-sim-thruster-system", name=THRUSTER)
-        for key, value in (
-            ("joint_name", t.joint),
-            ("thrust_coefficient", t.thrust_coefficient),
-            ("propeller_diameter", t.propeller_diameter),
-            ("fluid_density", t.fluid_density),
-            ("min_thrust_cmd", t.min_command),
-            ("max_thrust_cmd", t.max_command),
-        ):
-            etree.SubElement(plugin, key).text = value if isinstance(value, str) else repr(value)
+        _plugin(
+            out,
+            "gz-sim-thruster-system",
+            THRUSTER,
+            [
+                ("joint_name", t.joint),
+                ("thrust_coefficient", t.thrust_coefficient),
+                ("propeller_diameter", t.propeller_diameter),
+                ("fluid_density", t.fluid_density),
+                ("min_thrust_cmd", t.min_command),
+                ("max_thrust_cmd", t.max_command),
+            ],
+        )
     for p in vehicle.params.links:
         plugin = etree.SubElement(
             out, "plugin", filename="gz-sim-hydrodynamics-system", name=HYDRODYNAMICS
@@ -750,9 +762,8 @@ def write_sdf(vehicle: Any, path: str | Path) -> Path:
         if vehicle.default_current is not None:
             etree.SubElement(plugin, "default_current").text = _text(vehicle.default_current)
     for surface in vehicle.surfaces:
-        plugin = etree.SubElement(out, "plugin", filename="gz-sim-lift-drag-system", name=LIFT_DRAG)
         center = wet[surface.link].center if surface.link in wet else np.zeros(3)
-        for key, value in (
+        values = [
             ("link_name", surface.link),
             ("a0", surface.a0),
             ("cla", surface.cla),
@@ -765,14 +776,12 @@ def write_sdf(vehicle: Any, path: str | Path) -> Path:
             ("cp", _text(surface.cp - center)),  # in the written link's frame
             ("forward", _text(surface.forward)),
             ("upward", _text(surface.upward)),
-        ):
-            etree.SubElement(plugin, key).text = value if isinstance(value, str) else repr(value)
+        ]
+        _plugin(out, "gz-sim-lift-drag-system", LIFT_DRAG, values)
     fin = vehicle.params.fin
     if fin is not None:
-        plugin = etree.SubElement(out, "plugin", filename="biofish_pin", name=LIGHTHILL)
-        for key in ("frame", "span", "chord", "beta", "mass_factor"):
-            value = getattr(fin, key)
-            etree.SubElement(plugin, key).text = value if isinstance(value, str) else repr(value)
+        keys = ("frame", "span", "chord", "beta", "mass_factor")
+        _plugin(out, "biofish_pin", LIGHTHILL, [(k, getattr(fin, k)) for k in keys])
     path.write_bytes(etree.tostring(sdf, pretty_print=True, xml_declaration=True, encoding="utf-8"))
     return path
 
