@@ -14,7 +14,7 @@ install: $(VENV)/.installed
 # package at its locked version, each file checked against its hash); it is made anew whenever
 # the lock changes, so nothing from an older install survives. pip installs the locked uv
 # (hash-checked), and uv installs the whole lock: the same set as pip would, in a tenth of the
-# time (parallel downloads). $(VENV)/.installed: the package
+# time (parallel downloads), byte-compiled as pip does (so the tests' first imports do not). $(VENV)/.installed: the package
 # itself, built without isolation from the locked build requirements, so its CMake build
 # folder (build/<wheel tag>) stays valid: a change to cpp/ recompiles only what changed, and
 # the packaging test builds its wheel from the same objects.
@@ -23,7 +23,7 @@ $(VENV)/.locked: requirements.lock
 	$(PYTHON) -m venv $(VENV)
 	$(PYTHON) scripts/lock.py --entry uv > $(VENV)/uv-requirement.txt
 	$(PY) -m pip install --quiet --require-hashes --no-deps -r $(VENV)/uv-requirement.txt
-	$(VENV)/bin/uv pip sync --quiet --require-hashes --python $(PY) requirements.lock
+	$(VENV)/bin/uv pip sync --quiet --require-hashes --compile-bytecode --python $(PY) requirements.lock
 	$(VENV)/bin/uv pip check --quiet --python $(PY)
 	touch $@
 

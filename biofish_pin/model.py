@@ -34,7 +34,7 @@ import pinocchio as pin
 
 from . import scaling
 from ._validation import check_positive
-from .exceptions import InvalidParameterError, ModelLoadError
+from .exceptions import DimensionError, InvalidParameterError, ModelLoadError
 
 #: Directory holding the URDF, its meshes and the hydrodynamic sidecar: inside the
 #: installed package (``biofish_pin/urdf``), or the repository's ``urdf/`` in an
@@ -331,10 +331,13 @@ def head_configuration(
 ) -> np.ndarray:
     """Return ``q`` for a head pose in the paper's order and tail angles [rad].
 
-    Inverse of :func:`head_pose` (for either root).
+    Inverse of :func:`head_pose` (for either root). ``tail`` holds the coordinates of the
+    joints after the base (default: all zero, ``nv - 6`` of them).
     """
     pose = np.asarray(pose, dtype=float)
-    tail = np.zeros(2) if tail is None else np.asarray(tail, dtype=float)
+    tail = np.zeros(model.nv - 6) if tail is None else np.asarray(tail, dtype=float)
+    if tail.shape != (model.nv - 6,):
+        raise DimensionError("tail", tail.shape, (model.nv - 6,))
     if is_euler_root(model):
         head = np.empty(6)
         head[:3] = pose[:3]

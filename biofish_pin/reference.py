@@ -169,8 +169,8 @@ class PaperReference(Reference):
             self.A * self.w * np.cos(arg),
             -self.A * self.w**2 * np.sin(arg),
         )
-        n = len(ts)
-        q, v, a = np.zeros((n, 8)), np.zeros((n, 8)), np.zeros((n, 8))
+        n, nv = len(ts), self.model.nv  # the Euler root: nq == nv, the base's six first
+        q, v, a = np.zeros((n, nv)), np.zeros((n, nv)), np.zeros((n, nv))
         for out, x in ((q, pose), (v, rate), (a, acc)):
             out[:, :3] = x[:, :3]
             out[:, PAPER_ORDER[3:]] = x[:, 3:]
@@ -185,7 +185,7 @@ class PaperReference(Reference):
     def sample(self, t: float) -> ReferenceSample:
         pose, rate, acc = self.head(t)
         if self.tail is None:
-            th = dth = ddth = np.zeros(2)
+            th = dth = ddth = np.zeros(self.model.nv - 6)  # every joint after the base at rest
         else:
             th, dth, ddth = self.tail.sample(t)
         q = head_configuration(self.model, pose, th)

@@ -262,3 +262,23 @@ def test_the_cli_lists_the_vehicles(capsys):
     assert main(["vehicles"]) == 0
     text = capsys.readouterr().out
     assert "paper-scale: paper-scale (1.6 m), 81.92 kg, 1.6 m, 6 + 2 DOF" in text
+
+
+@pytest.mark.parametrize("root", ["freeflyer", "euler"])
+def test_the_paper_reference_is_sized_from_the_vehicle(root):
+    """On fish3 (three tail joints) the lemniscate's samples have the model's sizes, and the
+    vectorised grid equals the sample-by-sample one."""
+    model = vehicles.build("fish3", root=root).model
+    ref = bf.PaperReference(model)
+    s = ref.sample(1.3)
+    assert s.q.shape == (model.nq,) and s.v.shape == (model.nv,) and s.a.shape == (model.nv,)
+    np.testing.assert_array_equal(s.q[-3:], 0.0)
+    ts = np.array([0.0, 0.7, 1.3])
+    q, v, a = ref.sample_many(ts)
+    for k, t in enumerate(ts):
+        one = ref.sample(t)
+        np.testing.assert_allclose(q[k], one.q, atol=1e-15)
+        np.testing.assert_allclose(v[k], one.v, atol=1e-15)
+        np.testing.assert_allclose(a[k], one.a, atol=1e-15)
+    with pytest.raises(bf.DimensionError, match="tail"):
+        bf.head_configuration(model, np.zeros(6), np.zeros(2))
