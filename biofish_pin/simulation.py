@@ -29,7 +29,6 @@ from . import compiled, loop_python
 from ._validation import as_vector, check_finite, check_positive
 from .actuator import Actuator
 from .control.base import Controller
-from .control.tde import TDEController
 from .exceptions import InvalidParameterError, SimulationDiverged
 from .integrators import get_integrator
 from .loop import LoopConfig
@@ -59,7 +58,8 @@ class Simulator:
         saturation: shortcut for ``Actuator(nv, limits=saturation)`` [N, N·m] (not with
             ``actuator``).
         divergence_bound: stop when the Euclidean norm of ``q`` or of ``v`` exceeds this.
-        log_lemma1: log the Lemma-1 margin (default: for TDE controllers).
+        log_lemma1: log the Lemma-1 margin (default: for a law that reports its nominal
+            inertia, ``Controller.reports_nominal_inertia``: the TDE family).
         lemma1_every: log it at every ``lemma1_every``-th control step (default 1: every
             step; other steps hold NaN). Each margin costs an 8×8 inverse and eigen-solve.
         log_every: keep every ``log_every``-th control step in the result (default 1).
@@ -144,7 +144,8 @@ class Simulator:
                 raise InvalidParameterError(name, value, "an integer >= 1")
         self.max_log_bytes = check_positive("max_log_bytes", max_log_bytes)
         law = getattr(controller, "law", controller)  # a law behind a sensing stage
-        log1 = isinstance(law, TDEController) if log_lemma1 is None else bool(log_lemma1)
+        default = bool(getattr(law, "reports_nominal_inertia", False))
+        log1 = default if log_lemma1 is None else bool(log_lemma1)
         guidance_every = 1
         if isinstance(reference, StatefulReference):
             gp = check_positive("guidance_period", guidance_period)

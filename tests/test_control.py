@@ -332,3 +332,33 @@ def test_logged_acceleration_is_the_plant_forward_dynamics():
         a = oracle.forward_dynamics(res.q[p], res.v[p], res.tau[p], res.t[p])
         np.testing.assert_allclose(res.a[p], a, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose((res.v[p + 1] - res.v[p]) / 1e-3, a, rtol=1e-7, atol=1e-7)
+
+
+def test_lemma1_is_logged_by_default_for_any_law_that_reports_its_nominal_inertia():
+    """Not an isinstance check on TDE: a user's law that sets reports_nominal_inertia (and
+    last_inertia) gets the margin logged; the same law without the flag does not."""
+    import biofish_pin as bf
+    from biofish_pin.control import Controller
+
+    setup = bf.build_scenario(bf.PaperScenario(duration=0.05))
+    model = setup.plant.model
+    M = setup.plant.augmented_mass_matrix(setup.q0)
+
+    class Mine(Controller):
+        def step(self, q, v, ref, t):
+            self.last_inertia = 0.8 * M
+            return np.zeros(self.nv)
+
+    class Reporting(Mine):
+        reports_nominal_inertia = True
+
+    dt = setup.scenario.dt_control
+    quiet = bf.Simulator(
+        setup.plant, Mine(model), setup.reference, dt_control=dt, backend="python"
+    )
+    loud = bf.Simulator(
+        setup.plant, Reporting(model), setup.reference, dt_control=dt, backend="python"
+    )
+    assert not quiet.log_lemma1 and loud.log_lemma1
+    result = loud.run(setup.q0, setup.v0, 0.02)
+    assert np.all(np.isfinite(result.lemma1)) and result.lemma1.max() < 1.0

@@ -22,9 +22,13 @@ class Controller(ABC):
         model: the model the law is written for (its ``nq``/``nv`` fix the shapes).
         last_inertia: the inertia matrix the law used at its last step (None for laws
             without one); the simulator logs Lemma 1 from it.
+        reports_nominal_inertia: the law's ``last_inertia`` is a nominal M̄ whose Lemma-1
+            margin ‖M⁻¹M̄ − I‖ the simulator logs by default (True for the TDE family; a
+            user's law sets it to be treated the same).
     """
 
     last_inertia: np.ndarray | None = None
+    reports_nominal_inertia: bool = False
 
     def __init__(self, model: pin.Model) -> None:
         self.model = model

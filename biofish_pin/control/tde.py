@@ -88,6 +88,8 @@ class TDEController(Controller):
         buffer: the delay line (:class:`~biofish_pin.control.delay.DelayBuffer`).
     """
 
+    reports_nominal_inertia = True
+
     def __init__(
         self,
         model: pin.Model,
