@@ -353,9 +353,7 @@ def test_lemma1_is_logged_by_default_for_any_law_that_reports_its_nominal_inerti
         reports_nominal_inertia = True
 
     dt = setup.scenario.dt_control
-    quiet = bf.Simulator(
-        setup.plant, Mine(model), setup.reference, dt_control=dt, backend="python"
-    )
+    quiet = bf.Simulator(setup.plant, Mine(model), setup.reference, dt_control=dt, backend="python")
     loud = bf.Simulator(
         setup.plant, Reporting(model), setup.reference, dt_control=dt, backend="python"
     )
