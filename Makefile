@@ -5,6 +5,8 @@ VENV   ?= .venv
 PYTHON ?= python3
 PY     := $(VENV)/bin/python
 PYTEST_ARGS ?= -n 2 --dist worksteal --durations=15
+# two jobs: ruff and mypy (which need only the locked tools) run beside the C++ build
+MAKEFLAGS += -j2
 
 .PHONY: install lock test lint reproduce bench docs clean
 
@@ -38,12 +40,12 @@ $(VENV)/.installed: $(VENV)/.locked pyproject.toml cpp/CMakeLists.txt $(wildcard
 lock: install
 	$(PY) scripts/lock.py $(LOCK_ARGS)
 
-lint: install
+lint: $(VENV)/.locked
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy
 
-test: lint
+test: lint install
 	$(VENV)/bin/pytest $(PYTEST_ARGS)
 
 reproduce: install
