@@ -304,6 +304,30 @@ def link_frame_id(model: pin.Model, name: str) -> int:
     return model.getFrameId(name, pin.BODY)
 
 
+def base_frame_id(model: pin.Model) -> int:
+    """The BODY frame of the link the floating base carries (the first one on ``root_joint``)."""
+    if not model.existJointName(ROOT_JOINT):
+        raise InvalidParameterError("model", model.name, f"a model with a {ROOT_JOINT!r}")
+    jid = model.getJointId(ROOT_JOINT)
+    for k, f in enumerate(model.frames):
+        if f.type == pin.BODY and f.parentJoint == jid:
+            return k
+    raise InvalidParameterError("model", model.name, "a link on the floating base")
+
+
+def joint_indices(model: pin.Model) -> tuple[list[int], list[int]]:
+    """``(idx_q, idx_v)`` of every one-coordinate joint after the floating base, in model
+    order (the fish's tail joints; any vehicle's joints)."""
+    iq, iv = [], []
+    for j in range(1, model.njoints):
+        if model.names[j] == ROOT_JOINT:
+            continue
+        joint = model.joints[j]
+        iq += list(range(joint.idx_q, joint.idx_q + joint.nq))
+        iv += list(range(joint.idx_v, joint.idx_v + joint.nv))
+    return iq, iv
+
+
 def link_joint_ids(model: pin.Model, names: Sequence[str] = LINK_NAMES) -> list[int]:
     """Return the joint index carrying each link of ``names`` (default: the fish's)."""
     return [model.frames[link_frame_id(model, name)].parentJoint for name in names]

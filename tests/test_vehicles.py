@@ -282,3 +282,19 @@ def test_the_paper_reference_is_sized_from_the_vehicle(root):
         np.testing.assert_allclose(a[k], one.a, atol=1e-15)
     with pytest.raises(bf.DimensionError, match="tail"):
         bf.head_configuration(model, np.zeros(6), np.zeros(2))
+
+
+def test_the_sensors_truth_is_read_on_any_vehicles_base_and_joints(torpedo, rng):
+    """The sensors' truth probe reads the base frame (the hull here) and every joint after the
+    base (the rudder here, three tail joints on fish3), not the fish's names."""
+    from biofish_pin.sensors.base import TruthProbe
+
+    for vehicle in (torpedo, vehicles.build("fish3")):
+        model = vehicle.model
+        q, v = random_state(model, rng)
+        truth = TruthProbe(model)(q, v, np.zeros(model.nv), 0.0)
+        n = model.nv - 6
+        assert truth.tail_q.shape == (n,) and truth.tail_v.shape == (n,)
+        np.testing.assert_array_equal(truth.tail_q, q[-n:])
+        np.testing.assert_array_equal(truth.tail_v, v[-n:])
+        np.testing.assert_allclose(truth.twist, v[:6], atol=1e-12)  # free-flyer: the base twist

@@ -31,7 +31,7 @@ import pinocchio as pin
 
 from .._validation import as_vector, check_positive
 from ..exceptions import InvalidParameterError
-from ..model import TAIL_JOINTS, head_pose, is_euler_root
+from ..model import base_frame_id, head_pose, is_euler_root, joint_indices
 
 
 @dataclass(frozen=True)
@@ -63,15 +63,14 @@ class Truth:
 
 
 class TruthProbe:
-    """Builds the :class:`Truth` of a model's head and tail from ``(q, v, a)`` with Pinocchio
-    (frame ``head``, LOCAL quantities)."""
+    """Builds the :class:`Truth` of a vehicle's base and joints from ``(q, v, a)`` with
+    Pinocchio (the base's frame, LOCAL quantities; the joints after the base, the fish's tail)."""
 
     def __init__(self, model: pin.Model, current: Any = None) -> None:
         self.model = model
         self.data = model.createData()
-        self.head = model.getFrameId("head")
-        self.tail_idx = [model.joints[model.getJointId(n)].idx_v for n in TAIL_JOINTS]
-        self.tail_iq = [model.joints[model.getJointId(n)].idx_q for n in TAIL_JOINTS]
+        self.head = base_frame_id(model)
+        self.tail_iq, self.tail_idx = joint_indices(model)
         self.current = current
         self.euler = is_euler_root(model)
 

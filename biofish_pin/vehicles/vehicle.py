@@ -26,6 +26,7 @@ from ..hydro import Current, HydroParams, UniformCurrent, default_water, load_hy
 from ..model import (
     ROOT_JOINT,
     ROOTS,
+    base_frame_id,
     load_description,
     scale_inertias,
     scaled_description_xml,
@@ -115,12 +116,7 @@ class Vehicle:
     @property
     def base_frame(self) -> str:
         """The link carried by the floating base (the first BODY frame on ``root_joint``)."""
-        model = self.model
-        jid = model.getJointId(ROOT_JOINT)
-        for f in model.frames:
-            if f.type == pin.BODY and f.parentJoint == jid:
-                return str(f.name)
-        raise ModelLoadError(self.description or self.name, "no link on the floating base")
+        return str(self.model.frames[base_frame_id(self.model)].name)
 
     @property
     def base_dof(self) -> int:
