@@ -27,8 +27,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from .._validation import real_array
-from ..exceptions import DimensionError, InvalidParameterError
+from .._validation import as_matrix, as_vector
+from ..exceptions import InvalidParameterError
 
 #: The map between NED/FRD and z-up/FLU 3-vectors (its own inverse).
 T3 = np.diag([1.0, -1.0, -1.0])
@@ -36,33 +36,24 @@ T3 = np.diag([1.0, -1.0, -1.0])
 T6 = np.diag([1.0, -1.0, -1.0, 1.0, -1.0, -1.0])
 
 
-def _array(name: str, value: ArrayLike, shape: tuple[int, ...]) -> np.ndarray:
-    x = real_array(name, value)
-    if x.shape != shape:
-        raise DimensionError(name, x.shape, shape)
-    if not np.all(np.isfinite(x)):
-        raise InvalidParameterError(name, value, "finite entries")
-    return x
-
-
 def vector_from_ned(v: ArrayLike) -> np.ndarray:
     """A 3-vector (world NED or body FRD) in z-up/FLU axes; also the inverse map."""
-    return T3 @ _array("v", v, (3,))
+    return T3 @ as_vector("v", v, 3)
 
 
 def twist_from_frd(nu: ArrayLike) -> np.ndarray:
     """A body twist (u, v, w, p, q, r) [m/s, rad/s] or wrench [N, N·m] from FRD to FLU."""
-    return T6 @ _array("nu", nu, (6,))
+    return T6 @ as_vector("nu", nu, 6)
 
 
 def matrix_from_frd(M: ArrayLike) -> np.ndarray:
     """A 6×6 body matrix (added mass [kg, kg·m, kg·m²], damping, inertia) from FRD to FLU."""
-    return T6 @ _array("M", M, (6, 6)) @ T6
+    return T6 @ as_matrix("M", M, (6, 6)) @ T6
 
 
 def rotation_from_ned(R: ArrayLike) -> np.ndarray:
     """A world-from-body rotation NED←FRD as z-up←FLU: :math:`T R T`."""
-    R = _array("R", R, (3, 3))
+    R = as_matrix("R", R, (3, 3))
     if not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
         raise InvalidParameterError("R", R.tolist(), "a rotation matrix")
     return T3 @ R @ T3
@@ -71,7 +62,7 @@ def rotation_from_ned(R: ArrayLike) -> np.ndarray:
 def rpy_from_ned(rpy: ArrayLike) -> np.ndarray:
     """Fossen's ZYX Euler angles (φ, θ, ψ) [rad] in NED/FRD as ours in z-up/FLU:
     (φ, −θ, −ψ) (the same rotation :func:`rotation_from_ned` gives)."""
-    phi, theta, psi = _array("rpy", rpy, (3,))
+    phi, theta, psi = as_vector("rpy", rpy, 3)
     return np.array([phi, -theta, -psi])
 
 
