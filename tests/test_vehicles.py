@@ -190,6 +190,8 @@ def test_not_a_urdf_is_refused(tmp_path):
         vehicles.from_file(tmp_path / "missing.urdf")
     with pytest.raises(InvalidParameterError, match="option"):
         vehicles.from_file(_write(tmp_path, HEAD + HULL + RUDDER), colour="red")
+    with pytest.raises(InvalidParameterError, match="fluid_density"):  # not silently ignored
+        vehicles.from_file(_write(tmp_path, HEAD + HULL + RUDDER), fluid_density=1025.0)
 
 
 def test_the_nominal_vehicle_is_scaled_everywhere(torpedo):

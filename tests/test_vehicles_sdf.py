@@ -153,7 +153,7 @@ def test_to_sdf_round_trips_the_dynamics(tmp_path, name, rng):
     else:
         vehicle = vehicles.build(name)
     out = vehicle.to_sdf(tmp_path / "out.sdf")
-    again = vehicles.from_file(out, fluid_density=vehicle.params.density)
+    again = vehicles.from_file(out, fluid_density=float(vehicle.params.density))
     assert set(again.params.link_names) == set(vehicle.params.link_names)
     assert len(again.thrusters) == len(vehicle.thrusters)
     assert (again.params.fin is None) == (vehicle.params.fin is None)

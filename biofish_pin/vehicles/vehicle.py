@@ -218,7 +218,7 @@ def from_description(
     length: float | None = None,
     name: str | None = None,
     source: str = "",
-    fluid_density: float = 1000.0,
+    fluid_density: float | None = None,
 ) -> Vehicle:
     """A vehicle from a URDF and its hydrodynamic sidecar, or from an SDF (gz-sim) file.
 
@@ -230,7 +230,8 @@ def from_description(
             declares no ``[vehicle] length``).
         name: the vehicle's name (default: the file's stem).
         source: where the numbers come from.
-        fluid_density: for an SDF, the water density [kg/m³] its buoyancy is computed in.
+        fluid_density: for an SDF, the water density [kg/m³] its buoyancy is computed in
+            (default 1000); a URDF's is its sidecar's ``[water] density``.
 
     Raises:
         ModelLoadError: a file is missing or malformed, or the two disagree about the links.
@@ -244,7 +245,8 @@ def from_description(
             raise InvalidParameterError(
                 "hydro/length", (hydro, length), "none for an SDF (its water is in the file)"
             )
-        sdf = read_sdf(path, root=root, fluid_density=fluid_density)
+        rho = 1000.0 if fluid_density is None else fluid_density
+        sdf = read_sdf(path, root=root, fluid_density=rho)
         return Vehicle(
             name=name or sdf.name,
             robot=sdf.robot,
@@ -260,6 +262,10 @@ def from_description(
     if path.suffix.lower() != ".urdf":
         raise ModelLoadError(
             path, f"expected a URDF (.urdf) or SDF (.sdf) description, not {path.suffix!r}"
+        )
+    if fluid_density is not None:
+        raise InvalidParameterError(
+            "fluid_density", fluid_density, "none for a URDF (its sidecar's [water] density)"
         )
     sidecar = Path(hydro) if hydro is not None else default_sidecar(path)
     described = load_hydro_params(path=sidecar)
