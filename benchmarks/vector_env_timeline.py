@@ -2,7 +2,7 @@
 
 Steps the vector environment and stamps, for each step, the moment its batch starts (the end
 of the gait commands and CPG segments) and the moment each member is handed out by
-:func:`biofish_pin.compiled.advance_each` and then done with by the environment's Python, in
+:func:`biofish_pin.sim.backends.compiled.advance_each` and then done with by the environment's Python, in
 µs from the start of ``step``.  The environment runs unchanged: ``advance_each`` is wrapped,
 not copied.  Prints a few steps' timelines and the medians over all of them.
 
@@ -18,7 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 import biofish_pin.envs  # noqa: F401  (registers the environments)
-from biofish_pin import compiled
+from biofish_pin.sim.backends import compiled
 
 
 def main() -> None:

@@ -3,11 +3,12 @@
 The plant is ours (``docs/physics.md``), not the paper's exact one: the
 paper's ref. [27] is unknown.
 
-Floors (each imports only from the ones above it): ``registry`` / ``exceptions`` →
-``model`` / ``dynamics`` → ``hydro`` (plug-in force models) → ``plant`` → ``reference`` /
-``gait`` → ``control`` → the registries (``controllers``, ``force_models``, ``nominals``, ``references``) →
-``loop`` / ``result`` → the backends (``loop_python``, ``compiled``) → ``simulation`` →
-``scenario`` / ``metrics`` → ``report`` / ``reproduce`` / ``viewer`` / ``cli``.
+Floors (each imports only from the ones below it; docs/architecture.md): ``registry`` /
+``exceptions`` → ``model`` / ``dynamics`` / ``scaling`` → ``hydro`` (plug-in force models and
+their registry) → ``plant`` / ``actuator`` → ``vehicles`` → ``references`` / ``guidance`` →
+``control`` (laws and their registry) → ``sensing`` → ``sim`` (configuration, backends,
+simulator, result) → ``tasks`` (the paper, free swimming) → ``study`` / ``envs`` → ``viewer`` /
+``bench`` / ``cli``.
 
 Extending the project is one declaration: ``bf.controllers.register(...)`` (or an entry
 point in the group ``biofish_pin.controllers``), and the same for ``force_models`` and
@@ -18,10 +19,7 @@ from __future__ import annotations
 
 from . import (
     control,
-    controllers,
-    estimation,
-    force_models,
-    gait,
+    guidance,
     hydro,
     integrators,
     metrics,
@@ -31,13 +29,14 @@ from . import (
     registry,
     scaling,
     sensing,
-    sensors,
-    stability,
+    sim,
+    tasks,
     vehicles,
 )
 from ._version import __version__
 from .actuator import Actuator
 from .control import ComputedTorquePD, PDController, TDEController, lemma1_margin, theorem1_report
+from .control import registry as controllers
 from .dynamics import coriolis_matrix, gravity, kinetic_energy, mass_matrix, nle
 from .exceptions import (
     BiofishError,
@@ -49,26 +48,24 @@ from .exceptions import (
     SimulationDiverged,
     StudyError,
 )
+from .guidance import registry as paths
 from .hydro import default_water, load_hydro_params
-from .loop import LoopConfig
-from .model import (
-    LINK_NAMES,
-    PAPER_COORDINATES,
-    PAPER_ORDER,
-    URDF_PATH,
-    head_configuration,
-    head_pose,
-    load,
-    scale_inertias,
-    scaled_urdf_xml,
-)
+from .hydro import registry as force_models
+from .model import PAPER_COORDINATES, PAPER_ORDER, base_configuration, base_pose, scale_inertias
 from .nominals import NominalFamily, NominalModel, parse_nominal
 from .plant import Plant
-from .reference import PaperReference, Reference, ReferenceSample, SinusoidReference
+from .references import gait
+from .references.trajectories import PaperReference, Reference, ReferenceSample, SinusoidReference
 from .result import RunStatus, SimulationResult
-from .scenario import PaperScenario, build_scenario
-from .simulation import Simulator
+from .sensing import estimation, sensors
+from .sim.backends import compiled
+from .sim.config import LoopConfig
+from .sim.simulator import Simulator
+from .tasks import swim
+from .tasks.paper.scenario import PaperScenario, build_scenario
+from .tasks.swim import stability
 from .vehicles import Vehicle
+from .vehicles.fish import LINK_NAMES, URDF_PATH, load, scaled_urdf_xml
 
 __all__ = [
     "LINK_NAMES",
@@ -101,7 +98,10 @@ __all__ = [
     "TDEController",
     "Vehicle",
     "__version__",
+    "base_configuration",
+    "base_pose",
     "build_scenario",
+    "compiled",
     "control",
     "controllers",
     "coriolis_matrix",
@@ -110,8 +110,7 @@ __all__ = [
     "force_models",
     "gait",
     "gravity",
-    "head_configuration",
-    "head_pose",
+    "guidance",
     "hydro",
     "integrators",
     "kinetic_energy",
@@ -124,6 +123,7 @@ __all__ = [
     "nle",
     "nominals",
     "parse_nominal",
+    "paths",
     "references",
     "registry",
     "scale_inertias",
@@ -131,7 +131,10 @@ __all__ = [
     "scaling",
     "sensing",
     "sensors",
+    "sim",
     "stability",
+    "swim",
+    "tasks",
     "theorem1_report",
     "vehicles",
 ]

@@ -111,7 +111,7 @@ def scaled_outer(row, s):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def paper_disturbance_head(x, linear, coulomb, amplitude, frequency, t, nv):  # pragma: no cover
+def paper_disturbance_base(x, linear, coulomb, amplitude, frequency, t, nv):  # pragma: no cover
     """−d = k₁x + k₂ sign(x) − k₃ sin(ωt) on the first six coordinates of an ``(nv,)`` vector."""
     out = np.zeros(nv)
     s = amplitude * np.sin(frequency * t)
@@ -125,7 +125,7 @@ def paper_disturbance_head(x, linear, coulomb, amplitude, frequency, t, nv):  # 
 @njit(cache=True)
 def cpg_joint_samples(Y, psi, gain, beta, q_ref, v_ref, a_ref, iq, iv):  # pragma: no cover
     """The tail CPG's joint angles, rates and accelerations from its filter and phase states
-    ``Y[b, c, i, k]`` (:func:`biofish_pin.swim.cpg.segments` is the NumPy twin), written into
+    ``Y[b, c, i, k]`` (:func:`biofish_pin.tasks.swim.cpg.segments` is the NumPy twin), written into
     ``q_ref[b, k, iq + j]``, ``v_ref[b, k, iv + j]``, ``a_ref[b, k, iv + j]``."""
     B, _, _, n = Y.shape
     two_pi = 2.0 * np.pi

@@ -18,8 +18,8 @@ estimate is built from the torque the plant received, never from a command it
 did not get.
 
 :meth:`Actuator.from_model` takes the limits from the URDF ``effort`` attributes
-(``model.effortLimit``); the floating head has none in the URDF, so its six
-coordinates are unlimited unless ``head_limit`` is given.
+(``model.effortLimit``); the floating base has none in the URDF, so its six
+coordinates are unlimited unless ``base_limit`` is given.
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ class Actuator:
         limits: :math:`\\tau_{max}` ``(nv,)`` or a scalar [N, N·m]; None or ``inf``: unlimited.
         rate_limit: :math:`\\dot\\tau_{max}` ``(nv,)`` or a scalar [N/s, N·m/s]; None: none.
         time_constant: first-order lag :math:`T` [s]; None: no lag.
-        passive: coordinates with no actuator at all (e.g. the six head coordinates of a
+        passive: coordinates with no actuator at all (e.g. the six base coordinates of a
             free-swimming fish): their torque is exactly zero whatever the command.
 
     Attributes:
@@ -105,21 +105,21 @@ class Actuator:
         cls,
         model: pin.Model,
         *,
-        head_limit: ArrayLike | None = None,
+        base_limit: ArrayLike | None = None,
         rate_limit: ArrayLike | None = None,
         time_constant: float | None = None,
     ) -> Actuator:
         """Limits from the URDF efforts (``model.effortLimit``); unlimited where it has none.
 
         Args:
-            head_limit: limit on the coordinates without a URDF effort (the floating
-                head) [N, N·m]; None leaves them unlimited.
+            base_limit: limit on the coordinates without a URDF effort (the floating
+                base) [N, N·m]; None leaves them unlimited.
         """
         eff = np.array(model.effortLimit, dtype=float)
         free = eff >= _NO_LIMIT
         eff[free] = np.inf
-        if head_limit is not None:
-            eff[free] = _limits("head_limit", head_limit, model.nv)[free]
+        if base_limit is not None:
+            eff[free] = _limits("base_limit", base_limit, model.nv)[free]
         return cls(model.nv, limits=eff, rate_limit=rate_limit, time_constant=time_constant)
 
     @property

@@ -8,7 +8,7 @@ in the same process, which does not depend on the machine:
   Lemma-1 margin logged at every step; ``..._no_lemma1`` without it; ``..._rk4`` with one
   RKMK4 step per control step;
 * ``aba_calls_per_control_step_default``: the scenario's plant as shipped (four sub-steps);
-* ``batch_*``: :func:`biofish_pin.compiled.simulate_batch` over ``batch_size`` members on
+* ``batch_*``: :func:`biofish_pin.sim.backends.compiled.simulate_batch` over ``batch_size`` members on
   ``threads`` threads, per sample-step;
 * ``python_aba_calls_per_step``: the Python reference backend, same definition as
   ``aba_calls_per_step``;
@@ -28,10 +28,11 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from . import compiled
+from . import vehicles
 from .control.base import Controller
-from .reference import ReferenceSample
-from .scenario import PaperScenario, build
+from .references.trajectories import ReferenceSample
+from .sim.backends import compiled
+from .tasks.paper.scenario import PaperScenario, build
 
 
 def _best_run(sim: Any, setup: Any, duration: float, repeat: int) -> float:
@@ -111,9 +112,15 @@ def run_benchmark(
     batch_size: int = 512,
     batch_duration: float = 0.5,
     threads: int = 2,
+    vehicle: str = "paper-scale",
 ) -> dict:
-    """Time the closed loop on both backends and the batch axis; see the module docstring."""
-    default = PaperScenario(duration=max(duration, 1.0))
+    """Time the closed loop on both backends and the batch axis; see the module docstring.
+
+    ``vehicle`` (a registered name or a description's path) carries the paper's task; one
+    without a tail gait runs it with the tail locked. The swimming figures are the fish's.
+    """
+    tail = "beating" if vehicles.resolve(vehicle).params.gait is not None else "locked"
+    default = PaperScenario(vehicle=vehicle, tail=tail, duration=max(duration, 1.0))
     single = default.replace(plant_substeps=1)
     rk4 = single.replace(integrator="rk4")
     n = int(round(duration / default.dt_control)) + 1
@@ -123,7 +130,7 @@ def run_benchmark(
     def per_step(scenario: PaperScenario, lemma: bool, which: str, reps: int = repeat) -> float:
         return _time_loop(scenario, duration, reps, lemma, which) / n
 
-    out: dict = {"backend": backend, "aba_call_us": aba * 1e6, "steps": n}
+    out: dict = {"backend": backend, "vehicle": vehicle, "aba_call_us": aba * 1e6, "steps": n}
     t1 = per_step(single, log_lemma1, backend)
     out["steps_per_second"] = 1.0 / t1
     out["us_per_step"] = t1 * 1e6
@@ -187,8 +194,8 @@ def swim_benchmark(aba: float, duration: float = 5.0, env_steps: int = 50) -> di
     import gymnasium as gym
 
     from . import envs  # noqa: F401  (registers the environments)
-    from .references import default_duration
-    from .swim import SwimScenario, build_swim
+    from .guidance.registry import default_duration
+    from .tasks.swim import SwimScenario, build_swim
 
     setup = build_swim(SwimScenario(duration=duration))
     sim = setup.simulator(log_every=10)

@@ -70,8 +70,8 @@ class _Formatter(argparse.HelpFormatter):
 
 def _controller_list(text: str) -> tuple[str, ...]:
     """``NAME[,NAME...]`` of registered controllers, or ``both`` (the paper's two)."""
-    from . import controllers
-    from .scenario import PAPER_CONTROLLERS
+    from .control import registry as controllers
+    from .tasks.paper.scenario import PAPER_CONTROLLERS
 
     if text == "both":
         return PAPER_CONTROLLERS
@@ -92,8 +92,9 @@ def _controller_one(text: str) -> str:
 
 
 def _parser() -> argparse.ArgumentParser:
-    from . import controllers, references
-    from .scenario import TAILS, PaperScenario
+    from .control import registry as controllers
+    from .guidance import registry as paths
+    from .tasks.paper.scenario import TAILS, PaperScenario
 
     laws = ", ".join(controllers.registry.cli_names())
 
@@ -135,14 +136,20 @@ def _parser() -> argparse.ArgumentParser:
         help="nominal-model family: uniform:S, split:rigid=A,added_mass=B,damping=C,"
         "restoring=D, constant:S, diagonal:S, rigid_only:S",
     )
-    r.add_argument("--root", choices=("euler", "freeflyer"), default=d.root, help="head joint")
+    r.add_argument("--root", choices=("euler", "freeflyer"), default=d.root, help="base joint")
     r.add_argument(
-        "--vehicle", choices=("paper-scale", "fish"), default=d.vehicle, help="1.6 m or 0.5 m"
+        "--vehicle",
+        type=_vehicle,
+        default=d.vehicle,
+        metavar="NAME|PATH",
+        help="a registered vehicle (biofish vehicles; paper-scale 1.6 m, fish 0.5 m) or a "
+        ".urdf/.sdf description; one without a tail gait needs --tail locked",
     )
     r.add_argument(
         "--compare",
-        choices=("fish", "paper-scale", "none"),
+        type=lambda x: x if x == "none" else _vehicle(x),
         default="fish",
+        metavar="NAME|PATH|none",
         help="second vehicle reported as extra Table III columns",
     )
     r.add_argument(
@@ -189,7 +196,11 @@ def _parser() -> argparse.ArgumentParser:
         help=f"comma list of registered laws ({laws}), or all",
     )
     c.add_argument(
-        "--vehicle", choices=("paper", "fish", "both"), default="both", help="1.6 m, 0.5 m, both"
+        "--vehicle",
+        type=lambda x: x if x in ("paper", "both") else _vehicle(x),
+        default="both",
+        metavar="paper|fish|both|NAME|PATH",
+        help="1.6 m, 0.5 m, both, or one registered vehicle or .urdf/.sdf description",
     )
     c.add_argument("--duration", type=_positive, default=d.duration, help="simulated time [s]")
     c.add_argument("--nominal", default=d.nominal, help="nominal-model family (as reproduce)")
@@ -217,6 +228,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     b.add_argument("--duration", type=_positive, default=3.0, help="simulated time per repeat [s]")
     b.add_argument("--no-lemma1", action="store_true", help="do not log the Lemma-1 margin")
+    b.add_argument(
+        "--vehicle",
+        type=_vehicle,
+        default="paper-scale",
+        metavar="NAME|PATH",
+        help="the vehicle of the timed paper task (a registered name or a description)",
+    )
     b.add_argument("--json", action="store_true", help="print the result as JSON")
 
     v = sub.add_parser(
@@ -236,9 +254,11 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--duration", type=_positive, default=20.0, help="simulated time [s]")
     v.add_argument(
         "--vehicle",
-        choices=("paper-scale", "fish"),
+        type=_vehicle,
         default=None,
-        help="vehicle (default: the replay file's, else paper-scale)",
+        metavar="NAME|PATH",
+        help="vehicle: a registered name or a .urdf/.sdf description (default: the replay "
+        "file's, else paper-scale)",
     )
     v.add_argument("--from", dest="from_npz", default=None, help="replay a saved run (.npz)")
     v.add_argument(
@@ -277,37 +297,42 @@ def _parser() -> argparse.ArgumentParser:
 
     sw = sub.add_parser(
         "swim",
-        help="free swimming: the tail drives the fish along a path (head unactuated)",
+        help="free swimming: the tail drives the vehicle along a path (base unactuated)",
         description="A CPG makes the tail-joint references, TDE (or PD) at the joints tracks "
-        "them while the free head recoils, and line-of-sight guidance steers through the "
+        "them while the free base recoils, and line-of-sight guidance steers through the "
         "tail bias and the speed through the tail-beat frequency.  Writes the figures, "
         "swim.npz (biofish view --from) and summary.json to --out.",
         formatter_class=_Formatter,
     )
     sw.add_argument(
         "--path",
-        choices=references.names(),
+        choices=paths.names(),
         default="line",
         help="registered reference path to follow; the defaults are swimmable: the circle's "
         "radius is 4 body lengths and the lemniscate keeps the paper's shape, scaled so that "
-        "its tightest turn is twice the fish's (2 x 2.1 body lengths)",
+        "its tightest turn is twice the vehicle's (2 x 2.1 body lengths)",
     )
     sw.add_argument(
         "--controller",
         type=_controller_one,
         default="tde",
         metavar="NAME",
-        help=f"joint-level law at the tail joints ({laws}; the head is unactuated)",
+        help=f"joint-level law at the tail joints ({laws}; the base is unactuated)",
     )
     sw.add_argument(
-        "--vehicle", choices=("fish", "paper-scale"), default="fish", help="0.5 m or 1.6 m"
+        "--vehicle",
+        type=_vehicle,
+        default="fish",
+        metavar="NAME|PATH",
+        help="a fish-like vehicle (tail joints, a [fin] and a [gait]): a registered name "
+        "(fish 0.5 m, paper-scale 1.6 m, fish3) or a .urdf/.sdf description",
     )
     sw.add_argument(
         "--duration",
         type=_positive,
         default=None,
         help="simulated time [s] (default: about one lap, "
-        + ", ".join(f"{references.default_duration(n):g} {n}" for n in references.names())
+        + ", ".join(f"{paths.default_duration(n):g} {n}" for n in paths.names())
         + ")",
     )
     sw.add_argument("--out", default="swim", help="output folder")
@@ -336,9 +361,9 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _reproduce(args) -> int:
-    from .reproduce import reproduce
     from .results_folder import check_output_dir
-    from .scenario import PaperScenario
+    from .tasks.paper.reproduce import reproduce
+    from .tasks.paper.scenario import PaperScenario
 
     check_output_dir(args.out, "reproduce")
     scenario = PaperScenario(
@@ -375,7 +400,7 @@ def _reproduce(args) -> int:
 
 def _sensing_arguments(p: argparse.ArgumentParser) -> None:
     """``--sensors`` and ``--estimator`` (what the controller reads)."""
-    from . import estimation, sensors
+    from .sensing import estimation, sensors
 
     p.add_argument(
         "--sensors",
@@ -405,8 +430,8 @@ def _noise(text: str) -> tuple[float, float]:
 
 
 def _compare(args) -> int:
-    from .compare import compare, resolve_controllers
     from .results_folder import check_output_dir
+    from .tasks.paper.compare import compare, resolve_controllers
 
     resolve_controllers(args.controllers)
     check_output_dir(args.out, "compare")
@@ -434,7 +459,7 @@ def _compare(args) -> int:
 def _bench(args) -> int:
     from .bench import run_benchmark
     from .exceptions import InvalidParameterError
-    from .scenario import PaperScenario
+    from .tasks.paper.scenario import PaperScenario
 
     steps = args.duration / PaperScenario().dt_control
     if steps < MIN_BENCH_STEPS:
@@ -444,13 +469,23 @@ def _bench(args) -> int:
             f"at least {MIN_BENCH_STEPS} control steps "
             f"({MIN_BENCH_STEPS * PaperScenario().dt_control:g} s) to time a speed",
         )
-    res = run_benchmark(args.duration, log_lemma1=not args.no_lemma1)
+    res = run_benchmark(args.duration, log_lemma1=not args.no_lemma1, vehicle=args.vehicle)
     if args.json:
         print(json.dumps(res, indent=2))
     else:
         for k, val in res.items():
             print(f"{k:>24}: {val:.4g}" if isinstance(val, float) else f"{k:>24}: {val}")
     return 0
+
+
+def _vehicle(text: str) -> str:
+    """argparse type of ``--vehicle``: a registered vehicle or a description's path."""
+    from .tasks.paper.scenario import check_vehicle
+
+    try:
+        return check_vehicle(text)
+    except BiofishError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def _vehicles(args) -> int:
@@ -522,7 +557,7 @@ def _sweep(args) -> int:
     except Stop as stop:
         print(f"biofish sweep: stopped by {stop}; finish with --resume", file=sys.stderr)
         return 128 + stop.signum
-    from . import controllers as laws
+    from .control import registry as laws
 
     t = res.table
     tde = t["controller"].map(laws.in_tde_family).astype(bool)
@@ -556,10 +591,10 @@ def _sweep(args) -> int:
 def _swim(args) -> int:
     import json
 
-    from .references import default_duration
+    from .guidance.registry import default_duration
     from .results_folder import check_output_dir
-    from .swim import SwimScenario, run_swim
-    from .swim.report import write_swim
+    from .tasks.swim import SwimScenario, run_swim
+    from .tasks.swim.report import write_swim
 
     check_output_dir(args.out, "swim")  # before the simulation, not after it
     s = SwimScenario(

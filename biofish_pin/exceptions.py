@@ -80,7 +80,7 @@ class SimulationDiverged(BiofishError, RuntimeError):
         time: Simulation time at which divergence was detected [s].
         step: Index of the control step at which divergence was detected.
         reason: What was detected, e.g. ``"non-finite v"`` or ``"|q| > 1e3"``.
-        result: The :class:`~biofish_pin.simulation.SimulationResult` holding
+        result: The :class:`~biofish_pin.sim.simulator.SimulationResult` holding
             every sample computed before divergence.
     """
 

@@ -1,6 +1,6 @@
 r"""Performance metrics of the reproduction, defined once (also in the README).
 
-All take the head error in the paper's order (x, y, z [m], φ, θ, ψ [rad]),
+All take the base error in the paper's order (x, y, z [m], φ, θ, ψ [rad]),
 ``err`` of shape ``(N, 6)``, on times ``t`` ``(N,)`` [s]:
 
 ``residual_bound(t, err, cols, window)``
@@ -59,7 +59,7 @@ RESIDUAL_WINDOW = 20.0
 #: Fewest samples a residual window may hold for the metrics to mean anything.
 MIN_WINDOW_SAMPLES = 10
 
-#: The envelope of :func:`tracking_failure`: residual bounds of 0.05 m (10 % of the fish's
+#: The envelope of :func:`tracking_failure`: residual bounds of 0.05 m (10 % of the vehicle's
 #: length, 3 % of the paper-scale vehicle's) and 0.1 rad (5.7°).  The paper's runs stay far
 #: inside (TDE: 0.6 mm, 0.25 mrad; CTC-PD: 6.6 mm, 0.8 mrad); a constant M̄ that lost the
 #: task ends at 0.39 rad.
@@ -165,12 +165,12 @@ def summarize(
     """Every metric of one run, JSON-ready (keys as in the CLI's ``--json``).
 
     Per-coordinate values are dicts keyed by the coordinate's name: ``rms_error`` by the
-    paper's head coordinates (:data:`~biofish_pin.model.PAPER_COORDINATES`), the torques by
+    paper's base coordinates (:data:`~biofish_pin.model.PAPER_COORDINATES`), the torques by
     the model's velocity coordinates (:func:`~biofish_pin.model.coordinate_names`).
     ``tracking_failed`` / ``tracking_failure``: :func:`tracking_failure` of a bounded run.
 
     Args:
-        result: a :class:`~biofish_pin.simulation.SimulationResult`.
+        result: a :class:`~biofish_pin.sim.simulator.SimulationResult`.
         window: residual-bound window [s]; default :func:`residual_window` of the run.
         diverged: the run was cut short by divergence (settling times are then None).
         limits: actuator torque limits ``(nv,)`` [N, N·m] (``inf``: none), reported
@@ -197,7 +197,7 @@ def summarize(
             f"a residual window holding at least {MIN_WINDOW_SAMPLES} samples (it holds "
             f"{n_window}: the run of {t[-1] - t[0]:.3g} s is too short for these metrics)",
         )
-    err = result.head_error()
+    err = result.base_error()
     times = {
         "all": settling_time(t, err, ALL, window=window),
         "linear": settling_time(t, err, LINEAR, window=window),
@@ -227,8 +227,8 @@ def summarize(
         "angular_residual_bound_rad": residual_bound(t, err, ANGULAR, window),
         "rms_error": dict(zip(PAPER_COORDINATES, rms(err).tolist(), strict=True)),
         "peak_abs_tau": dict(zip(names, peak.tolist(), strict=True)),
-        "peak_head_force": float(peak[:3].max()),
-        "peak_head_moment": float(peak[3:6].max()),
+        "peak_base_force": float(peak[:3].max()),
+        "peak_base_moment": float(peak[3:6].max()),
         "peak_joint_torque": float(peak[6:].max()) if peak.size > 6 else None,
         "joint_torque_limit": (
             float(np.min(limits[6:]))

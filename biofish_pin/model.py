@@ -1,25 +1,23 @@
-r"""Loading the fish URDF into Pinocchio: true and nominal models, both roots.
+r"""Loading any floating-base URDF tree into Pinocchio: both roots, scaling, coordinates.
 
-The fish is ``urdf/biofish.urdf``: a head link (the floating base) and two
-revolute tail joints about the body's vertical axis.  Two roots are offered:
+A vehicle's description is a tree of links whose root link (the *base*) floats. Two roots
+are offered:
 
 ``root="freeflyer"``
-    an SE(3) free-flyer head: ``nq = 9`` (position [m], unit quaternion
-    ``(x, y, z, w)``), ``nv = 8`` (head twist in the head frame, then the two
-    tail rates).
+    an SE(3) free-flyer base: ``nq = 7 + n`` (position [m], unit quaternion
+    ``(x, y, z, w)``, then the ``n`` joints), ``nv = 6 + n`` (the base's twist in its own frame,
+    then the joint rates).
 ``root="euler"``
     the paper's coordinates: a composite root of prismatic joints PX, PY, PZ
-    then revolute joints RZ, RY, RX, so the head pose is the position
+    then revolute joints RZ, RY, RX, so the base pose is the position
     :math:`(x, y, z)` in the world frame and the ZYX Euler angles
-    :math:`R = R_z(\psi) R_y(\theta) R_x(\phi)`; ``nq = nv = 8`` and
+    :math:`R = R_z(\psi) R_y(\theta) R_x(\phi)`; ``nq = nv = 6 + n`` and
     ``v = dq/dt``.  The model orders the angles :math:`(\psi, \theta, \phi)`;
     :data:`PAPER_ORDER` maps them to the paper's :math:`(\phi, \theta, \psi)`.
 
-World frame: z up, gravity :math:`-9.81\,e_z` [m/s²].  Link frames: x toward
-the nose, y to the left, z up.
-
-The plant is ours, built from the sourced parameter sheet
-``docs/physics.md``: the paper's own plant (its ref. [27]) is unknown.
+World frame: z up, gravity :math:`-9.81\,e_z` [m/s²].  Link frames: x forward, y to the
+left, z up.  The vehicles themselves (the fish and the others) are
+:mod:`biofish_pin.vehicles`.
 """
 
 from __future__ import annotations
@@ -40,11 +38,8 @@ from .exceptions import DimensionError, InvalidParameterError, ModelLoadError
 #: installed package (``biofish_pin/urdf``), or the repository's ``urdf/`` in an
 #: editable install.
 URDF_DIR = Path(__file__).resolve().parent / "urdf"
-if not (URDF_DIR / "biofish.urdf").is_file():
+if not URDF_DIR.is_dir():
     URDF_DIR = Path(__file__).resolve().parent.parent / "urdf"
-
-#: Default URDF path.
-URDF_PATH = URDF_DIR / "biofish.urdf"
 
 #: Supported roots.
 ROOTS = ("freeflyer", "euler")
@@ -52,22 +47,13 @@ ROOTS = ("freeflyer", "euler")
 #: The name of the floating base's joint in every vehicle model.
 ROOT_JOINT = "root_joint"
 
-#: Names of the hydrodynamic bodies (links) in kinematic order.
-LINK_NAMES = ("head", "peduncle", "caudal")
-
-#: Names of the tail joints.
-TAIL_JOINTS = ("tail_joint_1", "tail_joint_2")
-
-#: Frame at the caudal fin's trailing edge.
-TRAILING_EDGE = "trailing_edge"
-
-#: For ``root="euler"``: index into the model's head coordinates (x, y, z, ψ, θ, φ)
+#: For ``root="euler"``: index into the model's base coordinates (x, y, z, ψ, θ, φ)
 #: of each paper coordinate (x, y, z, φ, θ, ψ): ``q_paper = q[PAPER_ORDER]``.
 PAPER_ORDER = np.array([0, 1, 2, 5, 4, 3])
 
-#: Names of the paper's six head coordinates, in the paper's order: position [m], then the
-#: ZYX Euler angles roll φ, pitch θ, yaw ψ [rad] (the columns of every head pose and head
-#: error, ``SimulationResult.head_error()``).
+#: Names of the paper's six base coordinates, in the paper's order: position [m], then the
+#: ZYX Euler angles roll φ, pitch θ, yaw ψ [rad] (the columns of every base pose and base
+#: error, ``SimulationResult.base_error()``).
 PAPER_COORDINATES = ("x", "y", "z", "roll", "pitch", "yaw")
 
 
@@ -84,8 +70,8 @@ def coordinate_names(model: pin.Model) -> CoordinateNames:
 
     The Euler root: ``x, y, z`` [m] then ``yaw, pitch, roll`` [rad] (the model's ZYX order;
     ``v`` their rates).  The free-flyer root: ``x, y, z`` [m], ``qx, qy, qz, qw``, and ``v`` the
-    head twist in the head frame ``vx, vy, vz`` [m/s], ``wx, wy, wz`` [rad/s].  Then one name
-    per joint (``tail_joint_1`` → ``tail_1``; a joint of several coordinates gets ``_0``, ``_1``
+    base twist in the base frame ``vx, vy, vz`` [m/s], ``wx, wy, wz`` [rad/s].  Then one name
+    per joint (its name without ``_joint``: ``fin_joint`` → ``fin``; a joint of several coordinates gets ``_0``, ``_1``
     …).
     """
     q: list[str] = []
@@ -132,22 +118,6 @@ def _scale_vector_attr(elem: ET.Element, attr: str, f: float) -> None:
     if text is not None:
         vals = [float(x) * f for x in text.split()]
         elem.set(attr, " ".join(repr(v) for v in vals))
-
-
-def scaled_urdf_xml(length: float | None = None, urdf_path: str | Path | None = None) -> str:
-    """Return the URDF text of the fish geometrically scaled to ``length`` [m].
-
-    The fish's reference length is 0.5 m (:data:`biofish_pin.scaling.REFERENCE_LENGTH`);
-    :func:`scaled_description_xml` scales any description by a length ratio.
-    ``length=None`` returns the file unchanged.
-
-    Raises:
-        ModelLoadError: the file is missing or is not valid XML.
-        InvalidParameterError: ``length`` is not a finite positive number.
-    """
-    path = Path(urdf_path) if urdf_path is not None else URDF_PATH
-    k = scaling.length_ratio(length)
-    return scaled_description_xml(path, None if length is None else k)
 
 
 def scaled_description_xml(path: str | Path, k: float | None = None) -> str:
@@ -237,50 +207,6 @@ def load_description(
     return pin.RobotWrapper(model, collision, visual)
 
 
-def load(
-    root: str = "freeflyer",
-    scale: float = 1.0,
-    *,
-    length: float | None = None,
-    urdf_path: str | Path | None = None,
-) -> pin.RobotWrapper:
-    """Load the fish as a :class:`pinocchio.RobotWrapper` (model, collision, visual).
-
-    Args:
-        root: ``"freeflyer"`` (SE(3) head, nq = 9, nv = 8) or ``"euler"`` (paper
-            coordinates x, y, z, ψ, θ, φ, nq = nv = 8).
-        scale: factor on every mass and rotational inertia (not on lengths):
-            ``scale=0.8`` is the paper's nominal model.
-        length: body length of a geometrically scaled vehicle [m]
-            (:func:`scaled_urdf_xml`); ``None`` keeps the 0.5 m fish.
-        urdf_path: another fish URDF to load instead of ``urdf/biofish.urdf`` (with the
-            fish's tail joints and trailing edge); its meshes are resolved relative to its
-            directory. Any other vehicle: :func:`biofish_pin.vehicles.from_file`.
-
-    Returns:
-        The robot wrapper; ``robot.model.name`` is ``"biofish"``.
-
-    Raises:
-        InvalidParameterError: unknown ``root``, non-positive or non-finite ``scale``/``length``.
-        ModelLoadError: missing or malformed URDF.
-    """
-    if root not in ROOTS:
-        raise InvalidParameterError("root", root, f"one of {ROOTS}")
-    scale = check_positive("scale", scale)
-    path = Path(urdf_path) if urdf_path is not None else URDF_PATH
-    k = None if length is None else scaling.length_ratio(length)
-    robot = load_description(path, root, k=k, scale=scale)
-    model = robot.model
-    missing = [n for n in (*TAIL_JOINTS,) if not model.existJointName(n)]
-    if missing or not model.existFrame(TRAILING_EDGE):
-        raise ModelLoadError(
-            path,
-            f"not a biofish description (missing {missing or TRAILING_EDGE}); "
-            "load other vehicles with biofish_pin.vehicles.from_file",
-        )
-    return robot
-
-
 def scale_inertias(model: pin.Model, scale: float) -> pin.Model:
     """A copy of any Pinocchio model with every mass and rotational inertia times ``scale``.
 
@@ -317,7 +243,7 @@ def base_frame_id(model: pin.Model) -> int:
 
 def joint_indices(model: pin.Model) -> tuple[list[int], list[int]]:
     """``(idx_q, idx_v)`` of every one-coordinate joint after the floating base, in model
-    order (the fish's tail joints; any vehicle's joints)."""
+    order."""
     iq, iv = [], []
     for j in range(1, model.njoints):
         if model.names[j] == ROOT_JOINT:
@@ -328,18 +254,18 @@ def joint_indices(model: pin.Model) -> tuple[list[int], list[int]]:
     return iq, iv
 
 
-def link_joint_ids(model: pin.Model, names: Sequence[str] = LINK_NAMES) -> list[int]:
-    """Return the joint index carrying each link of ``names`` (default: the fish's)."""
+def link_joint_ids(model: pin.Model, names: Sequence[str]) -> list[int]:
+    """Return the joint index carrying each link of ``names``."""
     return [model.frames[link_frame_id(model, name)].parentJoint for name in names]
 
 
 def is_euler_root(model: pin.Model) -> bool:
-    """True when the model's head is the Euler composite root (nq == nv)."""
+    """True when the model's base is the Euler composite root (nq == nv)."""
     return model.nq == model.nv
 
 
-def head_pose(model: pin.Model, q: np.ndarray) -> np.ndarray:
-    """Return the head pose in the paper's order (x, y, z [m], φ, θ, ψ [rad]).
+def base_pose(model: pin.Model, q: np.ndarray) -> np.ndarray:
+    """Return the base pose in the paper's order (x, y, z [m], φ, θ, ψ [rad]).
 
     Works for both roots: for the free-flyer the ZYX Euler angles are extracted
     from the quaternion with :func:`pinocchio.rpy.matrixToRpy`.
@@ -350,32 +276,32 @@ def head_pose(model: pin.Model, q: np.ndarray) -> np.ndarray:
     return np.concatenate([oMh.translation, pin.rpy.matrixToRpy(oMh.rotation)])
 
 
-def head_configuration(
-    model: pin.Model, pose: np.ndarray, tail: np.ndarray | None = None
+def base_configuration(
+    model: pin.Model, pose: np.ndarray, joints: np.ndarray | None = None
 ) -> np.ndarray:
-    """Return ``q`` for a head pose in the paper's order and tail angles [rad].
+    """Return ``q`` for a base pose in the paper's order and joint coordinates [rad].
 
-    Inverse of :func:`head_pose` (for either root). ``tail`` holds the coordinates of the
+    Inverse of :func:`base_pose` (for either root). ``joints`` holds the coordinates of the
     joints after the base (default: all zero, ``nv - 6`` of them).
     """
     pose = np.asarray(pose, dtype=float)
-    tail = np.zeros(model.nv - 6) if tail is None else np.asarray(tail, dtype=float)
-    if tail.shape != (model.nv - 6,):
-        raise DimensionError("tail", tail.shape, (model.nv - 6,))
+    joints = np.zeros(model.nv - 6) if joints is None else np.asarray(joints, dtype=float)
+    if joints.shape != (model.nv - 6,):
+        raise DimensionError("joints", joints.shape, (model.nv - 6,))
     if is_euler_root(model):
-        head = np.empty(6)
-        head[:3] = pose[:3]
-        head[PAPER_ORDER[3:]] = pose[3:]
-        return np.concatenate([head, tail])
+        base = np.empty(6)
+        base[:3] = pose[:3]
+        base[PAPER_ORDER[3:]] = pose[3:]
+        return np.concatenate([base, joints])
     quat = pin.Quaternion(pin.rpy.rpyToMatrix(*pose[3:])).coeffs()
-    return np.concatenate([pose[:3], quat, tail])
+    return np.concatenate([pose[:3], quat, joints])
 
 
-def head_velocity(model: pin.Model, pose: np.ndarray, pose_dot: np.ndarray) -> np.ndarray:
-    """Map paper-coordinate rates (ẋ, ẏ, ż, φ̇, θ̇, ψ̇) to the model's head velocity.
+def base_velocity(model: pin.Model, pose: np.ndarray, pose_dot: np.ndarray) -> np.ndarray:
+    """Map paper-coordinate rates (ẋ, ẏ, ż, φ̇, θ̇, ψ̇) to the model's base velocity.
 
     For the Euler root this is a permutation; for the free-flyer it returns the
-    head twist in the head frame: linear :math:`R^T \\dot p` and angular
+    base twist in the base frame: linear :math:`R^T \\dot p` and angular
     :math:`J_{rpy}(\\Theta)\\,\\dot\\Theta` (:func:`pinocchio.rpy.computeRpyJacobian`, LOCAL).
     """
     if is_euler_root(model):
@@ -388,12 +314,12 @@ def head_velocity(model: pin.Model, pose: np.ndarray, pose_dot: np.ndarray) -> n
     return np.concatenate([R.T @ pose_dot[:3], J @ pose_dot[3:]])
 
 
-def head_acceleration(
+def base_acceleration(
     model: pin.Model, pose: np.ndarray, pose_dot: np.ndarray, pose_ddot: np.ndarray
 ) -> np.ndarray:
-    """Time derivative of :func:`head_velocity` along a paper-coordinate trajectory."""
+    """Time derivative of :func:`base_velocity` along a paper-coordinate trajectory."""
     if is_euler_root(model):
-        return head_velocity(model, pose, pose_ddot)
+        return base_velocity(model, pose, pose_ddot)
     rpy, rpy_d = pose[3:], pose_dot[3:]
     R = pin.rpy.rpyToMatrix(*rpy)
     J = pin.rpy.computeRpyJacobian(rpy, pin.LOCAL)

@@ -1,4 +1,4 @@
-r"""Nominal-model families: what the controller believes the fish to be.
+r"""Nominal-model families: what the controller believes the vehicle to be.
 
 TDE needs only :math:`\bar M`; Lemma 1 asks that :math:`\|M^{-1}(q)\bar M(q) - I\| < 1`
 along the trajectory.  The paper's nominal (every parameter at 80 %) makes that margin
@@ -34,11 +34,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from .exceptions import InvalidParameterError
 from .hydro import default_water
 from .hydro.params import HydroParams
-from .model import load
+from .model import scale_inertias
 from .plant import Plant
 from .registry import Entry, Param, Registry
 
@@ -136,7 +137,7 @@ class NominalFamily:
         """The nominal of this family for a vehicle.
 
         Args:
-            root: ``"euler"`` or ``"freeflyer"`` (:func:`biofish_pin.model.load`).
+            root: ``"euler"`` or ``"freeflyer"`` (the true plant's; kept for plug-in factories).
             length: vehicle length [m].
             params: the true hydrodynamic parameters of that vehicle.
             true_plant: the true plant (for ``constant``/``diagonal``: M_aug(q0)).
@@ -152,6 +153,15 @@ class NominalFamily:
         return model
 
 
+def _scaled_robot(true_plant: Plant, scale: float) -> Any:
+    """The true plant's robot with every mass and rotational inertia times ``scale``."""
+    model = scale_inertias(true_plant.model, scale)
+    robot = true_plant.robot
+    if isinstance(robot, pin.RobotWrapper):
+        return pin.RobotWrapper(model, robot.collision_model, robot.visual_model)
+    return model
+
+
 def _split(
     f: NominalFamily, root: str, length: float, params: HydroParams, true_plant: Plant, q0: Any
 ) -> NominalModel:
@@ -161,21 +171,21 @@ def _split(
             added_mass=p["added_mass"], damping=p["damping"], restoring=p["restoring"]
         )
     )
-    plant = Plant(load(root, p["rigid"], length=length), water)
+    plant = Plant(_scaled_robot(true_plant, p["rigid"]), water)
     return NominalModel(plant, plant)
 
 
 def _rigid_only(
     f: NominalFamily, root: str, length: float, params: HydroParams, true_plant: Plant, q0: Any
 ) -> NominalModel:
-    plant = Plant(load(root, f.scale, length=length))
+    plant = Plant(_scaled_robot(true_plant, f.scale))
     return NominalModel(plant, plant)
 
 
 def _uniform(
     f: NominalFamily, root: str, length: float, params: HydroParams, true_plant: Plant, q0: Any
 ) -> NominalModel:
-    plant = Plant(load(root, f.scale, length=length), default_water(params.scaled(f.scale)))
+    plant = Plant(_scaled_robot(true_plant, f.scale), default_water(params.scaled(f.scale)))
     return NominalModel(plant, plant)
 
 

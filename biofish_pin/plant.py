@@ -1,4 +1,4 @@
-r"""Plant dynamics of the fish in water: the function the simulator calls.
+r"""Plant dynamics of the vehicle in water: the function the simulator calls.
 
 .. math::  \big(M(q) + M_f(q)\big)\,a = \tau - \mathrm{nle}(q, v) + Q_0(q, v, t)
 

@@ -9,7 +9,7 @@ list of names exists.
 
 Third-party packages register through ``importlib.metadata`` entry points in the registry's
 group (``biofish_pin.controllers``, ``biofish_pin.force_models``, ``biofish_pin.nominals``,
-``biofish_pin.references``).  An entry point names either an :class:`Entry` or a factory
+``biofish_pin.paths``).  An entry point names either an :class:`Entry` or a factory
 callable (for controllers ``make(setup) -> Controller``, ``setup`` being what
 :func:`biofish_pin.build_scenario` returns); the entry's name is the entry point's name.
 Plug-ins are loaded on the first look-up; a broken one (import error, wrong type) raises

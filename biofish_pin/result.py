@@ -25,7 +25,7 @@ import numpy as np
 import pinocchio as pin
 
 from .exceptions import InvalidParameterError
-from .model import PAPER_ORDER, coordinate_names, head_pose, is_euler_root
+from .model import PAPER_ORDER, base_pose, coordinate_names, is_euler_root
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -105,11 +105,11 @@ class SimulationResult:
         error_rate: ``v - v_ref``, ``(N, nv)``.
         lemma1: Lemma-1 margin ``‖M⁻¹M̄ − I‖₂`` per step (NaN when not logged), ``(N,)``.
         info: run settings (integrator, steps, controller name, ...).
-        model: the plant's Pinocchio model (head poses).
+        model: the plant's Pinocchio model (base poses).
         status: a :class:`RunStatus`; for a batch, a tuple of one per member.
         lengths: for a batch, the samples of each member ``(B,)`` (None for a single run).
         q_measured, v_measured: what the controller read at each row, through a sensing
-            stage (:mod:`biofish_pin.sensing`); None when it read the exact state.
+            stage (:mod:`biofish_pin.sensing.stage`); None when it read the exact state.
     """
 
     t: np.ndarray
@@ -214,12 +214,12 @@ class SimulationResult:
         return replace(self, status=status)
 
     # ---------------------------------------------------------------- poses
-    def head_error(self) -> np.ndarray:
-        """Head error in the paper's coordinates (x, y, z [m], φ, θ, ψ [rad]), ``(..., N, 6)``.
+    def base_error(self) -> np.ndarray:
+        """Base error in the paper's coordinates (x, y, z [m], φ, θ, ψ [rad]), ``(..., N, 6)``.
 
         Pose minus reference pose, with angles wrapped to (−π, π]; the same for both roots.
         """
-        err = self.head_pose() - self.head_pose_ref()
+        err = self.base_pose() - self.base_pose_ref()
         err[..., 3:] = (err[..., 3:] + np.pi) % (2 * np.pi) - np.pi
         return err
 
@@ -230,15 +230,15 @@ class SimulationResult:
         poses = np.full((len(flat), 6), np.nan)
         for k, q in enumerate(flat):
             if np.isfinite(q).all():
-                poses[k] = head_pose(self.model, q)
+                poses[k] = base_pose(self.model, q)
         return poses.reshape(*qs.shape[:-1], 6)
 
-    def head_pose(self) -> np.ndarray:
-        """Head pose in paper order, ``(..., N, 6)``."""
+    def base_pose(self) -> np.ndarray:
+        """Base pose in paper order, ``(..., N, 6)``."""
         return self._poses(self.q)
 
-    def head_pose_ref(self) -> np.ndarray:
-        """Reference head pose in paper order, ``(..., N, 6)``."""
+    def base_pose_ref(self) -> np.ndarray:
+        """Reference base pose in paper order, ``(..., N, 6)``."""
         return self._poses(self.q_ref)
 
     # ---------------------------------------------------------------- export

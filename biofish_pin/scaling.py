@@ -1,4 +1,4 @@
-r"""Geometric (Froude) scaling of the fish to another body length.
+r"""Geometric (Froude) scaling of the vehicle to another body length.
 
 A fish of length :math:`L` is turned into a geometrically similar vehicle of
 length :math:`kL` by giving every quantity the power of :math:`k` its units call
@@ -33,7 +33,7 @@ import math
 
 from ._validation import check_positive
 
-#: Length of the fish described by ``urdf/biofish.urdf`` [m].
+#: Length of the vehicle described by ``urdf/biofish.urdf`` [m].
 REFERENCE_LENGTH = 0.5
 
 #: Named vehicle sizes [m]: the 0.5 m fish and the paper-scale (REMUS-100-long) AUV.

@@ -1,4 +1,4 @@
-r"""meshcat visualisation of the fish, served headless, and offline HTML replays.
+r"""meshcat visualisation of the vehicle, served headless, and offline HTML replays.
 
 Built on :class:`pinocchio.visualize.MeshcatVisualizer` (which loads the visual
 model); this module adds what a swimming-fish replay needs:
@@ -6,13 +6,13 @@ model); this module adds what a swimming-fish replay needs:
 * a meshcat server bound to 127.0.0.1 in a subprocess (no ``open=True``,
   nothing needing ``$DISPLAY``; meshcat serves its own JavaScript), on a chosen
   web port (busy: :class:`ViewerError`) or the next free one;
-* :meth:`FishViewer.animate`: a meshcat animation of a
-  :class:`~biofish_pin.simulation.SimulationResult` (real time or faster) that
-  starts playing by itself, with the camera framing and following the fish,
+* :meth:`VehicleViewer.animate`: a meshcat animation of a
+  :class:`~biofish_pin.sim.simulator.SimulationResult` (real time or faster) that
+  starts playing by itself, with the camera framing and following the vehicle,
   the reference and travelled paths as lines, and optionally the Lighthill
   force at the fin as an arrow;
-* :meth:`FishViewer.static_html`: a self-contained HTML replay that opens offline;
-* :meth:`FishViewer.jupyter_cell`: the viewer embedded in a notebook.
+* :meth:`VehicleViewer.static_html`: a self-contained HTML replay that opens offline;
+* :meth:`VehicleViewer.jupyter_cell`: the viewer embedded in a notebook.
 """
 
 from __future__ import annotations
@@ -163,19 +163,22 @@ class MeshcatServer:
 
 
 def _look_at_offset(length: float) -> np.ndarray:
-    """Camera offset from the fish in the world frame [m]: behind-left-above, ~1.2 body lengths."""
+    """Camera offset from the vehicle in the world frame [m]: behind-left-above, ~1.2 body lengths."""
     return length * np.array([-0.65, -0.9, 0.5])
 
 
-class FishViewer:
-    """meshcat viewer of the fish.
+class VehicleViewer:
+    """meshcat viewer of the vehicle.
 
     Args:
-        robot: the fish (:func:`biofish_pin.load`).
+        robot: the vehicle (:func:`biofish_pin.load`).
         port: web port (None: first free from 7000).
         host: address the server binds (loopback by default).
         zmq_url: connect to a running meshcat server instead of starting one.
-        length: body length for camera framing [m] (default: from the model).
+        length: body length for camera framing [m] (default: the extent of the model's
+            frames along the base's x axis at the neutral configuration).
+        fin_frame: the frame where :meth:`animate` draws a ``fin_force`` (a fish-like
+            vehicle's trailing edge, ``params.fin.frame``).
     """
 
     def __init__(
@@ -185,6 +188,7 @@ class FishViewer:
         zmq_url: str | None = None,
         length=None,
         host: str = "127.0.0.1",
+        fin_frame: str | None = None,
     ):
         self.server = None if zmq_url else MeshcatServer(port, host=host)
         url = zmq_url if self.server is None else self.server.zmq_url
@@ -195,10 +199,12 @@ class FishViewer:
         self.viz.initViewer(viewer=self.vis)
         self.viz.loadViewerModel(rootNodeName="biofish")
         self.model = robot.model
+        self.fin_frame = fin_frame
         if length is None:
-            from .scenario import tail_stations
-
-            length = tail_stations(robot)[2]  # nose to trailing edge
+            data = self.model.createData()
+            pin.framesForwardKinematics(self.model, data, pin.neutral(self.model))
+            xs = [f.translation[0] for f in data.oMf]
+            length = max(xs) - min(xs) or 1.0
         self.length = float(length)
         self.vis["/Grid"].set_property("visible", True)
         self.vis["/Axes"].set_property("visible", False)
@@ -266,13 +272,13 @@ class FishViewer:
         """Load a meshcat animation of ``result`` that starts playing by itself.
 
         Args:
-            result: a :class:`~biofish_pin.simulation.SimulationResult` (or any
+            result: a :class:`~biofish_pin.sim.simulator.SimulationResult` (or any
                 object with ``t`` ``(N,)`` and ``q`` ``(N, nq)``).
             fps: animation frame rate [1/s].
             speed: playback speed (1: real time, 2: twice as fast).
-            follow: the view follows the head (the scene is shifted so the head stays
+            follow: the view follows the base (the scene is shifted so the base stays
                 at the origin the camera looks at; the grid stays fixed and shows the motion).
-            paths: draw the reference (green) and travelled (red) head paths.
+            paths: draw the reference (green) and travelled (red) base paths.
             fin_force: optional Lighthill force at the trailing edge per sample,
                 ``(N, 3)`` world frame [N], drawn as an arrow.
             force_scale: arrow length per newton [m/N] (default: 0.3 body lengths at the peak).
@@ -286,12 +292,12 @@ class FishViewer:
         step = max(1, int(round(speed / (fps * (t[1] - t[0]))))) if len(t) > 1 else 1
         idx = np.arange(0, len(t), step)
         data = self.model.createData()
-        head = np.array([self._head_position(data, q) for q in qs[idx]])
+        base = np.array([self._base_position(data, q) for q in qs[idx]])
         if paths:
-            self.draw_path("travelled", head, color=0xCC2222)
+            self.draw_path("travelled", base, color=0xCC2222)
             if getattr(result, "q_ref", None) is not None:
                 ref = np.array(
-                    [self._head_position(data, q) for q in np.asarray(result.q_ref)[idx]]
+                    [self._base_position(data, q) for q in np.asarray(result.q_ref)[idx]]
                 )
                 self.draw_path("reference", ref, color=0x22AA22)
         scale = 0.0
@@ -300,16 +306,18 @@ class FishViewer:
             peak = float(np.linalg.norm(fin_force, axis=1).max()) or 1.0
             scale = force_scale or 0.3 * self.length / peak
         anim = Animation(default_framerate=fps)
-        fid = self.model.getFrameId("trailing_edge")
+        if fin_force is not None and self.fin_frame is None:
+            raise ViewerError("fin_force needs the viewer's fin_frame (the frame to draw it at)")
+        fid = self.model.getFrameId(self.fin_frame) if fin_force is not None else 0
         for frame_no, i in enumerate(idx):
             with anim.at_frame(self.vis, frame_no) as frame:
                 for name, T in self._geometry_transforms(qs[i]):
                     frame[name].set_transform(T)
                 if follow:
-                    # keep the head at the origin, where the camera (and its orbit
+                    # keep the base at the origin, where the camera (and its orbit
                     # controls) look: moving the camera node alone would leave the orbit
-                    # target behind, and the fish would drift out of the frame
-                    frame["/meshcat"].set_transform(tf.translation_matrix(-head[frame_no]))
+                    # target behind, and the vehicle would drift out of the frame
+                    frame["/meshcat"].set_transform(tf.translation_matrix(-base[frame_no]))
                 if fin_force is not None:
                     pin.framesForwardKinematics(self.model, data, qs[i])
                     F = fin_force[i]
@@ -323,8 +331,8 @@ class FishViewer:
         self.vis.set_animation(anim, play=play, repetitions=repetitions)
         return len(idx)
 
-    def _head_position(self, data, q) -> np.ndarray:
-        """World position of the head frame (joint 1: the free-flyer or the composite root) [m]."""
+    def _base_position(self, data, q) -> np.ndarray:
+        """World position of the base frame (joint 1: the free-flyer or the composite root) [m]."""
         pin.forwardKinematics(self.model, data, q)
         return data.oMi[1].translation.copy()
 
@@ -356,7 +364,7 @@ class FishViewer:
         if self.server is not None:
             self.server.close()
 
-    def __enter__(self) -> FishViewer:
+    def __enter__(self) -> VehicleViewer:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -482,7 +490,7 @@ def view_command(args) -> int:
     SIGTERM/SIGHUP (the server is stopped first); 1 when the meshcat server dies.
     Every input (port, host, output path, replay file) is checked before simulating.
     """
-    from .scenario import PaperScenario, build
+    from .tasks.paper.scenario import PaperScenario, build
 
     if args.no_serve and not args.html:
         raise ViewerError("--no-serve needs --html FILE (nothing would be shown)")
@@ -513,26 +521,40 @@ def view_command(args) -> int:
 
 
 def _serve(args, scenario, setup, replay, port, html) -> int:
-    from .scenario import controller_name
+    from .tasks.paper.scenario import controller_name
 
     force = None
     if replay is not None:
         if replay.q.shape[1] != setup.robot.model.nq:
             raise ReplayFileError(
                 args.from_npz,
-                f"q has nq={replay.q.shape[1]}, the {scenario.vehicle} fish "
+                f"q has nq={replay.q.shape[1]}, the {scenario.vehicle} vehicle "
                 f"({scenario.root} root) has nq={setup.robot.model.nq}",
             )
         result = replay
     else:
         name = controller_name(args.controller)
         print(
-            f"simulating {scenario.duration:g} s of {name} on the {scenario.vehicle} fish ...",
+            f"simulating {scenario.duration:g} s of {name} on the {scenario.vehicle} vehicle ...",
             file=sys.stderr,
         )
         result = setup.simulator(name).run(setup.q0, setup.v0, scenario.duration)
         force = fin_forces(setup, result)
-    viewer = FishViewer(setup.robot, port=port, length=scenario.length, host=args.host)
+    from .hydro import LighthillThrust
+
+    fins = [
+        m
+        for m in (setup.plant.water.models() if setup.plant.water else [])
+        if isinstance(m, LighthillThrust)
+    ]
+    fin = fins[0].fin if fins else None
+    viewer = VehicleViewer(
+        setup.robot,
+        port=port,
+        length=scenario.length,
+        host=args.host,
+        fin_frame=None if fin is None else fin.frame,
+    )
     try:
         frames = viewer.animate(result, fps=args.fps, fin_force=force)
         if html is not None:

@@ -2,7 +2,7 @@
 //
 // The specs of core.hpp are bound as classes with typed fields and the choices as enums, so a
 // wrong type is a TypeError at the assignment, not a missing string key.  The Python side
-// (biofish_pin/compiled/translate.py) fills them from plants, controllers and actuators;
+// (biofish_pin/sim/backends/compiled/translate.py) fills them from plants, controllers and actuators;
 // what is here is the binding, the log arrays a run writes into, and the batch loop, which
 // releases the GIL and runs one member per worker thread.
 #include "core.hpp"

@@ -30,7 +30,7 @@ struct LinkModel {
   Mat6 MA;
   Vec6 Dl, Dq;
   int lead = 0;  // the Jacobian's nonzero columns lie in 0..lead-1
-  // a frame on a free-flyer root only (the head): its LOCAL Jacobian J0 is constant (the
+  // a frame on a free-flyer root only (the base): its LOCAL Jacobian J0 is constant (the
   // free flyer's velocity is its own body twist), and so is its added-mass term MA0 =
   // J0^T M_A J0 on the leading columns
   bool fixed = false;

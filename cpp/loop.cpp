@@ -408,12 +408,21 @@ static double spectral_norm(const M& X) {
   return std::sqrt(std::max(0.0, lmax));
 }
 
-// Lemma 1's margin ||M^-1 Mbar - I||_2 (control/lemma.py)
+template <int N>
+static double lemma1_fixed(const Mat& Minv, const Mat& Mbar) {
+  Eigen::Matrix<double, N, N> X = Minv * Mbar;
+  X.diagonal().array() -= 1.0;
+  return spectral_norm(X);
+}
+
+// Lemma 1's margin ||M^-1 Mbar - I||_2 (control/lemma.py); fixed-size arithmetic (unrolled by
+// Eigen) for a rigid vehicle (nv = 6) and for six base DOF with one or two joints
 static double lemma1(const Mat& Minv, const Mat& Mbar) {
-  if (Minv.rows() == 8) {  // the fish: fixed-size 8x8 arithmetic (unrolled by Eigen)
-    Eigen::Matrix<double, 8, 8> X = Minv * Mbar;
-    X.diagonal().array() -= 1.0;
-    return spectral_norm(X);
+  switch (Minv.rows()) {
+    case 6: return lemma1_fixed<6>(Minv, Mbar);
+    case 7: return lemma1_fixed<7>(Minv, Mbar);
+    case 8: return lemma1_fixed<8>(Minv, Mbar);
+    default: break;
   }
   Mat X = Minv * Mbar;
   X.diagonal().array() -= 1.0;

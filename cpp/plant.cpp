@@ -70,7 +70,7 @@ static ColumnSpans support_columns(const pin::Model& m, pin::JointIndex i) {
   return spans;
 }
 
-// The links whose frame a free-flyer root alone moves (the head): their LOCAL Jacobian is the
+// The links whose frame a free-flyer root alone moves (the base link): their LOCAL Jacobian is the
 // same at every q (Pinocchio's, at the neutral configuration), and so is J0^T M_A J0
 static void fix_root_frames(PlantModel& p) {
   const pin::Model& m = p.model;
@@ -108,7 +108,7 @@ std::shared_ptr<const PlantModel> make_plant(const PlantSpec& spec) {
   p->external = spec.external;
   const WaterSpec& w = spec.water;
   if (w.present && w.disturbance && !p->euler && !p->free_flyer)
-    throw std::invalid_argument("the paper disturbance acts on a floating head (an Euler or free-flyer root)");
+    throw std::invalid_argument("the paper disturbance acts on a floating base (an Euler or free-flyer root)");
   if (w.present) {
     for (std::size_t k = 0; k < w.links.size(); ++k) {
       const LinkSpec& ls = w.links[k];
@@ -265,7 +265,7 @@ static void add_link_mass(Mat& M, const Mat6X& J, const Mat6& MA, int c,
 
 // M_f: added mass (hydro/added_mass.py: mass) and the fin's virtual mass (lighthill.py: mass)
 // sum_k J_k^T M_A,k J_k + sum_f m_L,f J_y,f^T J_y,f, each link's term on its leading columns
-// only (its Jacobian is zero past them: the head's block is 6x6 of the fish's 8x8) in
+// only (its Jacobian is zero past them: the base block is 6x6 of the nv x nv matrix) in
 // fixed-size products; a link on a free-flyer root alone adds its constant block.
 // Dynamic-size products (Eigen's GEMM kernel, coefficient-based lazyProduct) and rank-1
 // updates of the lower triangle measured 2-3x the instructions (callgrind; the step's time

@@ -29,9 +29,9 @@ from biofish_pin.actuator import Actuator
 from biofish_pin.cli import main
 from biofish_pin.control import ComputedTorquePD, PDController, TDEController
 from biofish_pin.plant import Plant
-from biofish_pin.reference import PaperReference
-from biofish_pin.scenario import PaperScenario, build, run_many
-from biofish_pin.simulation import Simulator
+from biofish_pin.references.trajectories import PaperReference
+from biofish_pin.sim.simulator import Simulator
+from biofish_pin.tasks.paper.scenario import PaperScenario, build, run_many
 
 
 def cases():
@@ -41,7 +41,7 @@ def cases():
     plant = Plant(robot, hydro.default_water(p, disturbance=hydro.PaperDisturbance()))
     nominal = Plant(bf.load("euler", 0.8), hydro.default_water(p.scaled(0.8)))
     ref = PaperReference(m)
-    q0 = bf.head_configuration(m, np.array([0.05, 0.4, 0.1, -0.5, -0.1, -0.4]))
+    q0 = bf.base_configuration(m, np.array([0.05, 0.4, 0.1, -0.5, -0.1, -0.4]))
 
     def tde(**kw):
         args = dict(kp=18, kd=12, dt=1e-3, inertia=nominal) | kw
@@ -355,8 +355,7 @@ def swim_cases(tmp: Path):
 
 def family_cases(tmp: Path):
     """The TDE family's laws and parts, and ``biofish compare``."""
-    from biofish_pin import controllers
-    from biofish_pin.compare import compare
+    from biofish_pin.control import registry as controllers
     from biofish_pin.control.adaptation import GradientInertiaScale
     from biofish_pin.control.auxiliary import (
         AdaptiveSlidingMode,
@@ -364,7 +363,8 @@ def family_cases(tmp: Path):
         SuperTwisting,
         TerminalSlidingMode,
     )
-    from biofish_pin.scenario import PaperScenario, build
+    from biofish_pin.tasks.paper.compare import compare
+    from biofish_pin.tasks.paper.scenario import PaperScenario, build
 
     setup = build(PaperScenario(duration=2.0))
     for name, params in (
@@ -416,9 +416,16 @@ def family_cases(tmp: Path):
 
 def sensing_cases(tmp: Path):
     """Sensors, suites, estimators and the sensing stage."""
-    from biofish_pin.scenario import PaperScenario, build
-    from biofish_pin.sensing import SensedController
-    from biofish_pin.sensors import AHRS, DVL, IMU, JointEncoders, PressureSensor, load_suite
+    from biofish_pin.sensing.sensors import (
+        AHRS,
+        DVL,
+        IMU,
+        JointEncoders,
+        PressureSensor,
+        load_suite,
+    )
+    from biofish_pin.sensing.stage import SensedController
+    from biofish_pin.tasks.paper.scenario import PaperScenario, build
 
     yield from (
         ("IMU(rate=0)", lambda: IMU(rate=0.0)),
@@ -552,8 +559,8 @@ def env_cases():
 
 def compiled_cases():
     """Session, advance_batch and simulate_batch."""
-    from biofish_pin import compiled
-    from biofish_pin.scenario import PaperScenario, build
+    from biofish_pin.sim.backends import compiled
+    from biofish_pin.tasks.paper.scenario import PaperScenario, build
 
     setup = build(PaperScenario(duration=1.0))
     sim = setup.simulator("tde", backend="compiled")

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from biofish_pin.compare import family_table
-from biofish_pin.report import markdown_table
+from biofish_pin.tasks.paper.compare import family_table
+from biofish_pin.tasks.paper.report import markdown_table
 
 
 def _fmt(x):
@@ -69,7 +69,7 @@ def sensing_table(folder: Path) -> str:
                 _fmt(r.linear_residual_bound_m),
                 _fmt(r.angular_residual_bound_rad),
                 _fmt(r.chattering),
-                _fmt(r.peak_head_force),
+                _fmt(r.peak_base_force),
             ]
         lines.append(
             f"| {r.sensors} | {r.estimator} | `{r.controller}` | {r.delay_steps} | "

@@ -1,6 +1,6 @@
 """Where the free-swimming fish sits in Strouhal number, and which terms put it there.
 
-Steady straight swimming (``biofish_pin.swim.analysis.steady_swim``) over tail-beat frequency
+Steady straight swimming (``biofish_pin.tasks.swim.analysis.steady_swim``) over tail-beat frequency
 and amplitude, then ablations of the head's sway/yaw damping and added mass and of the fin's
 virtual mass.  Prints a JSON document (``docs/physics.md`` quotes it).
 
@@ -15,12 +15,12 @@ import json
 import numpy as np
 
 from biofish_pin.hydro import load_hydro_params
-from biofish_pin.swim.analysis import steady_swim
+from biofish_pin.tasks.swim.analysis import steady_swim
 
 SWAY, YAW = 1, 5  # body-frame v and r in the 6-vectors of the link coefficients
 
 
-def head_scaled(params, *, damping: float = 1.0, added_mass: float = 1.0):
+def base_scaled(params, *, damping: float = 1.0, added_mass: float = 1.0):
     """The head link's sway and yaw damping and/or added mass times a factor."""
     head = params.links[0]
     dl, dq = np.array(head.linear_damping), np.array(head.quadratic_damping)
@@ -42,8 +42,8 @@ def main() -> None:
             out["sweep"].append(steady_swim(f, amp).as_dict())
     cases = {
         "baseline": base,
-        "head sway/yaw damping x4": head_scaled(base, damping=4.0),
-        "head sway/yaw added mass x4": head_scaled(base, added_mass=4.0),
+        "head sway/yaw damping x4": base_scaled(base, damping=4.0),
+        "head sway/yaw added mass x4": base_scaled(base, added_mass=4.0),
         "fin virtual mass x2": dataclasses.replace(
             base, fin=dataclasses.replace(base.fin, mass_factor=2.0 * base.fin.mass_factor)
         ),

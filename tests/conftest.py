@@ -55,7 +55,7 @@ def random_state(model, rng, v_scale=1.0):
 def assert_compiled_matches(plant, rng, count=20, rtol=1e-10):
     """The compiled twin of ``plant`` gives its accelerations to ``rtol`` at ``count`` random
     states, torques and times (any vehicle)."""
-    from biofish_pin import compiled
+    from biofish_pin.sim.backends import compiled
 
     model = plant.model
     cp = compiled.compiled_plant(plant)

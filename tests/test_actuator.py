@@ -10,8 +10,8 @@ from biofish_pin import hydro
 from biofish_pin.actuator import Actuator
 from biofish_pin.control import TDEController
 from biofish_pin.plant import Plant
-from biofish_pin.reference import PaperReference
-from biofish_pin.simulation import Simulator
+from biofish_pin.references.trajectories import PaperReference
+from biofish_pin.sim.simulator import Simulator
 
 Q0_PAPER = np.array([0.05, 0.4, 0.1, -0.5, -0.1, -0.4])
 
@@ -44,7 +44,7 @@ def _saturated_run(controller_class, duration, limit=50.0):
     sim = Simulator(
         plant, ctrl, PaperReference(robot.model), dt_control=1e-3, saturation=np.full(8, limit)
     )
-    return ctrl, sim.run(bf.head_configuration(robot.model, Q0_PAPER), np.zeros(8), duration)
+    return ctrl, sim.run(bf.base_configuration(robot.model, Q0_PAPER), np.zeros(8), duration)
 
 
 def test_tde_buffers_the_applied_torque_not_its_command():
@@ -60,8 +60,8 @@ def test_tde_buffers_the_applied_torque_not_its_command():
 def test_saturated_fish_still_moves_and_tracks():
     """With 50 N / 50 N·m limits the fish moves toward the reference and the error shrinks."""
     _, res = _saturated_run(TDEController, 4.0)
-    err = np.abs(res.head_error())
-    moved = np.linalg.norm(res.head_pose()[-1, :3] - res.head_pose()[0, :3])
+    err = np.abs(res.base_error())
+    moved = np.linalg.norm(res.base_pose()[-1, :3] - res.base_pose()[0, :3])
     assert moved > 0.2, f"the head moved only {moved:.3g} m"
     assert err[-1].max() < 0.5 * err[0].max()
     assert np.isclose(np.abs(res.tau).max(), 50.0)
@@ -92,7 +92,7 @@ def test_lagged_actuator_mean_torque_reaches_the_controller():
         dt_plant=2.5e-4,
         actuator=act,
     )
-    res = sim.run(bf.head_configuration(robot.model, Q0_PAPER), np.zeros(8), 0.05)
+    res = sim.run(bf.base_configuration(robot.model, Q0_PAPER), np.zeros(8), 0.05)
     assert not np.allclose(res.tau[1:], res.tau_cmd[1:])  # the lag is visible
     for p in range(1, len(res.t)):
         np.testing.assert_array_equal(ctrl.seen[p], res.tau[p - 1])
@@ -110,7 +110,7 @@ def test_limits_from_the_urdf_efforts():
         act = Actuator.from_model(model)
         assert np.isinf(act.limits[:6]).all()
         np.testing.assert_allclose(act.limits[6:], effort)
-        act = Actuator.from_model(model, head_limit=100.0)
+        act = Actuator.from_model(model, base_limit=100.0)
         np.testing.assert_allclose(act.limits[:6], 100.0)
 
 

@@ -18,9 +18,9 @@ from biofish_pin import hydro
 from biofish_pin.actuator import Actuator
 from biofish_pin.control import ComputedTorquePD, PDController, TDEController
 from biofish_pin.plant import Plant
-from biofish_pin.reference import ConstantReference, PaperReference
-from biofish_pin.scenario import PaperScenario
-from biofish_pin.simulation import Simulator
+from biofish_pin.references.trajectories import ConstantReference, PaperReference
+from biofish_pin.sim.simulator import Simulator
+from biofish_pin.tasks.paper.scenario import PaperScenario
 
 Q0 = np.array([0.05, 0.4, 0.1, -0.5, -0.1, -0.4])
 
@@ -134,13 +134,13 @@ def test_tde_inertia_must_be_spd(fish, inertia):
     ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=lambda q: inertia)
     sim = Simulator(plant, ctrl, PaperReference(robot.model), dt_control=1e-3)
     with pytest.raises(bf.InvalidParameterError, match="inertia"):
-        sim.run(bf.head_configuration(robot.model, Q0), np.zeros(8), 0.01)
+        sim.run(bf.base_configuration(robot.model, Q0), np.zeros(8), 0.01)
 
 
 def test_divergence_guard_keeps_the_partial_result_through_gimbal_lock(fish):
     """Starting at θ = π/2 (Euler singularity) with Lemma 1 logged: a divergence error, with data."""
     robot, plant, nominal = fish
-    q0 = bf.head_configuration(robot.model, np.array([0, 0, 0, 0.3, 0.5 * np.pi, 0.2]))
+    q0 = bf.base_configuration(robot.model, np.array([0, 0, 0, 0.3, 0.5 * np.pi, 0.2]))
     ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
     sim = Simulator(plant, ctrl, ConstantReference(robot.model, q0), dt_control=1e-3)
     with pytest.raises(bf.SimulationDiverged) as exc:
@@ -162,7 +162,7 @@ def test_divergence_from_a_runaway_controller_keeps_its_samples(fish):
     ctrl = RunAway(robot.model)
     sim = Simulator(plant, ctrl, PaperReference(robot.model), dt_control=1e-3)
     with pytest.raises(bf.SimulationDiverged) as exc:
-        sim.run(bf.head_configuration(robot.model, Q0), np.zeros(8), 10.0)
+        sim.run(bf.base_configuration(robot.model, Q0), np.zeros(8), 10.0)
     err = exc.value
     assert 0 < err.time < 10.0 and len(err.result.t) == err.step
     assert "divergence_bound" in err.reason or "non-finite" in err.reason
@@ -176,7 +176,7 @@ def test_memory_is_checked_before_allocating(fish):
     sim = Simulator(plant, ctrl, PaperReference(robot.model), dt_control=1e-3)
     week = 7 * 24 * 3600.0
     with pytest.raises(bf.InvalidParameterError, match="log_every") as exc:
-        sim.run(bf.head_configuration(robot.model, Q0), np.zeros(8), week)
+        sim.run(bf.base_configuration(robot.model, Q0), np.zeros(8), week)
     assert "GB" in str(exc.value) or "TB" in str(exc.value)
     sparse = Simulator(plant, ctrl, PaperReference(robot.model), dt_control=1e-3, log_every=10**6)
     # the log is tiny; what remains is one 65536-step block of streamed reference (12.6 MB)
@@ -186,7 +186,7 @@ def test_memory_is_checked_before_allocating(fish):
 def test_decimated_log_matches_the_full_one(fish):
     """log_every = k keeps rows 0, k, 2k, … of the full log, bit for bit."""
     robot, plant, nominal = fish
-    q0 = bf.head_configuration(robot.model, Q0)
+    q0 = bf.base_configuration(robot.model, Q0)
     runs = []
     for every in (1, 5):
         ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
@@ -212,7 +212,7 @@ def test_run_arguments(fish, kwargs, name):
     sim = Simulator(plant, ctrl, PaperReference(robot.model), dt_control=1e-3)
     args = dict(duration=0.01) | kwargs
     with pytest.raises(bf.InvalidParameterError, match=name):
-        sim.run(bf.head_configuration(robot.model, Q0), np.zeros(8), **args)
+        sim.run(bf.base_configuration(robot.model, Q0), np.zeros(8), **args)
 
 
 @pytest.mark.parametrize(
@@ -240,8 +240,8 @@ def test_cli_refuses_before_running(argv, capsys):
 
 
 def test_api_workers_and_controllers(tmp_path):
-    from biofish_pin.reproduce import reproduce
-    from biofish_pin.scenario import run_many
+    from biofish_pin.tasks.paper.reproduce import reproduce
+    from biofish_pin.tasks.paper.scenario import run_many
 
     for workers in (0, -1, 1.5, "2"):
         with pytest.raises(bf.InvalidParameterError, match="workers"):

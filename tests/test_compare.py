@@ -9,7 +9,7 @@ import pytest
 
 from biofish_pin import metrics
 from biofish_pin.cli import main
-from biofish_pin.compare import FAMILY_METRICS, noise_params, resolve_controllers
+from biofish_pin.tasks.paper.compare import FAMILY_METRICS, noise_params, resolve_controllers
 
 KEYS = {
     "linear_residual_bound_m",
@@ -17,7 +17,7 @@ KEYS = {
     "convergence_time_s",
     "control_energy",
     "chattering",
-    "peak_head_force",
+    "peak_base_force",
     "peak_joint_torque",
     "lemma1_max",
     "diverged",

@@ -13,14 +13,15 @@ import numpy as np
 import pytest
 
 import biofish_pin as bf
-from biofish_pin import compiled, hydro
+from biofish_pin import hydro
 from biofish_pin.actuator import Actuator
 from biofish_pin.control import ComputedTorquePD, PDController, TDEController
 from biofish_pin.exceptions import BackendError, InvalidParameterError
 from biofish_pin.plant import Plant
-from biofish_pin.reference import PaperReference
-from biofish_pin.scenario import PaperScenario, build
-from biofish_pin.simulation import Simulator
+from biofish_pin.references.trajectories import PaperReference
+from biofish_pin.sim.backends import compiled
+from biofish_pin.sim.simulator import Simulator
+from biofish_pin.tasks.paper.scenario import PaperScenario, build
 
 from .conftest import random_state
 
@@ -142,7 +143,7 @@ def _controllers(robot, nominal):
             kp=18,
             kd=12,
             dt=1e-3,
-            inertia=nominal.augmented_mass_matrix(bf.head_configuration(m, Q0_PAPER)),
+            inertia=nominal.augmented_mass_matrix(bf.base_configuration(m, Q0_PAPER)),
         ),
     )
     yield "ctc_pd", ComputedTorquePD(m, kp=20, kv=30, nominal=nominal)
@@ -151,7 +152,7 @@ def _controllers(robot, nominal):
     root = "euler" if m.nq == 8 else "freeflyer"
     p = hydro.load_hydro_params(length=1.6)
     split = bf.parse_nominal("split:rigid=0.8,added_mass=0.6,damping=1.2,restoring=0.9")
-    q0 = bf.head_configuration(m, Q0_PAPER)
+    q0 = bf.base_configuration(m, Q0_PAPER)
     for fam in (split, bf.parse_nominal("rigid_only:0.8")):
         nm = fam.build(root, 1.6, p, nominal, q0)
         yield f"tde_{fam.kind}", TDEController(m, kp=18, kd=12, dt=1e-3, inertia=nm.plant)
@@ -184,7 +185,7 @@ def test_closed_loops_match_python(root, integrator, dt_plant, actuator, group):
     the paper's settings and 0.6 s for the sub-stepped integrators and actuators (what they
     add is per step; the long horizon is the 3 s case's)."""
     robot, plant, nominal = _fish(root)
-    q0 = bf.head_configuration(robot.model, Q0_PAPER)
+    q0 = bf.base_configuration(robot.model, Q0_PAPER)
     laws = list(_controllers(robot, nominal))
     assert len(laws) >= 8
     for name, ctrl in laws[group :: len(_LAW_GROUPS)]:
@@ -222,7 +223,7 @@ def test_closed_loops_match_python(root, integrator, dt_plant, actuator, group):
 def test_compiled_divergence_keeps_the_partial_result():
     robot, plant, nominal = _fish()
     ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
-    q0 = bf.head_configuration(robot.model, Q0_PAPER)
+    q0 = bf.base_configuration(robot.model, Q0_PAPER)
     errs = {}
     for backend in ("python", "compiled"):
         sim = Simulator(
@@ -330,7 +331,7 @@ def test_backend_seam():
         assert not compiled.has_compiled_controller(law)
         sim = Simulator(plant, law, ref, dt_control=1e-3, backend="compiled")
         assert sim.uses_compiled()
-        res = sim.run(bf.head_configuration(robot.model, Q0_PAPER), np.zeros(8), 0.01)
+        res = sim.run(bf.base_configuration(robot.model, Q0_PAPER), np.zeros(8), 0.01)
         assert res.info["backend"] == "compiled+python-controller"
     with pytest.raises(bf.InvalidParameterError, match="backend"):
         Simulator(plant, ctrl, ref, dt_control=1e-3, backend="gpu")
@@ -340,7 +341,7 @@ def test_backend_seam():
 def test_bad_input_gets_the_same_typed_errors_on_both_backends():
     robot, plant, nominal = _fish()
     ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
-    q0 = bf.head_configuration(robot.model, Q0_PAPER)
+    q0 = bf.base_configuration(robot.model, Q0_PAPER)
     for backend in ("python", "compiled"):
         sim = Simulator(plant, ctrl, PaperReference(robot.model), dt_control=1e-3, backend=backend)
         with pytest.raises(bf.DimensionError, match="q0"):
@@ -377,7 +378,7 @@ def test_a_broken_shared_nominal_term_fails_the_closed_loop():
     robot, plant, _nominal = _fish("euler")
     m = robot.model
     p = hydro.load_hydro_params(length=1.6)
-    q0 = bf.head_configuration(m, Q0_PAPER)
+    q0 = bf.base_configuration(m, Q0_PAPER)
     split = bf.parse_nominal("split:rigid=0.8,added_mass=0.6").build("euler", 1.6, p, plant, q0)
     ctrl = TDEController(m, kp=18, kd=12, dt=1e-3, inertia=split.plant)
     runs = {}
@@ -465,7 +466,7 @@ def test_joint_space_tde_and_passive_head_match_python():
         sim = Simulator(
             plant, ctrl, ref, dt_control=1e-3, dt_plant=5e-4, actuator=act, backend=backend
         )
-        runs[backend] = sim.run(bf.head_configuration(m, np.zeros(6)), np.zeros(8), 2.0)
+        runs[backend] = sim.run(bf.base_configuration(m, np.zeros(6)), np.zeros(8), 2.0)
     py, cc = runs["python"], runs["compiled"]
     assert cc.info["backend"] == "compiled"
     assert np.all(cc.tau[:, :6] == 0.0) and np.all(py.tau[:, :6] == 0.0)
@@ -486,7 +487,7 @@ def test_a_session_in_segments_equals_one_run():
     dt = 2.0**-10
     ctrl = TDEController(m, kp=18, kd=12, dt=dt, inertia=nominal, delay_steps=3)
     sim = Simulator(plant, ctrl, PaperReference(m), dt_control=dt, backend="compiled")
-    q0 = bf.head_configuration(m, Q0_PAPER)
+    q0 = bf.base_configuration(m, Q0_PAPER)
     n = 600
     whole = sim.run(q0, np.zeros(8), n * dt)  # 601 samples: 600 integrated steps
     qr, vr, ar = PaperReference(m).sample_many(dt * np.arange(n))
@@ -522,7 +523,7 @@ def _tail_loop(plant=None):
 def _swim_sessions(n, plant=None):
     """n sessions of the tail law from different headings, a twin of each, one segment."""
     sim, ref, m = _tail_loop(plant)
-    starts = [bf.head_configuration(m, np.r_[0.0, 0.0, 0.0, 0.0, 0.0, 0.1 * i]) for i in range(n)]
+    starts = [bf.base_configuration(m, np.r_[0.0, 0.0, 0.0, 0.0, 0.0, 0.1 * i]) for i in range(n)]
     mine = [compiled.Session(sim, q0, np.zeros(8)) for q0 in starts]
     twins = [compiled.Session(sim, q0, np.zeros(8)) for q0 in starts]
     return mine, twins, ref.sample_many(1e-3 * np.arange(100))
@@ -696,7 +697,7 @@ def test_advance_into_reused_logs_equals_advance_batch():
     """The environments' fast path (preallocated logs, no tracking error, no result built)
     writes the same segments as advance_batch, log after log into the same arrays."""
     sim, ref, m = _tail_loop()
-    q0 = bf.head_configuration(m, np.zeros(6))
+    q0 = bf.base_configuration(m, np.zeros(6))
     a, b = compiled.Session(sim, q0, np.zeros(8)), compiled.Session(sim, q0, np.zeros(8))
     log = compiled.SegmentLog(b, 100, error=False)
     assert log.error is None

@@ -18,13 +18,13 @@ from biofish_pin.control import (
 )
 from biofish_pin.model import scale_inertias
 from biofish_pin.plant import Plant
-from biofish_pin.reference import (
+from biofish_pin.references.trajectories import (
     ConstantReference,
     PaperReference,
     ReferenceSample,
     SinusoidReference,
 )
-from biofish_pin.simulation import Simulator
+from biofish_pin.sim.simulator import Simulator
 
 Q0_PAPER = np.array([0.05, 0.4, 0.1, -0.5, -0.1, -0.4])
 
@@ -47,7 +47,7 @@ def test_perfect_model_follows_linear_error_dynamics():
     kp, kd, dt = 18.0, 12.0, 1e-3
     ctrl = TDEController(robot.model, kp=kp, kd=kd, dt=dt, inertia=oracle)
     ref = PaperReference(robot.model)
-    q0 = bf.head_configuration(robot.model, Q0_PAPER)
+    q0 = bf.base_configuration(robot.model, Q0_PAPER)
     res = Simulator(plant, ctrl, ref, dt_control=dt).run(q0, np.zeros(8), 4.0)
     e0, de0 = res.error[0], res.error_rate[0]
     r1, r2 = np.roots([1.0, kd, kp])
@@ -95,7 +95,7 @@ def test_lemma1_holds_along_default_scenario(root):
     ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
     gait = bf.gait.fit_tail_gait(hydro.load_hydro_params(length=1.6).gait, 1.6, (0.8, 1.0656, 1.6))
     ref = PaperReference(robot.model, gait)
-    q0 = bf.head_configuration(robot.model, Q0_PAPER)
+    q0 = bf.base_configuration(robot.model, Q0_PAPER)
     res = Simulator(plant, ctrl, ref, dt_control=1e-3).run(q0, np.zeros(8), 3.0)
     assert np.all(np.isfinite(res.lemma1))
     assert res.lemma1.max() < 1.0
@@ -114,7 +114,7 @@ def test_lemma1_boundary_by_simulation(s, stable):
         robot.model, kp=18, kd=12, dt=1e-3, inertia=lambda q: s * oracle.augmented_mass_matrix(q)
     )
     ref = PaperReference(robot.model)
-    q0 = bf.head_configuration(robot.model, Q0_PAPER)
+    q0 = bf.base_configuration(robot.model, Q0_PAPER)
     sim = Simulator(plant, ctrl, ref, dt_control=1e-3, divergence_bound=100.0)
     if stable:
         res = sim.run(q0, np.zeros(8), 3.0)
@@ -173,7 +173,7 @@ def test_seeded_determinism():
     """Two noisy TDE runs with the same seed are bitwise identical; another seed differs."""
     robot, plant, nominal = _fish_plants()
     ref = PaperReference(robot.model)
-    q0 = bf.head_configuration(robot.model, Q0_PAPER)
+    q0 = bf.base_configuration(robot.model, Q0_PAPER)
 
     def run(seed):
         ctrl = TDEController(
@@ -199,7 +199,7 @@ def test_position_estimator_and_rk4_track():
     """The second-difference estimator on an RK4 plant tracks like the default (velocity, semi-implicit)."""
     robot, plant, nominal = _fish_plants()
     ref = PaperReference(robot.model)
-    q0 = bf.head_configuration(robot.model, Q0_PAPER)
+    q0 = bf.base_configuration(robot.model, Q0_PAPER)
     runs = []
     for estimator, integrator in (("position", "rk4"), ("velocity", "semi_implicit")):
         ctrl = TDEController(
@@ -217,7 +217,7 @@ def test_theorem1_error_enters_bound():
     robot, plant, nominal = _fish_plants()
     ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
     ref = PaperReference(robot.model)
-    q0 = bf.head_configuration(robot.model, Q0_PAPER)
+    q0 = bf.base_configuration(robot.model, Q0_PAPER)
     res = Simulator(plant, ctrl, ref, dt_control=1e-3).run(q0, np.zeros(8), 4.0)
     rep = theorem1_report(res, 18, 12, skip=0.01)
     K = bf.control.closed_loop_matrix(18, 12, 8)
@@ -301,7 +301,7 @@ def test_result_exports(tmp_path):
     robot, plant, nominal = _fish_plants()
     ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
     res = Simulator(plant, ctrl, PaperReference(robot.model), dt_control=1e-3).run(
-        bf.head_configuration(robot.model, Q0_PAPER), np.zeros(8), 0.2
+        bf.base_configuration(robot.model, Q0_PAPER), np.zeros(8), 0.2
     )
     data = np.load(res.to_npz(tmp_path / "r.npz"))
     assert data["q"].shape == (201, 8) and data["t"].shape == (201,)
@@ -312,7 +312,7 @@ def test_result_exports(tmp_path):
         and "tau_tail_2" in df.columns
         and df.index.name == "t"
     )
-    assert res.head_error().shape == (201, 6)
+    assert res.base_error().shape == (201, 6)
 
 
 def test_logged_acceleration_is_the_plant_forward_dynamics():
@@ -320,7 +320,7 @@ def test_logged_acceleration_is_the_plant_forward_dynamics():
     robot, plant, nominal = _fish_plants()
     ctrl = TDEController(robot.model, kp=18, kd=12, dt=1e-3, inertia=nominal)
     res = Simulator(plant, ctrl, PaperReference(robot.model), dt_control=1e-3).run(
-        bf.head_configuration(robot.model, Q0_PAPER), np.zeros(8), 0.05
+        bf.base_configuration(robot.model, Q0_PAPER), np.zeros(8), 0.05
     )
     oracle = Plant(
         robot,

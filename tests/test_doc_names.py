@@ -85,6 +85,6 @@ def test_a_missing_name_is_caught():
     with pytest.raises(AttributeError):
         resolve("bf.NoSuchName")
     with pytest.raises(AttributeError):
-        resolve("biofish_pin.reproduce.verify")
+        resolve("biofish_pin.tasks.paper.reproduce.verify")
     with pytest.raises(AttributeError):
         resolve("biofish_pin.scaling.NoSuchName")

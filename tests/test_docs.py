@@ -64,11 +64,11 @@ def test_the_site_builds_with_warnings_as_errors(tmp_path):
     assert out.returncode == 0, out.stderr[-3000:]
     api = (html / "api.html").read_text()
     for name in (
-        "biofish_pin.simulation.Simulator",
-        "biofish_pin.stability.growth_rates",
+        "biofish_pin.sim.simulator.Simulator",
+        "biofish_pin.tasks.swim.stability.growth_rates",
         "biofish_pin.envs.swim_vector.SwimVectorEnv",
         "biofish_pin.study.spec.SweepSpec",
-        "biofish_pin.sensing.SensedController",
+        "biofish_pin.sensing.stage.SensedController",
         "biofish_pin.control.auxiliary.SlidingMode",
     ):
         assert f'id="{name}"' in api, name  # fmt: skip

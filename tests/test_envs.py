@@ -64,7 +64,7 @@ def test_vectorised_environments_step():
 
 
 def test_vector_env_on_the_compiled_core_equals_the_single_env():
-    from biofish_pin import compiled
+    from biofish_pin.sim.backends import compiled
 
     if not compiled.available():
         pytest.skip("compiled core not built")
@@ -97,7 +97,7 @@ def test_vector_env_on_the_compiled_core_equals_the_single_env():
 def test_compiled_env_step_equals_its_python_loop():
     """The fast path of Swim-v0 (the step's control steps on the compiled core, logged into
     reused arrays) against the environment's own Python loop of the same steps."""
-    from biofish_pin import compiled
+    from biofish_pin.sim.backends import compiled
 
     if not compiled.available():
         pytest.skip("compiled core not built")
@@ -121,7 +121,7 @@ def test_compiled_env_step_equals_its_python_loop():
 
 
 def _vec(**kw):
-    from biofish_pin import compiled
+    from biofish_pin.sim.backends import compiled
 
     if not compiled.available():
         pytest.skip("compiled core not built")

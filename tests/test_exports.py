@@ -14,9 +14,9 @@ import pytest
 import biofish_pin as bf
 from biofish_pin import metrics
 from biofish_pin.model import PAPER_COORDINATES, coordinate_names
-from biofish_pin.scenario import PaperScenario, build
 from biofish_pin.study import SweepSpec, run_chunk
 from biofish_pin.study.runner import COLUMNS, RMS_COLUMNS, frame
+from biofish_pin.tasks.paper.scenario import PaperScenario, build
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +51,7 @@ def test_dataframe_and_npz_name_their_columns(run, tmp_path):
 
 
 def test_reproduce_files_state_their_orders(tmp_path):
-    from biofish_pin.reproduce import reproduce
+    from biofish_pin.tasks.paper.reproduce import reproduce
 
     out = tmp_path / "rep"
     res = reproduce(out, PaperScenario(duration=3.0), ("tde",), None, log_every=10)
@@ -70,7 +70,7 @@ def test_reproduce_files_state_their_orders(tmp_path):
 def test_summary_keys_each_value_by_its_coordinate(run):
     setup, res = run
     m = metrics.summarize(res, limits=setup.actuator.limits)
-    err = res.head_error()
+    err = res.base_error()
     assert m["rms_error"]["roll"] == pytest.approx(float(np.sqrt(np.mean(err[:, 3] ** 2))))
     assert m["peak_abs_tau"]["yaw"] == pytest.approx(float(np.abs(res.tau[:, 3]).max()))
     assert m["torque_limit"]["x"] is None and m["torque_limit"]["tail_1"] > 0

@@ -12,7 +12,7 @@ import biofish_pin as bf
 from biofish_pin import hydro
 from biofish_pin.hydro import AddedMass, Buoyancy, Damping, LighthillThrust
 from biofish_pin.integrators import integrate_open_loop
-from biofish_pin.model import head_configuration, head_pose
+from biofish_pin.model import base_configuration, base_pose
 from biofish_pin.plant import Plant
 
 from .conftest import random_state
@@ -43,7 +43,7 @@ def test_righting_moment(params, axis, angle):
     plant = Plant(robot, hydro.ForceModelSum([Buoyancy(params)]))
     pose = np.zeros(6)
     pose[3 if axis == "roll" else 4] = angle
-    q = head_configuration(m, pose)
+    q = base_configuration(m, pose)
     plant.ctx.update(q, np.zeros(8), 0.0)
     Q = plant.water.force(plant.ctx, 0.0) - pin.computeGeneralizedGravity(m, d, q)
     W = bf.model.total_mass(m) * 9.81
@@ -299,13 +299,13 @@ def test_disturbance_roots_agree(rng):
     for _ in range(10):
         pose = np.concatenate([rng.uniform(-1, 1, 3), rng.uniform([-2, -1, -2], [2, 1, 2])])
         rates = rng.normal(size=6)
-        qf, qe = head_configuration(ff.model, pose), head_configuration(eu.model, pose)
-        vf = np.concatenate([bf.model.head_velocity(ff.model, pose, rates), [0, 0]])
-        ve = np.concatenate([bf.model.head_velocity(eu.model, pose, rates), [0, 0]])
+        qf, qe = base_configuration(ff.model, pose), base_configuration(eu.model, pose)
+        vf = np.concatenate([bf.model.base_velocity(ff.model, pose, rates), [0, 0]])
+        ve = np.concatenate([bf.model.base_velocity(eu.model, pose, rates), [0, 0]])
         pf.ctx.update(qf, vf, 1.0)
         pe.ctx.update(qe, ve, 1.0)
         assert vf @ dist.force(pf.ctx, 1.0) == pytest.approx(ve @ dist.force(pe.ctx, 1.0), rel=1e-9)
-        np.testing.assert_allclose(head_pose(ff.model, qf), pose, atol=1e-12)
+        np.testing.assert_allclose(base_pose(ff.model, qf), pose, atol=1e-12)
 
 
 def test_buoyancy_gravity_model_matches_link_wrenches(params, rng):

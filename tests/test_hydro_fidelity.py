@@ -56,13 +56,13 @@ def test_neutral_undamped_body_accelerates_with_the_water():
         plant = Plant(robot, water, current=current)
         _, q, v = integrate_open_loop(plant, pin.neutral(robot.model), np.zeros(8), 2.0, 1e-3)
         R = pin.Quaternion(q[-1][3:7]).toRotationMatrix()
-        head_velocity = R @ v[-1][:3]
+        base_velocity = R @ v[-1][:3]
         if fk:
-            np.testing.assert_allclose(head_velocity, accel * 2.0, atol=1e-9)
+            np.testing.assert_allclose(base_velocity, accel * 2.0, atol=1e-9)
             np.testing.assert_allclose(q[-1][:3], 0.5 * accel * 4.0, atol=1e-6)
             np.testing.assert_allclose(v[-1][3:], 0.0, atol=1e-9)  # no rotation, no tail motion
         else:  # the missing pressure gradient leaves the body lagging the water
-            assert np.linalg.norm(head_velocity - accel * 2.0) > 0.1
+            assert np.linalg.norm(base_velocity - accel * 2.0) > 0.1
 
 
 def test_froude_krylov_force_is_rho_v_times_water_acceleration():

@@ -8,10 +8,10 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from biofish_pin import compiled
-from biofish_pin.compiled import BatchMember, runs, simulate_batch
 from biofish_pin.control import TDEController
-from biofish_pin.scenario import PaperScenario, build
+from biofish_pin.sim.backends import compiled
+from biofish_pin.sim.backends.compiled import BatchMember, runs, simulate_batch
+from biofish_pin.tasks.paper.scenario import PaperScenario, build
 
 pytestmark = pytest.mark.skipif(not compiled.available(), reason="compiled core not built")
 

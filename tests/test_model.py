@@ -10,6 +10,7 @@ import yourdfpy
 import biofish_pin as bf
 from biofish_pin import dynamics
 from biofish_pin import model as fm
+from biofish_pin.vehicles import fish
 
 from .conftest import random_state
 
@@ -18,9 +19,9 @@ def test_urdf_validates_with_yourdfpy():
     """The URDF parses and validates with yourdfpy, with its three links and two revolute joints."""
     urdf = yourdfpy.URDF.load(str(bf.URDF_PATH), mesh_dir=str(bf.URDF_PATH.parent))
     assert urdf.validate()
-    assert set(fm.LINK_NAMES) <= set(urdf.link_map)
+    assert set(fish.LINK_NAMES) <= set(urdf.link_map)
     revolute = [j.name for j in urdf.robot.joints if j.type == "revolute"]
-    assert revolute == list(fm.TAIL_JOINTS)
+    assert revolute == list(fish.TAIL_JOINTS)
     for j in urdf.robot.joints:
         if j.type == "revolute":
             assert j.limit.lower < 0 < j.limit.upper and j.limit.velocity > 0 and j.limit.effort > 0
@@ -111,12 +112,12 @@ def test_roots_same_physics(fish_ff, fish_euler, rng):
         pose_dot = rng.normal(size=6)
         tail = rng.uniform(-0.5, 0.5, 2)
         tail_dot = rng.normal(size=2)
-        qf = fm.head_configuration(mf, pose, tail)
-        qe = fm.head_configuration(me, pose, tail)
-        np.testing.assert_allclose(fm.head_pose(mf, qf), pose, atol=1e-12)
-        np.testing.assert_allclose(fm.head_pose(me, qe), pose, atol=1e-12)
-        vf = np.concatenate([fm.head_velocity(mf, pose, pose_dot), tail_dot])
-        ve = np.concatenate([fm.head_velocity(me, pose, pose_dot), tail_dot])
+        qf = fm.base_configuration(mf, pose, tail)
+        qe = fm.base_configuration(me, pose, tail)
+        np.testing.assert_allclose(fm.base_pose(mf, qf), pose, atol=1e-12)
+        np.testing.assert_allclose(fm.base_pose(me, qe), pose, atol=1e-12)
+        vf = np.concatenate([fm.base_velocity(mf, pose, pose_dot), tail_dot])
+        ve = np.concatenate([fm.base_velocity(me, pose, pose_dot), tail_dot])
         ke_f = pin.computeKineticEnergy(mf, df, qf, vf)
         ke_e = pin.computeKineticEnergy(me, de, qe, ve)
         assert abs(ke_f - ke_e) < 1e-9 * max(1.0, ke_f)
@@ -176,15 +177,15 @@ def test_missing_and_malformed_urdf(tmp_path):
 
 
 def test_head_velocity_and_acceleration_match_finite_differences(fish_ff):
-    """Free-flyer: head_velocity is the twist of d/dt head_configuration (on SE(3)); head_acceleration its derivative."""
+    """Free-flyer: base_velocity is the twist of d/dt base_configuration (on SE(3)); base_acceleration its derivative."""
     m = fish_ff.model
     A, w = np.array([0.4, 0.6, 0.3, 0.2, 0.3, 0.4]), np.array([0.3, 0.6, 0.6, 0.5, 0.4, 0.7])
 
     def state(t):
         pose, rate, acc = A * np.sin(w * t), A * w * np.cos(w * t), -A * w**2 * np.sin(w * t)
-        q = fm.head_configuration(m, pose)
-        v = fm.head_velocity(m, pose, rate)
-        a = fm.head_acceleration(m, pose, rate, acc)
+        q = fm.base_configuration(m, pose)
+        v = fm.base_velocity(m, pose, rate)
+        a = fm.base_acceleration(m, pose, rate, acc)
         return q, v, a
 
     h = 1e-5

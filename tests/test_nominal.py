@@ -13,7 +13,7 @@ import biofish_pin as bf
 from biofish_pin import hydro
 from biofish_pin.nominals import FAMILIES, parse_nominal
 from biofish_pin.plant import Plant
-from biofish_pin.scenario import PaperScenario, build, run_controller
+from biofish_pin.tasks.paper.scenario import PaperScenario, build, run_controller
 
 from .conftest import random_state
 

@@ -9,14 +9,14 @@ import pinocchio as pin
 import pytest
 
 import biofish_pin as bf
-from biofish_pin import compiled
 from biofish_pin.actuator import Actuator
-from biofish_pin.compiled import runs
 from biofish_pin.control import Controller, PDController
 from biofish_pin.exceptions import SimulationDiverged
-from biofish_pin.reference import SinusoidReference
-from biofish_pin.simulation import Simulator
-from biofish_pin.swim import SwimScenario, build_swim
+from biofish_pin.references.trajectories import SinusoidReference
+from biofish_pin.sim.backends import compiled
+from biofish_pin.sim.backends.compiled import runs
+from biofish_pin.sim.simulator import Simulator
+from biofish_pin.tasks.swim import SwimScenario, build_swim
 
 pytestmark = pytest.mark.skipif(not compiled.available(), reason="compiled core not built")
 
@@ -359,7 +359,7 @@ def test_a_model_too_large_for_the_core_runs_on_python_and_is_named():
     robot = erd.load("romeo")  # 61 DOF
     m = robot.model
     ctrl = PDController(m, kp=1.0, kd=1.0)
-    ref = bf.reference.ConstantReference(m, pin.neutral(m))
+    ref = bf.references.ConstantReference(m, pin.neutral(m))
     plant = bf.Plant(robot)
     assert not Simulator(plant, ctrl, ref, dt_control=1e-3).uses_compiled()
     with pytest.raises(bf.exceptions.BackendError, match="nv=61"):

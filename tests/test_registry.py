@@ -14,8 +14,10 @@ import numpy as np
 import pytest
 
 import biofish_pin as bf
-from biofish_pin import controllers, force_models, nominals
+from biofish_pin import nominals
+from biofish_pin.control import registry as controllers
 from biofish_pin.exceptions import InvalidParameterError, PluginError
+from biofish_pin.hydro import registry as force_models
 from biofish_pin.registry import Entry, Param, Registry
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -169,7 +171,7 @@ class Drag(ForceModel):
 
 
 def make_square(scenario):
-    from biofish_pin.guidance import Circle
+    from biofish_pin.guidance.planar import Circle
 
     return Circle((0.0, 3.0 * scenario.length), 3.0 * scenario.length)
 '''
@@ -204,7 +206,7 @@ def plugin_path(tmp_path_factory):
             [project.entry-points."biofish_pin.force_models"]
             drag = "biofish_plugin_demo:Drag"
 
-            [project.entry-points."biofish_pin.references"]
+            [project.entry-points."biofish_pin.paths"]
             round = "biofish_plugin_demo:make_square"
             """
         )
@@ -245,7 +247,7 @@ def test_an_installed_plugin_controller_is_named_by_its_entry_point(plugin_path)
         out["half_margin"] = float(half.simulator("tde").run(half.q0, half.v0, 0.2).lemma1[0])
         params = bf.load_hydro_params(length=1.6)
         out["drag"] = type(bf.force_models.get("drag").factory(params)).__name__
-        from biofish_pin.swim import SwimScenario, build_swim
+        from biofish_pin.tasks.swim import SwimScenario, build_swim
         out["path"] = type(build_swim(SwimScenario(path="round", duration=3.0)).path).__name__
         print(json.dumps(out))
         """
@@ -303,7 +305,7 @@ def test_no_stray_list_of_registered_names():
 
 
 def test_table_iii_has_a_column_for_every_law_that_ran():
-    from biofish_pin import report
+    from biofish_pin.tasks.paper import report
 
     summaries = {"paper-scale": {"tde": {"diverged": False}, "pd": {"diverged": False}}}
     header, rows = report.table3(summaries, "paper-scale")

@@ -12,8 +12,8 @@ import pytest
 import biofish_pin as bf
 from biofish_pin import metrics, results_folder
 from biofish_pin.cli import main
-from biofish_pin.reference import PAPER_AMPLITUDES, PAPER_RATES
-from biofish_pin.scenario import PaperScenario, build, run_many
+from biofish_pin.references.trajectories import PAPER_AMPLITUDES, PAPER_RATES
+from biofish_pin.tasks.paper.scenario import PaperScenario, build, run_many
 
 
 def test_scenario_matches_tables_I_and_II():
@@ -26,12 +26,12 @@ def test_scenario_matches_tables_I_and_II():
     np.testing.assert_array_equal(PAPER_AMPLITUDES, [0.4, 0.6, 0.3, 0.2, 0.3, 0.4])
     np.testing.assert_array_equal(PAPER_RATES, [0.3, 0.6, 0.6, 0.5, 0.4, 0.7])
     setup = build(s)
-    np.testing.assert_allclose(bf.head_pose(setup.robot.model, setup.q0), s.q0)
+    np.testing.assert_allclose(bf.base_pose(setup.robot.model, setup.q0), s.q0)
     assert not setup.v0.any()
     t = 1.7
     ref = setup.reference.sample(t)
     np.testing.assert_allclose(
-        bf.head_pose(setup.robot.model, ref.q),
+        bf.base_pose(setup.robot.model, ref.q),
         PAPER_AMPLITUDES * np.sin(PAPER_RATES * t),
         atol=1e-12,
     )
@@ -200,13 +200,13 @@ def _reproduce(out, *extra):
 
 def test_results_folder_is_all_or_nothing(tmp_path, monkeypatch, capsys):
     """A partial rerun leaves no stale file; an interrupted run leaves the old results intact."""
-    from biofish_pin import reproduce as rp
+    from biofish_pin.tasks.paper import reproduce as rp
 
     out = tmp_path / "res"
     assert _reproduce(out) == 0
     manifest = json.loads((out / "manifest.json").read_text())
     assert set(manifest["files"]) >= {"tde.npz", "ctc_pd.npz", "table3.md", "summary.json"}
-    assert manifest["scenario_version"] == bf.scenario.SCENARIO_VERSION
+    assert manifest["scenario_version"] == bf.tasks.paper.scenario.SCENARIO_VERSION
     assert results_folder.verify(out) == []
     # partial rerun: only TDE; CTC-PD's files of the older run must not survive
     assert _reproduce(out, "--controller", "tde") == 0
@@ -241,7 +241,7 @@ def test_output_folder_is_checked_before_simulating(tmp_path, capsys):
 
 def test_notes_are_computed_from_what_happened(tmp_path):
     """A nominal scale of 3 makes both controllers diverge: the notes say so, and blame no one."""
-    from biofish_pin.reproduce import reproduce
+    from biofish_pin.tasks.paper.reproduce import reproduce
 
     res = reproduce(
         tmp_path / "r",
@@ -271,7 +271,7 @@ def _fish_tde_residual(tail="beating", coulomb=0.3, delay_steps=1, duration=20.0
     sim = setup.simulator(ctrl)  # the scenario's sub-steps and actuator
     res = sim.run(setup.q0, setup.v0, duration)
     window = res.t >= res.t[-1] - 7.0
-    return np.abs(res.head_error()[window, 3:]).max(axis=0)
+    return np.abs(res.base_error()[window, 3:]).max(axis=0)
 
 
 @pytest.mark.slow

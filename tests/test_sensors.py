@@ -8,11 +8,9 @@ import pinocchio as pin
 import pytest
 
 import biofish_pin as bf
-from biofish_pin import compiled, estimation, sensors
 from biofish_pin.exceptions import InvalidParameterError
-from biofish_pin.scenario import PaperScenario, build
-from biofish_pin.sensing import SensedController, sense
-from biofish_pin.sensors import (
+from biofish_pin.sensing import estimation, sensors
+from biofish_pin.sensing.sensors import (
     AHRS,
     DVL,
     IMU,
@@ -23,6 +21,9 @@ from biofish_pin.sensors import (
     Truth,
     load_suite,
 )
+from biofish_pin.sensing.stage import SensedController, sense
+from biofish_pin.sim.backends import compiled
+from biofish_pin.tasks.paper.scenario import PaperScenario, build
 
 G = 9.81
 DT = 1e-3
@@ -36,8 +37,8 @@ def _truth(t=0.0, rpy=(0.0, 0.0, 0.0), twist=None, accel=None, pos=(0.0, 0.0, -2
         rotation=R,
         twist=np.zeros(6) if twist is None else np.asarray(twist, float),
         accel=np.zeros(6) if accel is None else np.asarray(accel, float),
-        tail_q=np.array([0.1, -0.2]),
-        tail_v=np.zeros(2),
+        joint_q=np.array([0.1, -0.2]),
+        joint_v=np.zeros(2),
         gravity=np.array([0.0, 0.0, -G]),
         current=np.zeros(3) if current is None else np.asarray(current, float),
     )

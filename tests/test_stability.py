@@ -10,7 +10,7 @@ import pytest
 import biofish_pin as bf
 from biofish_pin import hydro
 from biofish_pin.plant import Plant
-from biofish_pin.stability import growth_rates, rigid_fish, tow_torque, towed_trim
+from biofish_pin.tasks.swim.stability import growth_rates, rigid_fish, tow_torque, towed_trim
 
 
 @pytest.fixture(scope="module")

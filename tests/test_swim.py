@@ -11,9 +11,9 @@ import pytest
 import biofish_pin as bf
 from biofish_pin.actuator import Actuator
 from biofish_pin.control import TDEController
-from biofish_pin.gait import TailGait
-from biofish_pin.guidance import LOSGuidance
-from biofish_pin.swim import (
+from biofish_pin.guidance.planar import LOSGuidance
+from biofish_pin.references.gait import TailGait
+from biofish_pin.tasks.swim import (
     MIN_TURN_RADIUS,
     Circle,
     GaitCommand,
@@ -144,7 +144,7 @@ def test_joint_space_tde_outputs_only_tail_torques():
 def line_runs():
     return {
         c: run_swim(
-            SwimScenario(path="line", controller=c, duration=bf.references.default_duration("line"))
+            SwimScenario(path="line", controller=c, duration=bf.paths.default_duration("line"))
         )
         for c in ("tde", "pd")
     }
@@ -156,7 +156,7 @@ def test_head_is_unactuated_and_tail_within_limits(line_runs):
         assert np.all(o.result.tau[:, :6] == 0.0), "τ on the head must be exactly zero"
         lim = o.setup.actuator.limits[6:]
         assert np.all(np.abs(o.result.tau[:, 6:]) <= lim)
-        assert o.metrics["head_tau_max_abs"] == 0.0
+        assert o.metrics["base_tau_max_abs"] == 0.0
 
 
 def test_line_following_converges(line_runs):
@@ -206,7 +206,7 @@ def test_steady_straight_swimming_balances_thrust_and_drag():
 def test_circle_reaches_its_radius():
     """The default circle (4 body lengths): integral LOS removes the steady offset that the
     sideslip of the turn left under plain LOS (0.31 body lengths): RMS ≤ 0.1 L."""
-    o = run_swim(SwimScenario(path="circle", duration=bf.references.default_duration("circle")))
+    o = run_swim(SwimScenario(path="circle", duration=bf.paths.default_duration("circle")))
     R, L = o.setup.path.radius, o.setup.scenario.length
     xy = o.result.q[o.result.t > 40, :2]
     r = np.linalg.norm(xy - o.setup.path.center, axis=1)
@@ -217,7 +217,7 @@ def test_circle_reaches_its_radius():
 
 def test_default_lemniscate_is_scaled_from_the_fishs_turn():
     """The paper's shape, with loop tips twice as wide as the fish's tightest turn."""
-    from biofish_pin.swim.scenario import LEMNISCATE_TURN_FACTOR, build_swim
+    from biofish_pin.tasks.swim.scenario import LEMNISCATE_TURN_FACTOR, build_swim
 
     s = SwimScenario(path="lemniscate")
     path = build_swim(s.replace(duration=1.0)).path
@@ -243,7 +243,7 @@ def test_lemniscate_first_loop_is_followed():
 
 def test_min_turn_radius_is_what_the_fish_turns():
     """A constant bias at the limit turns the fish on a circle of about MIN_TURN_RADIUS."""
-    from biofish_pin.swim.analysis import OpenLoopGait
+    from biofish_pin.tasks.swim.analysis import OpenLoopGait
 
     setup = build_swim(SwimScenario(duration=30.0))
     f = setup.gait.frequency
@@ -292,7 +292,7 @@ def test_heading_is_the_yaw_of_the_rotation():
     quaternion's rotation, for any attitude."""
     import pinocchio as pin
 
-    from biofish_pin.swim.scenario import heading
+    from biofish_pin.tasks.swim.scenario import heading
 
     rng = np.random.default_rng(5)
     q = np.zeros(9)
@@ -308,7 +308,7 @@ def test_cpg_segments_of_many_equal_each_alone(cpg):
     leaves each in its own state; a CPG of another oscillator is computed on its own."""
     import copy
 
-    from biofish_pin.swim.cpg import segments
+    from biofish_pin.tasks.swim.cpg import segments
 
     other = TailCPG(TailGait(np.array([0.1, 0.3]), np.array([0.0, -1.0]), 9.0), 0.05, [0.6, 0.9])
     states = [copy.deepcopy(cpg) for _ in range(3)]
@@ -336,8 +336,8 @@ def test_compiled_cpg_kernel_equals_its_numpy_twin(cpg):
     the same; a CPG of another oscillator falls back to the NumPy path."""
     import copy
 
-    from biofish_pin.swim.cpg import segments
-    from biofish_pin.swim.scenario import tail_segments
+    from biofish_pin.tasks.swim.cpg import segments
+    from biofish_pin.tasks.swim.scenario import tail_segments
 
     other = TailCPG(TailGait(np.array([0.1, 0.3]), np.array([0.0, -1.0]), 9.0), 0.05, [0.6, 0.9])
     rng = np.random.default_rng(3)
@@ -367,7 +367,7 @@ def test_wake_width_is_the_true_peak_to_peak_at_any_beat_grid(offset):
     """A synthetic straight swim (heading 0.3 rad, with a lateral drift) of known
     peak-to-peak 0.0365 m at 1.5 Hz: the excursion is within 0.5 % whatever the phase at which
     the beat grid starts (a per-beat line fit gave 0.0335–0.0414 m)."""
-    from biofish_pin.swim.scenario import excursion_pp
+    from biofish_pin.tasks.swim.scenario import excursion_pp
 
     f, A, U, th = 1.5, 0.0365, 0.17, 0.3
     t = np.arange(0.0, 12.0, 0.01) + offset / f
@@ -378,7 +378,7 @@ def test_wake_width_is_the_true_peak_to_peak_at_any_beat_grid(offset):
 
 def test_wake_width_follows_a_curved_track():
     """On a circle of radius 2 m the lateral excursion is still the oscillation's."""
-    from biofish_pin.swim.scenario import excursion_pp
+    from biofish_pin.tasks.swim.scenario import excursion_pp
 
     f, A, r, U = 2.0, 0.03, 2.0, 0.2
     t = np.arange(0.0, 20.0, 0.005)
@@ -392,7 +392,7 @@ def test_wake_width_follows_a_curved_track():
 def test_integral_los_removes_the_steady_offset_of_a_cross_current(sigma):
     """A vehicle that steers its heading to the LOS course but drifts with a cross current
     c: plain LOS settles at e = Δ·c/√(U² − c²) off the line; integral LOS settles on it."""
-    from biofish_pin.guidance import StraightLine
+    from biofish_pin.guidance.planar import StraightLine
 
     U, c, delta, dt = 1.0, 0.2, 2.0, 0.01
     g = LOSGuidance(StraightLine((0.0, 0.0), 0.0), delta, integral_gain=sigma)

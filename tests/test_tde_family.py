@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import biofish_pin as bf
-from biofish_pin import compiled, controllers
+from biofish_pin.control import registry as controllers
 from biofish_pin.control.adaptation import GradientInertiaScale
 from biofish_pin.control.auxiliary import (
     AdaptiveSlidingMode,
@@ -16,8 +16,9 @@ from biofish_pin.control.auxiliary import (
     TerminalSlidingMode,
 )
 from biofish_pin.exceptions import InvalidParameterError
-from biofish_pin.scenario import PaperScenario, build
-from biofish_pin.swim import SwimScenario, build_swim
+from biofish_pin.sim.backends import compiled
+from biofish_pin.tasks.paper.scenario import PaperScenario, build
+from biofish_pin.tasks.swim import SwimScenario, build_swim
 
 needs_core = pytest.mark.skipif(not compiled.available(), reason="compiled core not built")
 

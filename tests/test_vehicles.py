@@ -12,8 +12,9 @@ import pinocchio as pin
 import pytest
 
 import biofish_pin as bf
-from biofish_pin import compiled, hydro, vehicles
+from biofish_pin import hydro, vehicles
 from biofish_pin.exceptions import InvalidParameterError, ModelLoadError
+from biofish_pin.sim.backends import compiled
 
 from .conftest import assert_compiled_matches, random_state
 
@@ -282,21 +283,21 @@ def test_the_paper_reference_is_sized_from_the_vehicle(root):
         np.testing.assert_allclose(q[k], one.q, atol=1e-15)
         np.testing.assert_allclose(v[k], one.v, atol=1e-15)
         np.testing.assert_allclose(a[k], one.a, atol=1e-15)
-    with pytest.raises(bf.DimensionError, match="tail"):
-        bf.head_configuration(model, np.zeros(6), np.zeros(2))
+    with pytest.raises(bf.DimensionError, match="joints"):
+        bf.base_configuration(model, np.zeros(6), np.zeros(2))
 
 
 def test_the_sensors_truth_is_read_on_any_vehicles_base_and_joints(torpedo, rng):
     """The sensors' truth probe reads the base frame (the hull here) and every joint after the
     base (the rudder here, three tail joints on fish3), not the fish's names."""
-    from biofish_pin.sensors.base import TruthProbe
+    from biofish_pin.sensing.sensors.base import TruthProbe
 
     for vehicle in (torpedo, vehicles.build("fish3")):
         model = vehicle.model
         q, v = random_state(model, rng)
         truth = TruthProbe(model)(q, v, np.zeros(model.nv), 0.0)
         n = model.nv - 6
-        assert truth.tail_q.shape == (n,) and truth.tail_v.shape == (n,)
-        np.testing.assert_array_equal(truth.tail_q, q[-n:])
-        np.testing.assert_array_equal(truth.tail_v, v[-n:])
+        assert truth.joint_q.shape == (n,) and truth.joint_v.shape == (n,)
+        np.testing.assert_array_equal(truth.joint_q, q[-n:])
+        np.testing.assert_array_equal(truth.joint_v, v[-n:])
         np.testing.assert_allclose(truth.twist, v[:6], atol=1e-12)  # free-flyer: the base twist

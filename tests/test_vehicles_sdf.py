@@ -10,8 +10,9 @@ import warnings
 import numpy as np
 import pytest
 
-from biofish_pin import compiled, vehicles
+from biofish_pin import vehicles
 from biofish_pin.exceptions import InvalidParameterError, ModelLoadError
+from biofish_pin.sim.backends import compiled
 from biofish_pin.vehicles.sdf import SDFWarning
 
 from .conftest import assert_compiled_matches, random_state

@@ -10,8 +10,8 @@ import tempfile
 import numpy as np
 import pytest
 
-from biofish_pin.scenario import PaperScenario, build
-from biofish_pin.viewer import FishViewer, MeshcatServer, ViewerError, fin_forces
+from biofish_pin.tasks.paper.scenario import PaperScenario, build
+from biofish_pin.viewer import MeshcatServer, VehicleViewer, ViewerError, fin_forces
 
 pytestmark = pytest.mark.browser
 
@@ -123,7 +123,9 @@ def _check_moves(a, b):
 def test_offline_html_replay_in_browser(chromium, swim, tmp_path):
     """The offline HTML replay renders the fish and animates by itself."""
     setup, res, force = swim
-    with FishViewer(setup.robot, length=setup.scenario.length) as viewer:
+    with VehicleViewer(
+        setup.robot, length=setup.scenario.length, fin_frame="trailing_edge"
+    ) as viewer:
         viewer.animate(res, fin_force=force, play=False)
         still = viewer.save_html(tmp_path / "still.html")
         frames = viewer.animate(res, fin_force=force)
@@ -143,7 +145,9 @@ def test_offline_html_replay_in_browser(chromium, swim, tmp_path):
 def test_live_headless_server_in_browser(chromium, swim, tmp_path):
     """The live server on 127.0.0.1 serves the scene and the animation plays."""
     setup, res, _ = swim
-    with FishViewer(setup.robot, length=setup.scenario.length) as viewer:
+    with VehicleViewer(
+        setup.robot, length=setup.scenario.length, fin_frame="trailing_edge"
+    ) as viewer:
         viewer.animate(res, play=False)
         assert viewer.url.startswith("http://127.0.0.1:")
         first = _screenshot(chromium, viewer.url, tmp_path / "first.png", 800)

@@ -83,7 +83,7 @@ class DifferenceEstimator:
 
 class ProvidedAcceleration:
     """The acceleration of the step just finished, given from outside (an estimator that
-    measures it, :mod:`biofish_pin.estimation`) [m/s², rad/s²]; None until it is given."""
+    measures it, :mod:`biofish_pin.sensing.estimation`) [m/s², rad/s²]; None until it is given."""
 
     alpha = 1.0
 

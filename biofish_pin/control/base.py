@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..exceptions import DimensionError
-from ..reference import ReferenceSample
+from ..references.trajectories import ReferenceSample
 
 
 class Controller(ABC):

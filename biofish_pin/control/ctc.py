@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike
 from .._validation import as_gain, as_matrix, check_spd
 from ..exceptions import InvalidParameterError
 from ..plant import Plant
-from ..reference import ReferenceSample
+from ..references.trajectories import ReferenceSample
 from .base import Controller
 
 

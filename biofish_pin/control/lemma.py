@@ -136,7 +136,7 @@ def theorem1_report(
     skip: float = 0.0,
     window: float | None = None,
 ) -> Theorem1Report:
-    """Evaluate Theorem 1 on a :class:`~biofish_pin.simulation.SimulationResult`.
+    """Evaluate Theorem 1 on a :class:`~biofish_pin.sim.simulator.SimulationResult`.
 
     The estimation error is measured as :math:`\\Lambda_{est} = \\ddot{\\tilde q} - u`
     from the plant's acceleration over each control step.

@@ -45,7 +45,7 @@ from numpy.typing import ArrayLike
 from .._validation import as_gain, as_matrix, check_positive, check_spd
 from ..exceptions import InvalidParameterError
 from ..plant import Plant
-from ..reference import ReferenceSample
+from ..references.trajectories import ReferenceSample
 from .acceleration import DifferenceEstimator
 from .adaptation import GradientInertiaScale
 from .auxiliary import AuxiliaryLaw, PDAuxiliary

@@ -101,7 +101,7 @@ class SB3SwimVecEnv(VecEnv):
         ]
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: Any = None) -> list[bool]:
-        """False: the fish are not Gymnasium-wrapped."""
+        """False: the members are not Gymnasium-wrapped."""
         return [False for _ in self._get_indices(indices)]
 
     def get_images(self) -> Sequence[np.ndarray | None]:

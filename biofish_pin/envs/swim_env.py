@@ -1,13 +1,13 @@
-r"""A Gymnasium environment: swim along a path with the tail (head unactuated).
+r"""A Gymnasium environment: swim along a path with the tail (base unactuated).
 
 Each environment step holds an action for ``action_period`` [s] (100 control steps of 1 ms by
-default) of the same closed loop as :mod:`biofish_pin.swim.scenario`: the CPG, joint-level TDE
-on the two tail joints, the passive head, the full water model.
+default) of the same closed loop as :mod:`biofish_pin.tasks.swim.scenario`: the CPG, joint-level TDE
+on the tail joints, the passive base, the full water model.
 
-* **Observation** (``float32``, 12): body-frame linear velocity (3) [m/s] and angular velocity
-  (3) [rad/s] of the head, heading error :math:`\mathrm{wrap}(\chi_p - \psi)` [rad] to the
-  path tangent, cross-track error :math:`e` [body lengths], tail angles (2) [rad] and tail
-  rates (2) [rad/s].  The heading error is bounded, within :math:`[-\pi, \pi]`; the others
+* **Observation** (``float32``, 8 + 2N for N tail joints; 12 for the fish): body-frame linear velocity (3) [m/s] and angular velocity
+  (3) [rad/s] of the base, heading error :math:`\mathrm{wrap}(\chi_p - \psi)` [rad] to the
+  path tangent, cross-track error :math:`e` [body lengths], tail angles (N, one per tail joint) [rad] and tail
+  rates (N) [rad/s].  The heading error is bounded, within :math:`[-\pi, \pi]`; the others
   have no physical bound. The cross-track error ends the episode beyond 5 L, but it is
   observed before the check.
 * **Action**: ``action="gait"`` (default) the three CPG commands, frequency [Hz], trailing-edge
@@ -15,12 +15,12 @@ on the two tail joints, the passive head, the full water model.
   tail torques [N·m] within the URDF efforts, held over the step (the CPG and TDE are then
   not used).  With ``normalize_actions=True`` (default) the action space is :math:`[-1, 1]`
   per component, mapped affinely onto the physical box ``physical_action_space``:
-  :math:`a_{phys} = lo + (a + 1)(hi - lo)/2`.  For the gait on the fish: −1…1 is 0.6…3 Hz,
+  :math:`a_{phys} = lo + (a + 1)(hi - lo)/2`.  For the gait on the vehicle: −1…1 is 0.6…3 Hz,
   0…0.95 of the largest trailing-edge amplitude and −0.5…0.5 rad of bias, so the zero action
   is a mid-range straight swim (1.8 Hz, half amplitude).  For torques: −1…1 is ± the effort
   limit.  ``normalize_actions=False`` takes physical units.
-* **Rendering**: ``render_mode="rgb_array"``: a top view (world x, y) of the path, the head's
-  trail since the reset and the fish's body line, as an ``(H, W, 3)`` ``uint8`` image.  No
+* **Rendering**: ``render_mode="rgb_array"``: a top view (world x, y) of the path, the base's
+  trail since the reset and the vehicle's body line, as an ``(H, W, 3)`` ``uint8`` image.  No
   ``"human"`` mode: the environments run headless; ``biofish view`` replays a saved run in a
   browser.
 * **Reward**: progress along the path over the step in body lengths, minus
@@ -49,21 +49,20 @@ import numpy as np
 import pinocchio as pin
 from gymnasium import spaces
 
-from .. import compiled
 from .._validation import check_positive
 from ..exceptions import InvalidParameterError, ResetNeeded
-from ..guidance import wrap
+from ..guidance.planar import wrap
 from ..integrators import get_integrator
-from ..reference import ReferenceSample
+from ..references.trajectories import ReferenceSample
 from ..result import RunStatus
-from ..swim.cpg import GaitCommand
-from ..swim.scenario import (
-    TAIL,
+from ..sim.backends import compiled
+from ..tasks.swim.cpg import GaitCommand
+from ..tasks.swim.scenario import (
     SwimScenario,
     build_swim,
+    fin_positions,
     heading,
     tail_segment,
-    trailing_edge_positions,
 )
 
 ACTIONS = ("gait", "torque")
@@ -72,7 +71,7 @@ MAX_ACTION_PERIOD = 60.0
 
 
 def top_view(env: SwimEnv, size: tuple[int, int] = (400, 400)) -> np.ndarray:
-    """The rgb_array frame of ``env``: path (green), head trail (blue), body line (black)."""
+    """The rgb_array frame of ``env``: path (green), base trail (blue), body line (black)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -91,7 +90,7 @@ def top_view(env: SwimEnv, size: tuple[int, int] = (400, 400)) -> np.ndarray:
     pts = np.array([path.point(x) for x in ss])
     ax.plot(pts[:, 0], pts[:, 1], color="tab:green", lw=1.5)
     ax.plot(trail[:, 0], trail[:, 1], color="tab:blue", lw=1.0)
-    body = trailing_edge_positions(env.setup.robot.model, env.q[None, :])[0, :2]
+    body = fin_positions(env.setup.robot.model, env.q[None, :], env.setup.fin_frame)[0, :2]
     ax.plot([here[0], body[0]], [here[1], body[1]], color="black", lw=3)
     ax.plot(*here, "o", color="black", ms=4)
     centre = 0.5 * (trail.min(axis=0) + trail.max(axis=0))
@@ -128,7 +127,7 @@ class SwimEnv(gym.Env):
     """See the module docstring.
 
     Args:
-        path: a registered reference path (``bf.references.names()``: ``"line"``,
+        path: a registered reference path (``bf.paths.names()``: ``"line"``,
             ``"circle"``, ``"lemniscate"``, plug-ins).
         action: ``"gait"`` or ``"torque"``.
         vehicle: ``"fish"`` or ``"paper-scale"``.
@@ -192,7 +191,7 @@ class SwimEnv(gym.Env):
         self.L = s.length
         self._step_fn = get_integrator("semi_implicit")
         cpg = self.setup.cpg
-        lim = self.setup.actuator.limits[TAIL]
+        lim = self.setup.actuator.limits[self.setup.tail]
         a_max = 0.95 * cpg.max_amplitude(0.0)
         if action == "gait":
             lo, hi = s.frequency_range
@@ -211,7 +210,8 @@ class SwimEnv(gym.Env):
             if normalize_actions
             else self.physical_action_space
         )
-        high = np.full(12, np.inf, np.float32)
+        n_tail = len(self.setup.tail)
+        high = np.full(8 + 2 * n_tail, np.inf, np.float32)
         high[6] = np.float32(np.pi)  # the heading error is wrapped into [-pi, pi]
         self.observation_space = spaces.Box(-high, high, dtype=np.float32)
         self._model = self.setup.robot.model
@@ -229,9 +229,10 @@ class SwimEnv(gym.Env):
         psi = heading(q)
         pp = self.setup.path.closest(q[:2], self.s_path)
         self.s_path, self.e = pp.s, pp.e
-        obs = np.empty(12, np.float32)
+        n = len(self.setup.tail)
+        obs = np.empty(8 + 2 * n, np.float32)
         obs[:6], obs[6], obs[7] = v[:6], wrap(pp.chi - psi), pp.e / self.L
-        obs[8:10], obs[10:12] = q[7:9], v[6:8]
+        obs[8 : 8 + n], obs[8 + n :] = q[7 : 7 + n], v[6 : 6 + n]
         return obs
 
     def _arc(self, s0: float, s1: float) -> float:
@@ -272,7 +273,7 @@ class SwimEnv(gym.Env):
         return self._obs(), {"cross_track_m": self.e}
 
     def render(self) -> np.ndarray | None:
-        """A top view of the path, the head's trail and the body line (``render_mode``
+        """A top view of the path, the base's trail and the body line (``render_mode``
         ``"rgb_array"``: an ``(H, W, 3)`` ``uint8`` image; None without a render mode)."""
         if self.render_mode is None:
             return None
@@ -329,7 +330,7 @@ class SwimEnv(gym.Env):
 
     def advanced(self, status: RunStatus, s0: float) -> tuple[np.ndarray, float, bool, bool, dict]:
         """Observation, reward, flags and info once the session has run a step's segment into
-        :attr:`log` (``status``: the segment's, from :func:`biofish_pin.compiled.advance_into`;
+        :attr:`log` (``status``: the segment's, from :func:`biofish_pin.sim.backends.compiled.advance_into`;
         ``s0``: the path parameter before the step)."""
         assert self.session is not None
         self.q, self.v = self.session.state
@@ -338,9 +339,10 @@ class SwimEnv(gym.Env):
         log = self.log  # rows: the state at the start of each step, the torque applied over it
         assert log is not None
         # the power of each step at its end velocity: the next row's v, the last at self.v
+        tail = self.setup.tail
         work = (
-            float(np.abs(log.tau[:-1, TAIL] * log.v[1:, TAIL]).sum())
-            + float(np.abs(log.tau[-1, TAIL] * self.v[TAIL]).sum())
+            float(np.abs(log.tau[:-1, tail] * log.v[1:, tail]).sum())
+            + float(np.abs(log.tau[-1, tail] * self.v[tail]).sum())
         ) * dt
         return self.outcome(s0, work, status.diverged)
 
@@ -419,7 +421,7 @@ class SwimEnv(gym.Env):
                 cmd = self.controller.step(self.q, self.v, ref, self.t)
             else:
                 cmd = np.zeros(model.nv)
-                cmd[TAIL] = a
+                cmd[self.setup.tail] = a
             tau = act.step(cmd, dtp)
             if self.action_mode == "gait":
                 self.controller.applied(tau)
@@ -427,7 +429,9 @@ class SwimEnv(gym.Env):
                 self.q, self.v, _ = self._step_fn(
                     model, plant.dynamics, self.q, self.v, tau, self.t, dtp
                 )
-            work += float(np.abs(tau[TAIL] * self.v[TAIL]).sum()) * s.dt_control
+            work += (
+                float(np.abs(tau[self.setup.tail] * self.v[self.setup.tail]).sum()) * s.dt_control
+            )
             self.t += s.dt_control
             if (
                 not (np.isfinite(self.q).all() and np.isfinite(self.v).all())

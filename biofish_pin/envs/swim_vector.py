@@ -3,10 +3,10 @@
 Each environment is a :class:`~biofish_pin.envs.swim_env.SwimEnv` (same observation, action,
 reward, start and seeding); only its control steps run elsewhere.  For every environment the
 step's CPG segment (the tail references of its ``action_period``) is computed in Python, then
-all N segments run in C++ (:func:`biofish_pin.compiled.advance_each`) with the GIL released,
+all N segments run in C++ (:func:`biofish_pin.sim.backends.compiled.advance_each`) with the GIL released,
 on the calling thread and ``threads - 1`` workers, and each member's observation and reward
 are computed as soon as it has run, while the other threads run the next members.  The
-joint-space TDE, the passive head, the actuator and the plant keep their state from one step
+joint-space TDE, the passive base, the actuator and the plant keep their state from one step
 to the next exactly as in one long run.  The gait-command action only
 (``biofish/SwimTorque-v0`` has no controller to compile).
 
@@ -33,10 +33,10 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .. import compiled
 from ..exceptions import BackendError, InvalidParameterError, ResetNeeded
 from ..resources import human_bytes
-from ..swim.scenario import tail_segments
+from ..sim.backends import compiled
+from ..tasks.swim.scenario import tail_segments
 from .swim_env import SwimEnv, check_seed, real_array
 
 #: Memory of one environment (its models, setup and compiled loop), measured [bytes].
@@ -103,7 +103,8 @@ class SwimVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._done = np.zeros(num_envs, dtype=bool)
-        self._obs = np.zeros((num_envs, 12), np.float32)
+        obs_shape: tuple[int, ...] = self.single_observation_space.shape or ()
+        self._obs = np.zeros((num_envs, *obs_shape), np.float32)
         self._return = np.zeros(num_envs)
         self._length = np.zeros(num_envs, dtype=int)
         self._reset_once = self._closed = False

@@ -88,4 +88,4 @@ class AddedMass(ForceModel):
         return AddedMass(self.params.scaled(s))
 
     def __repr__(self) -> str:
-        return f"AddedMass(diag head={np.diag(self._MA[0]).round(4).tolist()})"
+        return f"AddedMass(diag base={np.diag(self._MA[0]).round(4).tolist()})"

@@ -1,6 +1,6 @@
 r"""The force-model interface every hydrodynamic plug-in implements.
 
-The water acts on the fish through a generalized force that may depend on the
+The water acts on the vehicle through a generalized force that may depend on the
 generalized acceleration :math:`a` (added mass):
 
 .. math::  Q(q, v, a, t) = Q_0(q, v, t) - M_f(q)\,a
@@ -33,7 +33,7 @@ from .context import FluidContext
 
 
 class ForceModel(ABC):
-    """A generalized force of the water (or the environment) on the fish.
+    """A generalized force of the water (or the environment) on the vehicle.
 
     Attributes:
         frames: names of model frames this model reads from the context.

@@ -17,7 +17,7 @@ edge):
 
 Velocities and accelerations are Pinocchio's LOCAL *spatial* quantities, which
 are exactly Fossen's body-fixed :math:`\nu` and :math:`\dot\nu`.
-Wrenches on the fish expressed in a centre frame map to generalized forces
+Wrenches on the vehicle expressed in a centre frame map to generalized forces
 with :meth:`FluidContext.generalized`, and to Pinocchio ``fext`` (one
 :class:`pinocchio.Force` per joint, in the joint frame) with
 :meth:`FluidContext.fext`.
@@ -56,7 +56,7 @@ class FluidContext:
         centers: centre of buoyancy of each link in its link frame [m],
             shape ``(n_links, 3)``, in ``links`` order.
         current: the water's velocity field; still water when omitted.
-        frames: names of extra frames to track (e.g. a fish's trailing edge).
+        frames: names of extra frames to track (e.g. a vehicle's trailing edge).
         links: the names of the wetted links (the description's own), one per row of
             ``centers`` (:attr:`~biofish_pin.hydro.HydroParams.link_names`).
     """
@@ -216,7 +216,7 @@ class FluidContext:
     def generalized(self, wrenches: np.ndarray) -> np.ndarray:
         """Generalized force [N, N·m] of per-link wrenches, shape ``(n_links, 6)``.
 
-        Each wrench acts on the fish and is expressed in its link's centre frame
+        Each wrench acts on the vehicle and is expressed in its link's centre frame
         (force [N] at the centre, moment [N·m]); the result is
         :math:`\\sum_k J_k^T f_k`, shape ``(nv,)``.
         """

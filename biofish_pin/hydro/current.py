@@ -1,7 +1,7 @@
 """Water currents: the water's velocity in the world frame [m/s].
 
 A current is not a force by itself: damping, added mass and Lighthill thrust
-act on the fish's velocity *relative to the water*, which
+act on the vehicle's velocity *relative to the water*, which
 :class:`~biofish_pin.hydro.context.FluidContext` computes from the current.
 The water is taken as irrotational and spatially uniform (Fossen's model).
 """

@@ -1,22 +1,22 @@
-r"""The paper's external disturbance on the six head coordinates.
+r"""The paper's external disturbance on the six base coordinates.
 
 The paper (§V) writes :math:`M\ddot q + C\dot q + g + d = \tau` with
 
 .. math::  d = -0.3\,x - 0.3\,\mathrm{sign}(x) + 0.3\sin(0.3\,t),
    \qquad x\in\mathbb R^6 \text{ "the system states"},
 
-per head coordinate in the paper's order (x, y, z, φ, θ, ψ).  The paper does not
+per base coordinate in the paper's order (x, y, z, φ, θ, ψ).  The paper does not
 say whether :math:`x` means positions or velocities, so :class:`PaperDisturbance`
 takes ``state="position"`` (default) or ``state="velocity"``.  The default is
-positions because :math:`x\in\mathbb R^6` has the dimension of the head pose
+positions because :math:`x\in\mathbb R^6` has the dimension of the base pose
 (the velocity-state vector of a second-order system would be 12-dimensional
 with the positions), and this is the reading under which the CTC-PD
 instability argument of the reproduction issue (0.3 N·m/rad against the PD
 stiffness) is made.
 
-:math:`d` is on the left-hand side, so the force on the fish is :math:`-d`.  For
-the Euler root it is applied directly to the head coordinates; for the
-free-flyer it is mapped to the head twist by the power-preserving
+:math:`d` is on the left-hand side, so the force on the vehicle is :math:`-d`.  For
+the Euler root it is applied directly to the base coordinates; for the
+free-flyer it is mapped to the base twist by the power-preserving
 :math:`Q_\nu = J(\eta)^T Q_\eta`, :math:`J = \mathrm{blockdiag}(R, T(\Theta))`.
 The disturbance is not part of any nominal model.
 """
@@ -37,10 +37,10 @@ STATES = ("position", "velocity")
 
 
 class PaperDisturbance(ForceModel):
-    """:math:`d = -k_1 x - k_2\\,\\mathrm{sign}(x) + k_3 \\sin(\\omega t)` on the head.
+    """:math:`d = -k_1 x - k_2\\,\\mathrm{sign}(x) + k_3 \\sin(\\omega t)` on the base.
 
     Args:
-        state: which state ``x`` is: ``"position"`` (head pose in paper order,
+        state: which state ``x`` is: ``"position"`` (base pose in paper order,
             [m] and [rad]) or ``"velocity"`` (its rate).
         linear: :math:`k_1` (0.3 in the paper) [N/m or N·m/rad per unit of x].
         coulomb: :math:`k_2` (0.3) [N, N·m].
@@ -79,7 +79,7 @@ class PaperDisturbance(ForceModel):
             # d is the same function of each coordinate, so the permutation between the
             # model's order and the paper's (PAPER_ORDER) commutes with it
             x = q if self.state == "position" else v
-            return _kernels.paper_disturbance_head(
+            return _kernels.paper_disturbance_base(
                 x, self.linear, self.coulomb, self.amplitude, self.frequency, float(t), model.nv
             )
         R = pin.Quaternion(q[3:7]).toRotationMatrix()

@@ -1,7 +1,7 @@
 r"""Lighthill's large-amplitude elongated-body reactive force at the trailing edge.
 
-At the caudal fin's trailing edge, with :math:`\tau_f` the unit tangent toward
-the head (the caudal link's x axis), :math:`n_f` the lateral normal (its y axis),
+At a tail fin's trailing edge (the frame the sidecar's ``[fin] frame`` names), with
+:math:`\tau_f` the unit tangent toward the nose (the frame's x axis), :math:`n_f` the lateral normal (its y axis),
 :math:`v_r` the trailing edge's velocity relative to the water,
 :math:`u = v_r\cdot\tau_f`, :math:`w = v_r\cdot n_f` and the virtual mass per
 unit length :math:`m = \frac{\pi}{4}\rho s^2\beta` (docs/physics.md §7):
@@ -11,7 +11,7 @@ unit length :math:`m = \frac{\pi}{4}\rho s^2\beta` (docs/physics.md §7):
    \qquad \frac{d}{dt}(w n_f) = \dot w\, n_f + w\,\omega\times n_f
 
 (the exact derivative: the simplified :math:`\dot w n_f` biases the mean thrust
-by ≈ 60 %).  The force acts at the trailing edge; its moment about the head
+by ≈ 60 %).  The force acts at the trailing edge; its moment about the base
 follows from the trailing-edge Jacobian.  Since :math:`\dot w` contains the
 generalized acceleration, the term :math:`m L_f \dot w n_f` is the fin's
 virtual (added) mass: it goes into the mass matrix as
@@ -33,7 +33,7 @@ from .params import HydroParams
 
 
 class LighthillThrust(ForceModel):
-    """Reactive thrust of the caudal fin (Lighthill 1971).
+    """Reactive thrust of a tail fin (Lighthill 1971).
 
     Args:
         params: the vehicle's hydrodynamic parameters (``fin`` and ``density``).

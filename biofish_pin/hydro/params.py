@@ -160,10 +160,11 @@ class LinkHydroParams:
 
 @dataclass(frozen=True)
 class FinParams:
-    """Caudal-fin parameters of Lighthill's elongated-body theory.
+    """Parameters of a tail fin in Lighthill's elongated-body theory.
 
     Attributes:
-        frame: name of the trailing-edge frame in the model.
+        frame: name of the model frame at the fin's trailing edge (the sidecar's
+            ``[fin] frame``; the description names it).
         span: fin span (depth) at the trailing edge ``s`` [m].
         chord: fin chord ``L_f`` [m].
         beta: Lighthill's correction factor [-].
@@ -171,7 +172,7 @@ class FinParams:
             0.8 for the nominal one) [-].
     """
 
-    frame: str = "trailing_edge"
+    frame: str
     span: float = 0.12
     chord: float = 0.05
     beta: float = 1.0
@@ -237,7 +238,7 @@ class HydroParams:
         links: per-link coefficients, one per wetted link of the description, each named by
             the description's own link name (:attr:`LinkHydroParams.name`), in the sidecar's
             order.
-        fin: caudal-fin (Lighthill) parameters; None for a vehicle without a tail fin.
+        fin: the tail fin's (Lighthill) parameters; None for a vehicle without one.
         gait: default tail-beat gait; None for a vehicle that does not swim with its tail.
         length: reference length of the vehicle these numbers describe [m] (the length a
             geometric scaling ``length=`` is measured against).
@@ -274,13 +275,17 @@ class HydroParams:
     def require_fin(self) -> FinParams:
         """The tail fin, or a typed error for a vehicle that has none."""
         if self.fin is None:
-            raise InvalidParameterError("fin", None, "a vehicle with a [fin] table (a fish)")
+            raise InvalidParameterError(
+                "fin", None, "a vehicle with a [fin] table (a fish-like vehicle)"
+            )
         return self.fin
 
     def require_gait(self) -> GaitParams:
         """The tail-beat gait, or a typed error for a vehicle that has none."""
         if self.gait is None:
-            raise InvalidParameterError("gait", None, "a vehicle with a [gait] table (a fish)")
+            raise InvalidParameterError(
+                "gait", None, "a vehicle with a [gait] table (a fish-like vehicle)"
+            )
         return self.gait
 
     def scaled(self, s: float) -> HydroParams:
@@ -356,15 +361,15 @@ def load_hydro_params(length: float | None = None, path: str | Path | None = Non
     """Read a hydrodynamic sidecar, optionally scaled to a vehicle of ``length`` [m].
 
     The sidecar (TOML) has ``[water] density``, an optional ``[vehicle] length`` (the
-    reference length [m] of the description; 0.5 m when absent, the fish's), one
+    reference length [m] of the description; 0.5 m when absent), one
     ``[links.<name>]`` table per link of the description, keyed by the description's own
-    link names (the coefficients :data:`LINK_KEYS`, or ``dry = true``), and, for a fish,
+    link names (the coefficients :data:`LINK_KEYS`, or ``dry = true``), and, for a fish-like vehicle,
     ``[fin]`` and ``[gait]``. Which links a description needs is checked against the
     description itself (:func:`biofish_pin.vehicles.check_sidecar`).
 
     Args:
         length: body length of the geometrically scaled vehicle [m] (None: as described).
-        path: the sidecar (default: the fish's, ``urdf/biofish_hydro.toml``).
+        path: the sidecar (default: the built-in fish's, ``urdf/biofish_hydro.toml``).
 
     Raises:
         ModelLoadError: the file is missing or malformed.

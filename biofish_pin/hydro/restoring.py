@@ -3,8 +3,8 @@ r"""Buoyancy: the restoring partner of the rigid-body gravity.
 Gravity :math:`W = m g` is part of Pinocchio's rigid-body :math:`g(q)`
 (``model.gravity``); this plug-in adds the buoyancy :math:`B_k = \rho g V_k`
 of each link at its centre of buoyancy, upward in the world frame.  With the
-default parameters every link is neutral (:math:`B_k = W_k`) and the head's
-centre of gravity sits 10 mm below its centre of buoyancy, so the fish rights
+default parameters every link is neutral (:math:`B_k = W_k`) and the base's
+centre of gravity sits 10 mm below its centre of buoyancy, so the vehicle rights
 itself in roll and pitch with moment :math:`-W\,\overline{BG}\sin\phi`.
 """
 

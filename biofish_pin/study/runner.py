@@ -15,20 +15,22 @@ from typing import Any
 
 import numpy as np
 
-from .. import compiled, controllers, metrics
+from .. import metrics
+from ..control import registry as controllers
 from ..exceptions import BackendError, InvalidParameterError, SimulationDiverged
 from ..hydro import PaperDisturbance, UniformCurrent, default_water, load_hydro_params
-from ..model import PAPER_COORDINATES, head_configuration
+from ..model import PAPER_COORDINATES, base_configuration
 from ..plant import Plant
 from ..result import SimulationResult
-from ..scenario import TABLE_I_Q0, PaperScenario, ScenarioSetup, build
-from ..simulation import Simulator
+from ..sim.backends import compiled
+from ..sim.simulator import Simulator
+from ..tasks.paper.scenario import TABLE_I_Q0, PaperScenario, ScenarioSetup, build
 from .spec import AXES, CONTROLLER_AXES, scenario_of
 
 #: The keys of a run that are not axes.
 _RUN_KEYS = ("run", "sample", *(f"dq0_{n}" for n in PAPER_COORDINATES))
 
-#: The RMS head-error columns, one per paper coordinate (``rms_error_x`` … ``rms_error_yaw``).
+#: The RMS base-error columns, one per paper coordinate (``rms_error_x`` … ``rms_error_yaw``).
 RMS_COLUMNS = tuple(f"rms_error_{c}" for c in PAPER_COORDINATES)
 
 #: The metric columns of a row (names as in ``biofish reproduce --json``), then the
@@ -46,8 +48,8 @@ METRICS = (
     *RMS_COLUMNS,
     "control_energy",
     "chattering",
-    "peak_head_force",
-    "peak_head_moment",
+    "peak_base_force",
+    "peak_base_moment",
     "peak_joint_torque",
     "lemma1_max",
     "lemma1_mean",
@@ -69,8 +71,9 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "disturbance_scale": ("", "factor on the paper disturbance"),
     "current_speed": ("m/s", "uniform current along world x"),
     "saturation": ("", "tail joints limited to their URDF efforts"),
+    "vehicle": ("", "the vehicle: a registered name or a description's path"),
     "sensors": ("", "what the law read: ideal (exact state), a suite or a suite file"),
-    "estimator": ("", "the estimator behind the sensors (biofish_pin.estimation)"),
+    "estimator": ("", "the estimator behind the sensors (biofish_pin.sensing.estimation)"),
     "sample": ("", "index of the initial pose (0..samples-1)"),
     **{
         f"dq0_{c}": (
@@ -85,7 +88,7 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "divergence_reason": ("", "why it diverged; null when finished"),
     "tracking_failed": ("", "bounded but beyond the tracking envelope (metrics.TRACKING_ENVELOPE)"),
     "tracking_failure": ("", "which residual left the envelope; null when tracking held"),
-    "convergence_time_s": ("s", "2 % settling time of the six head coordinates; null: not reached"),
+    "convergence_time_s": ("s", "2 % settling time of the six base coordinates; null: not reached"),
     "converged": ("", "convergence_time_s exists"),
     "linear_residual_bound_m": ("m", "max |x, y, z error| over the final window"),
     "angular_residual_bound_rad": ("rad", "max |roll, pitch, yaw error| over the final window"),
@@ -101,8 +104,8 @@ COLUMNS: dict[str, tuple[str, str]] = {
         "1/s",
         "max over coordinates of mean|τ̇ᵢ| / mean|τᵢ|, final window (metrics.chattering)",
     ),
-    "peak_head_force": ("N", "max |τ₁..₃|"),
-    "peak_head_moment": ("N·m", "max |τ₄..₆|"),
+    "peak_base_force": ("N", "max |τ₁..₃|"),
+    "peak_base_moment": ("N·m", "max |τ₄..₆|"),
     "peak_joint_torque": ("N·m", "max |tail-joint torque|"),
     "lemma1_max": ("", "max Lemma-1 margin ‖M⁻¹M̄ − I‖₂ over the logged steps; null without M̄"),
     "lemma1_mean": ("", "mean Lemma-1 margin; null without M̄"),
@@ -161,7 +164,7 @@ def _controller(scenario: PaperScenario, run: dict, seed: int) -> Any:
 def initial_state(setup: ScenarioSetup, run: dict) -> tuple[np.ndarray, np.ndarray]:
     """The run's perturbed Table I state ``(q0, v0)``."""
     dq = np.array([run[f"dq0_{n}"] for n in PAPER_COORDINATES])
-    q0 = head_configuration(setup.robot.model, np.asarray(TABLE_I_Q0) + dq)
+    q0 = base_configuration(setup.robot.model, np.asarray(TABLE_I_Q0) + dq)
     return q0, setup.v0.copy()
 
 
@@ -223,14 +226,14 @@ def gains_used(ctrl: Any) -> dict[str, float | None]:
 
 
 def run_chunk(settings: dict, runs: list[dict]) -> list[dict]:
-    """Run a chunk of runs sharing one actuator setting; one row per run.
+    """Run a chunk of runs sharing one vehicle and one actuator setting; one row per run.
 
     Args:
         settings: the spec's ``[sweep]`` settings (:attr:`SweepSpec.settings`).
-        runs: rows of :meth:`SweepSpec.runs` (same ``saturation``).
+        runs: rows of :meth:`SweepSpec.runs` (same ``vehicle`` and ``saturation``).
     """
     t_start = time.perf_counter()
-    scenario = scenario_of(settings, runs[0]["saturation"])
+    scenario = scenario_of(settings, runs[0]["saturation"], runs[0]["vehicle"])
     setup = _setup(scenario)
     duration = settings["duration"]
     options = dict(log_every=settings["log_every"], lemma1_every=settings["lemma1_every"])

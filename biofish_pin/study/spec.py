@@ -1,11 +1,11 @@
 """The sweep specification: a ``[sweep]`` table of settings and an ``[axes]`` table.
 
 The runs are the product of the axes times ``samples`` seeded perturbations of the Table I
-head pose.  Everything is checked here, before anything runs: an unknown axis or setting,
+base pose.  Everything is checked here, before anything runs: an unknown axis or setting,
 a wrong type, an empty axis or an impossible value is an
 :class:`~biofish_pin.exceptions.InvalidParameterError` naming it.
 
-The ``controller`` axis takes every registered law (:mod:`biofish_pin.controllers`, plug-ins
+The ``controller`` axis takes every registered law (:mod:`biofish_pin.control.registry`, plug-ins
 included).  The controller axes (:data:`CONTROLLER_AXES`) are parameters of the laws; an
 axis that is not a parameter of a run's law (the TDE-only ``delay_steps``, ``noise_q``,
 ``noise_v``, ``filter_time_constant``) is recorded as missing for that run and its duplicates
@@ -27,14 +27,15 @@ from typing import Any
 
 import numpy as np
 
-from .. import controllers, metrics, scaling
-from ..compiled import BACKENDS
+from .. import metrics
+from ..control import registry as controllers
 from ..exceptions import InvalidParameterError, ModelLoadError
-from ..loop import run_bytes
 from ..model import PAPER_COORDINATES, ROOTS
 from ..nominals import parse_nominal
 from ..resources import MAX_CONTROL_STEPS, MAX_LOG_BYTES, human_bytes
-from ..scenario import TABLE_I_Q0, TAILS, PaperScenario, controller_name
+from ..sim.backends.compiled import BACKENDS
+from ..sim.config import run_bytes
+from ..tasks.paper.scenario import TABLE_I_Q0, TAILS, PaperScenario, check_vehicle, controller_name
 
 #: Half-widths of the default box of initial-pose perturbations around Table I:
 #: x, y, z [m] and the three Euler angles [rad].
@@ -105,7 +106,7 @@ def _boolean(name: str, x: Any) -> bool:
 
 
 def _sensors(name: str, x: Any) -> str:
-    from ..sensors import load_suite
+    from ..sensing.sensors import load_suite
 
     if not isinstance(x, str):
         raise InvalidParameterError(name, x, "a sensor suite name or a .toml path")
@@ -114,15 +115,24 @@ def _sensors(name: str, x: Any) -> str:
 
 
 def _estimator(name: str, x: Any) -> str:
-    from .. import estimation
+    from ..sensing import estimation
 
     if x not in estimation.names():
         raise InvalidParameterError(name, x, f"one of {estimation.names()}")
     return str(x)
 
 
-#: Every axis: its check and its value when the spec does not sweep it.
+def _vehicle(name: str, x: Any) -> str:
+    try:
+        return check_vehicle(x)
+    except InvalidParameterError as err:
+        raise InvalidParameterError(name, x, err.expected) from None
+
+
+#: Every axis: its check and its value when the spec does not sweep it (``vehicle``: the
+#: ``[sweep]`` setting).
 AXES: dict[str, tuple[Any, Any]] = {
+    "vehicle": (_vehicle, None),
     "controller": (_controller, "tde"),
     "nominal": (_nominal, "uniform:0.8"),
     "delay_steps": (_int_at_least(1), 1),
@@ -151,7 +161,7 @@ def _choice(choices: tuple) -> Any:
 #: Every setting of the ``[sweep]`` table: its check and default.
 SETTINGS: dict[str, tuple[Any, Any]] = {
     "duration": (_positive, 10.0),
-    "vehicle": (_choice(tuple(scaling.VEHICLE_LENGTHS)), "paper-scale"),
+    "vehicle": (lambda name, x: _vehicle(name, x), "paper-scale"),
     "root": (_choice(ROOTS), "euler"),
     "tail": (_choice(TAILS), "beating"),
     "plant_substeps": (_int_at_least(1), 4),
@@ -166,12 +176,12 @@ SETTINGS: dict[str, tuple[Any, Any]] = {
 
 EXAMPLE = """\
 # A biofish sweep (`biofish sweep THIS.toml --out DIR`).  The runs are the product of the
-# [axes] values times `samples` perturbed initial head poses.
+# [axes] values times `samples` perturbed initial base poses.
 
 [sweep]
 duration = 10.0          # simulated time of each run [s]
 vehicle = "paper-scale"  # "paper-scale" (1.6 m) or "fish" (0.5 m)
-root = "euler"           # head joint: "euler" or "freeflyer"
+root = "euler"           # base joint: "euler" or "freeflyer"
 tail = "beating"         # "beating" or "locked"
 plant_substeps = 4       # plant steps per 1 ms control step
 samples = 4              # initial poses per axis combination (1 and no box: Table I exactly)
@@ -323,7 +333,9 @@ class SweepSpec:
         """What the sweep will need, before it runs: ``runs``, ``chunks``, ``run_bytes``
         and ``chunk_bytes`` (the memory of one run's and one chunk's logs, per worker)
         [bytes], and ``cpu_seconds`` (one core at :data:`STEP_SECONDS`) [s]."""
-        return _estimate(self.settings, len(self.runs()))
+        e = _estimate(self.settings, len(self.runs()))
+        e["chunks"] = len(self.chunks())  # chunks never mix vehicles or actuator settings
+        return e
 
     def canonical(self) -> dict:
         """The checked spec as plain JSON data (what the hash covers)."""
@@ -353,7 +365,8 @@ class SweepSpec:
         initial-pose offset, in a fixed order; ``run`` numbers them."""
         extra = [k for k in self.axes if k not in AXES]  # the laws' own parameters
         names = [*AXES, *extra]
-        values = [self.axes[k] if k in self.axes else (AXES[k][1],) for k in names]
+        default = {**{k: v[1] for k, v in AXES.items()}, "vehicle": self.settings["vehicle"]}
+        values = [self.axes[k] if k in self.axes else (default[k],) for k in names]
         combos: list[dict] = []
         seen: set = set()
         for combo in itertools.product(*values):
@@ -382,11 +395,12 @@ class SweepSpec:
         return out
 
     def chunks(self) -> list[list[dict]]:
-        """The runs cut into tasks of ``chunk_size`` runs sharing one actuator setting."""
+        """The runs cut into tasks of ``chunk_size`` runs sharing one vehicle and one actuator
+        setting."""
         size = self.settings["chunk_size"]
-        groups: dict[bool, list[dict]] = {}
+        groups: dict[tuple[str, bool], list[dict]] = {}
         for r in self.runs():
-            groups.setdefault(r["saturation"], []).append(r)
+            groups.setdefault((r["vehicle"], r["saturation"]), []).append(r)
         return [g[i : i + size] for g in groups.values() for i in range(0, len(g), size)]
 
 
@@ -416,15 +430,15 @@ def _decode(data: bytes, path: Path) -> str:
 
 
 @functools.lru_cache(maxsize=8)
-def _sizes(root: str) -> tuple[int, int]:
-    from ..model import load
+def _sizes(root: str, vehicle: str) -> tuple[int, int]:
+    from .. import vehicles
 
-    model = load(root=root).model
+    model = vehicles.resolve(vehicle, root=root).model
     return model.nq, model.nv
 
 
 def _run_bytes(settings: dict) -> float:
-    nq, nv = _sizes(settings["root"])
+    nq, nv = _sizes(settings["root"], settings["vehicle"])
     return run_bytes(nq, nv, settings["duration"] / 1e-3, settings["log_every"])
 
 
@@ -496,10 +510,13 @@ def _check_size(settings: dict, axes: dict) -> None:
         )
 
 
-def scenario_of(settings: dict, saturation: bool = True) -> PaperScenario:
-    """The :class:`PaperScenario` of a spec's ``[sweep]`` settings and one actuator setting."""
+def scenario_of(
+    settings: dict, saturation: bool = True, vehicle: str | None = None
+) -> PaperScenario:
+    """The :class:`PaperScenario` of a spec's ``[sweep]`` settings, one actuator setting and
+    one vehicle (None: the ``[sweep]`` one)."""
     return PaperScenario(
-        vehicle=settings["vehicle"],
+        vehicle=settings["vehicle"] if vehicle is None else vehicle,
         root=settings["root"],
         tail=settings["tail"],
         duration=settings["duration"],

@@ -27,11 +27,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .. import compiled
 from .._validation import check_positive
 from .._version import __version__
 from ..exceptions import InvalidParameterError, StudyError
 from ..results_folder import git_commit, manifest_command
+from ..sim.backends import compiled
 from .runner import frame, run_chunk, units
 from .spec import SweepSpec
 

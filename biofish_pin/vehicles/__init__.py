@@ -24,9 +24,10 @@ from typing import Any, cast
 
 from ..exceptions import InvalidParameterError
 from ..hydro.params import HYDRO_PATH
-from ..model import URDF_DIR, URDF_PATH
+from ..model import URDF_DIR
 from ..registry import Entry, Param, Registry
 from .actuation import JointMotor, LiftDragSurface, Thruster
+from .fish import URDF_PATH
 from .vehicle import Vehicle, check_sidecar, default_sidecar, from_description
 
 #: The fish's sources, in one sentence (docs/physics.md has every number).

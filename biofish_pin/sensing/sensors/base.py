@@ -1,0 +1,239 @@
+r"""What a sensor is: a seeded sampler of the plant's true state, with rate, latency and errors.
+
+Every sensor of :mod:`biofish_pin.sensing.sensors` reads the :class:`Truth` of the base (pose,
+twist, acceleration; frames stated per sensor) and the tail joints at each control step,
+decides whether a sample is due (its ``rate``), corrupts the sample with its error model,
+holds it for ``latency`` seconds and then delivers it.  Until the next delivery the last
+reading is held (zero-order hold), as a driver would.
+
+The error model of one channel (:class:`ErrorModel`), per component:
+
+.. math::  y_k = Q\big(x_k + b_0 + b_k + \sigma\,w_k\big), \qquad
+   b_{k+1} = b_k + \sigma_b\sqrt{\Delta t_s}\,w'_k, \qquad \sigma = N\sqrt{f_s},
+
+with :math:`N` the white-noise density [unit/√Hz] (the datasheets' noise density, angle or
+velocity random walk), :math:`f_s` the sample rate, :math:`b_0` a constant (turn-on) bias,
+:math:`\sigma_b` the bias random walk [unit/(s·√Hz)], :math:`w, w'` standard normal draws
+and :math:`Q` rounding to the quantisation step.  A sample is dropped with probability
+``dropout`` (the reading is then not renewed).  Every draw comes from one generator per
+sensor seeded by ``(seed, sensor index)``, in a fixed order, so runs are reproducible.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections import deque
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+import pinocchio as pin
+
+from ..._validation import as_vector, check_positive
+from ...exceptions import InvalidParameterError
+from ...model import base_frame_id, base_pose, is_euler_root, joint_indices
+
+
+@dataclass(frozen=True)
+class Truth:
+    """The true state a sensor samples at one control step.
+
+    Attributes:
+        t: time [s].
+        pose: base pose in the paper's order (x, y, z [m], roll, pitch, yaw [rad]), world frame
+            (z up).
+        rotation: base-to-world rotation ``R`` (3, 3).
+        twist: base twist in the base frame (``v_b`` [m/s], ``ω_b`` [rad/s]) at its origin.
+        accel: classical acceleration of the base origin in the base frame [m/s²] and
+            angular acceleration [rad/s²], both the mean over the step just finished.
+        joint_q, joint_v: tail joint angles [rad] and rates [rad/s].
+        gravity: gravity in the world frame [m/s²] (``(0, 0, -9.81)``).
+        current: water velocity in the world frame [m/s].
+    """
+
+    t: float
+    pose: np.ndarray
+    rotation: np.ndarray
+    twist: np.ndarray
+    accel: np.ndarray
+    joint_q: np.ndarray
+    joint_v: np.ndarray
+    gravity: np.ndarray
+    current: np.ndarray
+
+
+class TruthProbe:
+    """Builds the :class:`Truth` of a vehicle's base and joints from ``(q, v, a)`` with
+    Pinocchio (the base's frame, LOCAL quantities; the joints after the base, the vehicle's tail)."""
+
+    def __init__(self, model: pin.Model, current: Any = None) -> None:
+        self.model = model
+        self.data = model.createData()
+        self.frame = base_frame_id(model)
+        self.tail_iq, self.tail_idx = joint_indices(model)
+        self.current = current
+        self.euler = is_euler_root(model)
+
+    def __call__(self, q: np.ndarray, v: np.ndarray, a: np.ndarray, t: float) -> Truth:
+        m, d = self.model, self.data
+        pin.forwardKinematics(m, d, q, v, a)
+        pin.updateFramePlacement(m, d, self.frame)
+        R = d.oMf[self.frame].rotation.copy()
+        vel = pin.getFrameVelocity(m, d, self.frame, pin.LOCAL)
+        acc = pin.getFrameClassicalAcceleration(m, d, self.frame, pin.LOCAL)
+        cur = np.zeros(3) if self.current is None else np.asarray(self.current.velocity(t))[:3]
+        return Truth(
+            t=t,
+            pose=base_pose(m, q),
+            rotation=R,
+            twist=np.concatenate([vel.linear, vel.angular]),
+            accel=np.concatenate([acc.linear, acc.angular]),
+            joint_q=np.asarray(q)[self.tail_iq].copy(),
+            joint_v=np.asarray(v)[self.tail_idx].copy(),
+            gravity=np.array(m.gravity.linear),
+            current=cur,
+        )
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One delivered sample: its value, the time it was taken [s] and whether it was
+    delivered at this control step (``fresh``) or is held from an earlier one."""
+
+    value: np.ndarray
+    t_sample: float
+    fresh: bool
+
+
+class ErrorModel:
+    """White noise, constant bias, bias random walk and quantisation of one vector channel.
+
+    Args:
+        size: number of components.
+        density: white-noise density :math:`N` [unit/√Hz] (scalar or per component).
+        bias: constant bias :math:`b_0` [unit].
+        bias_walk: bias random walk :math:`\\sigma_b` [unit/(s·√Hz)].
+        quantum: quantisation step [unit] (0: none).
+    """
+
+    def __init__(
+        self,
+        size: int,
+        density: Any = 0.0,
+        bias: Any = 0.0,
+        bias_walk: Any = 0.0,
+        quantum: float = 0.0,
+    ) -> None:
+        self.size = size
+        self.density = _nonneg("density", density, size)
+        self.bias0 = as_vector("bias", np.broadcast_to(np.asarray(bias, float), (size,)), size)
+        self.bias_walk = _nonneg("bias_walk", bias_walk, size)
+        self.quantum = check_positive("quantum", quantum, allow_zero=True)
+
+    @property
+    def ideal(self) -> bool:
+        """True when the channel adds nothing."""
+        return not (self.density.any() or self.bias0.any() or self.bias_walk.any() or self.quantum)
+
+    def reset(self) -> None:
+        """Start the bias walk again from zero."""
+        self.walk = np.zeros(self.size)
+
+    def apply(self, x: np.ndarray, rng: np.random.Generator, rate: float) -> np.ndarray:
+        """The corrupted sample of ``x`` taken at ``rate`` [Hz] (one draw per component for
+        the white noise, then one for the walk, when they are set)."""
+        y = x + self.bias0 + self.walk
+        if self.density.any():
+            y = y + self.density * np.sqrt(rate) * rng.standard_normal(self.size)
+        if self.bias_walk.any():
+            self.walk = self.walk + self.bias_walk * np.sqrt(1.0 / rate) * rng.standard_normal(
+                self.size
+            )
+        if self.quantum:
+            y = self.quantum * np.round(y / self.quantum)
+        return y
+
+
+def _nonneg(name: str, value: Any, size: int) -> np.ndarray:
+    x = as_vector(name, np.broadcast_to(np.asarray(value, dtype=float), (size,)), size)
+    if np.any(x < 0.0):
+        raise InvalidParameterError(name, value, "values >= 0")
+    return x
+
+
+class Sensor(ABC):
+    """A sensor: rate, latency, dropouts and an error model per channel.
+
+    Args:
+        rate: sample rate [Hz] (a sample every ``round(1/(rate·Δt))`` control steps).
+        latency: delay from sampling to delivery [s] (rounded to control steps).
+        dropout: probability that a sample is lost, in [0, 1).
+
+    Attributes:
+        kind: the registry name of the sensor's type.
+        size: the length of a reading.
+        frame: what the reading is and in which frame (docs and tables).
+    """
+
+    kind: ClassVar[str]
+    size: ClassVar[int]
+    frame: ClassVar[str]
+
+    def __init__(self, rate: float, latency: float = 0.0, dropout: float = 0.0) -> None:
+        self.rate = check_positive("rate", rate)
+        self.latency = check_positive("latency", latency, allow_zero=True)
+        d = check_positive("dropout", dropout, allow_zero=True)
+        if d >= 1.0:
+            raise InvalidParameterError("dropout", dropout, "a probability in [0, 1)")
+        self.dropout = d
+
+    #: the error model of a single-channel sensor (set by its constructor)
+    noise: ErrorModel
+
+    def channels(self) -> list[ErrorModel]:
+        """The error models of the reading's parts, in order (their sizes add to ``size``);
+        a single-channel sensor's is its :attr:`noise`."""
+        return [self.noise]
+
+    @abstractmethod
+    def ideal(self, truth: Truth) -> np.ndarray:
+        """The error-free reading of ``truth``."""
+
+    def reset(self, dt: float, seed: int, index: int) -> None:
+        """Prepare a run with control period ``dt`` [s]; draws from ``(seed, index)``."""
+        self.period = max(1, int(round(1.0 / (self.rate * dt))))
+        self.delay = int(round(self.latency / dt))
+        self.rng = np.random.default_rng([seed, index])
+        for c in self.channels():
+            c.reset()
+        self._queue: deque[tuple[int, float, np.ndarray]] = deque()
+        self.latest: Reading | None = None
+        self.samples = 0
+        self.dropped = 0
+
+    def step(self, p: int, truth: Truth) -> Reading | None:
+        """The reading at control step ``p``: sample when due, deliver what is due."""
+        if p % self.period == 0:
+            self.samples += 1
+            lost = self.dropout > 0.0 and self.rng.random() < self.dropout
+            if lost:
+                self.dropped += 1
+            else:
+                self._queue.append((p + self.delay, truth.t, self.corrupt(self.ideal(truth))))
+        fresh = None
+        while self._queue and self._queue[0][0] <= p:
+            _, ts, value = self._queue.popleft()
+            fresh = Reading(value, ts, True)
+        if fresh is not None:
+            self.latest = fresh
+        elif self.latest is not None and self.latest.fresh:
+            self.latest = Reading(self.latest.value, self.latest.t_sample, False)
+        return self.latest
+
+    def corrupt(self, x: np.ndarray) -> np.ndarray:
+        """``x`` through each channel's error model."""
+        out, k = [], 0
+        for c in self.channels():
+            out.append(c.apply(x[k : k + c.size], self.rng, self.rate))
+            k += c.size
+        return np.concatenate(out)

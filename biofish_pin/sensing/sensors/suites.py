@@ -1,0 +1,193 @@
+"""Sensor suites by name: ``ideal``, ``consumer``, ``tactical``, ``navigation``, or a TOML file.
+
+A suite is a set of sensors with their settings.  ``ideal`` has none: the controller reads
+the plant's exact state, as the paper does.  The others carry representative figures of a
+class of hardware, taken from the datasheets named in ``docs/sensors.md`` and converted to
+SI (:mod:`biofish_pin.sensing.sensors.base` for the error model).  A TOML file makes a custom suite::
+
+    name = "my-vehicle"
+    base = "consumer"            # optional: start from a built-in suite
+    [imu]
+    gyro_density = 1.0e-4        # [rad/s/√Hz]
+    [dvl]
+    rate = 4.0                   # [Hz]
+    [position_fix]               # add a sensor the base has not
+    rate = 0.5
+
+Each table is a sensor of the registry (``biofish_pin.sensing.sensors.names()``) with the keyword
+arguments of its class; ``enabled = false`` removes one from the base.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from ...exceptions import InvalidParameterError
+from .base import Reading, Sensor, Truth
+from .registry import registry
+
+DEG = math.pi / 180.0
+#: [°/√h] → [rad/s/√Hz]
+DEG_PER_SQRT_HOUR = DEG / 60.0
+#: [µg/√Hz] → [m/s²/√Hz]
+MICRO_G = 9.80665e-6
+
+#: The built-in suites: sensor name → its class's keyword arguments (SI units).
+SUITES: dict[str, dict[str, dict[str, Any]]] = {
+    "ideal": {},
+    # consumer MEMS (Bosch BMI088-class IMU, BNO055-class AHRS, Water Linked A50-class DVL,
+    # MS5837-30BA (Blue Robotics Bar30) pressure, 12-bit magnetic encoders)
+    "consumer": {
+        "imu": {
+            "rate": 1000.0,
+            "gyro_density": 0.014 * DEG,
+            "gyro_bias": (0.5 * DEG, -0.4 * DEG, 0.3 * DEG),
+            "gyro_bias_walk": 1e-5,
+            "accel_density": 175.0 * MICRO_G,
+            "accel_bias": (0.05, -0.04, 0.03),
+            "accel_bias_walk": 1e-4,
+            "lever_arm": (0.05, 0.0, 0.02),
+        },
+        "ahrs": {"rate": 100.0, "density": 0.05 * DEG, "heading_error": 2.0 * DEG},
+        "dvl": {"rate": 10.0, "density": 0.01 / math.sqrt(10.0), "scale": 0.01, "dropout": 0.05},
+        "pressure": {
+            "rate": 20.0,
+            "density": 0.002 / math.sqrt(20.0),
+            "quantum": 0.002,
+            "atmosphere_error": 1000.0,
+        },
+        "encoders": {"rate": 1000.0, "counts": 4096},
+    },
+    # tactical grade (Honeywell HG4930-class IMU, SBG Ellipse-class AHRS, Nortek DVL1000-class
+    # DVL, Keller 33X-class pressure, 17-bit absolute encoders, a USBL fix)
+    "tactical": {
+        "imu": {
+            "rate": 1000.0,
+            "gyro_density": 0.04 * DEG_PER_SQRT_HOUR,
+            "gyro_bias": (1e-5, -1e-5, 5e-6),
+            "gyro_bias_walk": 1e-7,
+            "accel_density": 0.06 / 60.0,
+            "accel_bias": (2.5e-4, -2.0e-4, 1.5e-4),
+            "accel_bias_walk": 1e-6,
+            "lever_arm": (0.05, 0.0, 0.02),
+        },
+        "ahrs": {"rate": 100.0, "density": 0.005 * DEG, "heading_error": 0.2 * DEG},
+        "dvl": {"rate": 8.0, "density": 0.003 / math.sqrt(8.0), "scale": 0.001, "dropout": 0.02},
+        "pressure": {"rate": 20.0, "density": 0.0005 / math.sqrt(20.0), "atmosphere_error": 10.0},
+        "encoders": {"rate": 1000.0, "counts": 2**17},
+        "position_fix": {"rate": 1.0, "latency": 0.5, "density": 0.1},
+    },
+    # navigation grade (FOG inertial navigation, Exail Phins-class), tactical aiding
+    "navigation": {
+        "imu": {
+            "rate": 1000.0,
+            "gyro_density": 0.0025 * DEG_PER_SQRT_HOUR,
+            "gyro_bias": (5e-8, -5e-8, 3e-8),
+            "accel_density": 0.01 / 60.0,
+            "accel_bias": (5e-5, -4e-5, 3e-5),
+            "lever_arm": (0.05, 0.0, 0.02),
+        },
+        "ahrs": {"rate": 100.0, "density": 0.001 * DEG, "heading_error": 0.01 * DEG},
+        "dvl": {"rate": 8.0, "density": 0.003 / math.sqrt(8.0), "scale": 0.001, "dropout": 0.02},
+        "pressure": {"rate": 20.0, "density": 0.0005 / math.sqrt(20.0), "atmosphere_error": 10.0},
+        "encoders": {"rate": 1000.0, "counts": 2**17},
+        "position_fix": {"rate": 1.0, "latency": 0.5, "density": 0.1},
+    },
+}
+
+#: Largest suite file read [bytes].
+MAX_SUITE_BYTES = 1 << 20
+
+
+class SensorSuite:
+    """A named set of sensors, stepped together (in the order of their names).
+
+    Args:
+        name: the suite's name.
+        settings: sensor name → keyword arguments of its registered class.
+
+    Raises:
+        InvalidParameterError: an unknown sensor or a bad setting (naming both).
+    """
+
+    def __init__(self, name: str, settings: dict[str, dict[str, Any]]) -> None:
+
+        self.name = name
+        self.settings = copy.deepcopy(settings)
+        self.sensors: dict[str, Sensor] = {}
+        for key in sorted(settings):
+            entry = registry.get(key)
+            kw = dict(settings[key])
+            try:
+                self.sensors[entry.name] = entry.factory(**kw)
+            except TypeError as err:
+                raise InvalidParameterError(f"sensor {key}", kw, f"its settings ({err})") from None
+
+    @property
+    def ideal(self) -> bool:
+        """True for a suite with no sensor (the controller reads the exact state)."""
+        return not self.sensors
+
+    def reset(self, dt: float, seed: int) -> None:
+        """Prepare every sensor for a run of control period ``dt`` [s] and seed ``seed``."""
+        for k, s in enumerate(self.sensors.values()):
+            s.reset(dt, seed, k)
+
+    def step(self, p: int, truth: Truth) -> dict[str, Reading | None]:
+        """Every sensor's reading at control step ``p``."""
+        return {name: s.step(p, truth) for name, s in self.sensors.items()}
+
+    def __repr__(self) -> str:
+        return f"SensorSuite({self.name!r}, {sorted(self.sensors)})"
+
+
+def suites() -> tuple[str, ...]:
+    """The built-in suite names."""
+    return tuple(SUITES)
+
+
+def load_suite(spec: str | Path | SensorSuite, *, what: str = "sensors") -> SensorSuite:
+    """A suite from a built-in name, a TOML file (module docstring) or a suite itself
+    (``what`` names the value in errors).
+
+    Raises:
+        InvalidParameterError: an unknown name, an unreadable or malformed file, or a bad
+            setting.
+    """
+    if isinstance(spec, SensorSuite):
+        return spec
+    if isinstance(spec, str) and spec in SUITES:
+        return SensorSuite(spec, SUITES[spec])
+    path = Path(spec) if isinstance(spec, (str, Path)) else None
+    if path is None or path.suffix != ".toml":
+        raise InvalidParameterError(
+            what, spec, f"a suite name of {suites()} or the path of a .toml suite file"
+        )
+    try:
+        raw = path.read_bytes()
+    except OSError as err:
+        raise InvalidParameterError(what, str(path), f"a readable file ({err.strerror})") from None
+    if len(raw) > MAX_SUITE_BYTES:
+        raise InvalidParameterError(what, str(path), "a suite file under 1 MiB")
+    try:
+        doc = tomllib.loads(raw.decode("utf-8-sig"))
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
+        raise InvalidParameterError(what, str(path), f"a UTF-8 TOML suite ({err})") from None
+    base = doc.pop("base", None)
+    name = doc.pop("name", path.stem)
+    if base is not None and base not in SUITES:
+        raise InvalidParameterError("base", base, f"one of {suites()}")
+    settings = copy.deepcopy(SUITES[base]) if base else {}
+    for key, table in doc.items():
+        if not isinstance(table, dict):
+            raise InvalidParameterError(key, table, "a [sensor] table of settings")
+        table = dict(table)
+        if table.pop("enabled", True) is False:
+            settings.pop(key, None)
+            continue
+        settings[key] = {**settings.get(key, {}), **table}
+    return SensorSuite(str(name), settings)

@@ -1,0 +1,404 @@
+"""Plants, force models, currents, actuators and controllers as the compiled core's numbers.
+
+The force models and the controllers are translated by the translator of their registry
+entry (:mod:`biofish_pin.hydro.registry`, :mod:`biofish_pin.control.registry`), looked up by exact
+class: a part without one (a user's own, a subclass of a built-in) has no compiled form here
+and :class:`~biofish_pin.exceptions.BackendError` says so.
+"""
+
+from __future__ import annotations
+
+import weakref
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ....actuator import Actuator
+from ....control import registry as controllers
+from ....control.base import Controller
+from ....exceptions import BackendError, InvalidParameterError
+from ....hydro import SinusoidalCurrent, UniformCurrent
+from ....hydro import registry as force_models
+from ....plant import Plant
+from ._ext import require
+
+#: The joints the core builds, by Pinocchio's short name: the core's ``JointType`` names
+#: (the unaligned ones carry their axis; a composite carries its joints).
+JOINT_TYPES = {
+    "JointModelFreeFlyer": "FREE_FLYER",
+    "JointModelRX": "REVOLUTE_X",
+    "JointModelRY": "REVOLUTE_Y",
+    "JointModelRZ": "REVOLUTE_Z",
+    "JointModelPX": "PRISMATIC_X",
+    "JointModelPY": "PRISMATIC_Y",
+    "JointModelPZ": "PRISMATIC_Z",
+    "JointModelRUBX": "REVOLUTE_UNBOUNDED_X",
+    "JointModelRUBY": "REVOLUTE_UNBOUNDED_Y",
+    "JointModelRUBZ": "REVOLUTE_UNBOUNDED_Z",
+    "JointModelRevoluteUnaligned": "REVOLUTE_UNALIGNED",
+    "JointModelPrismaticUnaligned": "PRISMATIC_UNALIGNED",
+    "JointModelSpherical": "SPHERICAL",
+    "JointModelPlanar": "PLANAR",
+    "JointModelTranslation": "TRANSLATION",
+    "JointModelComposite": "COMPOSITE",
+}
+#: Plant integrators, by the simulator's name.
+INTEGRATORS = {"semi_implicit": 0, "rk4": 1}
+
+
+#: The Euler root of :func:`biofish_pin.model.load_description` (``root="euler"``), the only composite
+#: joint the core builds.
+EULER_ROOT = (
+    "JointModelPX",
+    "JointModelPY",
+    "JointModelPZ",
+    "JointModelRZ",
+    "JointModelRY",
+    "JointModelRX",
+)
+
+
+def _is_euler_root(joint: Any) -> bool:
+    """True for the Euler root of :func:`biofish_pin.model.root_joint_model` (the paper's coordinates)."""
+    c = joint.extract()
+    return tuple(j.shortname() for j in c.joints) == EULER_ROOT and all(
+        p.isIdentity() for p in c.jointPlacements
+    )
+
+
+def _joint(joint: Any, where: str) -> dict:
+    """The type (and axis, or children) of one Pinocchio joint."""
+    name = joint.shortname()
+    if name not in JOINT_TYPES:
+        raise BackendError(where, f"joint type {name}")
+    if name == "JointModelComposite":
+        if _is_euler_root(joint):
+            return {"type": "EULER_ROOT"}
+        c = joint.extract()
+        children = []
+        for k, (sub, placement) in enumerate(zip(c.joints, c.jointPlacements, strict=True)):
+            child = _joint(sub, f"{where}[{k}]")
+            child["placement"] = np.array(placement.homogeneous)
+            children.append(child)
+        return {"type": "COMPOSITE", "children": children}
+    out: dict[str, Any] = {"type": JOINT_TYPES[name]}
+    if name.endswith("Unaligned"):
+        out["axis"] = np.array(joint.extract().axis, dtype=float)
+    return out
+
+
+#: The largest model the core builds (its vectors live on the stack: ``MAX_DOF`` in core.hpp).
+MAX_NV, MAX_NQ = 31, 32
+
+
+def _joints(model: pin.Model) -> list[dict]:
+    if model.nv > MAX_NV or model.nq > MAX_NQ:
+        raise BackendError(
+            model.name or "the model",
+            f"nv={model.nv}, nq={model.nq}: the core handles nv <= {MAX_NV}, nq <= {MAX_NQ}",
+        )
+    joints = []
+    for i in range(1, model.njoints):
+        inertia = model.inertias[i]
+        joints.append(
+            dict(
+                _joint(model.joints[i], model.names[i]),
+                parent=int(model.parents[i]),
+                placement=np.array(model.jointPlacements[i].homogeneous),
+                mass=float(inertia.mass),
+                lever=np.array(inertia.lever),
+                inertia=np.array(inertia.inertia),
+            )
+        )
+    return joints
+
+
+def current_spec(current: Any) -> dict:
+    """The compiled core's numbers of a uniform or sinusoidal current [m/s, rad/s]."""
+    if type(current) is UniformCurrent:
+        return {
+            "current_mean": np.array(current.velocity(0.0)),
+            "current_amp": np.zeros(3),
+            "current_omega": 0.0,
+        }
+    if type(current) is SinusoidalCurrent:
+        return {
+            "current_mean": np.array(current.mean),
+            "current_amp": np.array(current.amplitude),
+            "current_omega": float(current.omega),
+        }
+    raise BackendError(current, "only UniformCurrent and SinusoidalCurrent are compiled")
+
+
+_FLAGS = ("restoring", "added_mass", "damping", "lighthill", "froude_krylov", "disturbance")
+
+
+def external_models(plant: Plant) -> list:
+    """The enabled force models of ``plant`` with no compiled translator (a user's own, a
+    subclass of a built-in): they run in Python once per plant evaluation of the core."""
+    if plant.water is None:
+        return []
+    return [m for m in plant.water.models() if m.enabled and force_models.translator_of(m) is None]
+
+
+def _callbacks(plant: Plant, models: list) -> tuple[Any, Any]:
+    """The core's callbacks of the external models: ``force(q, v, t) -> Q0`` [N, N·m] and
+    ``mass(q) -> M_f`` [kg, kg·m, kg·m²] (None without added mass), on a fluid context of
+    their own, updated as the Python plant updates its own."""
+    ctx = plant.fluid.clone()
+    nv = plant.nv
+
+    def force(q: np.ndarray, v: np.ndarray, t: float) -> np.ndarray:
+        ctx.update(q, v, t)
+        out = np.zeros(nv)
+        for m in models:
+            out += m.force(ctx, t)
+        return out
+
+    def mass(q: np.ndarray) -> np.ndarray | None:
+        ctx.update_jacobians(q)
+        total = None
+        for m in models:
+            M = m.mass(ctx)
+            if M is not None:
+                total = M if total is None else total + M
+        return total
+
+    return force, mass
+
+
+def water_spec(plant: Plant) -> dict | None:
+    """The water of ``plant`` as the core's ``WaterSpec`` (None: a dry plant); the models with
+    no compiled translator are left out (:func:`external_models`)."""
+    if plant.water is None:
+        return None
+    ctx = plant.fluid
+    n = ctx.n_links
+    w: dict[str, Any] = dict.fromkeys(_FLAGS, False)
+    w.update(disturbance_state=0, k1=0.0, k2=0.0, k3=0.0, omega=0.0, fins=[])
+    seen: set[type] = set()
+    for m in plant.water.models():
+        if not m.enabled:
+            continue
+        translate = force_models.translator_of(m)
+        if translate is None:  # a user's model, or a subclass that may change the physics
+            continue
+        entry = force_models.registry.for_class(type(m))
+        if type(m) in seen and not (entry and entry.options.get("repeatable")):
+            raise BackendError(m, "the same force model twice")
+        seen.add(type(m))
+        translate(m, w, ctx)
+    volumes = w.pop("volumes", np.zeros(n))
+    MA = w.pop("MA", np.zeros((n, 6, 6)))
+    Dl, Dq = w.pop("Dl", np.zeros((n, 6))), w.pop("Dq", np.zeros((n, 6)))
+    w["density"] = float(w.get("density", 1000.0))
+    w["links"] = [
+        {
+            "frame": force_models.frame_spec(ctx.model, ctx.center_ids[k]),
+            "volume": float(volumes[k]),
+            "added_mass": MA[k],
+            "linear_damping": Dl[k],
+            "quadratic_damping": Dq[k],
+        }
+        for k in range(n)
+    ]
+    w.update(current_spec(ctx.current))
+    return w
+
+
+def plant_spec(plant: Plant) -> dict:
+    """The numbers that define ``plant`` for the compiled core."""
+    model = plant.model
+    return {
+        "joints": _joints(model),
+        "gravity": np.array(model.gravity.linear),
+        "water": water_spec(plant),
+    }
+
+
+_CACHE: weakref.WeakKeyDictionary[Plant, Any] = weakref.WeakKeyDictionary()
+
+#: Test hooks of the core: each number breaks one compiled term on purpose, so the tests can
+#: show that a broken fast term fails them (``compiled_plant(plant, broken_term=k)``).
+BROKEN_TERMS = {
+    1: "added-mass Coriolis sign",
+    2: "quadratic damping",
+    3: "Lighthill w ω×n term",
+    4: "buoyancy",
+    5: "Froude–Krylov frame",
+    6: "disturbance sign(x)",
+    7: "fin virtual mass",
+    14: "gravity term of the frame accelerations from the nonLinearEffects pass",
+    15: "p × ω term of the frame Jacobians from CRBA's world Jacobians",
+}
+#: Test hooks that break the controller side of the core (the plant is unchanged): 8 through
+#: ``compiled_plant(plant, broken_term=8)``, the others as ``"broken_term"`` in a controller's
+#: translated numbers (``tests/test_tde_family.py``).
+BROKEN_CONTROL_TERMS = {
+    8: "fluid part of a TDE nominal M̄ taken from the plant's own pass",
+    9: "sign of the sliding-mode switch (tde_smc)",
+    10: "adaptive gain's fall inside the vicinity (tde_asmc)",
+    11: "super-twisting integral term (tde_sta)",
+    12: "terminal sliding equivalent term's exponent (tde_ntsm)",
+    13: "normalisation of the M̄-scale gradient (tde_adaptive)",
+}
+
+
+def compiled_plant(plant: Plant, *, broken_term: int = 0) -> Any:
+    """The compiled twin of ``plant`` (built once per plant and cached).
+
+    Args:
+        broken_term: a key of :data:`BROKEN_TERMS`, or 8 of :data:`BROKEN_CONTROL_TERMS`
+            (tests only; 0: the real plant).
+    """
+    core = require()
+    if not isinstance(plant, Plant):
+        raise InvalidParameterError("plant", type(plant).__name__, "a biofish_pin.Plant")
+    if broken_term:
+        known = [*BROKEN_TERMS, 8]
+        if broken_term not in known:
+            raise InvalidParameterError("broken_term", broken_term, f"one of {known}")
+        spec = plant_spec(plant)
+        if spec["water"] is not None:
+            spec["water"]["broken_term"] = int(broken_term)
+        ext = external_models(plant)
+        return core.Plant(core_plant_spec(spec), *(_callbacks(plant, ext) if ext else ()))
+    cp = _CACHE.get(plant)
+    if cp is None:
+        ext = external_models(plant)
+        cp = core.Plant(
+            core_plant_spec(plant_spec(plant)), *(_callbacks(plant, ext) if ext else ())
+        )
+        _CACHE[plant] = cp
+    return cp
+
+
+_CONTROLLER_DEFAULTS: dict[str, float] = {"delay_steps": 1, "estimator": 0, "alpha": 1.0, "dt": 1.0}
+
+
+def controller_spec(ctrl: Controller, n_steps: int) -> dict:
+    """The numbers that define a controller with a compiled translator for the core.
+
+    Raises:
+        BackendError: the controller's class has no compiled translator, or this instance
+            has no compiled form (e.g. a callable M̄).
+    """
+    translate = controllers.translator_of(ctrl)
+    if translate is None:
+        raise BackendError(ctrl, f"{type(ctrl).__name__} has no compiled translator")
+    # the translator's numbers, matrices and plants over the defaults (not all floats)
+    spec: dict[str, Any] = {**_CONTROLLER_DEFAULTS, **translate(ctrl, n_steps)}
+    if "unsupported" in spec:
+        raise BackendError(ctrl, str(spec["unsupported"]))
+    spec["inertia_mode"] = 1 if spec.get("inertia") is not None else 0
+    nominal = spec.get("nominal")
+    if isinstance(nominal, Plant):
+        spec["nominal"] = compiled_plant(nominal)
+    return spec
+
+
+def has_compiled_controller(ctrl: Controller) -> bool:
+    """True when ``ctrl`` runs inside the core (else it runs in Python over the core)."""
+    try:
+        controller_spec(ctrl, 1)
+    except BackendError:
+        return False
+    return True
+
+
+def actuator_spec(act: Actuator) -> dict:
+    """The numbers that define an actuator for the compiled core."""
+    if type(act) is not Actuator:
+        raise BackendError(act, "a subclass of Actuator")
+    return {
+        "limits": np.array(act.limits, dtype=float),
+        "rate_limit": np.array(act.rate_limit, dtype=float),
+        "time_constant": float(act.time_constant or 0.0),
+        "passive": act.passive.astype(float),
+    }
+
+
+# ---------------------------------------------------------------- the core's bound specs
+# The dicts above are the numbers of each part; the core takes them as the typed classes of
+# cpp/core.hpp (bound in cpp/bindings.cpp), so a wrong type fails at the assignment.
+
+
+def _struct(cls: Any, values: dict) -> Any:
+    obj = cls()
+    for key, value in values.items():
+        setattr(obj, key, value)
+    return obj
+
+
+def _joint_struct(core: Any, j: dict) -> Any:
+    values = dict(j, type=core.JointType[j["type"]])
+    if "children" in values:
+        values["children"] = [_joint_struct(core, c) for c in j["children"]]
+    return _struct(core.JointSpec, values)
+
+
+def core_plant_spec(spec: dict) -> Any:
+    """The core's ``PlantSpec`` of :func:`plant_spec`'s numbers."""
+    core = require()
+    ps = core.PlantSpec()
+    ps.joints = [_joint_struct(core, j) for j in spec["joints"]]
+    ps.gravity = spec["gravity"]
+    w = spec["water"]
+    if w is not None:
+        ws = core.WaterSpec()
+        for key, value in w.items():
+            if key == "links":
+                value = [
+                    _struct(core.LinkSpec, dict(link, frame=_struct(core.FrameSpec, link["frame"])))
+                    for link in value
+                ]
+            elif key == "fins":
+                value = [
+                    _struct(core.FinSpec, dict(f, frame=_struct(core.FrameSpec, f["frame"])))
+                    for f in value
+                ]
+            elif key == "disturbance_state":
+                value = core.DisturbanceState(value)
+            setattr(ws, key, value)
+        ws.present = True
+        ps.water = ws
+    return ps
+
+
+def core_member(
+    controller: dict | None,
+    actuator: dict,
+    run: dict,
+    q0: np.ndarray,
+    v0: np.ndarray,
+    water: dict | None = None,
+) -> Any:
+    """The core's ``Member``: the specs of one closed loop (``controller`` None: a law that
+    runs in Python), its initial state and, when it has one, its water override."""
+    core = require()
+    m = core.Member()
+    if controller is not None:
+        c = dict(controller)
+        noise_q, noise_v = c.pop("noise_q", None), c.pop("noise_v", None)
+        c["kind"] = core.ControllerKind(c["kind"])
+        c["estimator"] = core.Estimator(c["estimator"])
+        if c.get("inertia") is None:
+            c.pop("inertia", None)
+        if c.get("nominal") is None:
+            c.pop("nominal", None)
+        if c.get("actuated") is None:
+            c.pop("actuated", None)
+        m.controller = _struct(core.ControllerSpec, c)
+        m.noise_q, m.noise_v = noise_q, noise_v
+    m.actuator = _struct(core.ActuatorSpec, actuator)
+    m.run = _struct(core.RunSpec, dict(run, integrator=core.Integrator(run["integrator"])))
+    m.q0, m.v0 = np.asarray(q0, dtype=float), np.asarray(v0, dtype=float)
+    if water is not None:
+        m.water = _struct(core.WaterOverride, dict(water, set=True))
+    return m
+
+
+def core_log(out: dict[str, np.ndarray]) -> Any:
+    """The core's ``Log`` over the preallocated arrays of a run."""
+    return require().Log(**out)
