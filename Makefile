@@ -8,7 +8,7 @@ PYTEST_ARGS ?= -n 2 --dist worksteal --durations=15
 # two jobs: ruff and mypy (which need only the locked tools) run beside the C++ build
 MAKEFLAGS += -j2
 
-.PHONY: install lock test lint reproduce bench docs clean
+.PHONY: install lock test lint reproduce bench docs clean FORCE
 
 install: $(VENV)/.installed
 
@@ -29,7 +29,14 @@ $(VENV)/.locked: requirements.lock
 	$(VENV)/bin/uv pip check --quiet --python $(PY)
 	touch $@
 
-$(VENV)/.installed: $(VENV)/.locked pyproject.toml cpp/CMakeLists.txt $(wildcard cpp/*.cpp cpp/*.hpp)
+# The editable install maps each module of the package to its file, so a moved or removed
+# module needs a reinstall (the C++ objects are reused): .modules holds the module list and
+# changes only when it does.
+$(VENV)/.modules: FORCE | $(VENV)/.locked
+	@find biofish_pin -name '*.py' -not -path '*/__pycache__/*' | LC_ALL=C sort > $@.new
+	@if cmp -s $@.new $@; then rm -f $@.new; else mv $@.new $@; fi
+
+$(VENV)/.installed: $(VENV)/.locked $(VENV)/.modules pyproject.toml cpp/CMakeLists.txt $(wildcard cpp/*.cpp cpp/*.hpp)
 	$(PY) -m pip install --quiet --no-build-isolation --no-deps -e .
 	touch $@
 

@@ -8,7 +8,7 @@ from typing import Any
 from ....exceptions import BackendError, InvalidParameterError
 
 try:  # the extension is built by `pip install` (scikit-build-core, cpp/)
-    from .... import _core as _loaded  # type: ignore[attr-defined]
+    import biofish_pin._core as _loaded  # type: ignore[import-not-found]
 except ImportError as _err:  # pragma: no cover - exercised only without a build
     _loaded = None
     IMPORT_ERROR: str | None = str(_err)
