@@ -179,7 +179,7 @@ def paper():
 PERFECT = {k: {"rate": 1000.0} for k in ("imu", "dvl", "pressure", "ahrs", "encoders")}
 
 
-def test_ideal_is_the_law_itself_and_perfect_sensors_read_the_exact_head(paper):
+def test_ideal_is_the_law_itself_and_perfect_sensors_read_the_exact_base(paper):
     law = paper.controller("tde")
     assert sense(law, "ideal", "imu", dt=DT) is law
     sc = SensedController(
@@ -193,6 +193,27 @@ def test_ideal_is_the_law_itself_and_perfect_sensors_read_the_exact_head(paper):
     np.testing.assert_allclose(r.v_measured[:, :6], r.v[:, :6], atol=1e-10)
     seen = r.as_measured()
     np.testing.assert_allclose(seen.error[:, 2:], r.error[:, 2:], atol=1e-12)
+
+
+def test_a_law_that_declares_an_acceleration_source_reads_the_estimators(paper):
+    """Controller.acceleration, not the law's class, decides: a user's law that reads an
+    acceleration gets the estimator's; CTC-PD (none) is left alone."""
+    from biofish_pin.control.acceleration import DifferenceEstimator, ProvidedAcceleration
+
+    class MyLaw(bf.control.Controller):
+        def __init__(self, model):
+            super().__init__(model)
+            self.acceleration = DifferenceEstimator(model, DT)
+
+        def step(self, q, v, ref, t):
+            return -self.acceleration(q, v)
+
+    law = MyLaw(paper.robot.model)
+    sc = SensedController(law, SensorSuite("perfect", PERFECT), "imu", dt=DT)
+    assert sc.measures_acceleration and isinstance(law.acceleration, ProvidedAcceleration)
+    ctc = paper.controller("ctc_pd")
+    sc = SensedController(ctc, SensorSuite("perfect", PERFECT), "imu", dt=DT)
+    assert not sc.measures_acceleration and ctc.acceleration is None
 
 
 def test_perfect_imu_gives_tde_the_plants_acceleration(paper):

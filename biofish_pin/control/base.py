@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -25,10 +26,15 @@ class Controller(ABC):
         reports_nominal_inertia: the law's ``last_inertia`` is a nominal M̄ whose Lemma-1
             margin ‖M⁻¹M̄ − I‖ the simulator logs by default (True for the TDE family; a
             user's law sets it to be treated the same).
+        acceleration: where the law reads its acceleration estimate ``q̈(p−1)`` [m/s², rad/s²]
+            from: a callable ``(q, v) -> a`` with ``reset()`` (the TDE family's
+            :mod:`~biofish_pin.control.acceleration` estimators). A sensing stage replaces it
+            by the state estimator's acceleration. None: the law reads no acceleration.
     """
 
     last_inertia: np.ndarray | None = None
     reports_nominal_inertia: bool = False
+    acceleration: Any = None
 
     def __init__(self, model: pin.Model) -> None:
         self.model = model

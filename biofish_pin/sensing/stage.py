@@ -7,7 +7,7 @@ the suite's sensors sample it, lets the estimator turn the readings into a
 :class:`~biofish_pin.sensing.estimation.StateEstimate`, and calls the law on the estimated
 :math:`\hat q, \hat v` (Pinocchio's coordinates of either root, through
 :func:`~biofish_pin.model.base_configuration` and :func:`~biofish_pin.model.base_velocity`).
-When the law is TDE, its acceleration part becomes the estimator's acceleration
+When the law reads an acceleration (``Controller.acceleration``: the TDE family), it reads the estimator's
 (:class:`~biofish_pin.control.acceleration.ProvidedAcceleration`): the estimator owns the
 whole measurement, so the law's own ``estimator`` and ``filter_time_constant`` are not used.
 
@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ..control import Controller, TDEController
+from ..control import Controller
 from ..control.acceleration import ProvidedAcceleration
 from ..exceptions import InvalidParameterError
 from ..model import base_acceleration, base_configuration, base_velocity
@@ -75,10 +75,11 @@ class SensedController(Controller):
             raise InvalidParameterError("seed", seed, "a non-negative integer")
         self.dt, self.seed = float(dt), int(seed)
         self.probe = TruthProbe(law.model, current)
-        self.measures_acceleration = isinstance(law, TDEController)
+        # a law that reads an acceleration (Controller.acceleration) reads the estimator's
+        self.measures_acceleration = law.acceleration is not None
         self._acc = ProvidedAcceleration()
-        if isinstance(law, TDEController):
-            law.acceleration = self._acc  # type: ignore[assignment]
+        if self.measures_acceleration:
+            law.acceleration = self._acc
         self.reset()
 
     @property
