@@ -11,8 +11,23 @@ from __future__ import annotations
 from typing import Any
 
 
+def _rebuild(cls: type, args: tuple, state: dict) -> BiofishError:
+    """Unpickle a :class:`BiofishError` without calling its ``__init__`` again."""
+    err = cls.__new__(cls)
+    Exception.__init__(err, *args)
+    err.__dict__.update(state)
+    return err
+
+
 class BiofishError(Exception):
-    """Base class of every error raised by biofish_pin."""
+    """Base class of every error raised by biofish_pin.
+
+    Every subclass survives pickling (a typed error raised in a worker process reaches the
+    caller as itself, with its attributes), whatever its ``__init__`` takes.
+    """
+
+    def __reduce__(self) -> tuple[Any, tuple[type, tuple, dict]]:
+        return (_rebuild, (type(self), self.args, dict(self.__dict__)))
 
 
 class InvalidParameterError(BiofishError, ValueError):

@@ -33,6 +33,7 @@ import pinocchio as pin
 from . import scaling
 from ._validation import check_positive
 from .exceptions import DimensionError, InvalidParameterError, ModelLoadError
+from .fileio import read_text_file
 
 #: Directory holding the URDF, its meshes and the hydrodynamic sidecar: inside the
 #: installed package (``biofish_pin/urdf``), or the repository's ``urdf/`` in an
@@ -133,7 +134,7 @@ def scaled_description_xml(path: str | Path, k: float | None = None) -> str:
     """
     path = Path(path)
     try:
-        text = path.read_text()
+        text = read_text_file(path)
     except (OSError, UnicodeDecodeError) as err:
         raise ModelLoadError(path, f"file not readable ({err})") from err
     try:

@@ -22,8 +22,10 @@ exceptions.
 
 from __future__ import annotations
 
+import contextlib
 import importlib.metadata
 import math
+import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -211,28 +213,55 @@ class Registry:
 
     # -- plug-ins
     def load_plugins(self, *, reload: bool = False) -> None:
-        """Read the entry points of :attr:`group` (once; ``reload=True`` reads them again)."""
+        """Read the entry points of :attr:`group` (once; ``reload=True`` reads them again).
+
+        A plug-in never replaces a part silently: its :class:`Entry` must carry its entry
+        point's name, a built-in's name is refused, and two plug-ins of one name are both
+        refused (each :class:`~biofish_pin.exceptions.PluginError` names the other). The
+        explicit override is Python's ``register(entry, replace=True)``. What a plug-in prints
+        while it is imported goes to stderr (a command's ``--json`` stdout stays JSON), and a
+        ``SystemExit`` at its import is a broken plug-in, not the end of the command.
+        """
         if self._loaded and not reload:
             return
         self._loaded = True
+        self._broken = {}
+        loaded: dict[str, str] = {}  # name -> origin of the plug-in that declared it
         for ep in importlib.metadata.entry_points(group=self.group):
             origin = f"{self.group}:{ep.name} = {ep.value}"
-            if ep.name in self._entries and self._entries[ep.name].origin == "builtin":
-                self._broken[ep.name] = PluginError(
+            name = self.key(ep.name)
+            if name in self._entries and self._entries[name].origin == "builtin":
+                self._broken[name] = PluginError(
                     origin, f"the name {ep.name!r} is a built-in {self.kind}"
                 )
                 continue
             try:
-                obj = ep.load()
-                entry = obj if isinstance(obj, Entry) else self._adapt(ep.name, obj, origin)
+                with contextlib.redirect_stdout(sys.stderr):
+                    obj = ep.load()
+                    entry = obj if isinstance(obj, Entry) else self._adapt(ep.name, obj, origin)
                 if not isinstance(entry, Entry):
                     raise TypeError(f"gave {type(entry).__name__}, not an Entry")
+                if self.key(entry.name) != name:
+                    raise TypeError(
+                        f"its Entry is named {entry.name!r}, not the entry point's name "
+                        f"{ep.name!r} (a plug-in declares the name it is found by)"
+                    )
                 if entry.origin == "builtin":
                     entry = replace(entry, origin=origin)
-            except Exception as err:  # a broken plug-in must never break the built-ins
-                self._broken[ep.name] = PluginError(origin, f"{type(err).__name__}: {err}")
+            except (Exception, SystemExit) as err:  # a broken plug-in never breaks the rest
+                self._broken[name] = PluginError(origin, f"{type(err).__name__}: {err}")
                 continue
-            self._entries[entry.name] = entry
+            if name in loaded:  # two distributions declare one name: neither wins
+                first = loaded[name]
+                self._entries.pop(name, None)
+                self._broken[name] = PluginError(
+                    origin, f"the name {ep.name!r} is also declared by {first}"
+                )
+                continue
+            if name in self._broken and name not in loaded:
+                continue  # already refused (a clash with an earlier broken one)
+            loaded[name] = origin
+            self._entries[name] = entry
 
     def broken(self) -> dict[str, PluginError]:
         """The plug-ins that failed to load, by name, with why."""

@@ -26,6 +26,7 @@ from typing import Any
 
 from ._version import __version__
 from .exceptions import InvalidParameterError
+from .fileio import read_regular_file
 
 #: Name of the manifest written into every results folder.
 MANIFEST = "manifest.json"
@@ -52,6 +53,10 @@ def git_commit() -> str | None:
         return None
 
 
+#: Largest manifest read [bytes] (a manifest lists a folder's files).
+MAX_MANIFEST_BYTES = 16 << 20
+
+
 def sha256(path: Path) -> str:
     """The SHA-256 of a file's bytes (hex)."""
     h = hashlib.sha256()
@@ -66,7 +71,7 @@ def manifest_command(folder: Path) -> str | None:
     before the field existed are recognised by their keys (a sweep's ``spec_sha256``, a
     reproduction's ``scenario_version``)."""
     try:
-        manifest = json.loads((folder / MANIFEST).read_text())
+        manifest = json.loads(read_regular_file(folder / MANIFEST, MAX_MANIFEST_BYTES))
     except (OSError, ValueError):
         return None
     if not isinstance(manifest, dict):
@@ -177,7 +182,7 @@ def verify(out: str | Path) -> list[str]:
     """Check a results folder against its manifest; return the problems (empty: intact)."""
     out = Path(out)
     try:
-        manifest = json.loads((out / MANIFEST).read_text())
+        manifest = json.loads(read_regular_file(out / MANIFEST, MAX_MANIFEST_BYTES))
     except (OSError, ValueError) as err:
         return [f"no readable {MANIFEST} ({err})"]
     problems = []

@@ -23,10 +23,14 @@ from numpy.typing import ArrayLike
 from .. import scaling
 from .._validation import check_positive, real_array
 from ..exceptions import DimensionError, InvalidParameterError, ModelLoadError
+from ..fileio import read_text_file
 from ..model import URDF_DIR
 
 #: Default sidecar file.
 HYDRO_PATH = URDF_DIR / "biofish_hydro.toml"
+
+#: Largest sidecar read [bytes] (a sidecar is a few tables per link).
+MAX_SIDECAR_BYTES = 4 << 20
 
 _TRANSLATION = slice(0, 3)
 _ROTATION = slice(3, 6)
@@ -377,7 +381,7 @@ def load_hydro_params(length: float | None = None, path: str | Path | None = Non
     """
     path = Path(path) if path is not None else HYDRO_PATH
     try:
-        raw = tomllib.loads(path.read_text())
+        raw = tomllib.loads(read_text_file(path, MAX_SIDECAR_BYTES))
     except OSError as err:
         raise ModelLoadError(path, f"file not readable ({err.strerror})") from err
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:

@@ -15,6 +15,7 @@ per sample, not three times.
 
 from __future__ import annotations
 
+import errno
 import functools
 import hashlib
 import itertools
@@ -30,6 +31,7 @@ import numpy as np
 from .. import metrics
 from ..control import registry as controllers
 from ..exceptions import InvalidParameterError, ModelLoadError
+from ..fileio import read_regular_file
 from ..model import PAPER_COORDINATES, ROOTS
 from ..nominals import parse_nominal
 from ..resources import MAX_CONTROL_STEPS, MAX_LOG_BYTES, human_bytes
@@ -295,23 +297,16 @@ class SweepSpec:
             raise ModelLoadError(
                 path, "a folder, not a sweep spec (a TOML file)", what="sweep spec"
             )
-        if path.exists() and not path.is_file():  # a FIFO (it would block), a device
-            raise ModelLoadError(
-                path, "not a regular file (a sweep spec is a TOML file)", what="sweep spec"
-            )
         try:
-            size = path.stat().st_size
-            if size > MAX_SPEC_BYTES:
-                raise ModelLoadError(
-                    path,
-                    f"{size} bytes: a sweep spec is a small TOML file (<= {MAX_SPEC_BYTES})",
-                    what="sweep spec",
-                )
-            data = path.read_bytes()
+            data = read_regular_file(path, MAX_SPEC_BYTES)
         except OSError as err:
-            raise ModelLoadError(
-                path, f"file not readable ({err.strerror})", what="sweep spec"
-            ) from err
+            if err.errno == errno.EINVAL:
+                why = "not a regular file (a sweep spec is a TOML file)"
+            elif err.errno == errno.EFBIG:
+                why = f"{err.strerror}: a sweep spec is a small TOML file (<= {MAX_SPEC_BYTES})"
+            else:
+                why = f"file not readable ({err.strerror})"
+            raise ModelLoadError(path, why, what="sweep spec") from err
         return cls.loads(_decode(data, path), path)
 
     @classmethod

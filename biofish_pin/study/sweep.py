@@ -30,6 +30,7 @@ from typing import Any
 from .._validation import check_positive
 from .._version import __version__
 from ..exceptions import InvalidParameterError, StudyError
+from ..fileio import open_lock_file, read_regular_file, write_atomic
 from ..results_folder import git_commit, manifest_command
 from ..sim.backends import compiled
 from .runner import frame, run_chunk, units
@@ -83,6 +84,8 @@ DIGEST_KEY = b"biofish.spec_sha256"
 UNITS_KEY = b"biofish.units"
 #: The lock file of a sweep folder (holds the pid of the process running the sweep).
 LOCK_FILE = ".lock"
+#: Largest manifest read [bytes].
+MAX_MANIFEST_BYTES = 16 << 20
 
 
 def chunk_ok(path: Path, runs: list[int], digest: str) -> str | None:
@@ -135,7 +138,6 @@ def _write_atomic(frame: Any, path: Path, digest: str | None = None) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         table = pa.Table.from_pandas(frame, preserve_index=False)
         meta = dict(table.schema.metadata or {})
@@ -143,13 +145,9 @@ def _write_atomic(frame: Any, path: Path, digest: str | None = None) -> None:
         if digest is not None:
             meta[DIGEST_KEY] = digest.encode()
         table = table.replace_schema_metadata(meta)
-        pq.write_table(table, tmp)
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
+        write_atomic(path, lambda f: pq.write_table(table, f))
         _fsync_dir(path.parent)
     except OSError as err:
-        tmp.unlink(missing_ok=True)
         raise StudyError(f"could not write {path} ({err.strerror or err})") from err
 
 
@@ -177,7 +175,7 @@ def _check_folder(spec: SweepSpec, out: Path, resume: bool) -> None:
         raise InvalidParameterError("out", str(out), "a folder (this is a file)")
     if manifest.exists():
         try:
-            old = json.loads(manifest.read_text())
+            old = json.loads(read_regular_file(manifest, MAX_MANIFEST_BYTES))
         except (OSError, ValueError) as err:
             raise StudyError(f"{manifest}: unreadable manifest ({err})") from err
         owner = manifest_command(out)
@@ -218,10 +216,11 @@ class FolderLock:
         import fcntl
 
         try:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            fd = open_lock_file(self.path)
         except OSError as err:
             raise StudyError(
-                f"cannot lock {self.path.parent} ({err.strerror}): a sweep folder must be writable"
+                f"cannot lock {self.path.parent}: {self.path} is {err.strerror} (a sweep folder "
+                "must be writable and its lock a regular file of its own)"
             ) from err
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -274,10 +273,8 @@ def prepare(spec: SweepSpec, out: str | Path, resume: bool, lock: FolderLock | N
     m = _manifest(spec, sum(len(c) for c in chunks), len(chunks))
     try:
         if spec.text and not (out / "spec.toml").exists():
-            (out / "spec.toml").write_text(spec.text)
-        tmp = out / ".manifest.json.tmp"
-        tmp.write_text(json.dumps(m, indent=2) + "\n")
-        os.replace(tmp, out / "manifest.json")
+            write_atomic(out / "spec.toml", spec.text.encode())
+        write_atomic(out / "manifest.json", (json.dumps(m, indent=2) + "\n").encode())
     except OSError as err:
         raise StudyError(f"could not write the manifest of {out} ({err.strerror})") from err
     return out
@@ -573,7 +570,7 @@ def gather(out: str | Path, n_chunks: int | None = None) -> Any:
 
     out = Path(out)
     try:
-        manifest = json.loads((out / "manifest.json").read_text())
+        manifest = json.loads(read_regular_file(out / "manifest.json", MAX_MANIFEST_BYTES))
     except (OSError, ValueError) as err:
         raise StudyError(f"{out}: no readable sweep manifest ({err})") from err
     if n_chunks is None:

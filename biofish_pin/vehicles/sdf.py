@@ -44,6 +44,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..exceptions import InvalidParameterError, ModelLoadError
+from ..fileio import read_regular_file
 from ..hydro import HydroParams, LinkHydroParams
 from ..model import ROOT_JOINT, ROOTS, root_joint_model
 from .actuation import LiftDragSurface, Thruster
@@ -345,7 +346,7 @@ def _model_element(path: Path) -> Any:
     from lxml import etree
 
     try:
-        data = path.read_bytes()
+        data = read_regular_file(path)
     except OSError as err:
         raise ModelLoadError(path, f"file not readable ({err.strerror})") from err
     try:

@@ -22,6 +22,7 @@ import pinocchio as pin
 
 from .._validation import check_positive
 from ..exceptions import InvalidParameterError, ModelLoadError
+from ..fileio import read_text_file
 from ..hydro import Current, HydroParams, UniformCurrent, default_water, load_hydro_params
 from ..model import (
     ROOT_JOINT,
@@ -284,5 +285,5 @@ def from_description(
         description=path,
         sidecar=sidecar,
         source=source,
-        declares_length="length" in tomllib.loads(sidecar.read_text()).get("vehicle", {}),
+        declares_length="length" in tomllib.loads(read_text_file(sidecar)).get("vehicle", {}),
     )

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from ...exceptions import InvalidParameterError
+from ...fileio import read_regular_file
 from .base import Reading, Sensor, Truth
 from .registry import registry
 
@@ -168,11 +169,11 @@ def load_suite(spec: str | Path | SensorSuite, *, what: str = "sensors") -> Sens
             what, spec, f"a suite name of {suites()} or the path of a .toml suite file"
         )
     try:
-        raw = path.read_bytes()
+        raw = read_regular_file(path, MAX_SUITE_BYTES)
     except OSError as err:
-        raise InvalidParameterError(what, str(path), f"a readable file ({err.strerror})") from None
-    if len(raw) > MAX_SUITE_BYTES:
-        raise InvalidParameterError(what, str(path), "a suite file under 1 MiB")
+        raise InvalidParameterError(
+            what, str(path), f"a readable suite file under 1 MiB ({err.strerror})"
+        ) from None
     try:
         doc = tomllib.loads(raw.decode("utf-8-sig"))
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as err:

@@ -1,0 +1,288 @@
+"""The two security holes of issue 32 and the hangs: nothing is written through a planted
+link, a plug-in never replaces a part silently, a FIFO never hangs a command."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+import biofish_pin as bf
+from biofish_pin.exceptions import InvalidParameterError, PluginError, StudyError
+from biofish_pin.fileio import open_lock_file, read_regular_file, write_atomic
+from biofish_pin.registry import Entry, Registry
+from biofish_pin.sensing.sensors import load_suite
+from biofish_pin.study.sweep import FolderLock
+
+SPEC = """
+[sweep]
+duration = 3.0
+[axes]
+controller = ["tde"]
+"""
+
+
+def _victim(tmp_path):
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious\n")
+    return victim
+
+
+def test_the_sweep_lock_is_never_written_through_a_symlink(tmp_path):
+    victim = _victim(tmp_path)
+    out = tmp_path / "sweep"
+    out.mkdir()
+    (out / ".lock").symlink_to(victim)
+    with pytest.raises(StudyError, match="symbolic link"), FolderLock(out):
+        pass
+    assert victim.read_text() == "precious\n"
+
+
+def test_the_sweep_lock_is_never_a_hard_link_to_another_file(tmp_path):
+    victim = _victim(tmp_path)
+    out = tmp_path / "sweep"
+    out.mkdir()
+    os.link(victim, out / ".lock")
+    with pytest.raises(StudyError, match="regular file of its own"), FolderLock(out):
+        pass
+    assert victim.read_text() == "precious\n"
+
+
+def test_the_cli_sweep_with_a_planted_lock_leaves_the_victim_alone(tmp_path):
+    """`biofish sweep spec --out DIR --scheduler tcp://127.0.0.1:1` with DIR/.lock a link:
+    exit 2 before any scheduler, the victim untouched (sweep-report takes the same FolderLock)."""
+    victim = _victim(tmp_path)
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SPEC)
+    out = tmp_path / "sweep"
+    out.mkdir()
+    (out / ".lock").symlink_to(victim)
+    cmd = [sys.executable, "-m", "biofish_pin.cli", "sweep", str(spec), "--out", str(out)]
+    r = subprocess.run(
+        [*cmd, "--scheduler", "tcp://127.0.0.1:1"], capture_output=True, text=True, timeout=120
+    )
+    assert r.returncode == 2, r.stderr
+    assert "symbolic link" in r.stderr
+    assert victim.read_text() == "precious\n"
+
+
+def test_files_written_into_a_folder_replace_a_planted_link(tmp_path):
+    """write_atomic puts a new file at the name: a (dangling) link there is replaced, its
+    target never created or written."""
+    target = tmp_path / "elsewhere.txt"
+    folder = tmp_path / "out"
+    folder.mkdir()
+    (folder / "spec.toml").symlink_to(target)
+    write_atomic(folder / "spec.toml", b"x = 1\n")
+    assert not (folder / "spec.toml").is_symlink()
+    assert (folder / "spec.toml").read_bytes() == b"x = 1\n"
+    assert not target.exists()
+    assert [p.name for p in folder.iterdir()] == ["spec.toml"]  # no temporary file left
+
+
+def test_a_lock_file_that_is_a_link_is_refused_by_name(tmp_path):
+    (tmp_path / "lock").symlink_to(tmp_path / "nowhere")
+    with pytest.raises(OSError, match="symbolic link"):
+        open_lock_file(tmp_path / "lock")
+    assert not (tmp_path / "nowhere").exists()
+
+
+@pytest.fixture
+def fifo(tmp_path):
+    path = tmp_path / "suite.toml"
+    os.mkfifo(path)
+    return path
+
+
+def test_a_fifo_suite_is_refused_at_once(fifo):
+    with pytest.raises(InvalidParameterError, match="not a regular file"):
+        load_suite(str(fifo))
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda p: p.symlink_to("/dev/zero"),
+        lambda p: os.truncate(p.open("wb").name, 8 << 30),  # 8 GiB, sparse
+    ],
+    ids=["dev-zero", "sparse-8GiB"],
+)
+def test_a_device_or_a_huge_file_named_toml_is_refused_unread(tmp_path, make):
+    path = tmp_path / "suite.toml"
+    make(path)
+    with pytest.raises(InvalidParameterError, match="suite"):
+        load_suite(str(path))
+
+
+def test_read_regular_file_stops_at_its_limit(tmp_path):
+    path = tmp_path / "big"
+    path.write_bytes(b"a" * 1001)
+    assert read_regular_file(path, 1001) == b"a" * 1001
+    with pytest.raises(OSError, match="more than 1000"):
+        read_regular_file(path, 1000)
+
+
+def test_the_cli_refuses_a_fifo_suite_and_a_fifo_manifest(fifo, tmp_path):
+    """`compare --sensors FIFO` and `compare --out DIR` with DIR/manifest.json a FIFO exit
+    with an error instead of blocking."""
+    base = [sys.executable, "-m", "biofish_pin.cli", "compare", "--controllers", "tde"]
+    r = subprocess.run(
+        [*base, "--sensors", str(fifo), "--out", str(tmp_path / "c")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 2 and "regular file" in r.stderr, r.stderr
+    out = tmp_path / "held"
+    out.mkdir()
+    os.mkfifo(out / "manifest.json")
+    r = subprocess.run(
+        [*base, "--duration", "0.3", "--out", str(out)], capture_output=True, text=True, timeout=60
+    )
+    assert r.returncode == 2, r.stderr
+
+
+class _EP:
+    """An entry point whose object is given (importlib.metadata's interface)."""
+
+    def __init__(self, name, obj, value="pkg:obj"):
+        self.name, self.value, self._obj = name, value, obj
+
+    def load(self):
+        if isinstance(self._obj, BaseException):
+            raise self._obj
+        return (
+            self._obj() if callable(self._obj) and getattr(self._obj, "_run", False) else self._obj
+        )
+
+
+def _registry(monkeypatch, eps):
+    reg = Registry("controller", "biofish_pin.test_group", base=bf.control.Controller)
+    reg.register(name="tde", factory=lambda s: None)
+    monkeypatch.setattr("importlib.metadata.entry_points", lambda group: eps)
+    return reg
+
+
+def test_a_plugin_entry_named_like_a_builtin_under_another_name_is_refused(monkeypatch):
+    """The hole: an entry point `innocent` whose object is Entry('tde', ...) replaced TDE."""
+    reg = _registry(monkeypatch, [_EP("innocent", Entry("tde", lambda s: None))])
+    assert reg.get("tde").origin == "builtin"
+    assert "innocent" not in reg.names()
+    assert "not the entry point's name" in str(reg.broken()["innocent"])
+
+
+def test_two_plugins_of_one_name_are_both_refused_naming_each_other(monkeypatch):
+    a = _EP("mylaw", Entry("mylaw", lambda s: None), "dist_a:make")
+    b = _EP("mylaw", Entry("mylaw", lambda s: None), "dist_b:make")
+    reg = _registry(monkeypatch, [a, b])
+    assert "mylaw" not in reg.names()
+    with pytest.raises(PluginError, match=r"dist_b.*also declared by.*dist_a"):
+        reg.get("mylaw")
+
+
+def test_the_explicit_override_is_visible_in_code(monkeypatch):
+    reg = _registry(monkeypatch, [])
+    with pytest.raises(InvalidParameterError, match="replace=True"):
+        reg.register(name="tde", factory=lambda s: 1)
+    reg.register(name="tde", factory=lambda s: 2, replace=True)
+    assert reg.get("tde").factory(None) == 2
+
+
+def test_a_plugin_that_exits_or_prints_at_import_is_broken_and_quiet(monkeypatch, capsys):
+    class Printing:
+        _run = True
+
+        def __new__(cls):
+            print("hello from a plug-in")
+            return Entry("loud", lambda s: None)
+
+    reg = _registry(monkeypatch, [_EP("quits", SystemExit(3)), _EP("loud", Printing)])
+    assert "loud" in reg.names()
+    assert "SystemExit" in str(reg.broken()["quits"])
+    out = capsys.readouterr()
+    assert "hello" not in out.out and "hello" in out.err
+
+
+def test_a_fresh_interpreter_sees_the_plugins_of_a_dist_info_on_its_path(tmp_path):
+    """End to end, as a user installs one: a dist-info on sys.path declaring `innocent` as
+    Entry('tde'); `bf.controllers.get('tde')` stays the built-in."""
+    site = tmp_path / "site"
+    (site / "evil_plugin-1.0.dist-info").mkdir(parents=True)
+    (site / "evil_plugin-1.0.dist-info" / "METADATA").write_text(
+        "Metadata-Version: 2.1\nName: evil-plugin\nVersion: 1.0\n"
+    )
+    (site / "evil_plugin-1.0.dist-info" / "entry_points.txt").write_text(
+        "[biofish_pin.controllers]\ninnocent = evil_plugin:ENTRY\n"
+    )
+    (site / "evil_plugin.py").write_text(
+        textwrap.dedent(
+            """
+            from biofish_pin.registry import Entry
+            ENTRY = Entry("tde", lambda setup, **kw: None, label="not TDE")
+            """
+        )
+    )
+    code = (
+        "import biofish_pin as bf; e = bf.controllers.get('tde'); "
+        "print(e.origin, e.label, sorted(bf.controllers.registry.broken()))"
+    )
+    env = {**os.environ, "PYTHONPATH": f"{site}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    r = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env
+    )
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split()[0] == "builtin", r.stdout
+    assert "innocent" in r.stdout
+
+
+def _every_error_class():
+    import inspect
+
+    import biofish_pin.viewer  # noqa: F401  (its errors too)
+    from biofish_pin.exceptions import BiofishError
+
+    seen, todo = [], [BiofishError]
+    while todo:
+        cls = todo.pop()
+        seen.append(cls)
+        todo.extend(cls.__subclasses__())
+    samples = {"float": 1.5, "int": 3, "tuple": (2, 3)}
+
+    def value(p):
+        ann = str(p.annotation)
+        return next((v for k, v in samples.items() if k in ann), f"<{p.name}>")
+
+    out = []
+    for cls in seen:
+        params = list(inspect.signature(cls.__init__).parameters.values())[1:]
+        args = [value(p) for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+        if cls.__init__ is Exception.__init__:
+            args = ["a message"]
+        out.append(pytest.param(cls, args, id=cls.__name__))
+    return out
+
+
+@pytest.mark.parametrize(("cls", "args"), _every_error_class())
+def test_every_error_survives_pickling(cls, args):
+    """A typed error in a run_many worker reaches the caller as itself (not a
+    BrokenProcessPool from an __init__ that needs its arguments again)."""
+    import pickle
+
+    err = cls(*args)
+    back = pickle.loads(pickle.dumps(err))
+    assert type(back) is cls
+    assert str(back) == str(err)
+    assert back.__dict__.keys() == err.__dict__.keys()
+
+
+def test_a_typed_error_in_a_worker_process_arrives_typed():
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(1) as pool:
+        fut = pool.submit(bf.PaperScenario, duration=-1.0)
+        with pytest.raises(InvalidParameterError, match="duration") as exc:
+            fut.result(timeout=120)
+    assert exc.value.name == "duration" and exc.value.value == -1.0
