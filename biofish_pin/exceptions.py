@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 
-def _rebuild(cls: type, args: tuple, state: dict) -> BiofishError:
+def _rebuild(cls: type[BiofishError], args: tuple, state: dict) -> BiofishError:
     """Unpickle a :class:`BiofishError` without calling its ``__init__`` again."""
     err = cls.__new__(cls)
     Exception.__init__(err, *args)
@@ -26,7 +26,7 @@ class BiofishError(Exception):
     caller as itself, with its attributes), whatever its ``__init__`` takes.
     """
 
-    def __reduce__(self) -> tuple[Any, tuple[type, tuple, dict]]:
+    def __reduce__(self) -> tuple[Any, tuple[type[BiofishError], tuple, dict]]:
         return (_rebuild, (type(self), self.args, dict(self.__dict__)))
 
 
