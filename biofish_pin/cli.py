@@ -11,6 +11,7 @@ import json
 import math
 import sys
 import time
+from typing import Any
 
 from ._version import __version__
 from .exceptions import BiofishError
@@ -91,18 +92,26 @@ def _controller_one(text: str) -> str:
     return names[0]
 
 
-def _parser() -> argparse.ArgumentParser:
+def _shared(*names: str) -> tuple[Any, ...]:
+    """What the commands' arguments read from the registries and the paper scenario (loaded
+    only for the command being parsed)."""
     from .control import registry as controllers
     from .guidance import registry as paths
     from .tasks.paper.scenario import TAILS, PaperScenario
 
-    laws = ", ".join(controllers.registry.cli_names())
+    values = {
+        "controllers": controllers,
+        "paths": paths,
+        "TAILS": TAILS,
+        "laws": ", ".join(controllers.registry.cli_names()),
+        "d": PaperScenario(),
+    }
+    return tuple(values[n] for n in names)
 
-    d = PaperScenario()
-    p = argparse.ArgumentParser(prog="biofish", description=__doc__, formatter_class=_Formatter)
-    p.add_argument("--version", action="version", version=f"biofish_pin {__version__}")
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
+def _add_reproduce(sub: Any) -> None:
+    """The ``reproduce`` command's arguments."""
+    laws, d, controllers, TAILS = _shared("laws", "d", "controllers", "TAILS")
     r = sub.add_parser(
         "reproduce",
         help="reproduce the paper's Table III and Figs 2-6",
@@ -179,6 +188,10 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout")
     _sensing_arguments(r)
 
+
+def _add_compare(sub: Any) -> None:
+    """The ``compare`` command's arguments."""
+    laws, d, controllers = _shared("laws", "d", "controllers")
     c = sub.add_parser(
         "compare",
         help="every law of the TDE family (and the baselines) on one scenario",
@@ -219,6 +232,9 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout")
     _sensing_arguments(c)
 
+
+def _add_bench(sub: Any) -> None:
+    """The ``bench`` command's arguments."""
     b = sub.add_parser(
         "bench",
         help="closed-loop steps per second",
@@ -237,6 +253,10 @@ def _parser() -> argparse.ArgumentParser:
     )
     b.add_argument("--json", action="store_true", help="print the result as JSON")
 
+
+def _add_view(sub: Any) -> None:
+    """The ``view`` command's arguments."""
+    (laws,) = _shared("laws")
     v = sub.add_parser(
         "view",
         help="meshcat visualisation (served headless) or offline HTML replay",
@@ -273,6 +293,9 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--no-serve", action="store_true", help="with --html: write the file and exit")
     v.add_argument("--fps", type=_positive, default=30.0, help="animation frames per second")
 
+
+def _add_sweep(sub: Any) -> None:
+    """The ``sweep`` command's arguments."""
     w = sub.add_parser(
         "sweep",
         help="robustness study on Dask (runs.parquet, Lemma-1 map, Table III with CIs)",
@@ -295,6 +318,10 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
     w.add_argument("--json", action="store_true", help="print the outcome as JSON")
 
+
+def _add_swim(sub: Any) -> None:
+    """The ``swim`` command's arguments."""
+    laws, paths = _shared("laws", "paths")
     sw = sub.add_parser(
         "swim",
         help="free swimming: the tail drives the vehicle along a path (base unactuated)",
@@ -339,6 +366,9 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout")
     _sensing_arguments(sw)
 
+
+def _add_sweep_report(sub: Any) -> None:
+    """The ``sweep-report`` command's arguments."""
     sr = sub.add_parser(
         "sweep-report",
         help="figures and tables of a finished sweep",
@@ -348,6 +378,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     sr.add_argument("dir", help="the sweep folder")
 
+
+def _add_vehicles(sub: Any) -> None:
+    """The ``vehicles`` command's arguments."""
     vh = sub.add_parser(
         "vehicles",
         help="the registered vehicles",
@@ -357,6 +390,58 @@ def _parser() -> argparse.ArgumentParser:
         formatter_class=_Formatter,
     )
     vh.add_argument("--json", action="store_true", help="print the list as JSON")
+
+
+#: The commands: one line of help each (``biofish --help``) and the function adding the
+#: command's own arguments, called only for the command being parsed: the registries (and
+#: their plug-ins) are read for that command alone, never for ``--version`` or another
+#: command's ``--help``.
+_COMMANDS: dict[str, tuple[str, Any]] = {
+    "reproduce": (
+        "reproduce the paper's Table III and Figs 2-6",
+        _add_reproduce,
+    ),
+    "compare": (
+        "every law of the TDE family (and the baselines) on one scenario",
+        _add_compare,
+    ),
+    "bench": (
+        "closed-loop steps per second",
+        _add_bench,
+    ),
+    "view": (
+        "meshcat visualisation (served headless) or offline HTML replay",
+        _add_view,
+    ),
+    "sweep": (
+        "robustness study on Dask (runs.parquet, Lemma-1 map, Table III with CIs)",
+        _add_sweep,
+    ),
+    "swim": (
+        "free swimming: the tail drives the vehicle along a path (base unactuated)",
+        _add_swim,
+    ),
+    "sweep-report": (
+        "figures and tables of a finished sweep",
+        _add_sweep_report,
+    ),
+    "vehicles": (
+        "the registered vehicles",
+        _add_vehicles,
+    ),
+}
+
+
+def _parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser; the arguments of ``command`` alone are built (None: the command list)."""
+    p = argparse.ArgumentParser(prog="biofish", description=__doc__, formatter_class=_Formatter)
+    p.add_argument("--version", action="version", version=f"biofish_pin {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, (text, add) in _COMMANDS.items():
+        if name == command:
+            add(sub)
+        else:
+            sub.add_parser(name, help=text)
     return p
 
 
@@ -639,7 +724,9 @@ def _sweep_report(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``biofish`` console script."""
-    args = _parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = next((a for a in argv if not a.startswith("-")), None)
+    args = _parser(command if command in _COMMANDS else None).parse_args(argv)
     try:
         commands = {
             "reproduce": _reproduce,

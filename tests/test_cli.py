@@ -10,15 +10,15 @@ import biofish_pin
 from biofish_pin.cli import _parser, main
 
 
-def _subparsers():
-    p = _parser()
+def _subparsers(command=None):
+    p = _parser(command)
     action = next(a for a in p._actions if isinstance(a, argparse._SubParsersAction))
     return action.choices
 
 
 @pytest.mark.parametrize("command", ["reproduce", "bench", "view"])
 def test_every_option_has_help_and_shows_its_default(command, capsys):
-    sub = _subparsers()[command]
+    sub = _subparsers(command)[command]
     for action in sub._actions:
         if not action.option_strings or action.dest == "help":
             continue
@@ -45,3 +45,42 @@ def test_main_help_has_no_markup(capsys):
         main(["--help"])
     text = capsys.readouterr().out
     assert "``" not in text and "reproduce" in text and "--version" in text
+
+
+PLUGIN_LOOP = """
+import time
+while True:  # a plug-in that never finishes importing
+    time.sleep(1)
+"""
+
+
+def test_a_plugin_that_hangs_at_import_hangs_neither_version_nor_other_commands(tmp_path):
+    """Plug-ins load when their group is used: `biofish --version`, `biofish --help` and
+    `biofish vehicles --help` never import a controller plug-in."""
+    import os
+    import subprocess
+    import sys
+
+    site = tmp_path / "site"
+    info = site / "stuck_plugin-1.0.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: stuck-plugin\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text("[biofish_pin.controllers]\nstuck = stuck_plugin:make\n")
+    (site / "stuck_plugin.py").write_text(PLUGIN_LOOP)
+    env = {**os.environ, "PYTHONPATH": str(site)}
+    for args in (["--version"], ["--help"], ["vehicles", "--help"], ["sweep-report", "--help"]):
+        r = subprocess.run(
+            [sys.executable, "-m", "biofish_pin.cli", *args],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            env=env,
+        )
+        assert r.returncode == 0, (args, r.stderr)
+    with pytest.raises(subprocess.TimeoutExpired):  # the check can fail: it does load there
+        subprocess.run(
+            [sys.executable, "-m", "biofish_pin.cli", "reproduce", "--help"],
+            capture_output=True,
+            timeout=8,
+            env=env,
+        )
