@@ -21,6 +21,7 @@ sensor seeded by ``(seed, sensor index)``, in a fixed order, so runs are reprodu
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections import deque
 from dataclasses import dataclass
@@ -29,9 +30,9 @@ from typing import Any, ClassVar
 import numpy as np
 import pinocchio as pin
 
-from ..._validation import as_vector, check_positive
 from ...exceptions import InvalidParameterError
 from ...model import base_frame_id, base_pose, is_euler_root, joint_indices
+from ...resources import MAX_CONTROL_STEPS
 
 
 @dataclass(frozen=True)
@@ -114,6 +115,7 @@ class ErrorModel:
         bias: constant bias :math:`b_0` [unit].
         bias_walk: bias random walk :math:`\\sigma_b` [unit/(s·√Hz)].
         quantum: quantisation step [unit] (0: none).
+        name: the channel's name in the sensor's settings (``"gyro"``: ``gyro_bias``...).
     """
 
     def __init__(
@@ -123,12 +125,16 @@ class ErrorModel:
         bias: Any = 0.0,
         bias_walk: Any = 0.0,
         quantum: float = 0.0,
+        name: str = "",
     ) -> None:
+        def key(field: str) -> str:
+            return f"{name}_{field}" if name else field
+
         self.size = size
-        self.density = _nonneg("density", density, size)
-        self.bias0 = as_vector("bias", np.broadcast_to(np.asarray(bias, float), (size,)), size)
-        self.bias_walk = _nonneg("bias_walk", bias_walk, size)
-        self.quantum = check_positive("quantum", quantum, allow_zero=True)
+        self.density = channel_values(key("density"), density, size, low=0.0)
+        self.bias0 = channel_values(key("bias"), bias, size)
+        self.bias_walk = channel_values(key("bias_walk"), bias_walk, size, low=0.0)
+        self.quantum = float(channel_values(key("quantum"), quantum, 1, low=0.0)[0])
 
     @property
     def ideal(self) -> bool:
@@ -154,11 +160,26 @@ class ErrorModel:
         return y
 
 
-def _nonneg(name: str, value: Any, size: int) -> np.ndarray:
-    x = as_vector(name, np.broadcast_to(np.asarray(value, dtype=float), (size,)), size)
-    if np.any(x < 0.0):
-        raise InvalidParameterError(name, value, "values >= 0")
-    return x
+def channel_values(name: str, value: Any, size: int, low: float = -math.inf) -> np.ndarray:
+    """A setting of a ``size``-component channel: one real number for every component or
+    exactly ``size`` of them, finite, at least ``low`` (text, booleans, nested or wrongly
+    sized lists are refused by name).
+
+    Raises:
+        InvalidParameterError: anything else.
+    """
+    what = f"a number or {size} numbers" + (f" >= {low:g}" if low > -math.inf else "")
+    items = list(value) if isinstance(value, (list, tuple)) else [value]
+    ok = len(items) in (1, size) and all(
+        isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
+        for x in items
+    )
+    if ok:
+        x = np.array(items, dtype=float)
+        ok = bool(np.all(np.isfinite(x)) and np.all(x >= low))
+    if not ok:
+        raise InvalidParameterError(name, value, what)
+    return np.broadcast_to(x, (size,)).copy()
 
 
 class Sensor(ABC):
@@ -180,9 +201,11 @@ class Sensor(ABC):
     frame: ClassVar[str]
 
     def __init__(self, rate: float, latency: float = 0.0, dropout: float = 0.0) -> None:
-        self.rate = check_positive("rate", rate)
-        self.latency = check_positive("latency", latency, allow_zero=True)
-        d = check_positive("dropout", dropout, allow_zero=True)
+        self.rate = float(channel_values("rate", rate, 1, low=0.0)[0])
+        if self.rate == 0.0:
+            raise InvalidParameterError("rate", rate, "a sample rate > 0 [Hz]")
+        self.latency = float(channel_values("latency", latency, 1, low=0.0)[0])
+        d = float(channel_values("dropout", dropout, 1, low=0.0)[0])
         if d >= 1.0:
             raise InvalidParameterError("dropout", dropout, "a probability in [0, 1)")
         self.dropout = d
@@ -201,8 +224,22 @@ class Sensor(ABC):
 
     def reset(self, dt: float, seed: int, index: int) -> None:
         """Prepare a run with control period ``dt`` [s]; draws from ``(seed, index)``."""
-        self.period = max(1, int(round(1.0 / (self.rate * dt))))
-        self.delay = int(round(self.latency / dt))
+        step = self.rate * dt  # samples per control step (underflows to 0 for a tiny rate)
+        period, delay = (1.0 / step if step > 0.0 else math.inf), self.latency / dt
+        if not period <= MAX_CONTROL_STEPS:
+            raise InvalidParameterError(
+                f"{self.kind}.rate",
+                self.rate,
+                f"a rate sampling at least once in {MAX_CONTROL_STEPS} control steps of {dt:g} s",
+            )
+        if not delay <= MAX_CONTROL_STEPS:
+            raise InvalidParameterError(
+                f"{self.kind}.latency",
+                self.latency,
+                f"a latency under {MAX_CONTROL_STEPS} control steps of {dt:g} s (the longest run)",
+            )
+        self.period = max(1, int(round(period)))
+        self.delay = int(round(delay))
         self.rng = np.random.default_rng([seed, index])
         for c in self.channels():
             c.reset()

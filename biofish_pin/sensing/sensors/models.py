@@ -27,7 +27,7 @@ import numpy as np
 
 from ..._validation import as_vector, check_positive
 from ...exceptions import InvalidParameterError
-from .base import ErrorModel, Sensor, Truth
+from .base import ErrorModel, Sensor, Truth, channel_values
 
 STANDARD_GRAVITY = 9.80665  # [m/s²]
 
@@ -63,8 +63,12 @@ class IMU(Sensor):
         lever_arm: Any = (0.0, 0.0, 0.0),
     ) -> None:
         super().__init__(rate, latency, dropout)
-        self.gyro = ErrorModel(3, gyro_density, gyro_bias, gyro_bias_walk, gyro_quantum)
-        self.accel = ErrorModel(3, accel_density, accel_bias, accel_bias_walk, accel_quantum)
+        self.gyro = ErrorModel(
+            3, gyro_density, gyro_bias, gyro_bias_walk, gyro_quantum, name="gyro"
+        )
+        self.accel = ErrorModel(
+            3, accel_density, accel_bias, accel_bias_walk, accel_quantum, name="accel"
+        )
         self.lever_arm = as_vector("lever_arm", lever_arm, 3)
 
     def channels(self) -> list[ErrorModel]:
@@ -104,7 +108,7 @@ class DVL(Sensor):
         if reference not in ("bottom", "water"):
             raise InvalidParameterError("reference", reference, "'bottom' or 'water'")
         self.reference = reference
-        self.scale = float(scale)
+        self.scale = float(channel_values("scale", scale, 1)[0])
         if not np.isfinite(self.scale) or abs(self.scale) >= 1.0:
             raise InvalidParameterError("scale", scale, "a scale-factor error in (-1, 1)")
         self.noise = ErrorModel(3, density, bias)
@@ -143,7 +147,7 @@ class PressureSensor(Sensor):
         super().__init__(rate, latency, dropout)
         self.rho = check_positive("water_density", water_density)
         self.rho_hat = check_positive("assumed_density", assumed_density)
-        self.atmosphere_error = float(atmosphere_error)
+        self.atmosphere_error = float(channel_values("atmosphere_error", atmosphere_error, 1)[0])
         self.noise = ErrorModel(1, density, 0.0, 0.0, quantum)
 
     def ideal(self, truth: Truth) -> np.ndarray:
@@ -173,22 +177,24 @@ class AHRS(Sensor):
         heading_error: float = 0.0,
     ) -> None:
         super().__init__(rate, latency, dropout)
-        self.noise = ErrorModel(3, density, (0.0, 0.0, float(heading_error)))
+        heading = float(channel_values("heading_error", heading_error, 1)[0])
+        self.noise = ErrorModel(3, density, (0.0, 0.0, heading))
 
     def ideal(self, truth: Truth) -> np.ndarray:
         return truth.pose[3:].copy()
 
 
 class JointEncoders(Sensor):
-    """The two tail joints' angles [rad], quantised to one count.
+    """The angles of every joint after the base [rad] (however many the vehicle has),
+    quantised to one count.
 
     Args:
         counts: counts per revolution (0: no quantisation).
     """
 
     kind = "encoders"
-    size = 2
-    frame = "tail joint angles [rad]"
+    size = 0  # one per joint of the vehicle: the reading's length is the vehicle's
+    frame = "joint angles after the base [rad]"
 
     def __init__(
         self, rate: float = 1000.0, latency: float = 0.0, dropout: float = 0.0, counts: int = 0
@@ -197,10 +203,14 @@ class JointEncoders(Sensor):
         if isinstance(counts, bool) or not isinstance(counts, (int, np.integer)) or counts < 0:
             raise InvalidParameterError("counts", counts, "an integer >= 0")
         self.counts = int(counts)
-        self.noise = ErrorModel(2, 0.0, 0.0, 0.0, 2.0 * np.pi / counts if counts else 0.0)
+        # one channel broadcast over every joint: quantisation is per component
+        self.noise = ErrorModel(1, 0.0, 0.0, 0.0, 2.0 * np.pi / counts if counts else 0.0)
 
     def ideal(self, truth: Truth) -> np.ndarray:
         return truth.joint_q.copy()
+
+    def corrupt(self, x: np.ndarray) -> np.ndarray:
+        return self.noise.apply(x, self.rng, self.rate)
 
 
 class PositionFix(Sensor):

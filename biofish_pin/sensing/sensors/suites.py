@@ -127,6 +127,8 @@ class SensorSuite:
                 self.sensors[entry.name] = entry.factory(**kw)
             except TypeError as err:
                 raise InvalidParameterError(f"sensor {key}", kw, f"its settings ({err})") from None
+            except InvalidParameterError as err:  # name the sensor as well as the setting
+                raise InvalidParameterError(f"{key}.{err.name}", err.value, err.expected) from None
 
     @property
     def ideal(self) -> bool:
@@ -178,17 +180,25 @@ def load_suite(spec: str | Path | SensorSuite, *, what: str = "sensors") -> Sens
         doc = tomllib.loads(raw.decode("utf-8-sig"))
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
         raise InvalidParameterError(what, str(path), f"a UTF-8 TOML suite ({err})") from None
+    except RecursionError:
+        raise InvalidParameterError(what, str(path), "a TOML suite nested a few levels") from None
     base = doc.pop("base", None)
     name = doc.pop("name", path.stem)
-    if base is not None and base not in SUITES:
+    if base is not None and (not isinstance(base, str) or base not in SUITES):
         raise InvalidParameterError("base", base, f"one of {suites()}")
+    if not isinstance(name, str) or not name:
+        raise InvalidParameterError("name", name, "the suite's name (text)")
     settings = copy.deepcopy(SUITES[base]) if base else {}
     for key, table in doc.items():
         if not isinstance(table, dict):
             raise InvalidParameterError(key, table, "a [sensor] table of settings")
         table = dict(table)
-        if table.pop("enabled", True) is False:
-            settings.pop(key, None)
+        sensor = registry.get(key).name  # one name per sensor: [position-fix] is position_fix
+        enabled = table.pop("enabled", True)
+        if not isinstance(enabled, bool):
+            raise InvalidParameterError(f"{key}.enabled", enabled, "true or false")
+        if not enabled:
+            settings.pop(sensor, None)
             continue
-        settings[key] = {**settings.get(key, {}), **table}
+        settings[sensor] = {**settings.get(sensor, {}), **table}
     return SensorSuite(str(name), settings)
