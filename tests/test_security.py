@@ -8,6 +8,7 @@ import subprocess
 import sys
 import textwrap
 
+import numpy as np
 import pytest
 
 import biofish_pin as bf
@@ -286,3 +287,53 @@ def test_a_typed_error_in_a_worker_process_arrives_typed():
         with pytest.raises(InvalidParameterError, match="duration") as exc:
             fut.result(timeout=120)
     assert exc.value.name == "duration" and exc.value.value == -1.0
+
+
+def _user_law(returns, mutate=False):
+    class Law(bf.control.Controller):
+        def step(self, q, v, ref, t):
+            if mutate:
+                q[0] = 1.0
+            return returns(self.nv)
+
+    return Law
+
+
+@pytest.mark.parametrize(
+    ("returns", "said"),
+    [
+        (lambda nv: list(range(nv)), "returned list"),
+        (lambda nv: None, "returned NoneType"),
+        (lambda nv: 1.0, "returned float"),
+        (lambda nv: np.zeros(nv, complex), "complex128 array"),
+        (lambda nv: np.zeros(nv, bool), "bool array"),
+        (lambda nv: np.zeros(nv, object), "object array"),
+        (lambda nv: np.zeros(nv + 1), "shape"),
+    ],
+    ids=["list", "none", "scalar", "complex", "bool", "object", "shape"],
+)
+@pytest.mark.parametrize("backend", ["python", "compiled"])
+def test_a_users_law_returning_the_wrong_thing_stops_alike_on_both_backends(returns, said, backend):
+    setup = bf.build_scenario(bf.PaperScenario(duration=0.3, residual_window=0.1))
+    law = _user_law(returns)(setup.robot.model)
+    sim = setup.simulator(law, backend=backend)
+    with pytest.raises(bf.SimulationDiverged) as exc:
+        sim.run(setup.q0, setup.v0, 0.05)
+    assert said in exc.value.reason
+    assert "expected a float NumPy array" in exc.value.reason or said == "shape"
+
+
+@pytest.mark.parametrize("backend", ["python", "compiled"])
+def test_a_law_cannot_write_into_the_loops_state(backend):
+    setup = bf.build_scenario(bf.PaperScenario(duration=0.3, residual_window=0.1))
+    law = _user_law(np.zeros, mutate=True)(setup.robot.model)
+    with pytest.raises(ValueError, match="read-only"):
+        setup.simulator(law, backend=backend).run(setup.q0, setup.v0, 0.05)
+
+
+def test_an_integer_torque_is_taken_as_numbers_on_both_backends():
+    setup = bf.build_scenario(bf.PaperScenario(duration=0.3, residual_window=0.1))
+    law = _user_law(lambda nv: np.zeros(nv, int))(setup.robot.model)
+    a = setup.simulator(law, backend="python").run(setup.q0, setup.v0, 0.05)
+    b = setup.simulator(law, backend="compiled").run(setup.q0, setup.v0, 0.05)
+    np.testing.assert_allclose(a.q, b.q, atol=1e-10)

@@ -13,7 +13,6 @@ compiled core (:mod:`biofish_pin.sim.backends.compiled`) runs the same loop and 
 
 from __future__ import annotations
 
-import math
 import sys
 
 import numpy as np
@@ -28,6 +27,7 @@ from ...plant import Plant
 from ...references.trajectories import ReferenceSample, StatefulReference
 from ...result import RunStatus, SimulationResult
 from ..config import LoopConfig
+from ..law_io import law_output_problem, read_only
 
 
 def unsupported(config: LoopConfig) -> str | None:
@@ -166,14 +166,16 @@ def run(
                 ref = ReferenceSample(QR[row], VR[row], AR[row])
             else:
                 ref = c.reference.sample(t)
-            tau_cmd = ctrl.step(q, v, ref, t)
-            if tau_cmd.shape != (nv,) or not math.isfinite(tau_cmd @ tau_cmd):
-                why = (
-                    f"controller returned shape {tau_cmd.shape}, expected ({nv},)"
-                    if tau_cmd.shape != (nv,)
-                    else "non-finite tau"
-                )
+            tau_cmd = ctrl.step(
+                read_only(q),
+                read_only(v),
+                ReferenceSample(read_only(ref.q), read_only(ref.v), read_only(ref.a)),
+                t,
+            )
+            why = law_output_problem(tau_cmd, nv)
+            if why is not None:
                 raise diverged(t, p, why, row)
+            tau_cmd = tau_cmd.astype(float, copy=False)
             if logged:
                 Q[row], V[row], TAUC[row] = q, v, tau_cmd
             l1 = log1 and p % l1_every == 0

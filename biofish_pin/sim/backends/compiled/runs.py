@@ -24,6 +24,7 @@ from ....exceptions import BackendError, SimulationDiverged
 from ....references.trajectories import ReferenceSample, StatefulReference
 from ....result import RunStatus, SimulationResult
 from ...config import REFERENCE_BLOCK_STEPS, LoopConfig
+from ...law_io import law_output_problem, read_only
 from ._ext import require
 from .translate import (
     INTEGRATORS,
@@ -360,21 +361,22 @@ def _run_python_law(
             seg = stream.segment(p, q, v)
             p_seg = p
         j = p - p_seg
-        ref = ReferenceSample(seg[0][j], seg[1][j], seg[2][j])
+        ref = ReferenceSample(read_only(seg[0][j]), read_only(seg[1][j]), read_only(seg[2][j]))
         try:
-            tau = law(q, v, ref, t)
+            tau = law(read_only(q), read_only(v), ref, t)
         except (np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError) as err:
             why = f"numerical failure in the controller: {err}"
             res = result(config, lay, stepper.status()[0], "compiled", False)
             raise SimulationDiverged(
                 t, p, why, res.with_status(RunStatus("diverged", t, p, why))
             ) from err
-        if not isinstance(tau, np.ndarray) or tau.shape != (nv,):
-            shape = np.shape(tau)
+        problem = law_output_problem(tau, nv)
+        if problem is not None and problem != "non-finite tau":  # the core reports that one
             stepper.step(np.full(nv, np.nan))  # stops the run at this step
-            why = f"controller returned shape {shape}, expected ({nv},)"
             res = result(config, lay, stepper.status()[0], "compiled", False)
-            raise SimulationDiverged(t, p, why, res.with_status(RunStatus("diverged", t, p, why)))
+            status = RunStatus("diverged", t, p, problem)
+            raise SimulationDiverged(t, p, problem, res.with_status(status))
+        tau = tau.astype(float, copy=False)
         if k == len(Qb):  # a fresh state block
             rows = min(STATE_BLOCK, n - p)
             Qb, Vb, Tb = np.empty((rows, nq)), np.empty((rows, nv)), np.empty((rows, nv))
