@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike
 
 from ._validation import as_vector, check_finite
 from .exceptions import InvalidParameterError
-from .hydro.base import ForceModel
+from .hydro.base import ForceModel, checked_force, checked_mass, is_builtin
 from .hydro.context import FluidContext
 from .hydro.current import Current
 from .hydro.params import HydroParams
@@ -138,7 +138,8 @@ class Plant:
         water, ctx = self.water, self.ctx
         if water is not None and ctx is not None:
             ctx.update(q, v, t)
-            bias -= water.force(ctx, t)
+            f = water.force(ctx, t)
+            bias -= f if is_builtin(water) else checked_force(water, f, model.nv)
             self._add_fluid_mass()
         return bias
 
@@ -147,6 +148,8 @@ class Plant:
         if self.water is None or self.ctx is None:
             return
         mf = self.water.mass(self.ctx)
+        if not is_builtin(self.water):
+            mf = checked_mass(self.water, mf, self.model.nv)
         if mf is not None:
             self.data.M += mf
 

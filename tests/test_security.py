@@ -337,3 +337,45 @@ def test_an_integer_torque_is_taken_as_numbers_on_both_backends():
     a = setup.simulator(law, backend="python").run(setup.q0, setup.v0, 0.05)
     b = setup.simulator(law, backend="compiled").run(setup.q0, setup.v0, 0.05)
     np.testing.assert_allclose(a.q, b.q, atol=1e-10)
+
+
+def _user_water(force=None, mass=None):
+    from biofish_pin.hydro import ForceModel
+
+    class Water(ForceModel):
+        def force(self, ctx, t):
+            return force(ctx.model.nv) if force else np.zeros(ctx.model.nv)
+
+        def mass(self, ctx):
+            return mass(ctx.model.nv) if mass else None
+
+        def scaled(self, s):
+            return self
+
+    return Water()
+
+
+@pytest.mark.parametrize(
+    ("force", "mass"),
+    [
+        (lambda nv: np.zeros(nv + 1), None),
+        (lambda nv: np.zeros(nv, complex), None),
+        (lambda nv: None, None),
+        (None, lambda nv: np.eye(3)),
+        (None, lambda nv: -np.eye(nv)),
+        (None, lambda nv: np.triu(np.ones((nv, nv)))),
+    ],
+    ids=["shape", "complex", "none", "mass-3x3", "mass-negative", "mass-asymmetric"],
+)
+@pytest.mark.parametrize("backend", ["python", "compiled"])
+def test_a_users_force_model_returning_the_wrong_thing_is_named(force, mass, backend):
+    setup = bf.build_scenario(bf.PaperScenario(duration=0.3, residual_window=0.1))
+    water = setup.plant.water + _user_water(force, mass)
+    plant = bf.Plant(
+        setup.robot, water, params=bf.vehicles.build("paper-scale", root="euler").params
+    )
+    sim = bf.Simulator(
+        plant, setup.controller("pd"), setup.reference, dt_control=1e-3, backend=backend
+    )
+    with pytest.raises(InvalidParameterError, match="force model"):
+        sim.run(setup.q0, setup.v0, 0.01)

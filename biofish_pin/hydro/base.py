@@ -26,10 +26,69 @@ To write your own model, subclass :class:`ForceModel` and implement
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from typing import Any
 
 import numpy as np
 
+from ..exceptions import InvalidParameterError
 from .context import FluidContext
+
+
+def is_builtin(model: object) -> bool:
+    """True for the package's own force models (their outputs are trusted, unchecked)."""
+    return type(model).__module__.startswith("biofish_pin.")
+
+
+def checked_force(model: object, Q: Any, nv: int) -> np.ndarray:
+    """A user's model's :math:`Q_0`, checked: a real, finite array of shape ``(nv,)``.
+
+    Raises:
+        InvalidParameterError: naming the model and what it returned.
+    """
+    if (
+        not isinstance(Q, np.ndarray)
+        or Q.dtype.kind not in "fiu"
+        or Q.shape != (nv,)
+        or not np.all(np.isfinite(Q))
+    ):
+        what = f"{type(Q).__name__} {getattr(Q, 'dtype', '')} {np.shape(Q)}".replace("  ", " ")
+        raise InvalidParameterError(
+            f"force model {model!r}", what, f"force() returning a finite float array ({nv},)"
+        )
+    return Q
+
+
+def checked_mass(model: object, M: Any, nv: int) -> np.ndarray | None:
+    """A user's model's :math:`M_f`, checked: None, or a real, finite, symmetric positive
+    semidefinite ``(nv, nv)`` array.
+
+    Raises:
+        InvalidParameterError: naming the model and what is wrong.
+    """
+    if M is None:
+        return None
+    if (
+        not isinstance(M, np.ndarray)
+        or M.dtype.kind not in "fiu"
+        or M.shape != (nv, nv)
+        or not np.all(np.isfinite(M))
+    ):
+        raise InvalidParameterError(
+            f"force model {model!r}",
+            f"{type(M).__name__} {np.shape(M)}",
+            f"mass() returning None or a finite float array ({nv}, {nv})",
+        )
+    scale = max(1.0, float(np.abs(M).max()))
+    if not np.allclose(M, M.T, rtol=0.0, atol=1e-9 * scale):
+        raise InvalidParameterError(f"force model {model!r}", "mass()", "a symmetric M_f")
+    low = float(np.linalg.eigvalsh(M).min())
+    if low < -1e-9 * scale:
+        raise InvalidParameterError(
+            f"force model {model!r}",
+            f"mass() with eigenvalue {low:.3g}",
+            "a positive semidefinite M_f (added mass adds inertia)",
+        )
+    return M
 
 
 class ForceModel(ABC):
@@ -86,10 +145,12 @@ class ForceModelSum(ForceModel):
         raise KeyError(cls_or_index)
 
     def force(self, ctx: FluidContext, t: float) -> np.ndarray:
-        out = np.zeros(ctx.model.nv)
+        nv = ctx.model.nv
+        out = np.zeros(nv)
         for m in self._models:
             if m.enabled:
-                out += m.force(ctx, t)
+                f = m.force(ctx, t)
+                out += f if is_builtin(m) else checked_force(m, f, nv)
         return out
 
     def mass(self, ctx: FluidContext) -> np.ndarray | None:
@@ -97,6 +158,8 @@ class ForceModelSum(ForceModel):
         for m in self._models:
             if m.enabled:
                 mf = m.mass(ctx)
+                if not is_builtin(m):
+                    mf = checked_mass(m, mf, ctx.model.nv)
                 if mf is not None:
                     out = mf if out is None else out + mf
         return out

@@ -20,6 +20,7 @@ from ....control.base import Controller
 from ....exceptions import BackendError, InvalidParameterError
 from ....hydro import SinusoidalCurrent, UniformCurrent
 from ....hydro import registry as force_models
+from ....hydro.base import checked_force, checked_mass
 from ....plant import Plant
 from ._ext import require
 
@@ -153,14 +154,14 @@ def _callbacks(plant: Plant, models: list) -> tuple[Any, Any]:
         ctx.update(q, v, t)
         out = np.zeros(nv)
         for m in models:
-            out += m.force(ctx, t)
+            out += checked_force(m, m.force(ctx, t), nv)
         return out
 
     def mass(q: np.ndarray) -> np.ndarray | None:
         ctx.update_jacobians(q)
         total = None
         for m in models:
-            M = m.mass(ctx)
+            M = checked_mass(m, m.mass(ctx), nv)
             if M is not None:
                 total = M if total is None else total + M
         return total
