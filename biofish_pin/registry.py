@@ -78,8 +78,8 @@ class Param:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise InvalidParameterError(name, value, f"a number [{self.unit or '-'}]")
         if self.kind == "int":
-            if float(value) != int(value):
-                raise InvalidParameterError(name, value, "an integer")
+            if not math.isfinite(value) or float(value) != int(value):
+                raise InvalidParameterError(name, value, f"a finite integer [{self.unit or '-'}]")
             value = int(value)
         else:
             value = float(value)

@@ -379,3 +379,31 @@ def test_a_users_force_model_returning_the_wrong_thing_is_named(force, mass, bac
     )
     with pytest.raises(InvalidParameterError, match="force model"):
         sim.run(setup.q0, setup.v0, 0.01)
+
+
+def test_an_infinite_integer_parameter_is_a_typed_error():
+    from biofish_pin.registry import Param
+
+    with pytest.raises(InvalidParameterError, match="delay_steps"):
+        Param("delay_steps", 1, kind="int").check(float("inf"))
+
+
+def test_a_sensing_stage_of_zero_period_is_refused():
+    from biofish_pin.sensing import SensedController
+
+    setup = bf.build_scenario(bf.PaperScenario(duration=0.3, residual_window=0.1))
+    with pytest.raises(InvalidParameterError, match="dt"):
+        SensedController(setup.controller("tde"), "tactical", "ekf", dt=0.0)
+
+
+def test_a_suite_file_changed_under_a_sweep_changes_its_digest(tmp_path):
+    """--resume compares digests: a changed suite (or vehicle) file must not be mixed in."""
+    from biofish_pin.study.spec import SweepSpec
+
+    suite = tmp_path / "s.toml"
+    suite.write_text('base = "tactical"\n')
+    text = f'[sweep]\nduration = 3.0\n[axes]\nsensors = ["{suite}"]\n'
+    before = SweepSpec.loads(text).digest
+    assert SweepSpec.loads(text).digest == before
+    suite.write_text('base = "consumer"\n')
+    assert SweepSpec.loads(text).digest != before

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validation import check_positive
 from ..control import Controller
 from ..control.acceleration import ProvidedAcceleration
 from ..exceptions import InvalidParameterError
@@ -73,7 +74,7 @@ class SensedController(Controller):
             raise InvalidParameterError("estimator", estimator, "an Estimator or a registered name")
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise InvalidParameterError("seed", seed, "a non-negative integer")
-        self.dt, self.seed = float(dt), int(seed)
+        self.dt, self.seed = check_positive("dt", dt), int(seed)
         self.probe = TruthProbe(law.model, current)
         # a law that reads an acceleration (Controller.acceleration) reads the estimator's
         self.measures_acceleration = law.acceleration is not None

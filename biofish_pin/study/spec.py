@@ -38,6 +38,7 @@ from ..resources import MAX_CONTROL_STEPS, MAX_LOG_BYTES, human_bytes
 from ..sim.backends.compiled import BACKENDS
 from ..sim.config import run_bytes
 from ..tasks.paper.scenario import TABLE_I_Q0, TAILS, PaperScenario, check_vehicle, controller_name
+from ..vehicles import default_sidecar
 
 #: Half-widths of the default box of initial-pose perturbations around Table I:
 #: x, y, z [m] and the three Euler angles [rad].
@@ -333,10 +334,40 @@ class SweepSpec:
         return e
 
     def canonical(self) -> dict:
-        """The checked spec as plain JSON data (what the hash covers)."""
-        return {"sweep": dict(self.settings), "axes": {k: list(v) for k, v in self.axes.items()}}
+        """The checked spec as plain JSON data (what the hash covers), with the SHA-256 of
+        every file it names (sensor suites, vehicle descriptions and their sidecars): a
+        file changed under a sweep makes ``--resume`` refuse instead of mixing rows."""
+        out: dict[str, Any] = {
+            "sweep": dict(self.settings),
+            "axes": {k: list(v) for k, v in self.axes.items()},
+        }
+        files = self.files()
+        if files:
+            out["files"] = files
+        return out
 
-    @property
+    def files(self) -> dict[str, str]:
+        """The files the spec names, each with the SHA-256 of its content."""
+        names = [*self.axes.get("sensors", ()), *self.axes.get("vehicle", ())]
+        names.append(self.settings["vehicle"])
+        out: dict[str, str] = {}
+        for name in names:
+            if not isinstance(name, str) or not name.lower().endswith((".toml", ".urdf", ".sdf")):
+                continue
+            paths = [Path(name)]
+            if name.lower().endswith(".urdf"):
+                paths.append(default_sidecar(Path(name)))
+            for path in paths:
+                try:
+                    data = read_regular_file(path)
+                except OSError as err:
+                    raise InvalidParameterError(
+                        "file", str(path), f"a readable file ({err.strerror})"
+                    ) from None
+                out[str(path)] = hashlib.sha256(data).hexdigest()
+        return out
+
+    @functools.cached_property
     def digest(self) -> str:
         """SHA-256 of the canonical spec: a resumed sweep must have the same one."""
         blob = json.dumps(self.canonical(), sort_keys=True, separators=(",", ":"))
