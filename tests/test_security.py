@@ -407,3 +407,10 @@ def test_a_suite_file_changed_under_a_sweep_changes_its_digest(tmp_path):
     assert SweepSpec.loads(text).digest == before
     suite.write_text('base = "consumer"\n')
     assert SweepSpec.loads(text).digest != before
+
+
+def test_a_batch_member_with_a_controller_name_is_a_typed_error():
+    from biofish_pin.sim.backends.compiled import BatchMember
+
+    with pytest.raises(InvalidParameterError, match="controller"):
+        BatchMember(np.zeros(8), np.zeros(8), controller="tde")

@@ -8,7 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from ...._validation import as_vector, check_finite, check_positive
+from ...._validation import as_vector, check_finite, check_positive, real_array
+from ....control.base import Controller
 from ....exceptions import InvalidParameterError, SimulationDiverged
 from ....resources import MAX_LOG_BYTES
 from ....result import RunStatus, SimulationResult
@@ -42,6 +43,17 @@ class BatchMember:
     controller: Any = None
     current: Any = None
     disturbance_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.controller is not None and not isinstance(self.controller, Controller):
+            raise InvalidParameterError(
+                "controller", self.controller, "None or a Controller instance (not a name)"
+            )
+        self.q0 = real_array("q0", self.q0)
+        self.v0 = real_array("v0", self.v0)
+        self.disturbance_scale = check_positive(
+            "disturbance_scale", self.disturbance_scale, allow_zero=True
+        )
 
 
 @dataclass
