@@ -14,8 +14,10 @@ from numba import njit
 
 
 @njit(cache=True)
-def added_mass_force(J, MA, vr, acc):  # pragma: no cover - compiled
-    """Σ_k J_kᵀ w_k with w_k = −[M_A,k acc_k + ν_r,k ×* (M_A,k ν_r,k)]."""
+def added_mass_force(J, MA, vr, acc, coriolis=True, munk=True):  # pragma: no cover - compiled
+    """Σ_k J_kᵀ w_k with w_k = −[M_A,k acc_k + ν_r,k ×* (M_A,k ν_r,k)]; ``coriolis=False``
+    drops the cross term, ``munk=False`` its entries PVS sets to zero
+    (:class:`~biofish_pin.hydro.params.HydroParams`)."""
     n, _, nv = J.shape
     out = np.zeros(nv)
     w = np.empty(6)
@@ -30,12 +32,19 @@ def added_mass_force(J, MA, vr, acc):  # pragma: no cover - compiled
             h[i] = s_h
             w[i] = s_a
         u0, u1, u2, o0, o1, o2 = vr[k, 0], vr[k, 1], vr[k, 2], vr[k, 3], vr[k, 4], vr[k, 5]
-        w[0] += o1 * h[2] - o2 * h[1]
-        w[1] += o2 * h[0] - o0 * h[2]
-        w[2] += o0 * h[1] - o1 * h[0]
-        w[3] += o1 * h[5] - o2 * h[4] + u1 * h[2] - u2 * h[1]
-        w[4] += o2 * h[3] - o0 * h[5] + u2 * h[0] - u0 * h[2]
-        w[5] += o0 * h[4] - o1 * h[3] + u0 * h[1] - u1 * h[0]
+        if coriolis:
+            w[0] += o1 * h[2] - o2 * h[1]
+            w[1] += o2 * h[0] - o0 * h[2]
+            w[2] += o0 * h[1] - o1 * h[0]
+            w[3] += o1 * h[5] - o2 * h[4] + u1 * h[2] - u2 * h[1]
+            w[4] += o2 * h[3] - o0 * h[5] + u2 * h[0] - u0 * h[2]
+            w[5] += o0 * h[4] - o1 * h[3] + u0 * h[1] - u1 * h[0]
+            if not munk:  # minus C_A[i, j] nu_j of the entries PVS zeroes (p = h[0:3])
+                w[0] -= h[2] * o1 - h[1] * o2
+                w[1] -= h[0] * o2
+                w[2] -= -h[0] * o1
+                w[4] -= -h[2] * u0 + h[0] * u2
+                w[5] -= h[1] * u0 - h[0] * u1
         for c in range(nv):
             s = 0.0
             for i in range(6):
@@ -78,6 +87,25 @@ def damping_force(J, Dl, Dq, vr):  # pragma: no cover - compiled
         for i in range(6):
             x = vr[k, i]
             f = -(Dl[k, i] + Dq[k, i] * abs(x)) * x
+            if f != 0.0:
+                for c in range(nv):
+                    out[c] += J[k, i, c] * f
+    return out
+
+
+@njit(cache=True)
+def coupled_damping_force(J, Xl, Xq, Du, vr):  # pragma: no cover - compiled
+    """Σ_k J_kᵀ [−(X_l ν_r + X_q (|ν_r| ∘ ν_r) + |u_r| D_u ν_r)]_k (the off-diagonal and
+    forward-speed damping of :class:`~biofish_pin.hydro.damping.Damping`)."""
+    n, _, nv = J.shape
+    out = np.zeros(nv)
+    for k in range(n):
+        su = abs(vr[k, 0])
+        for i in range(6):
+            f = 0.0
+            for j in range(6):
+                x = vr[k, j]
+                f -= (Xl[k, i, j] + su * Du[k, i, j]) * x + Xq[k, i, j] * abs(x) * x
             if f != 0.0:
                 for c in range(nv):
                     out[c] += J[k, i, c] * f

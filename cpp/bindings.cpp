@@ -466,7 +466,10 @@ NB_MODULE(_core, mod) {
       .def_rw("volume", &LinkSpec::volume)
       .def_rw("added_mass", &LinkSpec::added_mass)
       .def_rw("linear_damping", &LinkSpec::linear_damping)
-      .def_rw("quadratic_damping", &LinkSpec::quadratic_damping);
+      .def_rw("quadratic_damping", &LinkSpec::quadratic_damping)
+      .def_rw("linear_coupling", &LinkSpec::linear_coupling)
+      .def_rw("quadratic_coupling", &LinkSpec::quadratic_coupling)
+      .def_rw("speed_damping", &LinkSpec::speed_damping);
   auto water = nb::class_<WaterSpec>(mod, "WaterSpec").def(nb::init<>());
   rw(water, "present", &WaterSpec::present);
   rw(water, "restoring", &WaterSpec::restoring);
@@ -474,6 +477,8 @@ NB_MODULE(_core, mod) {
   rw(water, "damping", &WaterSpec::damping);
   rw(water, "lighthill", &WaterSpec::lighthill);
   rw(water, "froude_krylov", &WaterSpec::froude_krylov);
+  rw(water, "added_mass_coriolis", &WaterSpec::added_mass_coriolis);
+  rw(water, "munk_moment", &WaterSpec::munk_moment);
   rw(water, "disturbance", &WaterSpec::disturbance);
   rw(water, "density", &WaterSpec::density);
   rw(water, "links", &WaterSpec::links);

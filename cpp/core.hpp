@@ -73,6 +73,10 @@ struct LinkSpec {
   Mat6 added_mass = Mat6::Zero();
   Vec6 linear_damping = Vec6::Zero();     // already multiplied by the model's on/off flags
   Vec6 quadratic_damping = Vec6::Zero();
+  // off-diagonal linear and quadratic damping and forward-speed damping (damping.py):
+  // f -= Xl nu + Xq (|nu| o nu) + |u| Du nu
+  Mat6 linear_coupling = Mat6::Zero(), quadratic_coupling = Mat6::Zero();
+  Mat6 speed_damping = Mat6::Zero();
 };
 
 // A fin of Lighthill's thrust: its trailing-edge frame and virtual mass.
@@ -87,6 +91,8 @@ struct WaterSpec {
   bool present = false;
   bool restoring = false, added_mass = false, damping = false, lighthill = false;
   bool froude_krylov = false, disturbance = false;
+  // added_mass.py: the Coriolis wrench of the added mass, and PVS's Munk-moment choice
+  bool added_mass_coriolis = true, munk_moment = true;
   double density = 1000.0;
   std::vector<LinkSpec> links;
   std::vector<FinSpec> fins;  // Lighthill thrust at each (any number, none without lighthill)
@@ -97,7 +103,8 @@ struct WaterSpec {
   double current_omega = 0.0;
   // test hook: a deliberately broken term (0: none), so the tests can show they catch it
   // 1 added-mass Coriolis sign, 2 quadratic damping, 3 Lighthill w omega x n, 4 buoyancy,
-  // 5 Froude-Krylov frame, 6 disturbance sign(x), 7 fin virtual mass
+  // 5 Froude-Krylov frame, 6 disturbance sign(x), 7 fin virtual mass, 16 the quadratic
+  // coupling of damping, 17 the Munk entries PVS zeroes (left in)
   // 8 (controller) the fluid part of a TDE nominal M-bar taken from the plant's own pass
   // 14 the gravity term of the frame accelerations taken from the nonLinearEffects pass,
   // 15 the p x w term of the frame Jacobians taken from crba's world Jacobians

@@ -29,6 +29,8 @@ struct LinkModel {
   double volume;
   Mat6 MA;
   Vec6 Dl, Dq;
+  Mat6 Xl, Xq, Du;       // off-diagonal and forward-speed damping (LinkSpec)
+  bool coupled = false;  // any of them nonzero
   int lead = 0;  // the Jacobian's nonzero columns lie in 0..lead-1
   // a frame on a free-flyer root only (the base): its LOCAL Jacobian J0 is constant (the
   // free flyer's velocity is its own body twist), and so is its added-mass term MA0 =

@@ -115,8 +115,11 @@ std::shared_ptr<const PlantModel> make_plant(const PlantSpec& spec) {
       const pin::Frame f("hydro_" + std::to_string(k), ls.frame.parent,
                          to_se3(ls.frame.placement), pin::OP_FRAME);
       const pin::FrameIndex fid = m.addFrame(f, false);
+      const bool coupled = ls.linear_coupling.any() || ls.quadratic_coupling.any() ||
+                           ls.speed_damping.any();
       p->links.push_back({fid, support_columns(m, ls.frame.parent), ls.volume, ls.added_mass,
-                          ls.linear_damping, ls.quadratic_damping});
+                          ls.linear_damping, ls.quadratic_damping, ls.linear_coupling,
+                          ls.quadratic_coupling, ls.speed_damping, coupled});
     }
     for (std::size_t k = 0; k < w.fins.size(); ++k) {
       const FrameSpec& fs = w.fins[k].frame;
@@ -312,12 +315,29 @@ static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, c
     if (w.added_mass) {  // added_mass.py
       const Vec6 h = l.MA * ws.vr[k];
       const double sc = broken == 1 ? -1.0 : 1.0;
-      f -= l.MA * (ws.acc[k] - ws.dnu[k]) + sc * cross_force(ws.vr[k], h);
+      f -= l.MA * (ws.acc[k] - ws.dnu[k]);
+      if (w.added_mass_coriolis) {
+        Vec6 c = cross_force(ws.vr[k], h);
+        if (!w.munk_moment && broken != 17) {  // minus the entries of C_A PVS sets to zero
+          const Vec6& n = ws.vr[k];
+          c(0) -= h(2) * n(4) - h(1) * n(5);
+          c(1) -= h(0) * n(5);
+          c(2) += h(0) * n(4);
+          c(4) -= -h(2) * n(0) + h(0) * n(2);
+          c(5) -= h(1) * n(0) - h(0) * n(1);
+        }
+        f -= sc * c;
+      }
     }
     if (w.damping) {  // damping.py
       const double qd = broken == 2 ? 0.0 : 1.0;
-      f.array() -=
-          (l.Dl.array() + qd * l.Dq.array() * ws.vr[k].array().abs()) * ws.vr[k].array();
+      const Vec6& n = ws.vr[k];
+      f.array() -= (l.Dl.array() + qd * l.Dq.array() * n.array().abs()) * n.array();
+      if (l.coupled) {
+        const Vec6 nn = n.array().abs() * n.array();
+        f.noalias() -= (l.Xl + std::abs(n(0)) * l.Du) * n;
+        if (broken != 16) f.noalias() -= l.Xq * nn;
+      }
     }
     ws.Q0.noalias() += ws.J[k].transpose() * f;
   }

@@ -52,13 +52,13 @@ def random_state(model, rng, v_scale=1.0):
     return q, v
 
 
-def assert_compiled_matches(plant, rng, count=20, rtol=1e-10):
+def assert_compiled_matches(plant, rng, count=20, rtol=1e-10, broken_term=0):
     """The compiled twin of ``plant`` gives its accelerations to ``rtol`` at ``count`` random
-    states, torques and times (any vehicle)."""
+    states, torques and times (any vehicle); ``broken_term`` breaks one compiled term."""
     from biofish_pin.sim.backends import compiled
 
     model = plant.model
-    cp = compiled.compiled_plant(plant)
+    cp = compiled.compiled_plant(plant, broken_term=broken_term)
     for _ in range(count):
         q, v = random_state(model, rng)
         tau, t = rng.normal(size=model.nv), float(rng.uniform(0, 5))

@@ -171,16 +171,10 @@ def test_to_sdf_round_trips_the_dynamics(tmp_path, name, rng):
     ("old", "new", "error", "message"),
     [
         (
-            "<water_density>1025</water_density>",
-            "<disable_coriolis>true</disable_coriolis>",
-            ModelLoadError,
-            "disable_coriolis",
-        ),
-        (
             "<xU>-2.0</xU>",
-            "<xU>-2.0</xU><yR>-1.0</yR>",
+            "<xU>-2.0</xU><xUabsV>-1.0</xUabsV>",
             ModelLoadError,
-            r"cross-coupled damping \['yR'\]",
+            r"quadratic damping \['xUabsV'\]",
         ),
         (
             "<box><size>0.06 0.004 0.1</size></box>",
@@ -227,3 +221,27 @@ def test_an_sdf_takes_no_sidecar_and_no_length(tmp_path):
         vehicles.from_file(_write(tmp_path, "<sdf version='1.9'></sdf>", "empty.sdf"))
     with pytest.raises(ModelLoadError, match="malformed XML"):
         vehicles.from_file(_write(tmp_path, "<sdf", "broken.sdf"))
+
+
+@pytest.mark.filterwarnings("ignore::biofish_pin.vehicles.sdf.SDFWarning")
+def test_gz_cross_terms_and_disable_coriolis_are_read_and_round_trip(tmp_path, rng):
+    """gz's off-diagonal linear (yR) and N_{v|v|}-type quadratic (nVabsV) terms become the
+    couplings, disable_coriolis the vehicle's switch; to_sdf writes them back (same ν̇)."""
+    text = AUV.replace("<xU>-2.0</xU>", "<xU>-2.0</xU><yR>-1.0</yR><nVabsV>-0.7</nVabsV>", 1)
+    text = text.replace(
+        "<water_density>1025</water_density>",
+        "<water_density>1025</water_density><disable_coriolis>true</disable_coriolis>",
+        1,
+    )
+    vehicle = vehicles.from_file(_write(tmp_path, text), fluid_density=1025.0)
+    hull = next(p for p in vehicle.params.links if p.linear_coupling.any())
+    assert hull.linear_coupling[1, 5] == 1.0 and hull.quadratic_coupling[5, 1] == 0.7
+    assert vehicle.params.added_mass_coriolis is False
+    again = vehicles.from_file(vehicle.to_sdf(tmp_path / "out.sdf"), fluid_density=1025.0)
+    assert again.params.added_mass_coriolis is False
+    for _ in range(10):
+        q, v = random_state(vehicle.model, rng)
+        tau = rng.normal(size=vehicle.model.nv)
+        a = vehicle.plant().forward_dynamics(q, v, tau, 0.0)
+        b = again.plant().forward_dynamics(q, v, tau, 0.0)
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12 * np.abs(a).max())

@@ -43,6 +43,7 @@ class AddedMass(ForceModel):
     def __init__(self, params: HydroParams) -> None:
         self.params = params
         self._MA = np.array([p.added_mass for p in params.links])
+        self.coriolis, self.munk = params.added_mass_coriolis, params.munk_moment
         n = len(params.links)
         self._block = np.zeros((6 * n, 6 * n))
         for k in range(n):
@@ -68,13 +69,20 @@ class AddedMass(ForceModel):
             c[k + 3] = w1 * m2 - w2 * m1 + u1 * f2 - u2 * f1
             c[k + 4] = w2 * m0 - w0 * m2 + u2 * f0 - u0 * f2
             c[k + 5] = w0 * m1 - w1 * m0 + u0 * f1 - u1 * f0
-        w += c
+            if not self.munk:  # the entries of C_A PVS sets to zero (HydroParams.munk_moment)
+                c[k] -= f2 * w1 - f1 * w2
+                c[k + 1] -= f0 * w2
+                c[k + 2] += f0 * w1
+                c[k + 4] -= -f2 * u0 + f0 * u2
+                c[k + 5] -= f1 * u0 - f0 * u1
+        if self.coriolis:
+            w += c
         return -w.reshape(n, 6)
 
     def force(self, ctx: FluidContext, t: float) -> np.ndarray:
         """Σ J_kᵀ w_k of :meth:`wrenches`, fused in one compiled kernel."""
         acc = ctx.bias if ctx.still else ctx.bias - ctx.dnu_c
-        return _kernels.added_mass_force(ctx.J, self._MA, ctx.vr, acc)
+        return _kernels.added_mass_force(ctx.J, self._MA, ctx.vr, acc, self.coriolis, self.munk)
 
     def mass(self, ctx: FluidContext) -> np.ndarray:
         """Σ J_kᵀ M_A,k J_k (the NumPy twin is ``J_flat.T @ block @ J_flat``)."""
@@ -88,4 +96,4 @@ class AddedMass(ForceModel):
         return AddedMass(self.params.scaled(s))
 
     def __repr__(self) -> str:
-        return f"AddedMass(diag base={np.diag(self._MA[0]).round(4).tolist()})"
+        return f"AddedMass(diag of the first link={np.diag(self._MA[0]).round(4).tolist()})"

@@ -3,7 +3,13 @@ r"""Linear + quadratic damping of each link on its velocity relative to the wate
 .. math::  f_k = -\left(D_{l,k} + D_{q,k}\,|\nu_{r,k}|\right)\nu_{r,k}
 
 with diagonal :math:`D_l` [N·s/m, N·m·s] and :math:`D_q` [kg/m, kg·m²] in the
-link's centre frame (Fossen's :math:`D(\nu_r)\nu_r`).  The power it takes out,
+link's centre frame (Fossen's :math:`D(\nu_r)\nu_r`), plus, where a vehicle declares them,
+off-diagonal terms and a forward-speed linear damping
+(:class:`~biofish_pin.hydro.params.LinkHydroParams`):
+
+.. math::  f_k \mathrel{-}= X_{l,k}\,\nu_{r,k} + X_{q,k}\,(|\nu_{r,k}| \circ \nu_{r,k})
+           + |u_{r,k}|\,D_{u,k}\,\nu_{r,k}
+  The power it takes out,
 :math:`\nu_r^T f \le 0`, is what makes a coasting fish slow down.
 """
 
@@ -31,16 +37,28 @@ class Damping(ForceModel):
         self.linear, self.quadratic = linear, quadratic
         self._Dl = np.array([p.linear_damping for p in params.links]) * float(linear)
         self._Dq = np.array([p.quadratic_damping for p in params.links]) * float(quadratic)
+        self.coupled = any(p.coupled for p in params.links)
+        self._Xl = np.array([p.linear_coupling for p in params.links]) * float(linear)
+        self._Du = np.array([p.speed_damping for p in params.links]) * float(linear)
+        self._Xq = np.array([p.quadratic_coupling for p in params.links]) * float(quadratic)
         self.enabled = True
 
     def wrenches(self, ctx: FluidContext) -> np.ndarray:
         """Per-link damping wrenches in the centre frames [N, N·m], ``(n_links, 6)``."""
         vr = ctx.vr
-        return -(self._Dl + self._Dq * np.abs(vr)) * vr
+        w = -(self._Dl + self._Dq * np.abs(vr)) * vr
+        if self.coupled:
+            speed = np.abs(vr[:, :1, None])  # |u_r| per link
+            w -= np.einsum("kij,kj->ki", self._Xl + speed * self._Du, vr)
+            w -= np.einsum("kij,kj->ki", self._Xq, np.abs(vr) * vr)
+        return w
 
     def force(self, ctx: FluidContext, t: float) -> np.ndarray:
         """Σ J_kᵀ of :meth:`wrenches`, fused in one compiled kernel."""
-        return _kernels.damping_force(ctx.J, self._Dl, self._Dq, ctx.vr)
+        out = _kernels.damping_force(ctx.J, self._Dl, self._Dq, ctx.vr)
+        if self.coupled:
+            out += _kernels.coupled_damping_force(ctx.J, self._Xl, self._Xq, self._Du, ctx.vr)
+        return out
 
     def scaled(self, s: float) -> Damping:
         return Damping(self.params.scaled(s), linear=self.linear, quadratic=self.quadratic)

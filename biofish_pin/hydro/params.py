@@ -75,6 +75,27 @@ def check_added_mass(name: str, value: ArrayLike) -> np.ndarray:
     return a
 
 
+def _matrix(name: str, value: object) -> np.ndarray:
+    """A finite 6×6 matrix, or a typed error naming it."""
+    a = real_array(name, value)
+    if a.shape != (6, 6):
+        raise DimensionError(name, a.shape, (6, 6))
+    if not np.all(np.isfinite(a)):
+        raise InvalidParameterError(name, a.tolist(), "finite entries")
+    return np.array(a, dtype=float)
+
+
+def _froude(k: float, kind: str) -> np.ndarray:
+    """Froude factors of the entries of a 6×6 map onto a wrench: a force scales as k³, a
+    moment as k⁴, a velocity as k^½ and an angular rate as k^-½, so the entry ``(i, j)``
+    scales as wrench ``i`` over what it multiplies: ``ν_j`` (``kind="linear"``),
+    ``|ν_j| ν_j`` (``"quadratic"``) or ``|u| ν_j`` with ``u`` the surge speed (``"speed"``)."""
+    force = np.array([3.0, 3.0, 3.0, 4.0, 4.0, 4.0])[:, None]
+    velocity = np.array([0.5, 0.5, 0.5, -0.5, -0.5, -0.5])[None, :]
+    extra = {"linear": 0.0, "quadratic": velocity, "speed": 0.5}[kind]
+    return np.power(float(k), force - velocity - extra)
+
+
 @dataclass(frozen=True)
 class LinkHydroParams:
     """Hydrodynamic coefficients of one link, in its hydrodynamic centre frame.
@@ -87,8 +108,18 @@ class LinkHydroParams:
         volume: displaced volume [m³].
         center: centre of buoyancy in the link frame [m], shape ``(3,)``.
         added_mass: 6×6 symmetric PSD added-mass matrix [kg, kg·m, kg·m²].
-        linear_damping: diagonal linear damping, ``(3,)`` [N·s/m] then ``(3,)`` [N·m·s].
-        quadratic_damping: diagonal quadratic damping, ``(3,)`` [kg/m] then ``(3,)`` [kg·m²].
+        linear_damping: diagonal linear damping, ``(3,)`` [N·s/m] then ``(3,)`` [N·m·s]
+            (a full 6×6 given here is split: its diagonal stays here, the rest goes to
+            ``linear_coupling``).
+        quadratic_damping: diagonal quadratic damping, ``(3,)`` [kg/m] then ``(3,)`` [kg·m²]
+            (a full 6×6 is split the same way into ``quadratic_coupling``).
+        linear_coupling: the off-diagonal linear damping :math:`X_l` (zero diagonal):
+            :math:`f \\mathrel{-}= X_l \nu_r` (gz's ``xV``, ``nV``...).
+        quadratic_coupling: the off-diagonal quadratic damping :math:`X_q` (zero diagonal):
+            :math:`f \\mathrel{-}= X_q (|\nu_r| \\circ \nu_r)` (Fossen's :math:`N_{v|v|}`, gz's
+            ``nVabsV``...).
+        speed_damping: forward-speed linear damping :math:`D_u` (6×6; a 6-vector is its
+            diagonal): :math:`f \\mathrel{-}= |u_r| D_u \nu_r`, ``u_r`` the surge of ``ν_r``.
     """
 
     name: str
@@ -97,6 +128,9 @@ class LinkHydroParams:
     added_mass: np.ndarray
     linear_damping: np.ndarray
     quadratic_damping: np.ndarray
+    linear_coupling: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((6, 6)))
+    quadratic_coupling: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((6, 6)))
+    speed_damping: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((6, 6)))
 
     def __post_init__(self) -> None:
         object.__setattr__(
@@ -106,11 +140,43 @@ class LinkHydroParams:
         object.__setattr__(
             self, "added_mass", check_added_mass(f"{self.name}.added_mass", self.added_mass)
         )
-        for field in ("linear_damping", "quadratic_damping"):
-            x = _vec(f"{self.name}.{field}", getattr(self, field), 6)
+        for field, coupling in (
+            ("linear_damping", "linear_coupling"),
+            ("quadratic_damping", "quadratic_coupling"),
+        ):
+            value = getattr(self, field)
+            full = real_array(f"{self.name}.{field}", value)
+            if full.shape == (6, 6):  # a full matrix: the diagonal here, the rest coupling
+                given = _matrix(f"{self.name}.{coupling}", getattr(self, coupling))
+                if given.any():
+                    raise InvalidParameterError(
+                        f"{self.name}.{coupling}", given.tolist(), f"zero with a 6×6 {field}"
+                    )
+                object.__setattr__(self, coupling, full - np.diag(np.diag(full)))
+                value = np.diag(full).copy()
+            x = _vec(f"{self.name}.{field}", value, 6)
             if np.any(x < 0):
                 raise InvalidParameterError(f"{self.name}.{field}", x.tolist(), "entries >= 0")
             object.__setattr__(self, field, x)
+            c = _matrix(f"{self.name}.{coupling}", getattr(self, coupling))
+            if np.diag(c).any():
+                raise InvalidParameterError(
+                    f"{self.name}.{coupling}", c.tolist(), f"a zero diagonal (it is {field})"
+                )
+            c.setflags(write=False)
+            object.__setattr__(self, coupling, c)
+        du = real_array(f"{self.name}.speed_damping", self.speed_damping)
+        du = np.diag(_vec(f"{self.name}.speed_damping", du, 6)) if du.ndim == 1 else du
+        du = _matrix(f"{self.name}.speed_damping", du)
+        du.setflags(write=False)
+        object.__setattr__(self, "speed_damping", du)
+
+    @property
+    def coupled(self) -> bool:
+        """True when the link has off-diagonal or forward-speed damping."""
+        return bool(
+            self.linear_coupling.any() or self.quadratic_coupling.any() or self.speed_damping.any()
+        )
 
     def scaled(self, s: float) -> LinkHydroParams:
         """Every coefficient times ``s`` (geometry unchanged): the nominal variant."""
@@ -130,6 +196,9 @@ class LinkHydroParams:
             added_mass=ka * self.added_mass,
             linear_damping=kd * self.linear_damping,
             quadratic_damping=kd * self.quadratic_damping,
+            linear_coupling=kd * self.linear_coupling,
+            quadratic_coupling=kd * self.quadratic_coupling,
+            speed_damping=kd * self.speed_damping,
         )
 
     def resized(self, k: float) -> LinkHydroParams:
@@ -159,6 +228,9 @@ class LinkHydroParams:
             added_mass=ma,
             linear_damping=dl,
             quadratic_damping=dq,
+            linear_coupling=self.linear_coupling * _froude(k, "linear"),
+            quadratic_coupling=self.quadratic_coupling * _froude(k, "quadratic"),
+            speed_damping=self.speed_damping * _froude(k, "speed"),
         )
 
 
@@ -247,6 +319,12 @@ class HydroParams:
         length: reference length of the vehicle these numbers describe [m] (the length a
             geometric scaling ``length=`` is measured against).
         dry: links of the description declared dry (they have mass but no water).
+        added_mass_coriolis: the added mass's Coriolis and centripetal wrench
+            :math:`\nu_r \times^* M_A \nu_r` is on (gz-sim's ``disable_coriolis`` turns it off).
+        munk_moment: False leaves out the terms of :math:`C_A(\nu_r)` that Fossen's Python
+            Vehicle Simulator sets to zero for its REMUS 100 (the Munk moment in yaw and the
+            quadratic pitching terms: entries (4,0), (0,4), (4,2), (2,4), (5,0), (0,5), (5,1),
+            (1,5) of :math:`C_A` in Fossen's ``m2c`` form); True (the textbook form) keeps them.
     """
 
     density: float
@@ -255,10 +333,15 @@ class HydroParams:
     gait: GaitParams | None = None
     length: float = scaling.REFERENCE_LENGTH
     dry: tuple[str, ...] = ()
+    added_mass_coriolis: bool = True
+    munk_moment: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "density", check_positive("density", self.density))
         object.__setattr__(self, "length", check_positive("length", self.length))
+        for flag in ("added_mass_coriolis", "munk_moment"):
+            if not isinstance(getattr(self, flag), bool):
+                raise InvalidParameterError(flag, getattr(self, flag), "true or false")
         names = [p.name for p in self.links]
         twice = sorted({n for n in names if names.count(n) > 1} | (set(names) & set(self.dry)))
         if twice:
@@ -325,6 +408,10 @@ class HydroParams:
 
 #: The keys of one ``[links.<name>]`` table of a sidecar (``dry = true`` stands alone).
 LINK_KEYS = ("volume", "center", "added_mass", "linear_damping", "quadratic_damping")
+#: The optional keys of a ``[links.<name>]`` table (off-diagonal and forward-speed damping).
+LINK_OPTIONAL_KEYS = ("linear_coupling", "quadratic_coupling", "speed_damping")
+#: The keys of the ``[water]`` table.
+WATER_KEYS = ("density", "added_mass_coriolis", "munk_moment")
 
 
 def _link_table(path: Path, name: str, table: object) -> LinkHydroParams | None:
@@ -337,7 +424,7 @@ def _link_table(path: Path, name: str, table: object) -> LinkHydroParams | None:
                 path, f"[links.{name}]: dry must be true and alone (a dry link has no water)"
             )
         return None
-    unknown = sorted(set(table) - set(LINK_KEYS))
+    unknown = sorted(set(table) - set(LINK_KEYS) - set(LINK_OPTIONAL_KEYS))
     missing = [k for k in LINK_KEYS if k not in table]
     if unknown or missing:
         raise ModelLoadError(
@@ -347,7 +434,7 @@ def _link_table(path: Path, name: str, table: object) -> LinkHydroParams | None:
                 ([f"unknown keys {unknown}"] if unknown else [])
                 + ([f"missing keys {missing}"] if missing else [])
             )
-            + f" (expected {list(LINK_KEYS)}, or dry = true)",
+            + f" (expected {list(LINK_KEYS)}, optionally {list(LINK_OPTIONAL_KEYS)}, or dry = true)",
         )
     return LinkHydroParams(name=name, **table)
 
@@ -388,6 +475,9 @@ def load_hydro_params(length: float | None = None, path: str | Path | None = Non
         raise ModelLoadError(path, f"malformed TOML ({err})") from err
     if not isinstance(raw.get("links"), dict) or not isinstance(raw.get("water"), dict):
         raise ModelLoadError(path, "expected [water] and [links.<name>] tables")
+    unknown = sorted(set(raw["water"]) - set(WATER_KEYS))
+    if unknown:
+        raise ModelLoadError(path, f"[water]: unknown keys {unknown} (expected {list(WATER_KEYS)})")
     vehicle = raw.get("vehicle", {})
     if not isinstance(vehicle, dict):
         raise ModelLoadError(path, "[vehicle] is not a table")
@@ -400,6 +490,8 @@ def load_hydro_params(length: float | None = None, path: str | Path | None = Non
             gait=_table(path, raw, "gait", GaitParams),  # type: ignore[arg-type]
             length=vehicle.get("length", scaling.REFERENCE_LENGTH),
             dry=tuple(name for name, p in tables.items() if p is None),
+            added_mass_coriolis=raw["water"].get("added_mass_coriolis", True),
+            munk_moment=raw["water"].get("munk_moment", True),
         )
     except (KeyError, TypeError) as err:
         raise ModelLoadError(path, f"missing or unexpected entry {err}") from err

@@ -77,12 +77,14 @@ def translate_added_mass(m: AddedMass, w: dict, ctx: FluidContext) -> None:
     """Added mass: the 6×6 matrix of each link [kg, kg·m, kg·m²]."""
     w["added_mass"] = True
     w["MA"] = np.array(m._MA)
+    w["added_mass_coriolis"], w["munk_moment"] = bool(m.coriolis), bool(m.munk)
 
 
 def translate_damping(m: Damping, w: dict, ctx: FluidContext) -> None:
     """Linear and quadratic damping of each link (with the model's on/off flags)."""
     w["damping"] = True
     w["Dl"], w["Dq"] = np.array(m._Dl), np.array(m._Dq)
+    w["Xl"], w["Xq"], w["Du"] = np.array(m._Xl), np.array(m._Xq), np.array(m._Du)
 
 
 def translate_lighthill(m: LighthillThrust, w: dict, ctx: FluidContext) -> None:

@@ -246,43 +246,52 @@ def _hydrodynamics(path: Path, plugin: Any) -> tuple[str, dict[str, Any]]:
     link = values.get("link_name")
     if not link:
         raise ModelLoadError(path, f"line {plugin.sourceline}: Hydrodynamics without <link_name>")
-    if values.get("disable_coriolis", "false").lower() in ("true", "1"):
-        raise ModelLoadError(
-            path,
-            f"line {plugin.sourceline}: <disable_coriolis> on {link!r} is not modelled "
-            "(the added mass's Coriolis terms are always on here)",
-        )
+    coriolis = values.get("disable_coriolis", "false").lower() not in ("true", "1")
     MA = np.zeros((6, 6))
     for i, f in enumerate(FORCE):
         for j, u in enumerate(VELOCITY):
             MA[i, j] = -_number(path, plugin, values, f"{f}Dot{u}", 0.0)
     if values.get("disable_added_mass", "false").lower() in ("true", "1"):
         MA[:] = 0.0
+    # gz: wrench_i += lin_ij nu_j + quad_ijk nu_j |nu_k| (D = -[.]); a quadratic term with
+    # k == j is Fossen's N_{v|v|} (quadratic_coupling off the diagonal), k != j is refused
     Dl, Dq = np.zeros(6), np.zeros(6)
-    coupled = []
+    Xl, Xq = np.zeros((6, 6)), np.zeros((6, 6))
+    unmodelled = []
     for i, f in enumerate(FORCE):
         for j, u in enumerate(VELOCITY):
             lin = _number(path, plugin, values, f"{f}{u}", 0.0)
             if i == j:
                 Dl[i] = -lin
-            elif lin != 0.0:
-                coupled.append(f"{f}{u}")
+            else:
+                Xl[i, j] = -lin
             for k, w in enumerate(VELOCITY):
                 quad = _number(path, plugin, values, f"{f}{u}abs{w}", 0.0)
-                if i == j == k:
+                if k != j:
+                    if quad != 0.0:
+                        unmodelled.append(f"{f}{u}abs{w}")
+                elif i == j:
                     Dq[i] = -quad
-                elif quad != 0.0:
-                    coupled.append(f"{f}{u}abs{w}")
-    if coupled:
+                else:
+                    Xq[i, j] = -quad
+    if unmodelled:
         raise ModelLoadError(
             path,
-            f"line {plugin.sourceline}: cross-coupled damping {coupled} on {link!r} is not "
-            "modelled (diagonal linear and quadratic damping only)",
+            f"line {plugin.sourceline}: quadratic damping {unmodelled} on {link!r} (a velocity "
+            "times the size of another) is not modelled (terms nu_j |nu_j| only)",
         )
     current = None
     if "default_current" in values:
         current = _floats(path, plugin, "default_current", 3)
-    return link, {"added_mass": MA, "Dl": Dl, "Dq": Dq, "current": current}
+    return link, {
+        "added_mass": MA,
+        "Dl": Dl,
+        "Dq": Dq,
+        "Xl": Xl,
+        "Xq": Xq,
+        "coriolis": coriolis,
+        "current": current,
+    }
 
 
 def _thruster(path: Path, plugin: Any) -> dict[str, Any]:
@@ -559,6 +568,8 @@ def read_sdf(
                 added_mass=np.zeros((6, 6)) if h is None else h["added_mass"],
                 linear_damping=np.zeros(6) if h is None else h["Dl"],
                 quadratic_damping=np.zeros(6) if h is None else h["Dq"],
+                linear_coupling=np.zeros((6, 6)) if h is None else h["Xl"],
+                quadratic_coupling=np.zeros((6, 6)) if h is None else h["Xq"],
             )
         )
     unknown_links = sorted(set(hydro) - set(links) - {"__fin__"})
@@ -567,12 +578,18 @@ def read_sdf(
     if not wet:
         raise ModelLoadError(path, "no link displaces water (no collision, no Hydrodynamics)")
     fin = _fin(path, hydro.get("__fin__"))
+    switches = {h["coriolis"] for name, h in hydro.items() if name != "__fin__"}
+    if len(switches) > 1:
+        raise ModelLoadError(
+            path, "<disable_coriolis> differs between Hydrodynamics systems (one per vehicle)"
+        )
     params = HydroParams(
         density=float(fluid_density),
         links=tuple(wet),
         fin=fin,
         length=_extent(links, element, path),
         dry=tuple(dry),
+        added_mass_coriolis=switches.pop() if switches else True,
     )
     return SDFDescription(
         name=str(model.name),
@@ -626,17 +643,28 @@ def write_sdf(vehicle: Any, path: str | Path) -> Path:
     whole inertia, and every other link on that joint massless, fixed to it. A wetted link's
     frame is put at its centre of buoyancy, where gz's Hydrodynamics acts, with a sphere of its
     displaced volume as collision geometry (gz's Buoyancy) and its Hydrodynamics system
-    (added mass, diagonal damping). Thrusters become a propeller link on a continuous joint
+    (added mass, linear and quadratic damping with their couplings, ``disable_coriolis``).
+    Thrusters become a propeller link on a continuous joint
     with gz's Thruster system; a fish's fin becomes our ``biofish_pin::LighthillThrust``.
 
     Raises:
         InvalidParameterError: a base link whose centre of buoyancy is off its frame's origin,
-            or a joint that is neither revolute nor prismatic.
+            a joint that is neither revolute nor prismatic, or water gz's Hydrodynamics cannot
+            hold (forward-speed damping, ``munk_moment = false``).
     """
     from lxml import etree
 
     path = Path(path)
     model = vehicle.model
+    if not vehicle.params.munk_moment:
+        raise InvalidParameterError(
+            "munk_moment", False, "the textbook added mass (gz's Hydrodynamics has no switch)"
+        )
+    speed = [p.name for p in vehicle.params.links if p.speed_damping.any()]
+    if speed:
+        raise InvalidParameterError(
+            "speed_damping", speed, "none (gz's Hydrodynamics has no forward-speed damping)"
+        )
     base = vehicle.base_frame
     if base in {p.name for p in vehicle.params.links} and np.any(vehicle.params.link(base).center):
         raise InvalidParameterError(
@@ -752,6 +780,8 @@ def write_sdf(vehicle: Any, path: str | Path) -> Path:
         )
         etree.SubElement(plugin, "link_name").text = p.name
         etree.SubElement(plugin, "water_density").text = repr(float(vehicle.params.density))
+        if not vehicle.params.added_mass_coriolis:
+            etree.SubElement(plugin, "disable_coriolis").text = "true"
         for i, f in enumerate(FORCE):
             for j, u in enumerate(VELOCITY):
                 if p.added_mass[i, j] != 0.0:
@@ -760,6 +790,13 @@ def write_sdf(vehicle: Any, path: str | Path) -> Path:
             etree.SubElement(plugin, f"{f}{VELOCITY[i]}abs{VELOCITY[i]}").text = repr(
                 -float(p.quadratic_damping[i])
             )
+            for j, u in enumerate(VELOCITY):
+                if p.linear_coupling[i, j] != 0.0:
+                    etree.SubElement(plugin, f"{f}{u}").text = repr(-float(p.linear_coupling[i, j]))
+                if p.quadratic_coupling[i, j] != 0.0:
+                    etree.SubElement(plugin, f"{f}{u}abs{u}").text = repr(
+                        -float(p.quadratic_coupling[i, j])
+                    )
         if vehicle.default_current is not None:
             etree.SubElement(plugin, "default_current").text = _text(vehicle.default_current)
     for surface in vehicle.surfaces:

@@ -193,6 +193,8 @@ def water_spec(plant: Plant) -> dict | None:
     volumes = w.pop("volumes", np.zeros(n))
     MA = w.pop("MA", np.zeros((n, 6, 6)))
     Dl, Dq = w.pop("Dl", np.zeros((n, 6))), w.pop("Dq", np.zeros((n, 6)))
+    zero = np.zeros((n, 6, 6))
+    Xl, Xq, Du = w.pop("Xl", zero), w.pop("Xq", zero), w.pop("Du", zero)
     w["density"] = float(w.get("density", 1000.0))
     w["links"] = [
         {
@@ -201,6 +203,9 @@ def water_spec(plant: Plant) -> dict | None:
             "added_mass": MA[k],
             "linear_damping": Dl[k],
             "quadratic_damping": Dq[k],
+            "linear_coupling": Xl[k],
+            "quadratic_coupling": Xq[k],
+            "speed_damping": Du[k],
         }
         for k in range(n)
     ]
@@ -232,6 +237,8 @@ BROKEN_TERMS = {
     7: "fin virtual mass",
     14: "gravity term of the frame accelerations from the nonLinearEffects pass",
     15: "p × ω term of the frame Jacobians from CRBA's world Jacobians",
+    16: "quadratic coupling of damping",
+    17: "the entries of C_A that munk_moment=false removes (left in)",
 }
 #: Test hooks that break the controller side of the core (the plant is unchanged): 8 through
 #: ``compiled_plant(plant, broken_term=8)``, the others as ``"broken_term"`` in a controller's
