@@ -414,3 +414,28 @@ def test_a_batch_member_with_a_controller_name_is_a_typed_error():
 
     with pytest.raises(InvalidParameterError, match="controller"):
         BatchMember(np.zeros(8), np.zeros(8), controller="tde")
+
+
+def test_the_environments_refuse_options_they_do_not_take():
+    import gymnasium as gym
+
+    import biofish_pin.envs  # noqa: F401  (registers them)
+
+    env = gym.make("biofish/Swim-v0")
+    try:
+        for options in ({"unknown": 1}, 5):
+            with pytest.raises(InvalidParameterError, match="options"):
+                env.reset(seed=0, options=options)
+        env.reset(seed=0, options={})
+    finally:
+        env.close()
+    from biofish_pin.envs.swim_vector import SwimVectorEnv
+
+    with pytest.raises(InvalidParameterError, match="threads"):
+        SwimVectorEnv(num_envs=2, threads=2**31)
+    vec = SwimVectorEnv(num_envs=2)
+    try:
+        with pytest.raises(InvalidParameterError, match="options"):
+            vec.reset(seed=0, options=5)
+    finally:
+        vec.close()

@@ -249,7 +249,10 @@ class SwimEnv(gym.Env):
         self, *, seed: int | None = None, options: dict | None = None
     ) -> tuple[np.ndarray, dict]:
         """Start an episode: the start pose drawn from the environment's generator (seeded by
-        ``seed``, an integer >= 0); returns ``(obs, info)``."""
+        ``seed``, an integer >= 0); returns ``(obs, info)``.  The environment takes no
+        ``options`` (None or an empty dict; anything else is a typed error, never ignored)."""
+        if options is not None and (not isinstance(options, dict) or options):
+            raise InvalidParameterError("options", options, "None or {} (Swim-v0 takes none)")
         super().reset(seed=check_seed("seed", seed))
         L = self.L
         q = pin.neutral(self._model)

@@ -78,8 +78,14 @@ class SwimVectorEnv(VectorEnv):
                 f"at most {MAX_ENVS} (each environment holds its own models, about "
                 f"{human_bytes(ENV_BYTES)}: {num_envs} need {human_bytes(num_envs * ENV_BYTES)})",
             )
-        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
-            raise InvalidParameterError("threads", threads, "an integer >= 1")
+        if (
+            isinstance(threads, bool)
+            or not isinstance(threads, int)
+            or not 1 <= threads <= max(num_envs, 1)
+        ):
+            raise InvalidParameterError(
+                "threads", threads, f"an integer in 1..{num_envs} (one member per thread at most)"
+            )
         try:
             mode = AutoresetMode(autoreset_mode)
         except ValueError:
@@ -121,6 +127,10 @@ class SwimVectorEnv(VectorEnv):
 
     def _mask(self, options: dict | None) -> np.ndarray:
         n = self.num_envs
+        if options is not None and (not isinstance(options, dict) or set(options) - {"reset_mask"}):
+            raise InvalidParameterError(
+                "options", options, "None or {'reset_mask': a bool array} (nothing else)"
+            )
         if options is None or "reset_mask" not in options:
             return np.ones(n, dtype=bool)
         mask = options["reset_mask"]
