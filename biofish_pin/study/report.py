@@ -125,11 +125,16 @@ def _ci_markdown(ci: Any, keys: list[str]) -> str:
 def lemma1_map(table: Any, path: Path | None = None) -> Any:
     """The Lemma-1 map (see the module docstring) as a :class:`matplotlib.figure.Figure`,
     saved to ``path`` when given (no pyplot: the caller's backend is left alone)."""
+    import pandas as pd
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(10, 5))
     ax = fig.subplots()
-    ok = table[~table["diverged"].astype(bool)]
+    margin = pd.to_numeric(table["lemma1_max"], errors="coerce")
+    residual = pd.to_numeric(table["linear_residual_bound_m"], errors="coerce")
+    # only runs of a law with a nominal M̄ (a margin) can stand on the log axes
+    plotted = np.isfinite(margin) & (margin > 0) & np.isfinite(residual) & (residual > 0)
+    ok = table[~table["diverged"].astype(bool) & plotted]
     bad = table[table["diverged"].astype(bool)]
     markers = {"tde": "o", "ctc_pd": "^"}
     colors: dict[str, Any] = {}
@@ -155,8 +160,11 @@ def lemma1_map(table: Any, path: Path | None = None) -> Any:
             label=f"diverged ({len(bad)})",
         )
     ax.axvline(1.0, color="k", ls="--", lw=1, label="margin = 1")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
+    if len(ok):
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+    else:  # e.g. a sweep of PD alone: no law reports a nominal M̄
+        ax.text(0.5, 0.5, "no run with a Lemma-1 margin", transform=ax.transAxes, ha="center")
     ax.set_xlabel(r"max along the run of $\|M^{-1}\bar M - I\|_2$")
     ax.set_ylabel("steady linear residual [m]")
     ax.set_title("Lemma 1 along the trajectory (diverged runs on top)")

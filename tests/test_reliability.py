@@ -1,5 +1,6 @@
-"""The two security holes of issue 32 and the hangs: nothing is written through a planted
-link, a plug-in never replaces a part silently, a FIFO never hangs a command."""
+"""Issue 32, the open platform under hostile and careless input: nothing is written through a
+planted link, a plug-in never replaces a part silently, a FIFO never hangs a command, users' laws
+and force models and result files get typed errors naming the bad value."""
 
 from __future__ import annotations
 
@@ -439,3 +440,23 @@ def test_the_environments_refuse_options_they_do_not_take():
             vec.reset(seed=0, options=5)
     finally:
         vec.close()
+
+
+def test_the_lemma1_map_of_a_sweep_without_a_margin_draws(tmp_path):
+    """A sweep of PD alone has no Lemma-1 margin: the map says so instead of failing on log
+    axes with no positive data."""
+    import pandas as pd
+
+    from biofish_pin.study.report import lemma1_map
+
+    table = pd.DataFrame(
+        {
+            "controller": ["pd", "pd"],
+            "nominal": ["uniform:0.8"] * 2,
+            "diverged": [False, False],
+            "lemma1_max": [np.nan, np.nan],
+            "linear_residual_bound_m": [0.01, 0.02],
+        }
+    )
+    lemma1_map(table, tmp_path / "map.png")
+    assert (tmp_path / "map.png").stat().st_size > 1000
