@@ -423,6 +423,45 @@ def _text_field(data, name: str) -> str | None:
     return str(value.item()) if value.ndim == 0 else None
 
 
+#: Largest array of a replay file, uncompressed [bytes] (a long run's log is far smaller).
+MAX_REPLAY_BYTES = 2 << 30
+
+
+def _check_replay_arrays(path: Path) -> None:
+    """Read the headers of ``t``, ``q`` and ``q_ref`` (never their data): real numbers, and
+    no more than :data:`MAX_REPLAY_BYTES` each, as declared by the zip and by the array."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            for name in ("t", "q", "q_ref"):
+                try:
+                    info = z.getinfo(f"{name}.npy")
+                except KeyError:
+                    continue
+                if info.file_size > MAX_REPLAY_BYTES:
+                    raise ReplayFileError(
+                        path,
+                        f"{name} would unpack to {info.file_size} bytes (> {MAX_REPLAY_BYTES})",
+                    )
+                with z.open(info) as f:
+                    fmt = np.lib.format
+                    major, _minor = fmt.read_magic(f)
+                    read = fmt.read_array_header_1_0 if major == 1 else fmt.read_array_header_2_0
+                    shape, _, dtype = read(f)
+                if dtype.kind not in "fiu":
+                    raise ReplayFileError(
+                        path, f"{name} holds {dtype} values, expected real numbers"
+                    )
+                size = int(np.prod(shape, dtype=object)) * dtype.itemsize
+                if size > MAX_REPLAY_BYTES:
+                    raise ReplayFileError(
+                        path, f"{name} declares shape {shape}: {size} bytes (> {MAX_REPLAY_BYTES})"
+                    )
+    except ReplayFileError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error):
+        return  # np.load says what is wrong with a file that is no archive
+
+
 def load_replay(path: str | Path) -> Replay:
     """Read and check a saved run (``tde.npz``, ``ctc_pd.npz`` or any file with ``t`` and ``q``).
 
@@ -433,6 +472,7 @@ def load_replay(path: str | Path) -> Replay:
     path = Path(path)
     if not path.is_file():
         raise ReplayFileError(path, "no such file")
+    _check_replay_arrays(path)
     try:
         data = np.load(path, allow_pickle=False)
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:

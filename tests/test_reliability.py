@@ -460,3 +460,42 @@ def test_the_lemma1_map_of_a_sweep_without_a_margin_draws(tmp_path):
     )
     lemma1_map(table, tmp_path / "map.png")
     assert (tmp_path / "map.png").stat().st_size > 1000
+
+
+def _npz_with_header(path, name, shape, dtype="<f8"):
+    """An .npz whose member ``name`` declares ``shape`` but holds nothing after its header."""
+    import io
+    import zipfile
+
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(
+        buf, {"descr": dtype, "fortran_order": False, "shape": shape}
+    )
+    buf.write(b"\\0" * 64)
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr(f"{name}.npy", buf.getvalue())
+        if name != "t":
+            z.writestr("t.npy", _npy(np.arange(3.0)))
+
+
+def _npy(a):
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, a)
+    return buf.getvalue()
+
+
+@pytest.mark.parametrize(
+    ("shape", "dtype", "said"),
+    [((10**11, 9), "<f8", "declares shape"), ((3, 9), "<c16", "complex"), ((3,), "|b1", "bool")],
+)
+def test_a_hostile_replay_is_refused_from_its_header(tmp_path, shape, dtype, said):
+    """An npy header claiming 1e11 samples is refused before any allocation, and complex or
+    boolean arrays are not taken as numbers."""
+    from biofish_pin.viewer import ReplayFileError, load_replay
+
+    path = tmp_path / "run.npz"
+    _npz_with_header(path, "q", shape, dtype)
+    with pytest.raises(ReplayFileError, match=said):
+        load_replay(path)
