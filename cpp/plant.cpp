@@ -315,7 +315,6 @@ static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, c
     if (w.added_mass) {  // added_mass.py
       const Vec6 h = l.MA * ws.vr[k];
       const double sc = broken == 1 ? -1.0 : 1.0;
-      f -= l.MA * (ws.acc[k] - ws.dnu[k]);
       if (w.added_mass_coriolis) {
         Vec6 c = cross_force(ws.vr[k], h);
         if (!w.munk_moment && broken != 17) {  // minus the entries of C_A PVS sets to zero
@@ -326,7 +325,10 @@ static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, c
           c(4) -= -h(2) * n(0) + h(0) * n(2);
           c(5) -= h(1) * n(0) - h(0) * n(1);
         }
-        f -= sc * c;
+        // one expression, as before the switches: the textbook path is bit for bit unchanged
+        f -= l.MA * (ws.acc[k] - ws.dnu[k]) + sc * c;
+      } else {
+        f -= l.MA * (ws.acc[k] - ws.dnu[k]);
       }
     }
     if (w.damping) {  // damping.py

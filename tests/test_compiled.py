@@ -352,7 +352,12 @@ def test_bad_input_gets_the_same_typed_errors_on_both_backends():
             sim.run(q0, np.zeros(8), 7 * 86400.0)
 
 
-@pytest.mark.parametrize("term", sorted(compiled.BROKEN_TERMS))
+#: terms of water the fish does not have (coupled damping, munk_moment=false): their twins are
+#: in tests/test_damping_coupling.py, on a vehicle that has them
+NOT_ON_THE_FISH = {16, 17}
+
+
+@pytest.mark.parametrize("term", sorted(set(compiled.BROKEN_TERMS) - NOT_ON_THE_FISH))
 def test_a_broken_compiled_term_fails_the_comparison(term, rng):
     """Each deliberately broken compiled term is caught by the plant comparison above."""
     robot = bf.load("freeflyer", length=1.6)

@@ -15,6 +15,7 @@ from biofish_pin.hydro.params import _froude
 from biofish_pin.sim.backends import compiled
 
 from .conftest import assert_compiled_matches, random_state
+from .test_hydro_fidelity import m2c  # Fossen's C(nu), written out
 from .test_vehicles import HEAD, HULL, RUDDER, _write
 
 COUPLED_HULL = HULL.replace(
@@ -33,22 +34,15 @@ def _vehicle(tmp_path, water="", hull=COUPLED_HULL):
     return vehicles.from_file(_write(tmp_path, head + hull + RUDDER))
 
 
-def m2c(M, nu):
-    """Fossen's m2c: C(ν) of a 6×6 mass, written out (the reference of the switches)."""
-
-    def S(a):
-        return np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-
-    p = M[:3, :3] @ nu[:3] + M[:3, 3:] @ nu[3:]
-    h = M[3:, :3] @ nu[:3] + M[3:, 3:] @ nu[3:]
-    C = np.zeros((6, 6))
-    C[:3, 3:] = -S(p)
-    C[3:, :3] = -S(p)
-    C[3:, 3:] = -S(h)
-    return C
-
-
 PVS_ZEROED = [(4, 0), (0, 4), (4, 2), (2, 4), (5, 0), (0, 5), (5, 1), (1, 5)]
+
+
+def _at_random_state(vehicle, rng):
+    """The vehicle's plant and its fluid context updated at a random state."""
+    plant = vehicle.plant()
+    q, vel = random_state(plant.model, rng)
+    plant.fluid.update(q, vel, 0.0)
+    return plant, plant.fluid
 
 
 def test_a_full_matrix_in_the_sidecar_splits_into_diagonal_and_coupling(tmp_path):
@@ -64,10 +58,7 @@ def test_a_full_matrix_in_the_sidecar_splits_into_diagonal_and_coupling(tmp_path
 
 def test_the_coupled_wrench_is_each_formula(tmp_path, rng):
     v = _vehicle(tmp_path)
-    plant = v.plant()
-    q, vel = random_state(plant.model, rng)
-    ctx = plant.fluid
-    ctx.update(q, vel, 0.0)
+    plant, ctx = _at_random_state(v, rng)
     d = plant.water[Damping]
     w = d.wrenches(ctx)
     for k, link in enumerate(v.params.links):
@@ -86,10 +77,7 @@ def test_the_added_mass_switches_are_fossens_m2c_with_pvs_entries_zeroed(
 ):
     water = f"added_mass_coriolis = {str(coriolis).lower()}\nmunk_moment = {str(munk).lower()}\n"
     v = _vehicle(tmp_path, water)
-    plant = v.plant()
-    q, vel = random_state(plant.model, rng)
-    ctx = plant.fluid
-    ctx.update(q, vel, 0.0)
+    plant, ctx = _at_random_state(v, rng)
     am = plant.water[AddedMass]
     w = am.wrenches(ctx)
     acc = ctx.bias if ctx.still else ctx.bias - ctx.dnu_c

@@ -114,12 +114,12 @@ class LinkHydroParams:
         quadratic_damping: diagonal quadratic damping, ``(3,)`` [kg/m] then ``(3,)`` [kg·m²]
             (a full 6×6 is split the same way into ``quadratic_coupling``).
         linear_coupling: the off-diagonal linear damping :math:`X_l` (zero diagonal):
-            :math:`f \\mathrel{-}= X_l \nu_r` (gz's ``xV``, ``nV``...).
+            :math:`f \\mathrel{-}= X_l \\nu_r` (gz's ``xV``, ``nV``...).
         quadratic_coupling: the off-diagonal quadratic damping :math:`X_q` (zero diagonal):
-            :math:`f \\mathrel{-}= X_q (|\nu_r| \\circ \nu_r)` (Fossen's :math:`N_{v|v|}`, gz's
+            :math:`f \\mathrel{-}= X_q (|\\nu_r| \\circ \\nu_r)` (Fossen's :math:`N_{v|v|}`, gz's
             ``nVabsV``...).
         speed_damping: forward-speed linear damping :math:`D_u` (6×6; a 6-vector is its
-            diagonal): :math:`f \\mathrel{-}= |u_r| D_u \nu_r`, ``u_r`` the surge of ``ν_r``.
+            diagonal): :math:`f \\mathrel{-}= |u_r| D_u \\nu_r`, ``u_r`` the surge of ``ν_r``.
     """
 
     name: str
@@ -320,8 +320,8 @@ class HydroParams:
             geometric scaling ``length=`` is measured against).
         dry: links of the description declared dry (they have mass but no water).
         added_mass_coriolis: the added mass's Coriolis and centripetal wrench
-            :math:`\nu_r \times^* M_A \nu_r` is on (gz-sim's ``disable_coriolis`` turns it off).
-        munk_moment: False leaves out the terms of :math:`C_A(\nu_r)` that Fossen's Python
+            :math:`\\nu_r \\times^* M_A \\nu_r` is on (gz-sim's ``disable_coriolis`` turns it off).
+        munk_moment: False leaves out the terms of :math:`C_A(\\nu_r)` that Fossen's Python
             Vehicle Simulator sets to zero for its REMUS 100 (the Munk moment in yaw and the
             quadratic pitching terms: entries (4,0), (0,4), (4,2), (2,4), (5,0), (0,5), (5,1),
             (1,5) of :math:`C_A` in Fossen's ``m2c`` form); True (the textbook form) keeps them.
