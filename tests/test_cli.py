@@ -68,19 +68,23 @@ def test_a_plugin_that_hangs_at_import_hangs_neither_version_nor_other_commands(
     (info / "entry_points.txt").write_text("[biofish_pin.controllers]\nstuck = stuck_plugin:make\n")
     (site / "stuck_plugin.py").write_text(PLUGIN_LOOP)
     env = {**os.environ, "PYTHONPATH": str(site)}
-    for args in (["--version"], ["--help"], ["vehicles", "--help"], ["sweep-report", "--help"]):
-        r = subprocess.run(
+    quick = (["--version"], ["--help"], ["vehicles", "--help"], ["sweep-report", "--help"])
+    procs = [
+        subprocess.Popen(
             [sys.executable, "-m", "biofish_pin.cli", *args],
-            capture_output=True,
-            text=True,
-            timeout=60,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
             env=env,
         )
-        assert r.returncode == 0, (args, r.stderr)
-    with pytest.raises(subprocess.TimeoutExpired):  # the check can fail: it does load there
-        subprocess.run(
-            [sys.executable, "-m", "biofish_pin.cli", "reproduce", "--help"],
-            capture_output=True,
-            timeout=8,
-            env=env,
-        )
+        for args in (*quick, ["reproduce", "--help"])
+    ]
+    try:
+        for args, proc in zip(quick, procs, strict=False):
+            assert proc.wait(timeout=60) == 0, (args, proc.stderr.read() if proc.stderr else "")
+        # the check can fail: reproduce --help reads the controllers, and their plug-in hangs
+        with pytest.raises(subprocess.TimeoutExpired):
+            procs[-1].wait(timeout=3)
+    finally:
+        for proc in procs:
+            proc.kill()
+            proc.wait()

@@ -9,8 +9,10 @@ off-diagonal terms and a forward-speed linear damping
 
 .. math::  f_k \mathrel{-}= X_{l,k}\,\nu_{r,k} + X_{q,k}\,(|\nu_{r,k}| \circ \nu_{r,k})
            + |u_{r,k}|\,D_{u,k}\,\nu_{r,k}
-  The power it takes out,
-:math:`\nu_r^T f \le 0`, is what makes a coasting fish slow down.
+
+The power the diagonal terms take out, :math:`\nu_r^T f \le 0`, is what makes a coasting
+vehicle slow down (the couplings dissipate when their symmetric parts are positive
+semidefinite).
 """
 
 from __future__ import annotations
