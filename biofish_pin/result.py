@@ -193,6 +193,13 @@ class SimulationResult:
             raise InvalidParameterError("results", results, "a non-empty list of single runs")
         lengths = np.array([len(r.t) for r in results])
         longest = results[int(np.argmax(lengths))]
+        for i, r in enumerate(results):  # one time axis: every run samples the longest's times
+            if r.t.shape != (lengths[i],) or not np.array_equal(r.t, longest.t[: lengths[i]]):
+                raise InvalidParameterError(
+                    f"results[{i}].t",
+                    f"{len(r.t)} samples from {r.t[0] if len(r.t) else None} s",
+                    "the times of the other runs (one start and one logging period)",
+                )
         arrays = {}
         for name in ARRAYS[1:]:
             first = getattr(results[0], name)
@@ -267,7 +274,7 @@ class SimulationResult:
         """Save every array, the status (and a batch's ``lengths``), plus ``extra``, to a
         compressed ``.npz``; ``q_names`` and ``v_names`` name the columns of the ``q``-sized
         and the other arrays (model order; ``columns`` maps each array to its names as
-        JSON)."""
+        JSON). Returns the file written (``.npz`` is appended when ``path`` lacks it)."""
         path = Path(path)
         names = coordinate_names(self.model)
         data = {
@@ -280,6 +287,8 @@ class SimulationResult:
         }
         if self.lengths is not None:
             data["lengths"] = self.lengths
+        if path.suffix != ".npz":  # NumPy appends it: return the file that is written
+            path = path.with_name(path.name + ".npz")
         np.savez_compressed(path, **data)  # type: ignore[arg-type]
         return path
 

@@ -499,3 +499,17 @@ def test_a_hostile_replay_is_refused_from_its_header(tmp_path, shape, dtype, sai
     _npz_with_header(path, "q", shape, dtype)
     with pytest.raises(ReplayFileError, match=said):
         load_replay(path)
+
+
+def test_results_stack_to_npz_and_a_far_start_are_checked(tmp_path):
+    setup = bf.build_scenario(bf.PaperScenario(duration=0.3, residual_window=0.1))
+    sim = setup.simulator("tde")
+    a = sim.run(setup.q0, setup.v0, 0.02)
+    b = setup.simulator("tde", log_every=2).run(setup.q0, setup.v0, 0.02)
+    with pytest.raises(InvalidParameterError, match=r"results\[1\]\.t"):
+        bf.SimulationResult.stack([a, b])
+    assert bf.SimulationResult.stack([a, a]).t.shape == a.t.shape
+    written = a.to_npz(tmp_path / "run")
+    assert written.name == "run.npz" and written.is_file()
+    with pytest.raises(InvalidParameterError, match="t0"):
+        sim.run(setup.q0, setup.v0, 0.02, t0=1e20)

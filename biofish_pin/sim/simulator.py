@@ -243,6 +243,11 @@ class Simulator:
         q = as_vector("q0", q0, model.nq).copy()
         v = as_vector("v0", v0, model.nv).copy()
         t0 = check_finite("t0", t0)
+        dt = self.config.dt_plant
+        if np.spacing(abs(t0) + duration) > 1e-6 * dt:  # times t0 + k dt would round together
+            raise InvalidParameterError(
+                "t0", t0, f"a start time at which steps of {dt:g} s stay distinct in float64"
+            )
         self.check_log(duration)
         backend = compiled if self.uses_compiled() else loop_python
         try:
