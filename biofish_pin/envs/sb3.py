@@ -21,10 +21,15 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env import VecEnv
 
+from ..exceptions import InvalidParameterError, ResetNeeded
 from .swim_vector import SwimVectorEnv
 
 #: Keys of the vector environment's ``info`` copied into each member's SB3 info dict.
 INFO_KEYS = ("cross_track_m", "tail_work_j", "progress_bl", "diverged")
+
+
+#: Attributes of an environment that ``set_attr`` refuses: the loop's timing and state.
+FIXED_ATTRIBUTES = ("dt", "n_inner", "max_steps", "t", "k", "q", "v", "setup", "scenario")
 
 
 class SB3SwimVecEnv(VecEnv):
@@ -59,8 +64,12 @@ class SB3SwimVecEnv(VecEnv):
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
         """Step every fish; a finished one is reset at once (SB3's rule)."""
-        assert self._actions is not None, "step_async first"
+        if self._actions is None:
+            raise ResetNeeded(
+                "step_wait() before step_async(actions): SB3's order is async then wait"
+            )
         obs, rew, term, trunc, info = self.venv.step(self._actions)
+        self._actions = None
         infos = self._split(info)
         done = term | trunc
         for i in np.flatnonzero(done):
@@ -87,7 +96,12 @@ class SB3SwimVecEnv(VecEnv):
         return [getattr(self.venv.envs[i], attr_name) for i in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
-        """Set an attribute on each fish's environment."""
+        """Set an attribute on each fish's environment (not the loop's timing, which is fixed
+        when the environment is made: :data:`FIXED_ATTRIBUTES`)."""
+        if attr_name in FIXED_ATTRIBUTES or attr_name.startswith("_"):
+            raise InvalidParameterError(
+                "attr_name", attr_name, f"an attribute that may change (not {FIXED_ATTRIBUTES})"
+            )
         for i in self._get_indices(indices):
             setattr(self.venv.envs[i], attr_name, value)
 
