@@ -301,7 +301,7 @@ def test_scenario_constructor_never_tracebacks(field, value):
 def test_tde_constructor_never_tracebacks(fish, kp, kd, dt, delay, noise, tc, seed, estimator):
     robot, _, nominal = fish
     try:
-        TDEController(
+        ctrl = TDEController(
             robot.model,
             kp=kp,
             kd=kd,
@@ -314,7 +314,8 @@ def test_tde_constructor_never_tracebacks(fish, kp, kd, dt, delay, noise, tc, se
             estimator=estimator,
         )
     except bf.BiofishError:
-        pass
+        return
+    _steps_finitely(ctrl, robot.model)  # accepted junk must still give a usable law
 
 
 @settings(max_examples=200, deadline=None)
@@ -339,9 +340,27 @@ def test_baseline_constructors_never_traceback(fish, kp, kv):
         lambda: PDController(robot.model, kp=kp, kd=kv),
     ):
         try:
-            make()
+            ctrl = make()
         except bf.BiofishError:
-            pass
+            continue
+        _steps_finitely(ctrl, robot.model)  # accepted junk must still give a usable law
+
+
+def _steps_finitely(ctrl, model):
+    """A law that was accepted steps twice from a perturbed state to a finite τ of size nv
+    (a silent accept of NaN gains, a zero period or an unusable delay fails here)."""
+    import pinocchio as pin
+
+    from biofish_pin.references.trajectories import ReferenceSample
+
+    q = pin.neutral(model)
+    v = np.full(model.nv, 0.01)
+    ref = ReferenceSample(q, np.zeros(model.nv), np.zeros(model.nv))
+    ctrl.reset()
+    for t in (0.0, 1e-3):
+        tau = ctrl.step(q, v, ref, t)
+        assert isinstance(tau, np.ndarray) and tau.shape == (model.nv,)
+        assert np.all(np.isfinite(tau)), f"{ctrl!r} accepted its inputs but gives {tau}"
 
 
 words = st.one_of(
@@ -430,3 +449,13 @@ def test_an_open_loop_rk4_that_blows_up_while_finite_raises_diverged_with_its_sa
         integrate_open_loop(plant, q0, v0, 1.0, 1e-2, integrator="rk4")
     t, q, v = err.value.result
     assert len(t) == len(q) == len(v) >= 1 and np.isfinite(q).all()
+
+
+def test_the_usable_law_check_can_fail(fish):
+    """_steps_finitely fails on a law whose gains went NaN after its checks (what a silent
+    accept would give), so the constructor properties above can fail."""
+    robot = fish[0]
+    ctrl = PDController(robot.model, kp=1.0, kd=1.0)
+    ctrl.kp = np.full(robot.model.nv, np.nan)
+    with pytest.raises(AssertionError, match="accepted its inputs"):
+        _steps_finitely(ctrl, robot.model)
