@@ -37,7 +37,7 @@ def git_commit() -> str | None:
     here = Path(__file__).resolve().parent
     try:
         sha = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=10
+            ["git", "rev-parse", "@"], cwd=here, capture_output=True, text=True, timeout=10
         )
         if sha.returncode != 0:
             return None

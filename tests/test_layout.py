@@ -14,7 +14,7 @@ PKG = ROOT / "biofish_pin"
 
 #: The fish's names (vehicles/fish.py): a link, a joint or a frame of urdf/biofish.urdf.
 FISH_NAMES = re.compile(
-    r"(?<![.\w])([Hh]ead|[Pp]eduncle|[Cc]audal|trailing_edge|tail_joint\w*)(?![\w<])"
+    r"(?<![.\w])(head|peduncle|caudal|trailing_edge|tail_joint\w*)(?![\w<])", re.IGNORECASE
 )
 
 #: Where a particular vehicle may be named: its data and the tasks built on it.
@@ -64,7 +64,7 @@ def test_no_fish_name_in_general_code():
 
 def test_the_name_check_finds_a_fish_name(tmp_path):
     """The pattern is not vacuous: it finds each name and leaves Eigen's calls alone."""
-    for text in ('frame = "trailing_edge"', "the head link", "tail_joint_1", "Caudal fin"):
+    for text in ('frame = "trailing_edge"', "the head link", "tail_joint_1", "Caudal fin", "HEAD"):
         assert FISH_NAMES.search(text), text
     for text in ("x.head<3>()", "heading error", "lookahead", "overhead"):
         assert not FISH_NAMES.search(text), text
