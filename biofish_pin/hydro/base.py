@@ -130,6 +130,7 @@ class ForceModelSum(ForceModel):
         for m in models:
             leaves.extend(m.models())
         self._models = leaves
+        self._trusted = [is_builtin(m) for m in leaves]  # users' models are checked, once decided
         self.frames = tuple(dict.fromkeys(f for m in leaves for f in m.frames))
 
     def models(self) -> list[ForceModel]:
@@ -147,18 +148,18 @@ class ForceModelSum(ForceModel):
     def force(self, ctx: FluidContext, t: float) -> np.ndarray:
         nv = ctx.model.nv
         out = np.zeros(nv)
-        for m in self._models:
+        for m, trusted in zip(self._models, self._trusted, strict=True):
             if m.enabled:
                 f = m.force(ctx, t)
-                out += f if is_builtin(m) else checked_force(m, f, nv)
+                out += f if trusted else checked_force(m, f, nv)
         return out
 
     def mass(self, ctx: FluidContext) -> np.ndarray | None:
         out = None
-        for m in self._models:
+        for m, trusted in zip(self._models, self._trusted, strict=True):
             if m.enabled:
                 mf = m.mass(ctx)
-                if not is_builtin(m):
+                if not trusted:
                     mf = checked_mass(m, mf, ctx.model.nv)
                 if mf is not None:
                     out = mf if out is None else out + mf

@@ -22,8 +22,9 @@ def read_only(x: np.ndarray) -> np.ndarray:
     return y
 
 
-def law_output_problem(tau: Any, nv: int) -> str | None:
-    """None when ``tau`` is a usable generalized force of size ``nv``; else why not."""
+def law_output_problem(tau: Any, nv: int, *, finite: bool = True) -> str | None:
+    """None when ``tau`` is a usable generalized force of size ``nv``; else why not
+    (``finite=False`` leaves the finite check to a caller that makes it anyway)."""
     expected = f"expected a float NumPy array of shape ({nv},)"
     if not isinstance(tau, np.ndarray):
         return f"controller returned {type(tau).__name__}, {expected}"
@@ -31,6 +32,6 @@ def law_output_problem(tau: Any, nv: int) -> str | None:
         return f"controller returned a {tau.dtype} array, {expected}"
     if tau.shape != (nv,):
         return f"controller returned shape {tau.shape}, {expected}"
-    if not np.all(np.isfinite(tau)):
+    if finite and not np.all(np.isfinite(tau)):
         return "non-finite tau"
     return None

@@ -38,7 +38,7 @@ from ..resources import MAX_CONTROL_STEPS, MAX_LOG_BYTES, human_bytes
 from ..sim.backends.compiled import BACKENDS
 from ..sim.config import run_bytes
 from ..tasks.paper.scenario import TABLE_I_Q0, TAILS, PaperScenario, check_vehicle, controller_name
-from ..vehicles import default_sidecar
+from ..vehicles import default_sidecar, is_description
 
 #: Half-widths of the default box of initial-pose perturbations around Table I:
 #: x, y, z [m] and the three Euler angles [rad].
@@ -352,7 +352,8 @@ class SweepSpec:
         names.append(self.settings["vehicle"])
         out: dict[str, str] = {}
         for name in names:
-            if not isinstance(name, str) or not name.lower().endswith((".toml", ".urdf", ".sdf")):
+            suite = isinstance(name, str) and name.lower().endswith(".toml")
+            if not (suite or is_description(name)):
                 continue
             paths = [Path(name)]
             if name.lower().endswith(".urdf"):

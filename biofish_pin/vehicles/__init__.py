@@ -134,13 +134,23 @@ def from_file(path: str | Path, hydro: str | Path | None = None, **options: Any)
     return from_description(path, hydro, **options)
 
 
+#: The suffixes of the description files :func:`from_file` reads.
+DESCRIPTION_SUFFIXES = (".urdf", ".sdf")
+
+
+def is_description(vehicle: object) -> bool:
+    """True when ``vehicle`` names a description file (a path, or text ending in
+    ``.urdf``/``.sdf``) rather than a registered vehicle."""
+    return isinstance(vehicle, Path) or (
+        isinstance(vehicle, str) and vehicle.lower().endswith(DESCRIPTION_SUFFIXES)
+    )
+
+
 def resolve(vehicle: str | Path | Vehicle, **options: Any) -> Vehicle:
     """A :class:`Vehicle` from a registered name, a description's path or a vehicle."""
     if isinstance(vehicle, Vehicle):
         return vehicle
-    if isinstance(vehicle, Path) or (
-        isinstance(vehicle, str) and vehicle.lower().endswith((".urdf", ".sdf"))
-    ):
+    if is_description(vehicle):
         return from_file(vehicle, **options)
     return build(str(vehicle), **options)
 
@@ -190,6 +200,7 @@ __all__ = [
     "default_sidecar",
     "from_file",
     "get",
+    "is_description",
     "label",
     "names",
     "register",

@@ -101,7 +101,7 @@ def check_vehicle(vehicle: Any) -> str:
         raise InvalidParameterError(
             "vehicle", vehicle, "a registered vehicle name or a .urdf/.sdf path"
         )
-    if vehicle.lower().endswith((".urdf", ".sdf")):
+    if vehicles.is_description(vehicle):
         if not Path(vehicle).is_file():
             raise InvalidParameterError("vehicle", vehicle, "an existing .urdf or .sdf file")
         return vehicle
@@ -112,7 +112,7 @@ def check_vehicle(vehicle: Any) -> str:
 def vehicle_label(vehicle: str) -> str:
     """A file-name-safe label of a scenario's ``vehicle``: the registered name, or the stem
     of a description's path."""
-    if vehicle.lower().endswith((".urdf", ".sdf")):
+    if vehicles.is_description(vehicle):
         return Path(vehicle).stem
     return vehicle
 

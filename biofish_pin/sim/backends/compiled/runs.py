@@ -357,11 +357,11 @@ def _run_python_law(
     Qb = Vb = Tb = np.empty((0, nq))
     for p in range(n):
         t = t0 + p * dtc
-        if p % block == 0:
-            seg = stream.segment(p, q, v)
+        if p % block == 0:  # the law reads the block through read-only views (rows inherit it)
+            seg = tuple(read_only(x) for x in stream.segment(p, q, v))
             p_seg = p
         j = p - p_seg
-        ref = ReferenceSample(read_only(seg[0][j]), read_only(seg[1][j]), read_only(seg[2][j]))
+        ref = ReferenceSample(seg[0][j], seg[1][j], seg[2][j])
         try:
             tau = law(read_only(q), read_only(v), ref, t)
         except (np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError) as err:
@@ -370,8 +370,8 @@ def _run_python_law(
             raise SimulationDiverged(
                 t, p, why, res.with_status(RunStatus("diverged", t, p, why))
             ) from err
-        problem = law_output_problem(tau, nv)
-        if problem is not None and problem != "non-finite tau":  # the core reports that one
+        problem = law_output_problem(tau, nv, finite=False)  # the core reports a non-finite tau
+        if problem is not None:
             stepper.step(np.full(nv, np.nan))  # stops the run at this step
             res = result(config, lay, stepper.status()[0], "compiled", False)
             status = RunStatus("diverged", t, p, problem)
