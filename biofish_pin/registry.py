@@ -258,8 +258,8 @@ class Registry:
                     origin, f"the name {ep.name!r} is also declared by {first}"
                 )
                 continue
-            if name in self._broken and name not in loaded:
-                continue  # already refused (a clash with an earlier broken one)
+            if name in self._broken:
+                continue  # an earlier plug-in of this name is broken: the name stays refused
             loaded[name] = origin
             self._entries[name] = entry
 
