@@ -13,21 +13,34 @@ that :math:`\tau` to the controller (``Controller.applied``), so a time-delay la
 of a free-flyer root (whose velocity is the base's own twist, so a base-fixed thruster's
 column :math:`J^\top[d; 0]` never changes). Thrusters on a moving link or under the Euler
 root are refused by name.
+
+Fins and propellers (:mod:`~biofish_pin.actuators.flow`) make a force that depends on the
+flow: before each plant step the simulator hands the actuator the state
+(:meth:`ThrustActuator.observe`), which gives each of them the base's twist and its twist
+relative to the water; their output ranges follow (a fin's lift grows with the square of the
+speed), the allocation of a new command uses those ranges, and the generalized force is
+:math:`B_{\text{fixed}} f + \sum_k [w_k; 0]`, each flow model's whole base wrench
+:math:`w_k` (induced drag and shaft torque included).
 """
 
 from __future__ import annotations
 
 import copy
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from ..actuator import Actuator
 from ..exceptions import DimensionError, InvalidParameterError
 from .allocation import Allocator, QPAllocator
+from .flow import FlowModel
 from .thrusters import ThrustModel
+
+if TYPE_CHECKING:
+    from ..plant import Plant
 
 #: The allocations by name.
 ALLOCATIONS: dict[str, type[Allocator]] = {"pinv": Allocator, "qp": QPAllocator}
@@ -81,6 +94,10 @@ class ThrustActuator(Actuator):
             weights,
         )
         self.allocation = allocation
+        self.flow = [i for i, mo in enumerate(models) if isinstance(mo, FlowModel)]
+        if self.flow and nv < 6:
+            raise InvalidParameterError("B", B.shape, "6 base rows first for fins and propellers")
+        self.fixed = np.array([not isinstance(mo, FlowModel) for mo in models])
         super().__init__(nv)
         self.B = self.allocator.B
         self.dynamic = True  # every plant step moves the actuators' states
@@ -91,6 +108,28 @@ class ThrustActuator(Actuator):
     @property
     def ideal(self) -> bool:  # type: ignore[override]
         return False
+
+    @property
+    def reads_flow(self) -> bool:
+        """True when some actuator's force depends on the flow (the simulator then calls
+        :meth:`observe` before each plant step)."""
+        return bool(self.flow)
+
+    def observe(self, plant: Plant, q: np.ndarray, v: np.ndarray, t: float) -> None:
+        """Hand the flow models the floating base's twist ``v[:6]`` [m/s, rad/s] and its twist
+        relative to the plant's current at ``(q, t)``, and move their output ranges (a free-flyer
+        root: ``v[:6]`` is the base's own twist in its frame)."""
+        nu = np.asarray(v[:6], dtype=float)
+        nu_r = nu
+        current = None if plant.ctx is None else plant.ctx.current
+        if current is not None and not current.is_still(t):
+            R = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
+            nu_r = nu.copy()
+            nu_r[:3] -= R.T @ current.velocity(t)
+        for i in self.flow:
+            model = self.models[i]
+            model.set_flow(nu, nu_r)  # type: ignore[attr-defined]
+            self.allocator.lower[i], self.allocator.upper[i] = model.min_output, model.max_output
 
     def reset(self, tau0: ArrayLike | None = None) -> None:
         """Every actuator at rest (``tau0`` must be None or zero: rotors start still)."""
@@ -117,8 +156,18 @@ class ThrustActuator(Actuator):
         self.outputs = np.array(
             [mo.step(u, h) for mo, u in zip(self.models, self.commands, strict=True)]
         )
-        self.state = self.B @ self.outputs
+        self.state = self.force()
         return self.state
+
+    def force(self) -> np.ndarray:
+        """The generalized force [N, N·m] the actuators make in their present states (and,
+        for fins and propellers, the flow last observed)."""
+        if not self.flow:
+            return self.B @ self.outputs
+        tau = self.B[:, self.fixed] @ self.outputs[self.fixed]
+        for i in self.flow:
+            tau[:6] += self.models[i].wrench()  # type: ignore[attr-defined]
+        return tau
 
     def usage(
         self, tau_cmd: ArrayLike, dt_control: float, substeps: int = 1, every: int = 1

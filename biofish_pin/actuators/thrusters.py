@@ -66,6 +66,12 @@ class ThrustModel(ABC):
     min_output: float
     max_output: float
 
+    #: True for a model whose force depends on the water flowing past it (a fin, a propeller,
+    #: :mod:`biofish_pin.actuators.flow`): before each plant step the actuator hands it the
+    #: floating base's twist (``set_flow``), its output range follows the flow, and the
+    #: generalized force it makes is its full ``wrench()`` (lift and drag, thrust and torque).
+    flow_dependent: bool = False
+
     @abstractmethod
     def reset(self) -> None:
         """Start at rest (zero output)."""

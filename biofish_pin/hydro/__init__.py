@@ -9,10 +9,12 @@ from .current import Current, SinusoidalCurrent, TimeVaryingCurrent, UniformCurr
 from .damping import Damping
 from .disturbance import PaperDisturbance
 from .froude_krylov import FroudeKrylov
+from .hull import CrossFlowDrag, HullLiftDrag
 from .lighthill import LighthillThrust
 from .params import (
     FinParams,
     GaitParams,
+    HullParams,
     HydroParams,
     LinkHydroParams,
     check_added_mass,
@@ -29,6 +31,7 @@ def default_water(
     damping: bool = True,
     lighthill: bool | None = None,
     froude_krylov: bool = True,
+    hull: bool | None = None,
     disturbance: PaperDisturbance | None = None,
 ) -> ForceModelSum:
     """The standard set of water plug-ins for a vehicle, each switchable.
@@ -38,6 +41,8 @@ def default_water(
         restoring, added_mass, damping, froude_krylov: include that plug-in.
         lighthill: include Lighthill's tail thrust (None: when the vehicle has a fin; True
             for a vehicle without one is a typed error).
+        hull: include the hull's lift, drag and cross-flow drag (:class:`HullLiftDrag`,
+            :class:`CrossFlowDrag`; None: when the vehicle has a ``[hull]`` table).
         disturbance: an extra disturbance model (e.g. :class:`PaperDisturbance`).
     """
     models: list[ForceModel] = []
@@ -51,6 +56,8 @@ def default_water(
         models.append(LighthillThrust(params))
     if froude_krylov:
         models.append(FroudeKrylov(params))
+    if hull or (hull is None and params.hull is not None):
+        models += [HullLiftDrag(params), CrossFlowDrag(params)]
     if disturbance is not None:
         models.append(disturbance)
     return ForceModelSum(models)
@@ -59,6 +66,7 @@ def default_water(
 __all__ = [
     "AddedMass",
     "Buoyancy",
+    "CrossFlowDrag",
     "Current",
     "Damping",
     "FinParams",
@@ -67,6 +75,8 @@ __all__ = [
     "ForceModelSum",
     "FroudeKrylov",
     "GaitParams",
+    "HullLiftDrag",
+    "HullParams",
     "HydroParams",
     "LighthillThrust",
     "LinkHydroParams",

@@ -4,8 +4,8 @@ r"""Linear + quadratic damping of each link on its velocity relative to the wate
 
 with diagonal :math:`D_l` [N·s/m, N·m·s] and :math:`D_q` [kg/m, kg·m²] in the
 link's centre frame (Fossen's :math:`D(\nu_r)\nu_r`), plus, where a vehicle declares them,
-off-diagonal terms and a forward-speed linear damping
-(:class:`~biofish_pin.hydro.params.LinkHydroParams`):
+off-diagonal terms, a forward-speed linear damping and a linear damping that fades with the
+speed, :math:`D_{l,i}e^{-c_i U_r}` (:class:`~biofish_pin.hydro.params.LinkHydroParams`):
 
 .. math::  f_k \mathrel{-}= X_{l,k}\,\nu_{r,k} + X_{q,k}\,(|\nu_{r,k}| \circ \nu_{r,k})
            + |u_{r,k}|\,D_{u,k}\,\nu_{r,k}
@@ -43,12 +43,22 @@ class Damping(ForceModel):
         self._Xl = np.array([p.linear_coupling for p in params.links]) * float(linear)
         self._Du = np.array([p.speed_damping for p in params.links]) * float(linear)
         self._Xq = np.array([p.quadratic_coupling for p in params.links]) * float(quadratic)
+        self._decay = np.array([p.linear_damping_decay for p in params.links])
+        self.decays = bool(linear and self._decay.any())
         self.enabled = True
+
+    def linear_at(self, vr: np.ndarray) -> np.ndarray:
+        """The diagonal linear damping ``(n_links, 6)`` at the relative twists ``vr``:
+        :math:`D_{l,i} e^{-c_i U_r}` (no decay: :math:`D_l` itself)."""
+        if not self.decays:
+            return self._Dl
+        speed = np.sqrt(np.einsum("ki,ki->k", vr[:, :3], vr[:, :3]))[:, None]
+        return self._Dl * np.exp(-self._decay * speed)
 
     def wrenches(self, ctx: FluidContext) -> np.ndarray:
         """Per-link damping wrenches in the centre frames [N, N·m], ``(n_links, 6)``."""
         vr = ctx.vr
-        w = -(self._Dl + self._Dq * np.abs(vr)) * vr
+        w = -(self.linear_at(vr) + self._Dq * np.abs(vr)) * vr
         if self.coupled:
             speed = np.abs(vr[:, :1, None])  # |u_r| per link
             w -= np.einsum("kij,kj->ki", self._Xl + speed * self._Du, vr)
@@ -57,7 +67,7 @@ class Damping(ForceModel):
 
     def force(self, ctx: FluidContext, t: float) -> np.ndarray:
         """Σ J_kᵀ of :meth:`wrenches`, fused in one compiled kernel."""
-        out = _kernels.damping_force(ctx.J, self._Dl, self._Dq, ctx.vr)
+        out = _kernels.damping_force(ctx.J, self.linear_at(ctx.vr), self._Dq, ctx.vr)
         if self.coupled:
             out += _kernels.coupled_damping_force(ctx.J, self._Xl, self._Xq, self._Du, ctx.vr)
         return out

@@ -120,6 +120,9 @@ class LinkHydroParams:
             ``nVabsV``...).
         speed_damping: forward-speed linear damping :math:`D_u` (6×6; a 6-vector is its
             diagonal): :math:`f \\mathrel{-}= |u_r| D_u \\nu_r`, ``u_r`` the surge of ``ν_r``.
+        linear_damping_decay: :math:`c` ``(6,)`` [s/m]: the linear damping fades with the speed
+            through the water, :math:`D_{l,i}\\,e^{-c_i U_r}` with :math:`U_r = |\\nu_{r,1:3}|`
+            (Fossen's REMUS 100, where quadratic drag and lift take over at speed); default 0.
     """
 
     name: str
@@ -131,8 +134,15 @@ class LinkHydroParams:
     linear_coupling: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((6, 6)))
     quadratic_coupling: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((6, 6)))
     speed_damping: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((6, 6)))
+    linear_damping_decay: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(6))
 
     def __post_init__(self) -> None:
+        decay = _vec(f"{self.name}.linear_damping_decay", self.linear_damping_decay, 6)
+        if np.any(decay < 0):
+            raise InvalidParameterError(
+                f"{self.name}.linear_damping_decay", decay.tolist(), "entries >= 0 [s/m]"
+            )
+        object.__setattr__(self, "linear_damping_decay", decay)
         object.__setattr__(
             self, "volume", check_positive(f"{self.name}.volume", self.volume, allow_zero=True)
         )
@@ -231,6 +241,7 @@ class LinkHydroParams:
             linear_coupling=self.linear_coupling * _froude(k, "linear"),
             quadratic_coupling=self.quadratic_coupling * _froude(k, "quadratic"),
             speed_damping=self.speed_damping * _froude(k, "speed"),
+            linear_damping_decay=self.linear_damping_decay / np.sqrt(k),  # c U is a pure number
         )
 
 
@@ -278,6 +289,63 @@ class FinParams:
         return dataclasses.replace(self, span=k * self.span, chord=k * self.chord)
 
 
+#: How the cross-flow drag integral over the hull is summed: exactly, or as PVS's 21 strips.
+CROSSFLOW_SUMS = ("exact", "pvs")
+
+
+@dataclass(frozen=True)
+class HullParams:
+    """A slender hull's lift, drag and cross-flow drag (:mod:`biofish_pin.hydro.hull`).
+
+    Attributes:
+        link: the hull's link (its forces act at that link's centre frame).
+        length: hull length :math:`L` [m].
+        diameter: hull diameter :math:`d` [m] (the lift formula's span, the cross-flow's
+            beam and draft).
+        area: the lift and drag reference area :math:`S` [m²].
+        parasitic_drag: :math:`C_{D0}` at zero angle of attack [-] (on :math:`S`).
+        oswald: Oswald's efficiency :math:`e` [-].
+        crossflow_drag: the 2-D cross-flow drag coefficient :math:`C_{D,2D}` [-] (Hoerner's
+            curve at the section's beam over twice its draft).
+        crossflow_sum: ``"exact"`` (the integral along the hull) or ``"pvs"`` (PVS's sum:
+            21 stations from :math:`-L/2` to :math:`L/2`, each :math:`L/20` wide).
+        factor: a factor on every coefficient (the nominal model's ``scaled``) [-].
+    """
+
+    link: str
+    length: float
+    diameter: float
+    area: float
+    parasitic_drag: float
+    crossflow_drag: float
+    oswald: float = 0.7
+    crossflow_sum: str = "exact"
+    factor: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.link, str) or not self.link:
+            raise InvalidParameterError("hull.link", self.link, "the name of a link")
+        for field in ("length", "diameter", "area", "oswald", "factor"):
+            object.__setattr__(self, field, check_positive(f"hull.{field}", getattr(self, field)))
+        for field in ("parasitic_drag", "crossflow_drag"):
+            value = check_positive(f"hull.{field}", getattr(self, field), allow_zero=True)
+            object.__setattr__(self, field, value)
+        if self.crossflow_sum not in CROSSFLOW_SUMS:
+            raise InvalidParameterError(
+                "hull.crossflow_sum", self.crossflow_sum, f"one of {CROSSFLOW_SUMS}"
+            )
+
+    def scaled(self, s: float) -> HullParams:
+        """Every coefficient times ``s`` (geometry unchanged)."""
+        return dataclasses.replace(self, factor=check_positive("s", s) * self.factor)
+
+    def resized(self, k: float) -> HullParams:
+        """Geometrically scaled by length ratio ``k``."""
+        return dataclasses.replace(
+            self, length=k * self.length, diameter=k * self.diameter, area=k * k * self.area
+        )
+
+
 @dataclass(frozen=True)
 class GaitParams:
     """Carangiform tail-beat gait (Lighthill body wave).
@@ -315,6 +383,7 @@ class HydroParams:
             the description's own link name (:attr:`LinkHydroParams.name`), in the sidecar's
             order.
         fin: the tail fin's (Lighthill) parameters; None for a vehicle without one.
+        hull: a slender hull's lift, drag and cross-flow drag; None for a vehicle without.
         gait: default tail-beat gait; None for a vehicle that does not swim with its tail.
         length: reference length of the vehicle these numbers describe [m] (the length a
             geometric scaling ``length=`` is measured against).
@@ -335,6 +404,7 @@ class HydroParams:
     dry: tuple[str, ...] = ()
     added_mass_coriolis: bool = True
     munk_moment: bool = True
+    hull: HullParams | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "density", check_positive("density", self.density))
@@ -378,7 +448,9 @@ class HydroParams:
     def scaled(self, s: float) -> HydroParams:
         """Every hydrodynamic coefficient times ``s`` (the nominal model for ``s = 0.8``)."""
         fin = None if self.fin is None else self.fin.scaled(s)
-        return dataclasses.replace(self, links=tuple(p.scaled(s) for p in self.links), fin=fin)
+        hull = None if self.hull is None else self.hull.scaled(s)
+        links = tuple(p.scaled(s) for p in self.links)
+        return dataclasses.replace(self, links=links, fin=fin, hull=hull)
 
     def scaled_parts(
         self, *, added_mass: float = 1.0, damping: float = 1.0, restoring: float = 1.0
@@ -389,7 +461,8 @@ class HydroParams:
             for p in self.links
         )
         fin = None if self.fin is None else self.fin.scaled(added_mass)
-        return dataclasses.replace(self, links=links, fin=fin)
+        hull = None if self.hull is None else self.hull.scaled(damping)
+        return dataclasses.replace(self, links=links, fin=fin, hull=hull)
 
     def resized(self, k: float) -> HydroParams:
         """Geometrically scaled by length ratio ``k`` (Froude powers): the vehicle of length
@@ -401,6 +474,7 @@ class HydroParams:
             self,
             links=tuple(p.resized(k) for p in self.links),
             fin=None if self.fin is None else self.fin.resized(k),
+            hull=None if self.hull is None else self.hull.resized(k),
             gait=None if self.gait is None else self.gait.resized(k),
             length=k * self.length,
         )
@@ -409,10 +483,15 @@ class HydroParams:
 #: The keys of one ``[links.<name>]`` table of a sidecar (``dry = true`` stands alone).
 LINK_KEYS = ("volume", "center", "added_mass", "linear_damping", "quadratic_damping")
 #: The optional keys of a ``[links.<name>]`` table (off-diagonal and forward-speed damping).
-LINK_OPTIONAL_KEYS = ("linear_coupling", "quadratic_coupling", "speed_damping")
-#: The top-level tables of a sidecar (``[[thrusters]]`` is read by the vehicle layer:
+LINK_OPTIONAL_KEYS = (
+    "linear_coupling", "quadratic_coupling", "speed_damping", "linear_damping_decay",
+)  # fmt: skip
+#: The top-level tables of a sidecar (``[[thrusters]]``, ``[[fins]]`` and ``[[propellers]]``
+#: are read by the vehicle layer:
 #: :func:`biofish_pin.vehicles.vehicle.sidecar_thrusters`).
-SIDECAR_TABLES = ("vehicle", "water", "links", "fin", "gait", "thrusters")
+SIDECAR_TABLES = (
+    "vehicle", "water", "links", "fin", "gait", "hull", "thrusters", "fins", "propellers",
+)  # fmt: skip
 #: The keys of the ``[water]`` table.
 WATER_KEYS = ("density", "added_mass_coriolis", "munk_moment")
 
@@ -496,6 +575,7 @@ def load_hydro_params(length: float | None = None, path: str | Path | None = Non
             links=tuple(p for p in tables.values() if p is not None),
             fin=_table(path, raw, "fin", FinParams),  # type: ignore[arg-type]
             gait=_table(path, raw, "gait", GaitParams),  # type: ignore[arg-type]
+            hull=_table(path, raw, "hull", HullParams),  # type: ignore[arg-type]
             length=vehicle.get("length", scaling.REFERENCE_LENGTH),
             dry=tuple(name for name, p in tables.items() if p is None),
             added_mass_coriolis=raw["water"].get("added_mass_coriolis", True),

@@ -27,9 +27,11 @@ from ..registry import Entry, Param, Registry
 from . import (
     AddedMass,
     Buoyancy,
+    CrossFlowDrag,
     Damping,
     ForceModel,
     FroudeKrylov,
+    HullLiftDrag,
     HydroParams,
     LighthillThrust,
     PaperDisturbance,
@@ -82,6 +84,8 @@ def translate_added_mass(m: AddedMass, w: dict, ctx: FluidContext) -> None:
 
 def translate_damping(m: Damping, w: dict, ctx: FluidContext) -> None:
     """Linear and quadratic damping of each link (with the model's on/off flags)."""
+    if m.decays:
+        raise BackendError(m, "a linear damping that fades with speed (linear_damping_decay)")
     w["damping"] = True
     w["Dl"], w["Dq"] = np.array(m._Dl), np.array(m._Dq)
     w["Xl"], w["Xq"], w["Du"] = np.array(m._Xl), np.array(m._Xq), np.array(m._Du)
@@ -170,6 +174,21 @@ registry.register(
         Param("amplitude", 0.3, "N, N·m", "k3", low=0.0),
         Param("frequency", 0.3, "rad/s", "omega", low=0.0),
     ),
+)
+
+registry.register(
+    name="hull_lift_drag",
+    label="Hull lift and drag",
+    factory=HullLiftDrag,
+    cls=HullLiftDrag,
+    doc="a slender hull as a wing at its angle of attack (Fossen's forceLiftDrag)",
+)
+registry.register(
+    name="crossflow_drag",
+    label="Cross-flow drag",
+    factory=CrossFlowDrag,
+    cls=CrossFlowDrag,
+    doc="strip-theory drag of the sideways flow along a slender hull (Fossen's crossFlowDrag)",
 )
 
 #: ``names()``, ``get(name)``, ``register(...)``, ...: the registry's methods at module level

@@ -15,7 +15,10 @@ Built-ins:
 * ``fish3``: a 0.5 m fish with three tail joints (the fish's peduncle in two segments),
   ``urdf/fish3.urdf``;
 * ``bluerov2_heavy``: the BlueROV2 Heavy, 8 T200 thrusters (von Benzon et al. 2022);
-* ``bluerov2``: the BlueROV2, 6 T200 thrusters (Wu 2018).
+* ``bluerov2``: the BlueROV2, 6 T200 thrusters (Wu 2018);
+* ``remus100``: the REMUS 100 torpedo AUV, rudder, stern planes and propeller (Fossen 2021,
+  the Python Vehicle Simulator), with ``variant="pvs"`` for PVS's modelling choices
+  (:mod:`.variants`).
 """
 
 from __future__ import annotations
@@ -28,8 +31,9 @@ from ..exceptions import InvalidParameterError
 from ..hydro.params import HYDRO_PATH
 from ..model import URDF_DIR
 from ..registry import Entry, Param, Registry
-from .actuation import JointMotor, LiftDragSurface, Thruster
+from .actuation import FlowActuator, JointMotor, LiftDragSurface, Thruster
 from .fish import URDF_PATH
+from .variants import VARIANTS, with_variant
 from .vehicle import Vehicle, check_sidecar, default_sidecar, from_description
 
 #: The fish's sources, in one sentence (docs/physics.md has every number).
@@ -143,6 +147,43 @@ for _name, _doc, _source in (
     )
 
 
+#: REMUS 100's sources, in one sentence (docs/vehicles.md has every number).
+REMUS100_SOURCE = (
+    "Fossen (2021), Handbook of Marine Craft Hydrodynamics and Motion Control, 2nd ed., §8.4.2, "
+    "and the Python Vehicle Simulator's remus100.py; Allen et al. (2000), OCEANS 2000 (drag)"
+)
+
+
+def _remus100(
+    root: str = "freeflyer",
+    length: float | None = None,
+    base: str | None = None,
+    variant: str = "textbook",
+) -> Vehicle:
+    """REMUS 100, in the textbook form or with PVS's choices (``variant="pvs"``)."""
+    make = _files(
+        URDF_DIR / "remus100.urdf", URDF_DIR / "remus100_hydro.toml", None, "remus100",
+        REMUS100_SOURCE,
+    )  # fmt: skip
+    return with_variant(make(root=root, length=length, base=base), variant)
+
+
+register(
+    Entry(
+        "remus100",
+        _remus100,
+        label="REMUS 100",
+        params=(
+            *OPTIONS,
+            Param("variant", "textbook", "", f"the modelling variant, one of {VARIANTS}",
+                  kind="str"),
+        ),  # fmt: skip
+        cls=Vehicle,
+        doc="REMUS 100 torpedo AUV: rudder, stern planes, propeller (3 inputs, 6 DOF)",
+    )
+)
+
+
 def build(name: str, **options: Any) -> Vehicle:
     """The registered vehicle ``name`` with its options (``root=``, ``length=`` [m],
     ``base=``: the link the floating base carries).
@@ -232,6 +273,9 @@ __all__ = [
     "BLUEROV2_SOURCE",
     "FISH_SOURCE",
     "OPTIONS",
+    "REMUS100_SOURCE",
+    "VARIANTS",
+    "FlowActuator",
     "JointMotor",
     "LiftDragSurface",
     "Thruster",
@@ -249,4 +293,5 @@ __all__ = [
     "registry",
     "resolve",
     "unregister",
+    "with_variant",
 ]

@@ -10,7 +10,8 @@ already, with their parameters.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -94,3 +95,33 @@ class LiftDragSurface:
     cla_stall: float = 0.0
     cda_stall: float = 1.0
     fluid_density: float = 1.2
+
+
+@dataclass(frozen=True)
+class FlowActuator:
+    """A fin or a propeller on a link (:mod:`biofish_pin.actuators.flow`): its force depends on
+    the flow past the vehicle.
+
+    Attributes:
+        joint: its name (a sidecar's ``name``; ``joint`` as for a :class:`Thruster`).
+        kind: its model in :data:`biofish_pin.actuators` (``"fin"``, ``"propeller"``).
+        link: the link it acts on.
+        position: where it acts, in the link frame [m].
+        axis: the direction of its allocated output in the link frame (a fin's lift for a
+            positive deflection, a propeller's thrust).
+        chord: a fin's forward chord direction (None: the link's x).
+        params: the model's scalar parameters (the registry entry's ``params``).
+    """
+
+    joint: str
+    kind: str
+    link: str
+    position: np.ndarray
+    axis: np.ndarray
+    chord: np.ndarray | None = None
+    params: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def frame(self) -> str:
+        """The name of its operational frame in the model."""
+        return f"{self.joint}_{self.kind}"

@@ -15,12 +15,13 @@ import tomllib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pinocchio as pin
 
 from .._validation import check_positive
+from .. import actuators as _actuators
 from ..actuators import (
     CurveThruster,
     JointMotorModel,
@@ -41,7 +42,7 @@ from ..model import (
     total_mass,
 )
 from ..plant import Plant
-from .actuation import JointMotor, LiftDragSurface, Thruster
+from .actuation import FlowActuator, JointMotor, LiftDragSurface, Thruster
 from .sdf import read_sdf, write_sdf
 
 
@@ -122,11 +123,93 @@ def sidecar_thrusters(path: Path, raw: dict[str, Any], links: set[str]) -> tuple
     return tuple(out)
 
 
+#: The sidecar's tables of actuators whose force depends on the flow, by the model each holds,
+#: with their vector keys (required, optional); the other keys are the model's parameters.
+FLOW_TABLES = {
+    "fins": ("fin", ("lift_axis",), ("chord_axis",)),
+    "propellers": ("propeller", (), ("axis",)),
+}
+
+
+def _vector(path: Path, where: str, key: str, value: Any) -> np.ndarray:
+    try:
+        x = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        x = np.zeros(0)
+    if x.shape != (3,) or not np.isfinite(x).all():
+        raise ModelLoadError(path, f"{where}: {key} = {value!r} is not 3 finite numbers")
+    return x
+
+
+def sidecar_flow_actuators(
+    path: Path, raw: dict[str, Any], links: set[str], taken: set[str]
+) -> tuple[FlowActuator, ...]:
+    """The ``[[fins]]`` and ``[[propellers]]`` of a sidecar: each on a link of the
+    description at ``position`` [m] (link frame), a fin lifting along ``lift_axis`` (chord along
+    ``chord_axis``, default x), a propeller pushing along ``axis`` (default x), the rest its
+    model's parameters (``bf.actuators.get("fin").params``), ``fluid_density`` defaulting to
+    the sidecar's ``[water] density``.
+
+    Raises:
+        ModelLoadError: an unknown or missing key, a bad vector or value, a link the
+            description lacks, a name already taken (``taken``: the thrusters'), naming it.
+    """
+    out: list[FlowActuator] = []
+    names = set(taken)
+    for table, (kind, required, optional) in FLOW_TABLES.items():
+        tables = raw.get(table, [])
+        if not isinstance(tables, list) or not all(isinstance(t, dict) for t in tables):
+            raise ModelLoadError(path, f"[[{table}]] must be an array of tables")
+        params = [p.name for p in _actuators.get(kind).params]
+        keys = ("name", "link", "position", *required, *optional, *params)
+        for i, t in enumerate(tables):
+            where = f"[[{table}]] #{i + 1}"
+            unknown = sorted(set(t) - set(keys))
+            missing = [k for k in ("name", "link", "position", *required) if k not in t]
+            if unknown or missing:
+                raise ModelLoadError(
+                    path, f"{where}: unknown keys {unknown}, missing {missing} (keys {keys})"
+                )
+            name = t["name"]
+            if not isinstance(name, str) or not name.isidentifier() or name in names:
+                raise ModelLoadError(path, f"{where}: name {name!r} is not a new identifier")
+            names.add(name)
+            if t["link"] not in links:
+                raise ModelLoadError(
+                    path, f"{where}: link {t['link']!r} is not a link of the description"
+                )
+            vectors = {k: _vector(path, where, k, t[k]) for k in (*required, *optional) if k in t}
+            scalars = {k: t[k] for k in params if k in t}
+            scalars.setdefault("fluid_density", raw["water"]["density"])
+            axis = vectors.get(required[0] if required else "axis", np.array([1.0, 0.0, 0.0]))
+            act = FlowActuator(
+                joint=name,
+                kind=kind,
+                link=t["link"],
+                position=_vector(path, where, "position", t["position"]),
+                axis=axis,
+                chord=vectors.get("chord_axis"),
+                params=scalars,
+            )
+            try:  # every value checked now, by the model itself
+                flow_model(act)
+            except InvalidParameterError as err:
+                raise ModelLoadError(path, f"{where}: {err}") from None
+            out.append(act)
+    return tuple(out)
+
+
+def flow_model(act: FlowActuator) -> _actuators.FlowModel:
+    """The model of a fin or propeller (its position and axes taken as the base frame's)."""
+    args = (act.position, act.axis) + (() if act.chord is None else (act.chord,))
+    return cast(_actuators.FlowModel, _actuators.build(act.kind, *args, **act.params))
+
+
 def with_thruster_frames(
-    robot: pin.RobotWrapper, thrusters: tuple[Thruster, ...]
+    robot: pin.RobotWrapper, thrusters: tuple[Thruster | FlowActuator, ...]
 ) -> pin.RobotWrapper:
-    """``robot`` with an operational frame ``<name>_thruster`` at each thruster (its link's
-    axes, at its position)."""
+    """``robot`` with an operational frame (``<name>_thruster``, ``<name>_fin``...) at each
+    thruster, fin and propeller (its link's axes, at its position)."""
     if not thrusters:
         return robot
     model = robot.model.copy()
@@ -175,6 +258,7 @@ class Vehicle:
         source: where the numbers come from (a sentence, with references).
         declares_length: the sidecar gives a reference length, so the vehicle can be scaled.
         thrusters: its thrusters (each with its pose on a link).
+        flow_actuators: its fins and propellers (each with its pose on a link).
         surfaces: its lifting surfaces (gz LiftDrag), listed; their forces come with the
             actuator layer.
         default_current: the water's velocity in the world [m/s] when ``plant()`` is given
@@ -192,6 +276,7 @@ class Vehicle:
     thrusters: tuple[Thruster, ...] = ()
     surfaces: tuple[LiftDragSurface, ...] = ()
     default_current: tuple[float, float, float] | None = None
+    flow_actuators: tuple[FlowActuator, ...] = ()
 
     @property
     def model(self) -> pin.Model:
@@ -224,10 +309,11 @@ class Vehicle:
         return float(self.params.density * sum(p.volume for p in self.params.links))
 
     @property
-    def actuators(self) -> tuple[JointMotor | Thruster, ...]:
-        """A motor on every joint after the floating base (model order), then the thrusters."""
+    def actuators(self) -> tuple[JointMotor | Thruster | FlowActuator, ...]:
+        """A motor on every joint after the floating base (model order), then the thrusters,
+        then the fins and propellers."""
         model = self.model
-        out: list[JointMotor | Thruster] = []
+        out: list[JointMotor | Thruster | FlowActuator] = []
         for j in range(1, model.njoints):
             if model.names[j] == ROOT_JOINT:
                 continue
@@ -241,14 +327,16 @@ class Vehicle:
                         effort=effort if 0 < effort < 1e300 else np.inf,
                     )
                 )
-        return (*out, *self.thrusters)
+        return (*out, *self.thrusters, *self.flow_actuators)
 
     def actuator_matrix(self, q: np.ndarray | None = None) -> np.ndarray:
         """``B(q)`` of shape ``(nv, n_actuators)``: actuator outputs → generalized force.
 
         A joint motor's column is constant (a unit column); a thruster's is
         :math:`J_f(q)^T [d; 0]`, the generalized force of a unit thrust [N] along its axis
-        ``d`` at its pose (``q`` defaults to the neutral configuration).
+        ``d`` at its pose (``q`` defaults to the neutral configuration); a fin's or a
+        propeller's is the same along its ``axis`` (a unit lift, a unit net thrust): a fin's
+        share of it depends on the flow, its direction does not.
         """
         model = self.model
         motors = self.actuators
@@ -265,7 +353,8 @@ class Vehicle:
                 pin.updateFramePlacements(model, data)
             fid = model.getFrameId(motor.frame)
             J = pin.getFrameJacobian(model, data, fid, pin.LOCAL)
-            B[:, k] = J[:3].T @ motor.direction
+            axis = motor.axis if isinstance(motor, FlowActuator) else motor.direction
+            B[:, k] = J[:3].T @ axis
         return B
 
     def actuation(self, weights: Any = None, allocation: str = "pinv") -> ThrustActuator:
@@ -279,19 +368,23 @@ class Vehicle:
                 (their columns would change with ``q``).
         """
         base = self.base_frame
-        moving = [t.joint for t in self.thrusters if t.link != base]
-        if self.thrusters and (self.root != "freeflyer" or moving):
+        mounted = (*self.thrusters, *self.flow_actuators)
+        moving = [t.joint for t in mounted if t.link != base]
+        if mounted and (self.root != "freeflyer" or moving):
             raise InvalidParameterError(
                 "vehicle",
                 self.name,
-                "thrusters on the floating base of a free-flyer root (root='freeflyer'; "
-                f"thrusters {moving or [t.joint for t in self.thrusters]} would move in q)",
+                "thrusters, fins and propellers on the floating base of a free-flyer root "
+                f"(root='freeflyer'; {moving or [t.joint for t in mounted]} would move in q)",
             )
         models: list[ThrustModel] = []
         names: list[str] = []
         for motor in self.actuators:
             if isinstance(motor, JointMotor):
                 models.append(JointMotorModel(motor.effort))
+                names.append(motor.joint)
+            elif isinstance(motor, FlowActuator):
+                models.append(flow_model(motor))
                 names.append(motor.joint)
             elif motor.model == "t200":
                 models.append(CurveThruster(time_constant=motor.time_constant))
@@ -409,16 +502,22 @@ def from_description(
     check_sidecar(sidecar, masses, described)
     raw = tomllib.loads(read_text_file(sidecar))
     thrusters = sidecar_thrusters(sidecar, raw, set(masses))
+    flow = sidecar_flow_actuators(sidecar, raw, set(masses), {t.joint for t in thrusters})
     if length is None:
         params, k = described, None
-    elif thrusters:
+    elif thrusters or flow:
         raise InvalidParameterError(
-            "length", length, "none for a vehicle with thrusters (their scaling is not modelled)"
+            "length",
+            length,
+            "none for a vehicle with thrusters, fins or propellers (their scaling is not "
+            "modelled)",
         )
     else:  # refused when the sidecar declares no length
         params = load_hydro_params(length=length, path=sidecar)
         k = params.length / described.length
-    robot = with_thruster_frames(load_description(path, root, k=k, base=base), thrusters)
+    robot = with_thruster_frames(
+        load_description(path, root, k=k, base=base), (*thrusters, *flow)
+    )
     return Vehicle(
         name=name or path.stem,
         robot=robot,
@@ -427,6 +526,7 @@ def from_description(
         description=path,
         sidecar=sidecar,
         source=source,
-        declares_length="length" in raw.get("vehicle", {}) and not thrusters,
+        declares_length="length" in raw.get("vehicle", {}) and not (thrusters or flow),
         thrusters=thrusters,
+        flow_actuators=flow,
     )

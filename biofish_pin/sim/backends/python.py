@@ -100,6 +100,7 @@ def run(
     l1_every = c.lemma1_every
     log1 = l1_every > 0
     ideal, dynamic = act.ideal, act.dynamic
+    flow = bool(getattr(act, "reads_flow", False))  # fins, propellers: they read the state
     bound2 = bound * bound
     if progress is None:
         progress = n > 10_000 and sys.stderr.isatty()
@@ -180,6 +181,8 @@ def run(
                 Q[row], V[row], TAUC[row] = q, v, tau_cmd
             l1 = log1 and p % l1_every == 0
             if p == n - 1:
+                if flow:
+                    act.observe(plant, q, v, t)
                 tau = act.step(tau_cmd, dtp) if not ideal else tau_cmd
                 if logged:
                     TAU[row] = tau
@@ -201,6 +204,8 @@ def run(
             else:
                 tau_sum[:] = 0.0
                 for j in range(sub):
+                    if flow:
+                        act.observe(plant, q, v, ts)
                     tau = act.step(tau_cmd, dtp)
                     tau_sum += tau
                     q, v, _ = step(model, f, q, v, tau, ts, dtp)

@@ -1,0 +1,116 @@
+r"""A control fin (rudder, stern plane) in Fossen's form.
+
+A fin of area :math:`A` [m²] and lift slope :math:`C_{L\delta}` [1/rad] deflected by
+:math:`\delta` makes, in the flow :math:`U_f^2 = (\nu_r\cdot c)^2 + (\nu_r\cdot n)^2` (the
+base's velocity relative to the water in the plane of its chord axis :math:`c` and its lift
+axis :math:`n`), the lift :math:`L = \tfrac12\rho U_f^2 A C_{L\delta}\,\delta` along :math:`n`
+and the drag :math:`\tfrac12\rho U_f^2 A C_{L\delta}\,\delta^2` against :math:`c`, at its
+centre of pressure :math:`p`: Fossen's REMUS 100 rudder and stern planes (Fossen 2021, §8.4.2;
+``remus100.py`` of the Python Vehicle Simulator, where :math:`U_f` is :math:`U_{rh}` for the
+rudder and :math:`U_{rv}` for the stern planes). The deflection follows its command through a
+first-order lag of time constant :math:`T_\delta`, integrated exactly over a step, within
+:math:`\pm\delta_{max}`.
+
+The allocated output is the lift [N]; its range :math:`\pm\tfrac12\rho U_f^2 A C_{L\delta}
+\delta_{max}` follows the flow (a fin at rest in still water makes nothing).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .._validation import check_finite, check_positive
+from ..exceptions import InvalidParameterError
+from .flow import FlowModel, unit_vector
+from .thrusters import _lag
+
+
+class ControlFin(FlowModel):
+    """A rudder or a stern plane (module docstring).
+
+    Args:
+        area: :math:`A` [m²].
+        lift_slope: :math:`C_{L\\delta}` [1/rad].
+        position: the centre of pressure in the base frame [m].
+        lift_axis: :math:`n`, the direction of the lift of a positive deflection.
+        chord_axis: :math:`c`, the fin's forward chord direction (default the base's x).
+        max_deflection: :math:`\\delta_{max}` [rad].
+        time_constant: :math:`T_\\delta` [s] (0: the fin follows at once).
+        fluid_density: :math:`\\rho` [kg/m³].
+
+    Attributes:
+        deflection: :math:`\\delta` now [rad].
+    """
+
+    def __init__(
+        self,
+        area: float,
+        lift_slope: float,
+        position: ArrayLike,
+        lift_axis: ArrayLike,
+        chord_axis: ArrayLike = (1.0, 0.0, 0.0),
+        max_deflection: float = math.radians(15.0),
+        time_constant: float = 0.0,
+        fluid_density: float = 1000.0,
+    ) -> None:
+        super().__init__(position, lift_axis)
+        self.chord = unit_vector("chord_axis", chord_axis)
+        if abs(float(self.chord @ self.axis)) > 1e-9:
+            raise InvalidParameterError(
+                "chord_axis", chord_axis, "a direction at right angles to the lift axis"
+            )
+        self.area = check_positive("area", area)
+        self.lift_slope = check_positive("lift_slope", lift_slope)
+        self.max_deflection = check_positive("max_deflection", max_deflection)
+        if self.max_deflection >= 0.5 * math.pi:
+            raise InvalidParameterError("max_deflection", max_deflection, "an angle < pi/2 [rad]")
+        self.time_constant = float(check_finite("time_constant", time_constant))
+        if self.time_constant < 0.0:
+            raise InvalidParameterError("time_constant", time_constant, "a time >= 0 [s]")
+        self.fluid_density = check_positive("fluid_density", fluid_density)
+        self.reset()
+
+    def reset(self) -> None:
+        self.deflection = 0.0
+        self.nu = np.zeros(6)
+        self.nu_r = np.zeros(6)
+        self.update_range()
+
+    @property
+    def gain(self) -> float:
+        """:math:`\\tfrac12\\rho U_f^2 A C_{L\\delta}` [N/rad]: the lift per radian now."""
+        u = self.nu_r[:3]
+        along, across = float(u @ self.chord), float(u @ self.axis)
+        return 0.5 * self.fluid_density * (along * along + across * across) * self.area * (
+            self.lift_slope
+        )
+
+    def update_range(self) -> None:
+        top = self.gain * self.max_deflection
+        self.min_output, self.max_output = -top, top
+
+    def command_for(self, output: float) -> float:
+        """The deflection [rad] whose lift is ``output`` [N] in the flow now (0 in none)."""
+        k = self.gain
+        if k <= 0.0:
+            return 0.0
+        return min(max(output / k, -self.max_deflection), self.max_deflection)
+
+    def step(self, command: float, h: float) -> float:
+        target = min(max(command, -self.max_deflection), self.max_deflection)
+        self.deflection = _lag(self.deflection, target, h, self.time_constant)
+        return self.gain * self.deflection
+
+    def wrench(self) -> np.ndarray:
+        d = self.deflection
+        k = self.gain
+        return self.point_wrench(k * d * self.axis - k * d * d * self.chord)
+
+    def __repr__(self) -> str:
+        return (
+            f"ControlFin(area={self.area:g} m², C_Lδ={self.lift_slope:g}/rad, "
+            f"±{math.degrees(self.max_deflection):g}°)"
+        )

@@ -1,0 +1,179 @@
+"""REMUS 100 (rudder, stern planes, propeller) against Fossen's Python Vehicle Simulator: its
+equations written out here from PVS's own parameters (``remus100.py``, Fossen 2021 §8.4.2),
+in PVS's NED/FRD axes, and compared with our z-up plant through T = diag(1, −1, −1)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import biofish_pin as bf
+
+RHO, G = 1026.0, 9.81
+L, DIAM = 1.6, 0.19
+T6 = np.diag([1.0, -1.0, -1.0, 1.0, -1.0, -1.0])
+T3 = np.diag([1.0, -1.0, -1.0])
+
+
+def _S(a):
+    return np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+
+
+def _m2c(M, nu):
+    M = 0.5 * (M + M.T)
+    p1 = M[:3, :3] @ nu[:3] + M[:3, 3:] @ nu[3:]
+    p2 = M[3:, :3] @ nu[:3] + M[3:, 3:] @ nu[3:]
+    C = np.zeros((6, 6))
+    C[:3, 3:], C[3:, :3], C[3:, 3:] = -_S(p1), -_S(p1), -_S(p2)
+    return C
+
+
+class PVS:
+    """PVS's REMUS 100, ``dynamics`` of remus100.py at one state, in its own order."""
+
+    def __init__(self, munk: bool = False, strips: bool = True):
+        self.munk, self.strips = munk, strips
+        a, b = L / 2, DIAM / 2
+        self.a = a
+        self.S = 0.7 * L * DIAM
+        self.r_bg = np.array([0.0, 0.0, 0.02])
+        self.CD_0 = 0.42 * math.pi * b**2 / self.S
+        m = 4 / 3 * math.pi * RHO * a * b**2
+        Ix, Iy = (2 / 5) * m * b**2, (1 / 5) * m * (a**2 + b**2)
+        H = np.eye(6)
+        H[:3, 3:] = _S(self.r_bg).T
+        self.MRB = H.T @ np.diag([m, m, m, Ix, Iy, Iy]) @ H
+        self.W = self.B = m * G
+        e = math.sqrt(1 - (b / a) ** 2)
+        alpha_0 = (2 * (1 - e**2) / e**3) * (0.5 * math.log((1 + e) / (1 - e)) - e)
+        beta_0 = 1 / e**2 - (1 - e**2) / (2 * e**3) * math.log((1 + e) / (1 - e))
+        k1, k2 = alpha_0 / (2 - alpha_0), beta_0 / (2 - beta_0)
+        kp = e**4 * (beta_0 - alpha_0) / ((2 - e**2) * (2 * e**2 - (2 - e**2) * (beta_0 - alpha_0)))
+        self.MA = np.diag([m * k1, m * k2, m * k2, 0.3 * Ix, kp * Iy, kp * Iy])
+        self.M = self.MRB + self.MA
+        self.w_roll = math.sqrt(self.W * 0.02 / self.M[3][3])
+        self.w_pitch = math.sqrt(self.W * 0.02 / self.M[4][4])
+        self.A_fin = 2 * 0.00665
+        # Hoerner's curve at B/2T = 0.5, between its digitised points 0.4933 and 0.5585
+        self.Cd_2D = np.interp(0.5, [0.4933, 0.5585], [1.2108, 1.0836])
+
+    def nu_dot(self, eta, nu, delta_r, delta_s, n):
+        U = math.sqrt(nu[0] ** 2 + nu[1] ** 2 + nu[2] ** 2)
+        nu_r = nu  # still water
+        alpha = math.atan2(nu_r[2], nu_r[0])
+        U_r = U
+        D_prop, t_prop, n_rps, Va = 0.14, 0.1, n / 60, 0.944 * U
+        Ja_max, KT_0, KQ_0, KT_max, KQ_max = 0.6632, 0.4566, 0.0700, 0.1798, 0.0312
+        if n_rps > 0:
+            X_prop = RHO * D_prop**4 * (
+                KT_0 * abs(n_rps) * n_rps + (KT_max - KT_0) / Ja_max * (Va / D_prop) * abs(n_rps)
+            )
+            K_prop = RHO * D_prop**5 * (
+                KQ_0 * abs(n_rps) * n_rps + (KQ_max - KQ_0) / Ja_max * (Va / D_prop) * abs(n_rps)
+            )
+        else:
+            X_prop = RHO * D_prop**4 * KT_0 * abs(n_rps) * n_rps
+            K_prop = RHO * D_prop**5 * KQ_0 * abs(n_rps) * n_rps
+        CRB, CA = _m2c(self.MRB, nu_r), _m2c(self.MA, nu_r)
+        if not self.munk:
+            for i, j in ((4, 0), (0, 4), (4, 2), (2, 4), (5, 0), (0, 5), (5, 1), (1, 5)):
+                CA[i][j] = 0
+        D = np.diag([self.M[0][0] / 20, self.M[1][1] / 20, self.M[2][2] / 20,
+                     self.M[3][3] * 2 * 0.3 * self.w_roll, self.M[4][4] * 2 * 0.8 * self.w_pitch,
+                     self.M[5][5] / 1])  # fmt: skip
+        D[0][0] *= math.exp(-3 * U_r)
+        D[1][1] *= math.exp(-3 * U_r)
+        # forceLiftDrag(b = diam, S, CD_0, alpha, U_r), Oswald e = 0.7
+        AR = DIAM**2 / self.S
+        CL = math.pi * AR / (1 + math.sqrt(1 + (AR / 2) ** 2)) * alpha
+        CD = self.CD_0 + CL**2 / (math.pi * 0.7 * AR)
+        F_drag, F_lift = 0.5 * RHO * U_r**2 * self.S * CD, 0.5 * RHO * U_r**2 * self.S * CL
+        tau_liftdrag = np.array([
+            math.cos(alpha) * (-F_drag) - math.sin(alpha) * (-F_lift), 0,
+            math.sin(alpha) * (-F_drag) + math.cos(alpha) * (-F_lift), 0, 0, 0])  # fmt: skip
+        # crossFlowDrag(L, diam, diam, nu_r): 21 stations L/20 apart (or the exact integral)
+        Yh = Nh = 0.0
+        if self.strips:
+            dx, xL = L / 20, -L / 2
+            for _ in range(21):
+                Ucf = abs(nu_r[1] + xL * nu_r[5]) * (nu_r[1] + xL * nu_r[5])
+                Yh -= 0.5 * RHO * DIAM * self.Cd_2D * Ucf * dx
+                Nh -= 0.5 * RHO * DIAM * self.Cd_2D * xL * Ucf * dx
+                xL += dx
+        else:  # fine quadrature of the same integral
+            x = np.linspace(-L / 2, L / 2, 200_001)
+            s = nu_r[1] + x * nu_r[5]
+            Yh = -0.5 * RHO * DIAM * self.Cd_2D * np.trapezoid(np.abs(s) * s, x)
+            Nh = -0.5 * RHO * DIAM * self.Cd_2D * np.trapezoid(x * np.abs(s) * s, x)
+        tau_crossflow = np.array([0, Yh, 0, 0, 0, Nh])
+        th, ph = eta[4], eta[3]
+        zg = self.r_bg[2] * self.W
+        g = np.array([0, 0, 0, zg * math.cos(th) * math.sin(ph), zg * math.sin(th), 0])
+        U_rh = math.sqrt(nu_r[0] ** 2 + nu_r[1] ** 2)
+        U_rv = math.sqrt(nu_r[0] ** 2 + nu_r[2] ** 2)
+        X_r = -0.5 * RHO * U_rh**2 * self.A_fin * 0.5 * delta_r**2
+        X_s = -0.5 * RHO * U_rv**2 * self.A_fin * 0.7 * delta_s**2
+        Y_r = -0.5 * RHO * U_rh**2 * self.A_fin * 0.5 * delta_r
+        Z_s = -0.5 * RHO * U_rv**2 * self.A_fin * 0.7 * delta_s
+        tau = np.array([(1 - t_prop) * X_prop + X_r + X_s, Y_r, Z_s, K_prop / 10,
+                        self.a * Z_s, -self.a * Y_r])  # fmt: skip
+        tau_sum = tau + tau_liftdrag + tau_crossflow - (CRB + CA + D) @ nu_r - g
+        return np.linalg.solve(self.M, tau_sum)
+
+
+def _state(vehicle, rng):
+    """A random attitude and twist (ours and PVS's), and actuator states."""
+    phi, theta, psi = rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.uniform(-3, 3)
+    R_ned = pin.rpy.rpyToMatrix(phi, theta, psi)  # Rzyx(φ, θ, ψ): body FRD -> NED
+    q = pin.neutral(vehicle.model)
+    q[:3] = rng.normal(size=3)
+    q[3:7] = pin.Quaternion(T3 @ R_ned @ T3).coeffs()
+    nu_ned = np.r_[rng.uniform(0.3, 2.5), rng.normal(scale=0.3, size=5)]
+    return q, T6 @ nu_ned, np.array([phi, theta, psi]), nu_ned
+
+
+def _nu_dot(vehicle, q, v, delta_r, delta_s, rpm):
+    plant = vehicle.plant()
+    act = vehicle.actuation()
+    act.observe(plant, q, v, 0.0)
+    rudder, stern, prop = act.models
+    rudder.deflection, stern.deflection, prop.rpm = delta_r, delta_s, rpm
+    return plant.forward_dynamics(q, v, act.force(), 0.0)
+
+
+@pytest.mark.parametrize("actuators", ["at rest", "deflected"])
+def test_remus100_pvs_is_pvs(actuators, rng):
+    """variant="pvs": ν̇ of our plant equals PVS's equations, ≤ 1e-9 relative."""
+    vehicle = bf.vehicles.build("remus100", variant="pvs")
+    pvs = PVS(munk=False, strips=True)
+    for _ in range(20):
+        q, v, euler, nu_ned = _state(vehicle, rng)
+        if actuators == "at rest":
+            dr = ds = rpm = 0.0
+        else:
+            dr, ds = rng.uniform(-0.26, 0.26, size=2)
+            rpm = rng.uniform(-1525.0, 1525.0)
+        got = _nu_dot(vehicle, q, v, dr, ds, rpm)
+        want = T6 @ pvs.nu_dot(np.r_[0, 0, 0, euler], nu_ned, dr, ds, rpm)
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+
+
+def test_remus100_textbook_keeps_the_munk_moment_and_the_exact_integral(rng):
+    """The default (textbook) variant: the Munk moment kept and the cross-flow integrated;
+    at states moving straight along the shaft (the advance speeds agree) it is PVS's equations
+    with those two choices undone, and its yaw acceleration differs from PVS's by over 1 %."""
+    vehicle = bf.vehicles.build("remus100")
+    pvs_textbook, pvs = PVS(munk=True, strips=False), PVS()
+    for _ in range(5):
+        q, _, euler, nu_ned = _state(vehicle, rng)
+        nu_ned[1:3] = 0.0  # v = w = 0: the shaft's advance speed is the whole speed
+        v = T6 @ nu_ned
+        dr, ds, rpm = 0.1, -0.05, 1200.0
+        got = _nu_dot(vehicle, q, v, dr, ds, rpm)
+        want = T6 @ pvs_textbook.nu_dot(np.r_[0, 0, 0, euler], nu_ned, dr, ds, rpm)
+        np.testing.assert_allclose(got, want, rtol=1e-7, atol=1e-7 * np.abs(want).max())
+        other = T6 @ pvs.nu_dot(np.r_[0, 0, 0, euler], nu_ned, dr, ds, rpm)
+        assert abs(got[5] - other[5]) > 0.01 * abs(other[5])  # yaw: the Munk moment
