@@ -469,7 +469,8 @@ NB_MODULE(_core, mod) {
       .def_rw("quadratic_damping", &LinkSpec::quadratic_damping)
       .def_rw("linear_coupling", &LinkSpec::linear_coupling)
       .def_rw("quadratic_coupling", &LinkSpec::quadratic_coupling)
-      .def_rw("speed_damping", &LinkSpec::speed_damping);
+      .def_rw("speed_damping", &LinkSpec::speed_damping)
+      .def_rw("linear_damping_decay", &LinkSpec::linear_damping_decay);
   auto water = nb::class_<WaterSpec>(mod, "WaterSpec").def(nb::init<>());
   rw(water, "present", &WaterSpec::present);
   rw(water, "restoring", &WaterSpec::restoring);
@@ -491,6 +492,17 @@ NB_MODULE(_core, mod) {
   rw(water, "current_mean", &WaterSpec::current_mean);
   rw(water, "current_amp", &WaterSpec::current_amp);
   rw(water, "current_omega", &WaterSpec::current_omega);
+  rw(water, "hull_lift_drag", &WaterSpec::hull_lift_drag);
+  rw(water, "crossflow", &WaterSpec::crossflow);
+  rw(water, "crossflow_pvs", &WaterSpec::crossflow_pvs);
+  rw(water, "hull_link", &WaterSpec::hull_link);
+  rw(water, "hull_length", &WaterSpec::hull_length);
+  rw(water, "hull_diameter", &WaterSpec::hull_diameter);
+  rw(water, "hull_area", &WaterSpec::hull_area);
+  rw(water, "hull_cd0", &WaterSpec::hull_cd0);
+  rw(water, "hull_oswald", &WaterSpec::hull_oswald);
+  rw(water, "hull_cd2d", &WaterSpec::hull_cd2d);
+  rw(water, "hull_factor", &WaterSpec::hull_factor);
   rw(water, "broken_term", &WaterSpec::broken_term);
   nb::class_<PlantSpec>(mod, "PlantSpec")
       .def(nb::init<>())
@@ -504,6 +516,7 @@ NB_MODULE(_core, mod) {
       .def_rw("time_constant", &ActuatorSpec::time_constant)
       .def_rw("passive", &ActuatorSpec::passive)
       .def_rw("B", &ActuatorSpec::B)
+      .def_rw("B_alloc", &ActuatorSpec::B_alloc)
       .def_rw("lower", &ActuatorSpec::lower)
       .def_rw("upper", &ActuatorSpec::upper)
       .def_rw("winv", &ActuatorSpec::winv)
@@ -518,6 +531,8 @@ NB_MODULE(_core, mod) {
       .def_rw("inv_pos_u", &ActuatorSpec::inv_pos_u)
       .def_rw("inv_neg_f", &ActuatorSpec::inv_neg_f)
       .def_rw("inv_neg_u", &ActuatorSpec::inv_neg_u)
+      .def_rw("flow_frame", &ActuatorSpec::flow_frame)
+      .def_rw("flow_params", &ActuatorSpec::flow_params)
       .def_rw("broken", &ActuatorSpec::broken);
   nb::class_<WaterOverride>(mod, "WaterOverride")
       .def(nb::init<>())

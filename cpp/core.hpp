@@ -77,6 +77,8 @@ struct LinkSpec {
   // f -= Xl nu + Xq (|nu| o nu) + |u| Du nu
   Mat6 linear_coupling = Mat6::Zero(), quadratic_coupling = Mat6::Zero();
   Mat6 speed_damping = Mat6::Zero();
+  // the linear damping fades with the speed through the water: Dl_i exp(-c_i U_r) (damping.py)
+  Vec6 linear_damping_decay = Vec6::Zero();
 };
 
 // A fin of Lighthill's thrust: its trailing-edge frame and virtual mass.
@@ -101,10 +103,16 @@ struct WaterSpec {
   // current: mean + amp sin(current_omega t), world frame [m/s]
   Vec3 current_mean = Vec3::Zero(), current_amp = Vec3::Zero();
   double current_omega = 0.0;
+  // hull.py: a slender hull's lift and drag, and its cross-flow drag, on link hull_link
+  bool hull_lift_drag = false, crossflow = false, crossflow_pvs = false;
+  int hull_link = 0;
+  double hull_length = 0.0, hull_diameter = 0.0, hull_area = 0.0, hull_cd0 = 0.0;
+  double hull_oswald = 0.7, hull_cd2d = 0.0, hull_factor = 1.0;
   // test hook: a deliberately broken term (0: none), so the tests can show they catch it
   // 1 added-mass Coriolis sign, 2 quadratic damping, 3 Lighthill w omega x n, 4 buoyancy,
   // 5 Froude-Krylov frame, 6 disturbance sign(x), 7 fin virtual mass, 16 the quadratic
-  // coupling of damping, 17 the Munk entries PVS zeroes (left in)
+  // coupling of damping, 17 the Munk entries PVS zeroes (left in), 18 the hull's lift sign,
+  // 19 the cross-flow drag's yaw moment, 20 the damping's decay with speed
   // 8 (controller) the fluid part of a TDE nominal M-bar taken from the plant's own pass
   // 14 the gravity term of the frame accelerations taken from the nonLinearEffects pass,
   // 15 the p x w term of the frame Jacobians taken from crba's world Jacobians
@@ -156,12 +164,21 @@ struct ActuatorSpec {
   Vec passive;                 // 1: unactuated coordinate, torque exactly 0 (empty: none)
   // allocation and actuator dynamics (actuators/thrust_actuator.py); B empty: none of it
   Mat B;                        // (nv, m): each actuator's unit output as a generalized force
+  Mat B_alloc;                  // B with the rows the allocation ignores zeroed (empty: B)
   Vec lower, upper, winv;       // (m,): output ranges, inverse allocation weights
-  std::vector<int> kind;        // per actuator: 0 joint motor, 1 gz thruster, 2 thrust curve
+  std::vector<int> kind;        // per actuator: 0 joint motor, 1 gz thruster, 2 thrust curve,
+                                // 3 control fin, 4 propeller (fins.py, propeller.py)
   Vec gain, lag, cmd_min, cmd_max;  // (m,): C_T rho D^4, time constant [s], command limits
   std::vector<Vec> curve_u, curve_f;          // kind 2: the curve F(u)
   std::vector<Vec> inv_pos_f, inv_pos_u, inv_neg_f, inv_neg_u;  // kind 2: its inverse
-  int broken = 0;  // tests only: 1 no lag, 2 no redistribution, 3 curve not inverted
+  // kinds 3, 4 (flow.py): per actuator a row of its point, axis and chord in the base frame
+  // (9 numbers) and of its parameters: a fin (1/2 rho A C_L,delta, delta_max, 1 if
+  // flow="local"); a propeller
+  // (D, kt0, kq0, kt_max, kq_max, j_max, n_max [rpm], t, w, c_Q, rho, 1 if advance="speed")
+  Mat flow_frame, flow_params;
+  // tests only: 1 no lag, 2 no redistribution, 3 curve not inverted, 4 a fin's induced drag
+  // left out, 5 a propeller's shaft torque left out
+  int broken = 0;
 };
 
 enum ControllerKind { TDE = 0, CTC_PD = 1, PD = 2 };

@@ -30,6 +30,7 @@ struct LinkModel {
   Mat6 MA;
   Vec6 Dl, Dq;
   Mat6 Xl, Xq, Du;       // off-diagonal and forward-speed damping (LinkSpec)
+  Vec6 decay = Vec6::Zero();  // the linear damping's fading with speed [s/m] (LinkSpec)
   bool coupled = false;  // any of them nonzero
   int lead = 0;  // the Jacobian's nonzero columns lie in 0..lead-1
   // a frame on a free-flyer root only (the base): its LOCAL Jacobian J0 is constant (the
@@ -114,6 +115,9 @@ struct NominalRelation {
   std::vector<double> fin_mL;  // nominal virtual mass of each fin [kg] (zero when off)
 };
 
+
+// The water's velocity in the world at t [m/s] (the workspace's current).
+Vec3 current_velocity(const PlantWorkspace& ws, double t);
 
 // The configuration-only part of a plant evaluation (crba, frame Jacobians, M_f) at q.
 void kinematics(const PlantModel& p, PlantWorkspace& ws, const Vec& q);

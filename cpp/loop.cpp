@@ -35,12 +35,17 @@ static double first_order(double value, double target, double h, double T) {
 }
 
 // actuators/allocation.py: the weighted least-norm outputs of the free actuators
+static const Mat& allocation_matrix(const ActuatorSpec& a) {
+  return a.B_alloc.size() ? a.B_alloc : a.B;
+}
+
 static Vec solve_free(const ActuatorSpec& a, const Vec& tau, const std::vector<int>& free) {
-  const int nv = static_cast<int>(a.B.rows()), k = static_cast<int>(free.size());
+  const Mat& B = allocation_matrix(a);
+  const int nv = static_cast<int>(B.rows()), k = static_cast<int>(free.size());
   Mat Bf(nv, k), BW(nv, k);
   for (int c = 0; c < k; ++c) {
-    Bf.col(c) = a.B.col(free[c]);
-    BW.col(c) = a.B.col(free[c]) * a.winv[free[c]];
+    Bf.col(c) = B.col(free[c]);
+    BW.col(c) = B.col(free[c]) * a.winv[free[c]];
   }
   const Mat A = BW * Bf.transpose();
   Eigen::JacobiSVD<Mat> svd(A, Eigen::ComputeThinU | Eigen::ComputeThinV);
@@ -55,7 +60,7 @@ static Vec solve_free(const ActuatorSpec& a, const Vec& tau, const std::vector<i
   return f;
 }
 
-static Vec allocate(const ActuatorSpec& a, const Vec& tau) {
+static Vec allocate(const ActuatorSpec& a, const Vec& lower, const Vec& upper, const Vec& tau) {
   const int m = static_cast<int>(a.B.cols());
   Vec f = Vec::Zero(m);
   std::vector<char> is_free(m, 1);
@@ -69,23 +74,24 @@ static Vec allocate(const ActuatorSpec& a, const Vec& tau) {
     if (a.broken == 2) break;
     bool any = false;
     for (int i : free) {
-      if (f[i] < a.lower[i]) { f[i] = a.lower[i]; is_free[i] = 0; any = true; }
-      else if (f[i] > a.upper[i]) { f[i] = a.upper[i]; is_free[i] = 0; any = true; }
+      if (f[i] < lower[i]) { f[i] = lower[i]; is_free[i] = 0; any = true; }
+      else if (f[i] > upper[i]) { f[i] = upper[i]; is_free[i] = 0; any = true; }
     }
     if (!any) break;
     rest = tau;
     bool left = false;
     for (int i = 0; i < m; ++i) {
-      if (!is_free[i]) rest -= a.B.col(i) * f[i];
+      if (!is_free[i]) rest -= allocation_matrix(a).col(i) * f[i];
       else left = true;
     }
     if (!left) break;
   }
-  if (a.broken == 2) return f.cwiseMax(a.lower).cwiseMin(a.upper);
+  if (a.broken == 2) return f.cwiseMax(lower).cwiseMin(upper);
   return f;
 }
 
-// actuators/thrusters.py: ThrustModel.command_for
+// actuators/thrusters.py: ThrustModel.command_for (kinds 0-2; fins and propellers read the
+// flow: ActuatorState::flow_command)
 static double command_for(const ActuatorSpec& a, int i, double f) {
   switch (a.kind[i]) {
     case 0:
@@ -107,9 +113,124 @@ struct ActuatorState {
   Vec state;
   bool dynamic, ideal;
   // allocation and actuator dynamics: each actuator's output, command and internal state
-  // (rotor speed, lagged command), sized at the first step
+  // (rotor speed, lagged command, a fin's deflection, a propeller's rpm), sized at the first
+  // step
   Vec outputs, commands, inner, last_cmd;
   bool have_last = false;
+  // fins and propellers (flow.py): the base's twist and its twist relative to the water last
+  // observed, and the output ranges they give
+  bool flow = false;
+  Vec6 nu = Vec6::Zero(), nu_r = Vec6::Zero();
+  Vec lo, hi;
+
+  void size_outputs() {
+    const ActuatorSpec& a = *spec;
+    const int m = static_cast<int>(a.B.cols());
+    if (outputs.size() == m) return;
+    outputs = Vec::Zero(m);
+    commands = Vec::Zero(m);
+    inner = Vec::Zero(m);
+    lo = a.lower;
+    hi = a.upper;
+    fgain = Vec::Zero(m);
+    finc = Vec::Zero(m);
+  }
+  Vec fgain, finc;  // each fin's 1/2 rho U_f^2 A C_L,delta [N/rad] and the flow's incidence
+  // fins.py: ControlFin.update_range
+  void fin_flow(int i) {
+    const Mat& fr = spec->flow_frame;
+    Vec3 u = nu_r.head<3>();
+    const bool local = spec->flow_params(i, 2) != 0.0;
+    if (local) u = u + Vec3(nu_r.tail<3>()).cross(Vec3(fr(i, 0), fr(i, 1), fr(i, 2)));
+    const double along = u.dot(Vec3(fr(i, 6), fr(i, 7), fr(i, 8)));
+    const double across = u.dot(Vec3(fr(i, 3), fr(i, 4), fr(i, 5)));
+    fgain[i] = (along * along + across * across) * spec->flow_params(i, 0);
+    finc[i] = local && fgain[i] != 0.0 ? std::atan2(across, along) : 0.0;
+  }
+  // propeller.py: Propeller.advance_speed and _coefficients
+  double advance_speed(int i) const {
+    const Mat& pp = spec->flow_params;
+    const Mat& fr = spec->flow_frame;
+    const double speed = pp(i, 11) != 0.0 ? nu.head<3>().norm()
+                                           : nu_r.head<3>().dot(Vec3(fr(i, 3), fr(i, 4), fr(i, 5)));
+    return (1.0 - pp(i, 8)) * speed;
+  }
+  double propeller(int i, int power, double c0, double cmax, double rpm) const {
+    const Mat& pp = spec->flow_params;
+    const double n = rpm / 60.0, D = pp(i, 0);
+    const double scale = pp(i, 10) * std::pow(D, power);
+    if (n > 0.0) {
+      const double slope = (cmax - c0) / pp(i, 5) * advance_speed(i) / D;
+      return scale * (c0 * std::abs(n) * n + slope * std::abs(n));
+    }
+    return scale * c0 * std::abs(n) * n;
+  }
+  double thrust(int i, double rpm) const {
+    return propeller(i, 4, spec->flow_params(i, 1), spec->flow_params(i, 3), rpm);
+  }
+  double torque(int i, double rpm) const {
+    return propeller(i, 5, spec->flow_params(i, 2), spec->flow_params(i, 4), rpm);
+  }
+  // thrust_actuator.py: ThrustActuator.observe (a free-flyer root: v[:6] is the base's twist)
+  void observe(const Vec& q, const Vec& v, const Vec3& uw) {
+    size_outputs();
+    nu = v.head<6>();
+    nu_r = nu;
+    if (uw.any()) {
+      const Eigen::Quaterniond quat(q[6], q[3], q[4], q[5]);
+      nu_r.head<3>() -= quat.toRotationMatrix().transpose() * uw;
+    }
+    const ActuatorSpec& a = *spec;
+    for (int i = 0; i < static_cast<int>(a.kind.size()); ++i) {
+      if (a.kind[i] == 3) {
+        fin_flow(i);
+        lo[i] = fgain[i] * (-a.flow_params(i, 1) - finc[i]);
+        hi[i] = fgain[i] * (a.flow_params(i, 1) - finc[i]);
+      } else if (a.kind[i] == 4) {
+        const double net = 1.0 - a.flow_params(i, 7), nmax = a.flow_params(i, 6);
+        lo[i] = net * thrust(i, -nmax);
+        hi[i] = std::max(net * thrust(i, nmax), 0.0);
+      }
+    }
+  }
+  // fins.py / propeller.py: command_for in the flow now
+  double flow_command(int i, double f) const {
+    const Mat& pp = spec->flow_params;
+    if (spec->kind[i] == 3) {
+      const double k = fgain[i], dmax = pp(i, 1);
+      if (k <= 0.0) return 0.0;
+      return std::min(std::max(f / k + finc[i], -dmax), dmax);
+    }
+    const double D = pp(i, 0), rho = pp(i, 10), nmax = pp(i, 6);
+    const double x = std::min(std::max(f, lo[i]), hi[i]) / (1.0 - pp(i, 7));
+    const double a = rho * std::pow(D, 4) * pp(i, 1);
+    double n;
+    if (x < 0.0) {
+      n = -std::sqrt(-x / a);
+    } else {
+      const double b = rho * std::pow(D, 4) * (pp(i, 3) - pp(i, 1)) / pp(i, 5) *
+                       advance_speed(i) / D;
+      n = (-b + std::sqrt(b * b + 4.0 * a * x)) / (2.0 * a);
+    }
+    return std::min(std::max(60.0 * n, -nmax), nmax);
+  }
+  // flow.py: FlowModel.wrench, [F; p x F] (+ a propeller's shaft torque about its axis)
+  Vec6 flow_wrench(int i) const {
+    const Mat& fr = spec->flow_frame;
+    const Vec3 p(fr(i, 0), fr(i, 1), fr(i, 2)), ax(fr(i, 3), fr(i, 4), fr(i, 5));
+    Vec6 w;
+    if (spec->kind[i] == 3) {
+      const double d = inner[i] - finc[i], k = fgain[i];
+      const Vec3 c(fr(i, 6), fr(i, 7), fr(i, 8));
+      const Vec3 F = spec->broken == 4 ? Vec3(k * d * ax) : Vec3(k * d * ax - k * d * d * c);
+      w << F, p.cross(F);
+      return w;
+    }
+    const Vec3 F = (1.0 - spec->flow_params(i, 7)) * thrust(i, inner[i]) * ax;
+    w << F, p.cross(F);
+    if (spec->broken != 5) w.tail<3>() += spec->flow_params(i, 9) * torque(i, inner[i]) * ax;
+    return w;
+  }
   Vec step(const Vec& cmd, double h) {
     const ActuatorSpec& a = *spec;
     if (a.B.size() > 0) return thrust_step(cmd, h);
@@ -130,14 +251,11 @@ struct ActuatorState {
   Vec thrust_step(const Vec& cmd, double h) {
     const ActuatorSpec& a = *spec;
     const int m = static_cast<int>(a.B.cols());
-    if (outputs.size() != m) {
-      outputs = Vec::Zero(m);
-      commands = Vec::Zero(m);
-      inner = Vec::Zero(m);
-    }
+    size_outputs();
     if (!have_last || last_cmd.size() != cmd.size() || (last_cmd.array() != cmd.array()).any()) {
-      const Vec f = allocate(a, cmd);
-      for (int i = 0; i < m; ++i) commands[i] = command_for(a, i, f[i]);
+      const Vec f = allocate(a, lo, hi, cmd);
+      for (int i = 0; i < m; ++i)
+        commands[i] = a.kind[i] >= 3 ? flow_command(i, f[i]) : command_for(a, i, f[i]);
       last_cmd = cmd;
       have_last = true;
     }
@@ -155,12 +273,32 @@ struct ActuatorState {
           outputs[i] = a.gain[i] * inner[i] * std::abs(inner[i]);
           break;
         }
-        default:
+        case 2:
           inner[i] = first_order(inner[i], std::min(std::max(u, -1.0), 1.0), h, T);
           outputs[i] = interp(inner[i], a.curve_u[i], a.curve_f[i]);
+          break;
+        case 3: {  // fins.py: ControlFin.step
+          const double dmax = a.flow_params(i, 1);
+          inner[i] = first_order(inner[i], std::min(std::max(u, -dmax), dmax), h, T);
+          outputs[i] = fgain[i] * (inner[i] - finc[i]);
+          break;
+        }
+        default: {  // propeller.py: Propeller.step
+          const double nmax = a.flow_params(i, 6);
+          inner[i] = first_order(inner[i], std::min(std::max(u, -nmax), nmax), h, T);
+          outputs[i] = (1.0 - a.flow_params(i, 7)) * thrust(i, inner[i]);
+        }
       }
     }
-    state = a.B * outputs;
+    if (!flow) {
+      state = a.B * outputs;
+      return state;
+    }
+    state = Vec::Zero(a.B.rows());
+    for (int i = 0; i < m; ++i)
+      if (a.kind[i] < 3) state += a.B.col(i) * outputs[i];
+    for (int i = 0; i < m; ++i)
+      if (a.kind[i] >= 3) state.head<6>() += flow_wrench(i);
     return state;
   }
   void zero_passive() {  // actuator.py: tau[passive] = 0.0
@@ -573,6 +711,7 @@ static void set_actuator_flags(ActuatorState& act, const ActuatorSpec& aspec) {
   act.dynamic = aspec.time_constant > 0.0 || aspec.rate_limit.array().isFinite().any() ||
                 aspec.B.size() > 0;
   act.ideal = !(limited || act.dynamic);
+  act.flow = std::any_of(aspec.kind.begin(), aspec.kind.end(), [](int k) { return k >= 3; });
 }
 
 // The plant side of one control step (simulation.py): the actuator, the plant sub-steps with
@@ -660,6 +799,7 @@ struct PlantLoop {
     }
     const bool want_l1 = logged && Mbar != nullptr;
     if (last) {
+      if (act.flow) act.observe(q, v, current_velocity(ws, t));
       const Vec tl = act.ideal ? cmd : act.step(cmd, dtp);
       tau_mean = tl;
       if (logged) {
@@ -683,6 +823,7 @@ struct PlantLoop {
     } else {
       tau_sum.setZero();
       for (int j = 0; j < sub; ++j) {
+        if (act.flow) act.observe(q, v, current_velocity(ws, t + j * dtp));
         tau = act.step(cmd, dtp);
         tau_sum += tau;
         plant_step(tau, t + j * dtp, j == 0 && want_l1);

@@ -119,7 +119,8 @@ std::shared_ptr<const PlantModel> make_plant(const PlantSpec& spec) {
                            ls.speed_damping.any();
       p->links.push_back({fid, support_columns(m, ls.frame.parent), ls.volume, ls.added_mass,
                           ls.linear_damping, ls.quadratic_damping, ls.linear_coupling,
-                          ls.quadratic_coupling, ls.speed_damping, coupled});
+                          ls.quadratic_coupling, ls.speed_damping, ls.linear_damping_decay,
+                          coupled});
     }
     for (std::size_t k = 0; k < w.fins.size(); ++k) {
       const FrameSpec& fs = w.fins[k].frame;
@@ -168,6 +169,12 @@ static void current_at(const PlantWorkspace& ws, double t, Vec3& u, Vec3& du) {
   const double wt = ws.current_omega * t;
   u = ws.current_mean + ws.current_amp * std::sin(wt);
   du = ws.current_amp * (ws.current_omega * std::cos(wt));
+}
+
+Vec3 current_velocity(const PlantWorkspace& ws, double t) {
+  Vec3 u, du;
+  current_at(ws, t, u, du);
+  return u;
 }
 
 // The LOCAL Jacobian of a frame at oMf from the WORLD joint Jacobians data.J (crba fills
@@ -334,12 +341,68 @@ static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, c
     if (w.damping) {  // damping.py
       const double qd = broken == 2 ? 0.0 : 1.0;
       const Vec6& n = ws.vr[k];
-      f.array() -= (l.Dl.array() + qd * l.Dq.array() * n.array().abs()) * n.array();
+      if (l.decay.any() && broken != 20) {  // Dl exp(-c U_r)
+        const Vec6 dl = l.Dl.array() * (-l.decay.array() * n.head<3>().norm()).exp();
+        f.array() -= (dl.array() + qd * l.Dq.array() * n.array().abs()) * n.array();
+      } else {
+        f.array() -= (l.Dl.array() + qd * l.Dq.array() * n.array().abs()) * n.array();
+      }
       if (l.coupled) {
         const Vec6 nn = n.array().abs() * n.array();
         f.noalias() -= (l.Xl + std::abs(n(0)) * l.Du) * n;
         if (broken != 16) f.noalias() -= l.Xq * nn;
       }
+    }
+    ws.Q0.noalias() += ws.J[k].transpose() * f;
+  }
+  if (w.hull_lift_drag || w.crossflow) {  // hull.py, at the hull link's centre
+    constexpr double kPi = 3.14159265358979323846;
+    const int k = w.hull_link;
+    const Vec6& n = ws.vr[k];
+    Vec6 f = Vec6::Zero();
+    const double u = n(0), wv = n(2), speed2 = n.head<3>().squaredNorm();
+    if (w.hull_lift_drag && speed2 > 0.0) {
+      const double alpha = std::atan2(wv, u);
+      const double ar = w.hull_diameter * w.hull_diameter / w.hull_area;
+      const double cl = kPi * ar / (1.0 + std::sqrt(1.0 + 0.25 * ar * ar)) * alpha;
+      const double cd = w.hull_cd0 + cl * cl / (kPi * w.hull_oswald * ar);
+      const double qd = 0.5 * w.density * speed2 * w.hull_area * w.hull_factor;
+      const double drag = qd * cd, lift = (broken == 18 ? -qd : qd) * cl;
+      f(0) = -std::cos(alpha) * drag + std::sin(alpha) * lift;
+      f(2) = -std::sin(alpha) * drag - std::cos(alpha) * lift;
+    }
+    if (w.crossflow) {
+      const double vy = n(1), r = n(5), L = w.hull_length;
+      double y = 0.0, nm = 0.0;
+      if (w.crossflow_pvs) {  // PVS's 21 stations, L/20 apart
+        const double dx = L / 20.0;
+        double x = -0.5 * L;
+        for (int i = 0; i < 21; ++i) {
+          const double s = vy + x * r;
+          y += std::abs(s) * s * dx;
+          nm += x * std::abs(s) * s * dx;
+          x += dx;
+        }
+      } else {  // two-point Gauss on each side of the sign change: exact
+        const double g0 = 0.5 - 0.5 / std::sqrt(3.0), g1 = 0.5 + 0.5 / std::sqrt(3.0);
+        double cuts[3] = {-0.5 * L, 0.5 * L, 0.5 * L};
+        int nc = 2;
+        if (r != 0.0 && -0.5 * L < -vy / r && -vy / r < 0.5 * L) {
+          cuts[1] = -vy / r;
+          nc = 3;
+        }
+        for (int c = 0; c + 1 < nc; ++c) {
+          const double lo = cuts[c], width = cuts[c + 1] - lo;
+          for (const double g : {g0, g1}) {
+            const double x = lo + g * width, s = vy + x * r;
+            y += 0.5 * width * std::abs(s) * s;
+            nm += 0.5 * width * x * std::abs(s) * s;
+          }
+        }
+      }
+      const double c = -0.5 * w.density * w.hull_diameter * w.hull_cd2d * w.hull_factor;
+      f(1) += c * y;
+      if (broken != 19) f(5) += c * nm;
     }
     ws.Q0.noalias() += ws.J[k].transpose() * f;
   }

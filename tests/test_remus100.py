@@ -34,8 +34,8 @@ def _m2c(M, nu):
 class PVS:
     """PVS's REMUS 100, ``dynamics`` of remus100.py at one state, in its own order."""
 
-    def __init__(self, munk: bool = False, strips: bool = True):
-        self.munk, self.strips = munk, strips
+    def __init__(self, munk: bool = False, strips: bool = True, local_fins: bool = False):
+        self.munk, self.strips, self.local_fins = munk, strips, local_fins
         a, b = L / 2, DIAM / 2
         self.a = a
         self.S = 0.7 * L * DIAM
@@ -114,6 +114,11 @@ class PVS:
         g = np.array([0, 0, 0, zg * math.cos(th) * math.sin(ph), zg * math.sin(th), 0])
         U_rh = math.sqrt(nu_r[0] ** 2 + nu_r[1] ** 2)
         U_rv = math.sqrt(nu_r[0] ** 2 + nu_r[2] ** 2)
+        if self.local_fins:  # the water at the fins (x = -a), and its incidence on them
+            side, up = nu_r[1] - self.a * nu_r[5], nu_r[2] + self.a * nu_r[4]
+            U_rh, U_rv = math.hypot(nu_r[0], side), math.hypot(nu_r[0], up)
+            delta_r = delta_r - math.atan2(-side, nu_r[0])
+            delta_s = delta_s - math.atan2(-up, nu_r[0])
         X_r = -0.5 * RHO * U_rh**2 * self.A_fin * 0.5 * delta_r**2
         X_s = -0.5 * RHO * U_rv**2 * self.A_fin * 0.7 * delta_s**2
         Y_r = -0.5 * RHO * U_rh**2 * self.A_fin * 0.5 * delta_r
@@ -162,11 +167,12 @@ def test_remus100_pvs_is_pvs(actuators, rng):
 
 
 def test_remus100_textbook_keeps_the_munk_moment_and_the_exact_integral(rng):
-    """The default (textbook) variant: the Munk moment kept and the cross-flow integrated;
-    at states moving straight along the shaft (the advance speeds agree) it is PVS's equations
-    with those two choices undone, and its yaw acceleration differs from PVS's by over 1 %."""
+    """The default (textbook) variant: the Munk moment kept, the cross-flow integrated, the
+    fins in the water at the fins (with its incidence); at states moving straight along the
+    shaft (the advance speeds agree) it is PVS's equations with those choices undone, and its
+    yaw acceleration differs from PVS's by over 1 %."""
     vehicle = bf.vehicles.build("remus100")
-    pvs_textbook, pvs = PVS(munk=True, strips=False), PVS()
+    pvs_textbook, pvs = PVS(munk=True, strips=False, local_fins=True), PVS()
     for _ in range(5):
         q, _, euler, nu_ned = _state(vehicle, rng)
         nu_ned[1:3] = 0.0  # v = w = 0: the shaft's advance speed is the whole speed
@@ -177,3 +183,104 @@ def test_remus100_textbook_keeps_the_munk_moment_and_the_exact_integral(rng):
         np.testing.assert_allclose(got, want, rtol=1e-7, atol=1e-7 * np.abs(want).max())
         other = T6 @ pvs.nu_dot(np.r_[0, 0, 0, euler], nu_ned, dr, ds, rpm)
         assert abs(got[5] - other[5]) > 0.01 * abs(other[5])  # yaw: the Munk moment
+
+
+# ---------------------------------------------------------------- the compiled twin
+
+needs_core = pytest.mark.skipif(
+    not __import__("biofish_pin.sim.backends.compiled", fromlist=["available"]).available(),
+    reason="compiled core not built",
+)
+
+
+def _remus_state(model, rng):
+    q = pin.randomConfiguration(model, -np.ones(7), np.ones(7))
+    v = np.r_[rng.uniform(0.3, 2.5), rng.normal(scale=0.3, size=5)]
+    return q, v
+
+
+@needs_core
+@pytest.mark.parametrize("variant", ["textbook", "pvs"])
+def test_the_compiled_hull_is_the_python_one(variant, rng):
+    """Hull lift and drag, cross-flow drag (exact and PVS's sum), the fading linear damping:
+    compiled = Python to 1e-10 at random states, in still water and in a current."""
+    from biofish_pin.sim.backends import compiled
+
+    vehicle = bf.vehicles.build("remus100", variant=variant)
+    for current in (None, bf.hydro.UniformCurrent([0.3, -0.2, 0.1])):
+        plant = vehicle.plant(current=current)
+        cp = compiled.compiled_plant(plant)
+        for _ in range(20):
+            q, v = _remus_state(plant.model, rng)
+            tau = rng.normal(size=6)
+            a = plant.forward_dynamics(q, v, tau, 0.0)
+            np.testing.assert_allclose(
+                cp.forward_dynamics(q, v, tau, 0.0), a, rtol=1e-10, atol=1e-10 * np.abs(a).max()
+            )
+
+
+@needs_core
+@pytest.mark.parametrize("term", [18, 19, 20])
+def test_a_broken_compiled_hull_term_fails_its_twin(term, rng):
+    from biofish_pin.sim.backends import compiled
+
+    plant = bf.vehicles.build("remus100").plant()
+    broken = compiled.compiled_plant(plant, broken_term=term)
+    worst = 0.0
+    for _ in range(20):
+        q, v = _remus_state(plant.model, rng)
+        a = plant.forward_dynamics(q, v, np.zeros(6), 0.0)
+        gap = np.abs(broken.forward_dynamics(q, v, np.zeros(6), 0.0) - a).max()
+        worst = max(worst, gap / np.abs(a).max())
+    assert worst > 1e-4
+
+
+def _autopilot_loops(variant, broken=0, duration=5.0):
+    """TDE on surge, pitch and yaw (the directions the fins and the propeller serve) behind the
+    depth-and-heading guidance, on both backends."""
+    from biofish_pin.guidance import StraightLine
+    from biofish_pin.guidance.autopilot import DepthHeadingGuidance
+
+    vehicle = bf.vehicles.build("remus100", variant=variant)
+    plant, nominal = vehicle.plant(), vehicle.nominal(0.8).plant()
+    out = {}
+    for backend in ("python", "compiled"):
+        act = vehicle.actuation(directions=[0, 4, 5])
+        if backend == "compiled":
+            act.broken_term = broken  # tests only: a broken compiled actuator term
+        ctrl = bf.TDEController(
+            plant.model, kp=[0, 0, 0, 0, 2.0, 2.0], kd=[2.0, 0, 0, 0, 3.0, 3.0], dt=0.01,
+            inertia=nominal, actuated=[0, 4, 5],
+        )  # fmt: skip
+        guide = DepthHeadingGuidance(
+            plant.model, StraightLine((0.0, 5.0), 0.0), depth=-5.0, speed=1.5
+        )
+        sim = bf.Simulator(
+            plant, ctrl, guide, dt_control=0.01, actuator=act, guidance_period=0.1,
+            backend=backend,
+        )  # fmt: skip
+        v0 = np.zeros(6)
+        v0[0] = 1.0
+        out[backend] = sim.run(pin.neutral(plant.model), v0, duration)
+        assert out[backend].info["backend"] == backend
+    return out
+
+
+@needs_core
+@pytest.mark.parametrize("variant", ["textbook", "pvs"])
+def test_the_compiled_fins_and_propeller_are_the_python_ones(variant):
+    """The closed loop through allocation, fins (both flows) and the propeller (both advance
+    speeds): the compiled run is the Python one to 1e-10."""
+    out = _autopilot_loops(variant)
+    py, cc = out["python"], out["compiled"]
+    for name in ("q", "v", "tau", "tau_cmd"):
+        a, b = getattr(py, name), getattr(cc, name)
+        np.testing.assert_allclose(b, a, rtol=1e-10, atol=1e-10 * np.abs(a).max(), err_msg=name)
+
+
+@needs_core
+@pytest.mark.parametrize("broken", [4, 5])
+def test_a_broken_compiled_fin_or_propeller_term_fails_its_twin(broken):
+    """A fin's induced drag (4) or the propeller's shaft torque (5) left out of the core."""
+    out = _autopilot_loops("pvs", broken=broken, duration=2.0)
+    assert np.abs(out["compiled"].v - out["python"].v).max() > 1e-6

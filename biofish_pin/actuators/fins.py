@@ -1,18 +1,26 @@
 r"""A control fin (rudder, stern plane) in Fossen's form.
 
-A fin of area :math:`A` [m²] and lift slope :math:`C_{L\delta}` [1/rad] deflected by
-:math:`\delta` makes, in the flow :math:`U_f^2 = (\nu_r\cdot c)^2 + (\nu_r\cdot n)^2` (the
-base's velocity relative to the water in the plane of its chord axis :math:`c` and its lift
-axis :math:`n`), the lift :math:`L = \tfrac12\rho U_f^2 A C_{L\delta}\,\delta` along :math:`n`
-and the drag :math:`\tfrac12\rho U_f^2 A C_{L\delta}\,\delta^2` against :math:`c`, at its
-centre of pressure :math:`p`: Fossen's REMUS 100 rudder and stern planes (Fossen 2021, §8.4.2;
-``remus100.py`` of the Python Vehicle Simulator, where :math:`U_f` is :math:`U_{rh}` for the
-rudder and :math:`U_{rv}` for the stern planes). The deflection follows its command through a
-first-order lag of time constant :math:`T_\delta`, integrated exactly over a step, within
-:math:`\pm\delta_{max}`.
+A fin of area :math:`A` [m²] and lift slope :math:`C_{L\delta}` [1/rad] at its centre of pressure
+:math:`p`, with chord axis :math:`c` and lift axis :math:`n`, meets the water at the velocity
+:math:`u_f` and the speed :math:`U_f^2 = (u_f\cdot c)^2 + (u_f\cdot n)^2` in its plane, and
+makes the lift :math:`L = \tfrac12\rho U_f^2 A C_{L\delta}\,\alpha` along :math:`n` and the
+drag :math:`\tfrac12\rho U_f^2 A C_{L\delta}\,\alpha^2` against :math:`c`, at the angle
 
-The allocated output is the lift [N]; its range :math:`\pm\tfrac12\rho U_f^2 A C_{L\delta}
-\delta_{max}` follows the flow (a fin at rest in still water makes nothing).
+* ``flow="local"`` (the default): :math:`u_f = \nu_r + \omega\times p`, the water's velocity
+  at the fin, and :math:`\alpha = \delta - \operatorname{atan2}(u_f\cdot n, u_f\cdot c)`: the
+  deflection less the flow's own incidence, so a fin also steadies the hull it sits on (a
+  sideslipping hull's tail fin pushes its tail downstream);
+* ``flow="body"`` (Fossen's REMUS 100: Fossen 2021, §8.4.2; ``remus100.py`` of the Python
+  Vehicle Simulator): :math:`u_f = \nu_{r,1:3}`, the base's velocity, and :math:`\alpha =
+  \delta` (for the rudder :math:`U_f` is PVS's :math:`U_{rh}`, for the stern planes
+  :math:`U_{rv}`).
+
+The deflection follows its command through a first-order lag of time constant
+:math:`T_\delta`, integrated exactly over a step, within :math:`\pm\delta_{max}`.
+
+The allocated output is the lift [N]; its range :math:`\tfrac12\rho U_f^2 A C_{L\delta}
+(\pm\delta_{max} - \alpha_{flow})` follows the flow (a fin at rest in still water makes
+nothing).
 """
 
 from __future__ import annotations
@@ -27,6 +35,9 @@ from ..exceptions import InvalidParameterError
 from .flow import FlowModel, unit_vector
 from .thrusters import _lag
 
+#: Where a fin reads the flow: the water at the fin with its incidence, or the base's velocity.
+FIN_FLOWS = ("local", "body")
+
 
 class ControlFin(FlowModel):
     """A rudder or a stern plane (module docstring).
@@ -40,6 +51,7 @@ class ControlFin(FlowModel):
         max_deflection: :math:`\\delta_{max}` [rad].
         time_constant: :math:`T_\\delta` [s] (0: the fin follows at once).
         fluid_density: :math:`\\rho` [kg/m³].
+        flow: ``"local"`` or ``"body"`` (module docstring).
 
     Attributes:
         deflection: :math:`\\delta` now [rad].
@@ -55,8 +67,12 @@ class ControlFin(FlowModel):
         max_deflection: float = math.radians(15.0),
         time_constant: float = 0.0,
         fluid_density: float = 1000.0,
+        flow: str = "local",
     ) -> None:
         super().__init__(position, lift_axis)
+        if flow not in FIN_FLOWS:
+            raise InvalidParameterError("flow", flow, f"one of {FIN_FLOWS}")
+        self.flow = flow
         self.chord = unit_vector("chord_axis", chord_axis)
         if abs(float(self.chord @ self.axis)) > 1e-9:
             raise InvalidParameterError(
@@ -79,35 +95,36 @@ class ControlFin(FlowModel):
         self.nu_r = np.zeros(6)
         self.update_range()
 
-    @property
-    def gain(self) -> float:
-        """:math:`\\tfrac12\\rho U_f^2 A C_{L\\delta}` [N/rad]: the lift per radian now."""
+    def update_range(self) -> None:
         u = self.nu_r[:3]
+        if self.flow == "local":
+            u = u + np.cross(self.nu_r[3:], self.position)
         along, across = float(u @ self.chord), float(u @ self.axis)
-        return 0.5 * self.fluid_density * (along * along + across * across) * self.area * (
+        #: 1/2 rho U_f^2 A C_L,delta [N/rad], the lift per radian of angle of attack now
+        self.gain = 0.5 * self.fluid_density * (along * along + across * across) * self.area * (
             self.lift_slope
         )
-
-    def update_range(self) -> None:
-        top = self.gain * self.max_deflection
-        self.min_output, self.max_output = -top, top
+        #: the flow's own incidence [rad] (0 for flow="body")
+        self.incidence = math.atan2(across, along) if self.flow == "local" and self.gain else 0.0
+        self.min_output = self.gain * (-self.max_deflection - self.incidence)
+        self.max_output = self.gain * (self.max_deflection - self.incidence)
 
     def command_for(self, output: float) -> float:
         """The deflection [rad] whose lift is ``output`` [N] in the flow now (0 in none)."""
         k = self.gain
         if k <= 0.0:
             return 0.0
-        return min(max(output / k, -self.max_deflection), self.max_deflection)
+        return min(max(output / k + self.incidence, -self.max_deflection), self.max_deflection)
 
     def step(self, command: float, h: float) -> float:
         target = min(max(command, -self.max_deflection), self.max_deflection)
         self.deflection = _lag(self.deflection, target, h, self.time_constant)
-        return self.gain * self.deflection
+        return self.gain * (self.deflection - self.incidence)
 
     def wrench(self) -> np.ndarray:
-        d = self.deflection
+        a = self.deflection - self.incidence
         k = self.gain
-        return self.point_wrench(k * d * self.axis - k * d * d * self.chord)
+        return self.point_wrench(k * a * self.axis - k * a * a * self.chord)
 
     def __repr__(self) -> str:
         return (

@@ -10,7 +10,7 @@ from typing import Any
 from numpy.typing import ArrayLike
 
 from ..registry import Entry, Param, Registry
-from .fins import ControlFin
+from .fins import FIN_FLOWS, ControlFin
 from .propeller import ADVANCES, Propeller
 from .thrusters import CurveThruster, JointMotorModel, QuadraticThruster, ThrustModel
 
@@ -78,6 +78,7 @@ register(
             Param("max_deflection", math.radians(15.0), "rad", "delta_max", low=0.0, strict=True),
             Param("time_constant", 0.0, "s", "the deflection's first-order lag", low=0.0),
             Param("fluid_density", 1000.0, "kg/m³", "rho", low=0.0, strict=True),
+            Param("flow", "local", "", f"where it reads the flow, one of {FIN_FLOWS}", kind="str"),
         ),
         cls=ThrustModel,
         doc="a rudder or stern plane: lift 1/2 rho U^2 A C_L,delta delta and its induced drag",

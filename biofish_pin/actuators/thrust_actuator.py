@@ -56,6 +56,10 @@ class ThrustActuator(Actuator):
         weights: the allocation weights (default 1).
         allocation: ``"pinv"`` (the redistributed pseudo-inverse, also compiled) or ``"qp"``
             (:class:`~biofish_pin.actuators.allocation.QPAllocator`, Python only).
+        directions: the generalized coordinates the allocation serves (None: all): the
+            outputs are allocated to produce the command on these rows of ``B`` alone (a law
+            on a subset, ``TDEController(actuated=...)``), and whatever they produce on the
+            others (a fin's side force) still reaches the plant.
 
     Attributes:
         outputs: each actuator's output over the last plant step [N, N·m].
@@ -70,11 +74,29 @@ class ThrustActuator(Actuator):
         names: Sequence[str] | None = None,
         weights: ArrayLike | None = None,
         allocation: str = "pinv",
+        directions: ArrayLike | None = None,
     ) -> None:
         B = np.asarray(B, dtype=float)
         if B.ndim != 2:
             raise InvalidParameterError("B", B.shape, "an (nv, m) matrix")
         nv, m = B.shape
+        B_alloc = B
+        self.directions: np.ndarray | None = None
+        if directions is not None:
+            sel = np.asarray(directions)
+            if (
+                sel.ndim != 1
+                or sel.size == 0
+                or sel.dtype.kind not in "iu"
+                or len(set(sel.tolist())) != sel.size
+                or not np.all((sel >= 0) & (sel < nv))
+            ):
+                raise InvalidParameterError(
+                    "directions", directions, f"distinct coordinate indices in 0..{nv - 1}"
+                )
+            self.directions = np.sort(sel)
+            B_alloc = np.zeros_like(B)  # the other rows do not count in the allocation
+            B_alloc[self.directions] = B[self.directions]
         models = list(models)
         if len(models) != m:
             raise DimensionError("models", (len(models),), (m,))
@@ -88,7 +110,7 @@ class ThrustActuator(Actuator):
         if allocation not in ALLOCATIONS:
             raise InvalidParameterError("allocation", allocation, f"one of {tuple(ALLOCATIONS)}")
         self.allocator = ALLOCATIONS[allocation](
-            B,
+            B_alloc,
             [mo.min_output for mo in models],
             [mo.max_output for mo in models],
             weights,
@@ -99,7 +121,7 @@ class ThrustActuator(Actuator):
             raise InvalidParameterError("B", B.shape, "6 base rows first for fins and propellers")
         self.fixed = np.array([not isinstance(mo, FlowModel) for mo in models])
         super().__init__(nv)
-        self.B = self.allocator.B
+        self.B = B.copy()
         self.dynamic = True  # every plant step moves the actuators' states
         self.saturates = True
         self.limits = np.full(nv, np.inf)  # no per-coordinate limit: the actuators' own apply

@@ -84,11 +84,39 @@ def translate_added_mass(m: AddedMass, w: dict, ctx: FluidContext) -> None:
 
 def translate_damping(m: Damping, w: dict, ctx: FluidContext) -> None:
     """Linear and quadratic damping of each link (with the model's on/off flags)."""
-    if m.decays:
-        raise BackendError(m, "a linear damping that fades with speed (linear_damping_decay)")
     w["damping"] = True
     w["Dl"], w["Dq"] = np.array(m._Dl), np.array(m._Dq)
+    w["decay"] = np.array(m._decay) if m.decays else np.zeros_like(m._Dl)
     w["Xl"], w["Xq"], w["Du"] = np.array(m._Xl), np.array(m._Xq), np.array(m._Du)
+
+
+def _hull(m: HullLiftDrag | CrossFlowDrag, w: dict) -> None:
+    h = m.hull
+    numbers = {
+        "hull_link": m.index, "hull_length": h.length, "hull_diameter": h.diameter,
+        "hull_area": h.area, "hull_cd0": h.parasitic_drag, "hull_oswald": h.oswald,
+        "hull_cd2d": h.crossflow_drag, "hull_factor": h.factor,
+        "crossflow_pvs": h.crossflow_sum == "pvs",
+    }  # fmt: skip
+    for key, value in numbers.items():
+        if key in w and w[key] != value:
+            raise BackendError(m, "hull models of different hulls")
+        w[key] = value
+    if "density" in w and w["density"] != m.params.density:
+        raise BackendError(m, "force models with different water densities")
+    w["density"] = m.params.density
+
+
+def translate_hull_lift_drag(m: HullLiftDrag, w: dict, ctx: FluidContext) -> None:
+    """The hull's lift and drag: its link, size and coefficients."""
+    w["hull_lift_drag"] = True
+    _hull(m, w)
+
+
+def translate_crossflow(m: CrossFlowDrag, w: dict, ctx: FluidContext) -> None:
+    """The hull's cross-flow drag: its link, size, coefficient and how it is summed."""
+    w["crossflow"] = True
+    _hull(m, w)
 
 
 def translate_lighthill(m: LighthillThrust, w: dict, ctx: FluidContext) -> None:
@@ -181,6 +209,7 @@ registry.register(
     label="Hull lift and drag",
     factory=HullLiftDrag,
     cls=HullLiftDrag,
+    translator=translate_hull_lift_drag,
     doc="a slender hull as a wing at its angle of attack (Fossen's forceLiftDrag)",
 )
 registry.register(
@@ -188,6 +217,7 @@ registry.register(
     label="Cross-flow drag",
     factory=CrossFlowDrag,
     cls=CrossFlowDrag,
+    translator=translate_crossflow,
     doc="strip-theory drag of the sideways flow along a slender hull (Fossen's crossFlowDrag)",
 )
 

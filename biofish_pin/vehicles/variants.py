@@ -9,7 +9,9 @@ textbook equations (Fossen 2021), so a run can be checked against PVS term by te
 * the cross-flow drag summed over PVS's 21 stations instead of integrated
   (:attr:`~biofish_pin.hydro.params.HullParams.crossflow_sum`);
 * the propeller's advance speed from the vehicle's whole speed over ground instead of the water's
-  speed along the shaft (:class:`~biofish_pin.actuators.Propeller`'s ``advance``).
+  speed along the shaft (:class:`~biofish_pin.actuators.Propeller`'s ``advance``);
+* the fins' lift from their deflection alone, at the base's speed, instead of from their angle
+  of attack in the water at the fin (:class:`~biofish_pin.actuators.ControlFin`'s ``flow``).
 
 PVS also rotates a current by the heading alone and integrates with Euler's method; the first
 is not offered here (a current is rotated by the whole attitude), the second is the
@@ -35,10 +37,9 @@ def with_variant(vehicle: Vehicle, variant: str) -> Vehicle:
         return vehicle
     params = vehicle.params
     hull = None if params.hull is None else dataclasses.replace(params.hull, crossflow_sum="pvs")
+    pvs = {"propeller": {"advance": "speed"}, "fin": {"flow": "body"}}
     flow = tuple(
-        dataclasses.replace(a, params={**a.params, "advance": "speed"})
-        if a.kind == "propeller"
-        else a
+        dataclasses.replace(a, params={**a.params, **pvs.get(a.kind, {})})
         for a in vehicle.flow_actuators
     )
     return dataclasses.replace(

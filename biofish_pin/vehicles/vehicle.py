@@ -357,11 +357,14 @@ class Vehicle:
             B[:, k] = J[:3].T @ axis
         return B
 
-    def actuation(self, weights: Any = None, allocation: str = "pinv") -> ThrustActuator:
+    def actuation(
+        self, weights: Any = None, allocation: str = "pinv", directions: Any = None
+    ) -> ThrustActuator:
         """Its actuators in the loop (:class:`~biofish_pin.actuators.ThrustActuator`): the
-        generalized force allocated to the joint motors and thrusters, each through its
-        thrust model (``weights``: the allocation's, one per actuator; ``allocation``:
-        ``"pinv"`` or ``"qp"``).
+        generalized force allocated to the joint motors, thrusters, fins and propellers, each
+        through its model (``weights``: the allocation's, one per actuator; ``allocation``:
+        ``"pinv"`` or ``"qp"``; ``directions``: the coordinates the allocation serves, None:
+        all).
 
         Raises:
             InvalidParameterError: thrusters off the floating base or under the Euler root
@@ -401,7 +404,9 @@ class Vehicle:
                     )
                 )
                 names.append(motor.joint)
-        return ThrustActuator(self.actuator_matrix(), models, names, weights, allocation)
+        return ThrustActuator(
+            self.actuator_matrix(), models, names, weights, allocation, directions
+        )
 
     def plant(self, current: Current | None = None, **water: Any) -> Plant:
         """A :class:`~biofish_pin.Plant` in the vehicle's water (``water``: the switches of

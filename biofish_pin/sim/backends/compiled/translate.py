@@ -17,8 +17,10 @@ import pinocchio as pin
 from ....actuator import Actuator
 from ....actuators import (
     Allocator,
+    ControlFin,
     CurveThruster,
     JointMotorModel,
+    Propeller,
     QuadraticThruster,
     ThrustActuator,
 )
@@ -202,6 +204,7 @@ def water_spec(plant: Plant) -> dict | None:
     Dl, Dq = w.pop("Dl", np.zeros((n, 6))), w.pop("Dq", np.zeros((n, 6)))
     zero = np.zeros((n, 6, 6))
     Xl, Xq, Du = w.pop("Xl", zero), w.pop("Xq", zero), w.pop("Du", zero)
+    decay = w.pop("decay", np.zeros((n, 6)))
     w["density"] = float(w.get("density", 1000.0))
     w["links"] = [
         {
@@ -213,6 +216,7 @@ def water_spec(plant: Plant) -> dict | None:
             "linear_coupling": Xl[k],
             "quadratic_coupling": Xq[k],
             "speed_damping": Du[k],
+            "linear_damping_decay": decay[k],
         }
         for k in range(n)
     ]
@@ -246,6 +250,9 @@ BROKEN_TERMS = {
     15: "p × ω term of the frame Jacobians from CRBA's world Jacobians",
     16: "quadratic coupling of damping",
     17: "the entries of C_A that munk_moment=false removes (left in)",
+    18: "sign of the hull's lift",
+    19: "yaw moment of the cross-flow drag",
+    20: "the linear damping's decay with speed",
 }
 #: Test hooks that break the controller side of the core (the plant is unchanged): 8 through
 #: ``compiled_plant(plant, broken_term=8)``, the others as ``"broken_term"`` in a controller's
@@ -323,12 +330,35 @@ def has_compiled_controller(ctrl: Controller) -> bool:
 
 
 #: The thrust models with a compiled form, by their code in the core (cpp/core.hpp).
-THRUST_KINDS = {JointMotorModel: 0, QuadraticThruster: 1, CurveThruster: 2}
+THRUST_KINDS = {
+    JointMotorModel: 0, QuadraticThruster: 1, CurveThruster: 2, ControlFin: 3, Propeller: 4,
+}  # fmt: skip
+
+
+def _flow_rows(models: list[Any]) -> tuple[np.ndarray, np.ndarray]:
+    """Each fin's and propeller's point, axis and chord (9 numbers) and its parameters, in
+    the core's columns (cpp/core.hpp: ActuatorSpec.flow_frame, flow_params)."""
+    m = len(models)
+    frame, params = np.zeros((m, 9)), np.zeros((m, 12))
+    for i, mo in enumerate(models):
+        if isinstance(mo, ControlFin):
+            frame[i] = np.r_[mo.position, mo.axis, mo.chord]
+            k = 0.5 * mo.fluid_density * mo.area * mo.lift_slope
+            params[i, :3] = (k, mo.max_deflection, float(mo.flow == "local"))
+        elif isinstance(mo, Propeller):
+            frame[i] = np.r_[mo.position, mo.axis, np.zeros(3)]
+            params[i] = (
+                mo.diameter, mo.kt0, mo.kq0, mo.kt_max, mo.kq_max, mo.j_max, mo.max_rpm,
+                mo.thrust_deduction, mo.wake_fraction, mo.torque_factor, mo.fluid_density,
+                float(mo.advance == "speed"),
+            )  # fmt: skip
+    return frame, params
 
 
 def thrust_spec(act: ThrustActuator, broken: int = 0) -> dict:
     """The allocation and actuator dynamics of ``act`` for the compiled core (``broken``:
-    tests only, 1 no lag, 2 no redistribution, 3 the curve not inverted)."""
+    tests only, 1 no lag, 2 no redistribution, 3 the curve not inverted, 4 a fin's induced
+    drag left out, 5 a propeller's shaft torque left out)."""
     models = act.models
     if type(act.allocator) is not Allocator:
         raise BackendError(act.allocator, "an allocation without a compiled form (only pinv)")
@@ -337,12 +367,17 @@ def thrust_spec(act: ThrustActuator, broken: int = 0) -> dict:
             raise BackendError(m, "a thrust model without a compiled form")
     empty = np.zeros(0)
 
+    flow_frame, flow_params = _flow_rows(models)
+
     def per(fn: Any) -> list[np.ndarray]:
         return [np.asarray(fn(m), dtype=float) if isinstance(m, CurveThruster) else empty
                 for m in models]  # fmt: skip
 
     return {
         "B": np.array(act.B, dtype=float),
+        "B_alloc": (
+            np.zeros((0, 0)) if act.directions is None else np.array(act.allocator.B, dtype=float)
+        ),
         "lower": np.array(act.allocator.lower, dtype=float),
         "upper": np.array(act.allocator.upper, dtype=float),
         "winv": np.array(act.allocator.winv, dtype=float),
@@ -357,6 +392,8 @@ def thrust_spec(act: ThrustActuator, broken: int = 0) -> dict:
         "inv_pos_u": per(lambda m: m.inverse_positive[1]),
         "inv_neg_f": per(lambda m: m.inverse_negative[0]),
         "inv_neg_u": per(lambda m: m.inverse_negative[1]),
+        "flow_frame": flow_frame,
+        "flow_params": flow_params,
         "broken": int(broken),
     }
 
