@@ -392,6 +392,34 @@ def _add_vehicles(sub: Any) -> None:
     vh.add_argument("--json", action="store_true", help="print the list as JSON")
 
 
+def _add_autopilot(sub: Any) -> None:
+    """The ``autopilot`` command's arguments."""
+    from .tasks.autopilot import AUTOPILOT_LAWS, AutopilotScenario
+    from .vehicles import VARIANTS
+
+    d = AutopilotScenario()
+    ap = sub.add_parser(
+        "autopilot",
+        help="a torpedo AUV's depth, heading and speed autopilot (TDE on surge, pitch, yaw)",
+        description="The paper's time-delay law on the three directions a rudder, stern planes "
+        "and a propeller serve, behind line-of-sight course and depth guidance, with the "
+        "nominal model at --nominal-scale of the true one; every law of --law, side by side.",
+        formatter_class=_Formatter,
+    )
+    ap.add_argument("--vehicle", default=d.vehicle, help="a vehicle with fins and a propeller")
+    ap.add_argument("--variant", default=d.variant, choices=VARIANTS, help="modelling variant")
+    ap.add_argument("--law", nargs="+", default=list(AUTOPILOT_LAWS), choices=AUTOPILOT_LAWS,
+                    help="the laws to run")  # fmt: skip
+    ap.add_argument("--nominal-scale", type=float, default=d.nominal_scale,
+                    help="the nominal model's share of the true parameters")  # fmt: skip
+    ap.add_argument("--speed", type=float, default=d.speed, help="surge speed [m/s]")
+    ap.add_argument("--depth", type=float, default=d.depth, help="depth to hold, world z [m]")
+    ap.add_argument("--offset", type=float, default=d.offset,
+                    help="the line to follow, this far to the left of the start [m]")  # fmt: skip
+    ap.add_argument("--duration", type=float, default=d.duration, help="run length [s]")
+    ap.add_argument("--json", action="store_true", help="print the metrics as JSON")
+
+
 #: The commands: one line of help each (``biofish --help``) and the function adding the
 #: command's own arguments, called only for the command being parsed: the registries (and
 #: their plug-ins) are read for that command alone, never for ``--version`` or another
@@ -428,6 +456,10 @@ _COMMANDS: dict[str, tuple[str, Any]] = {
     "vehicles": (
         "the registered vehicles",
         _add_vehicles,
+    ),
+    "autopilot": (
+        "a torpedo AUV's depth, heading and speed autopilot (TDE on surge, pitch, yaw)",
+        _add_autopilot,
     ),
 }
 
@@ -722,6 +754,31 @@ def _sweep_report(args) -> int:
     return 0
 
 
+def _autopilot(args) -> int:
+    import json
+
+    from .tasks.autopilot import AutopilotScenario, run
+
+    rows = []
+    for law in args.law:
+        scenario = AutopilotScenario(
+            vehicle=args.vehicle, variant=args.variant, law=law, nominal_scale=args.nominal_scale,
+            speed=args.speed, depth=args.depth, offset=args.offset, duration=args.duration,
+        )  # fmt: skip
+        rows.append(run(scenario)[1])
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    for m in rows:
+        print(
+            f"{m['vehicle']} {m['law'].upper()}: cross-track rms {m['cross_track_rms_m']:.3f} m, "
+            f"depth rms {m['depth_rms_m']:.3f} m, speed rms {m['speed_rms_m_s']:.3f} m/s "
+            f"(second half); a fin or the propeller at a limit {m['saturated_s']:.1f} s; "
+            f"Lemma 1 max {m['lemma1_max']:.3f}" + ("; DIVERGED" if m["diverged"] else "")
+        )
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``biofish`` console script."""
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -737,6 +794,7 @@ def main(argv: list[str] | None = None) -> int:
             "sweep-report": _sweep_report,
             "swim": _swim,
             "vehicles": _vehicles,
+            "autopilot": _autopilot,
         }
         return commands[args.command](args)
     except BiofishError as err:

@@ -352,9 +352,10 @@ def test_bad_input_gets_the_same_typed_errors_on_both_backends():
             sim.run(q0, np.zeros(8), 7 * 86400.0)
 
 
-#: terms of water the fish does not have (coupled damping, munk_moment=false): their twins are
-#: in tests/test_damping_coupling.py, on a vehicle that has them
-NOT_ON_THE_FISH = {16, 17}
+#: terms of water the fish does not have (coupled damping, munk_moment=false, a hull, fading
+#: damping): their twins are in tests/test_damping_coupling.py and tests/test_remus100.py, on
+#: vehicles that have them
+NOT_ON_THE_FISH = {16, 17, 18, 19, 20}
 
 
 @pytest.mark.parametrize("term", sorted(set(compiled.BROKEN_TERMS) - NOT_ON_THE_FISH))

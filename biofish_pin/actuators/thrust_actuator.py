@@ -192,7 +192,15 @@ class ThrustActuator(Actuator):
         return tau
 
     def usage(
-        self, tau_cmd: ArrayLike, dt_control: float, substeps: int = 1, every: int = 1
+        self,
+        tau_cmd: ArrayLike,
+        dt_control: float,
+        substeps: int = 1,
+        every: int = 1,
+        *,
+        plant: Plant | None = None,
+        q: ArrayLike | None = None,
+        v: ArrayLike | None = None,
     ) -> dict[str, Any]:
         """What the actuators did over a run, replayed from its commands (a fresh copy of this
         actuator; the actuators' state depends only on the commands): ``peak_output`` per
@@ -203,17 +211,36 @@ class ThrustActuator(Actuator):
             tau_cmd: the logged commands ``(N, nv)`` [N, N·m] (``SimulationResult.tau_cmd``).
             dt_control: the control period [s]; substeps: plant steps per control period.
             every: control steps per logged row (each row's command held that long).
+            plant, q, v: for fins and propellers, whose force depends on the flow: the plant
+                (its current) and the logged states ``(N, nq)``, ``(N, nv)``, each row's flow
+                held over its row (exact for ``every = substeps = 1``).
+
+        Raises:
+            InvalidParameterError: fins or propellers without ``plant``, ``q`` and ``v``.
         """
         cmds = np.asarray(tau_cmd, dtype=float)
         if cmds.ndim != 2 or cmds.shape[1] != self.nv:
             raise DimensionError("tau_cmd", cmds.shape, (-1, self.nv))
+        states = None
+        if self.flow:
+            if plant is None or q is None or v is None:
+                raise InvalidParameterError(
+                    "plant/q/v", None, "the plant and the logged states (fins and propellers "
+                    "make a force that depends on the flow)",
+                )  # fmt: skip
+            qs, vs = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
+            if len(qs) != len(cmds) or len(vs) != len(cmds):
+                raise DimensionError("q/v", (len(qs), len(vs)), (len(cmds), len(cmds)))
+            states = (qs, vs)
         replay = copy.deepcopy(self)
         replay.reset()
         h = dt_control / substeps
         peak = np.zeros(len(self.models))
         saturated = 0
-        lo, hi = self.allocator.lower, self.allocator.upper
-        for row in cmds:
+        lo, hi = replay.allocator.lower, replay.allocator.upper  # a fin's follow the flow
+        for k, row in enumerate(cmds):
+            if states is not None:
+                replay.observe(plant, states[0][k], states[1][k], k * every * dt_control)  # type: ignore[arg-type]
             for _ in range(every * substeps):
                 replay.step(row, h)
                 np.maximum(peak, np.abs(replay.outputs), out=peak)
