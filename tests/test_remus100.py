@@ -68,11 +68,21 @@ class PVS:
         D_prop, t_prop, n_rps, Va = 0.14, 0.1, n / 60, 0.944 * U
         Ja_max, KT_0, KQ_0, KT_max, KQ_max = 0.6632, 0.4566, 0.0700, 0.1798, 0.0312
         if n_rps > 0:
-            X_prop = RHO * D_prop**4 * (
-                KT_0 * abs(n_rps) * n_rps + (KT_max - KT_0) / Ja_max * (Va / D_prop) * abs(n_rps)
+            X_prop = (
+                RHO
+                * D_prop**4
+                * (
+                    KT_0 * abs(n_rps) * n_rps
+                    + (KT_max - KT_0) / Ja_max * (Va / D_prop) * abs(n_rps)
+                )
             )
-            K_prop = RHO * D_prop**5 * (
-                KQ_0 * abs(n_rps) * n_rps + (KQ_max - KQ_0) / Ja_max * (Va / D_prop) * abs(n_rps)
+            K_prop = (
+                RHO
+                * D_prop**5
+                * (
+                    KQ_0 * abs(n_rps) * n_rps
+                    + (KQ_max - KQ_0) / Ja_max * (Va / D_prop) * abs(n_rps)
+                )
             )
         else:
             X_prop = RHO * D_prop**4 * KT_0 * abs(n_rps) * n_rps
@@ -284,3 +294,131 @@ def test_a_broken_compiled_fin_or_propeller_term_fails_its_twin(broken):
     """A fin's induced drag (4) or the propeller's shaft torque (5) left out of the core."""
     out = _autopilot_loops("pvs", broken=broken, duration=2.0)
     assert np.abs(out["compiled"].v - out["python"].v).max() > 1e-6
+
+
+# ---------------------------------------------------------------- manoeuvres and the models
+
+
+def _euler_kinematics(eta, nu):
+    """PVS's attitudeEuler: η̇ = [R_zyx ν₁; T_zyx ν₂] (NED, FRD)."""
+    phi, theta, psi = eta[3:]
+    R = pin.rpy.rpyToMatrix(phi, theta, psi)
+    T = np.array([
+        [1, math.sin(phi) * math.tan(theta), math.cos(phi) * math.tan(theta)],
+        [0, math.cos(phi), -math.sin(phi)],
+        [0, math.sin(phi) / math.cos(theta), math.cos(phi) / math.cos(theta)],
+    ])  # fmt: skip
+    return np.r_[R @ nu[:3], T @ nu[3:]]
+
+
+def test_the_turning_circle_is_pvss():
+    """A fixed 10° rudder at 1200 rpm for 60 s from 1 m/s: the steady turning circle's diameter
+    is the one PVS's equations give when integrated here by PVS's own Euler scheme (1 %; the two
+    integrate the attitude differently, on the Lie group and by Euler angles)."""
+    vehicle = bf.vehicles.build("remus100", variant="pvs")
+    plant, act = vehicle.plant(), vehicle.actuation()
+    rudder, stern, prop = act.models
+    pvs = PVS()
+    h, n = 0.01, 6000
+    q, v = pin.neutral(plant.model), np.r_[1.0, np.zeros(5)]
+    eta, nu = np.zeros(6), np.r_[1.0, np.zeros(5)]
+    ours, theirs = [], []
+    for _ in range(n):
+        act.observe(plant, q, v, 0.0)
+        rudder.deflection, stern.deflection, prop.rpm = math.radians(10.0), 0.0, 1200.0
+        a = plant.forward_dynamics(q, v, act.force(), 0.0)
+        q = pin.integrate(plant.model, q, h * v)
+        v = v + h * a
+        ours.append(q[:2].copy())
+        nu_dot = pvs.nu_dot(eta, nu, math.radians(10.0), 0.0, 1200.0)
+        eta = eta + h * _euler_kinematics(eta, nu)
+        nu = nu + h * nu_dot
+        theirs.append(eta[:2].copy())
+    ours, theirs = np.array(ours)[n // 2 :], np.array(theirs)[n // 2 :]
+    d_ours = np.ptp(ours, axis=0).max()
+    d_pvs = np.ptp(theirs, axis=0).max()
+    assert 2.0 < d_pvs < 200.0  # a real turn, not a straight line or a spin
+    assert abs(d_ours - d_pvs) < 0.01 * d_pvs
+    # a positive rudder (the tail pushed to port) turns to starboard: our -y, PVS's +y (east)
+    assert ours[:, 1].mean() < 0.0 < theirs[:, 1].mean()
+
+
+def test_a_fin_makes_the_lift_it_is_asked_for():
+    """command_for inverts the fin's lift in any flow (local, with the flow's incidence); the
+    range follows the dynamic pressure; in still water at rest it makes nothing."""
+    fin = bf.actuators.build("fin", [-0.8, 0.0, 0.0], [0.0, 1.0, 0.0], area=0.0133,
+                             lift_slope=0.5, fluid_density=1026.0)  # fmt: skip
+    assert fin.max_output == fin.min_output == 0.0 and fin.command_for(3.0) == 0.0
+    nu = np.array([1.5, 0.1, -0.05, 0.0, 0.02, 0.1])
+    fin.set_flow(nu, nu)
+    for lift in np.linspace(0.9 * fin.min_output, 0.9 * fin.max_output, 7):
+        fin.deflection = fin.command_for(lift)
+        assert fin.step(fin.deflection, 0.01) == pytest.approx(lift, rel=1e-12, abs=1e-12)
+        assert fin.wrench()[1] == pytest.approx(lift, rel=1e-12, abs=1e-12)  # along +y
+    u = nu[:3] + np.cross(nu[3:], fin.position)
+    assert fin.gain == pytest.approx(0.5 * 1026.0 * (u[0] ** 2 + u[1] ** 2) * 0.0133 * 0.5)
+
+
+def test_a_propeller_gives_the_thrust_it_is_asked_for():
+    prop = bf.vehicles.build("remus100").actuation().models[2]
+    nu = np.array([1.2, 0.0, 0.0, 0.0, 0.0, 0.0])
+    prop.set_flow(nu, nu)
+    assert prop.min_output < 0.0 < prop.max_output
+    for thrust in np.linspace(0.95 * prop.min_output, 0.95 * prop.max_output, 9):
+        rpm = prop.command_for(thrust)
+        assert prop.step(rpm, 1e3) == pytest.approx(thrust, rel=1e-9, abs=1e-9)
+    assert prop.command_for(10 * prop.max_output) == pytest.approx(prop.max_rpm, rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("table", "said"),
+    [
+        ('name = "r"\nlink = "base_link"\nposition = [0, 0, 0]\narea = 0.01\nlift_slope = 0.5',
+         "missing \\['lift_axis'\\]"),
+        ('name = "r"\nlink = "hull"\nposition = [0, 0, 0]\nlift_axis = [0, 1, 0]\narea = 0.01\n'
+         'lift_slope = 0.5', "link 'hull' is not a link"),
+        ('name = "r"\nlink = "base_link"\nposition = [0, 0]\nlift_axis = [0, 1, 0]\narea = 0.01\n'
+         'lift_slope = 0.5', "position"),
+        ('name = "r"\nlink = "base_link"\nposition = [0, 0, 0]\nlift_axis = [0, 1, 0]\n'
+         'area = -0.01\nlift_slope = 0.5', "area"),
+        ('name = "r"\nlink = "base_link"\nposition = [0, 0, 0]\nlift_axis = [0, 1, 0]\n'
+         'area = 0.01\nlift_slope = 0.5\nspan = 2', "unknown keys \\['span'\\]"),
+        ('name = "propeller"\nlink = "base_link"\nposition = [0, 0, 0]\nlift_axis = [0, 1, 0]\n'
+         'area = 0.01\nlift_slope = 0.5', "not a new identifier"),
+    ],
+)  # fmt: skip
+def test_a_bad_fin_table_names_what_is_wrong(table, said, tmp_path):
+    from biofish_pin.exceptions import ModelLoadError
+    from biofish_pin.model import URDF_DIR
+
+    (tmp_path / "auv.urdf").write_text((URDF_DIR / "remus100.urdf").read_text())
+    text = (URDF_DIR / "remus100_hydro.toml").read_text()
+    (tmp_path / "auv_hydro.toml").write_text(text + "\n[[fins]]\n" + table + "\n")
+    with pytest.raises(ModelLoadError, match=said):
+        bf.vehicles.from_file(tmp_path / "auv.urdf")
+
+
+def test_usage_of_fins_needs_the_states():
+    from biofish_pin.exceptions import InvalidParameterError
+
+    act = bf.vehicles.build("remus100").actuation()
+    with pytest.raises(InvalidParameterError, match="logged states"):
+        act.usage(np.zeros((3, 6)), 0.01)
+
+
+# ---------------------------------------------------------------- the paper's method on it
+
+
+def test_tde_holds_depth_heading_and_speed_better_than_pd():
+    """The autopilot (pvs variant, 80 % nominal): TDE reaches the line and the depth and holds
+    the speed (its estimate takes the hull's drag), the PD without the estimate falls short of
+    the speed and lags in depth; Lemma 1's margin is 0.2, the uniform 80 % nominal's."""
+    from biofish_pin.tasks.autopilot import AutopilotScenario, run
+
+    tde = run(AutopilotScenario(law="tde", duration=40.0))[1]
+    pd = run(AutopilotScenario(law="pd", duration=40.0))[1]
+    assert not tde["diverged"] and not pd["diverged"]
+    assert tde["speed_rms_m_s"] < 0.02 < 0.1 < pd["speed_rms_m_s"]
+    assert tde["depth_rms_m"] < 0.5 * pd["depth_rms_m"]
+    assert tde["cross_track_rms_m"] < pd["cross_track_rms_m"]
+    assert tde["lemma1_max"] == pytest.approx(0.2, abs=1e-9)

@@ -101,8 +101,12 @@ class ControlFin(FlowModel):
             u = u + np.cross(self.nu_r[3:], self.position)
         along, across = float(u @ self.chord), float(u @ self.axis)
         #: 1/2 rho U_f^2 A C_L,delta [N/rad], the lift per radian of angle of attack now
-        self.gain = 0.5 * self.fluid_density * (along * along + across * across) * self.area * (
-            self.lift_slope
+        self.gain = (
+            0.5
+            * self.fluid_density
+            * (along * along + across * across)
+            * self.area
+            * (self.lift_slope)
         )
         #: the flow's own incidence [rad] (0 for flow="body")
         self.incidence = math.atan2(across, along) if self.flow == "local" and self.gain else 0.0

@@ -29,6 +29,7 @@ The integrand is a quadratic (a cubic for :math:`N`) on each side of the point w
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -36,7 +37,7 @@ import numpy as np
 from ..exceptions import InvalidParameterError
 from .base import ForceModel
 from .context import FluidContext
-from .params import HydroParams, HullParams
+from .params import HullParams, HydroParams
 
 _GAUSS = (0.5 - 0.5 / math.sqrt(3.0), 0.5 + 0.5 / math.sqrt(3.0))  # on [0, 1]
 
@@ -59,7 +60,7 @@ def crossflow_integrals(v: float, r: float, length: float, how: str) -> tuple[fl
     if r != 0.0 and a < -v / r < b:
         cuts.insert(1, -v / r)
     y = n = 0.0
-    for lo, hi in zip(cuts[:-1], cuts[1:], strict=False):
+    for lo, hi in itertools.pairwise(cuts):
         width = hi - lo
         for g in _GAUSS:
             x = lo + g * width

@@ -175,9 +175,10 @@ register(
         label="REMUS 100",
         params=(
             *OPTIONS,
-            Param("variant", "textbook", "", f"the modelling variant, one of {VARIANTS}",
-                  kind="str"),
-        ),  # fmt: skip
+            Param(
+                "variant", "textbook", "", f"the modelling variant, one of {VARIANTS}", kind="str"
+            ),
+        ),
         cls=Vehicle,
         doc="REMUS 100 torpedo AUV: rudder, stern planes, propeller (3 inputs, 6 DOF)",
     )

@@ -20,8 +20,8 @@ from typing import Any, cast
 import numpy as np
 import pinocchio as pin
 
-from .._validation import check_positive
 from .. import actuators as _actuators
+from .._validation import check_positive
 from ..actuators import (
     CurveThruster,
     JointMotorModel,
@@ -371,7 +371,7 @@ class Vehicle:
                 (their columns would change with ``q``).
         """
         base = self.base_frame
-        mounted = (*self.thrusters, *self.flow_actuators)
+        mounted: tuple[Thruster | FlowActuator, ...] = (*self.thrusters, *self.flow_actuators)
         moving = [t.joint for t in mounted if t.link != base]
         if mounted and (self.root != "freeflyer" or moving):
             raise InvalidParameterError(
@@ -514,15 +514,12 @@ def from_description(
         raise InvalidParameterError(
             "length",
             length,
-            "none for a vehicle with thrusters, fins or propellers (their scaling is not "
-            "modelled)",
+            "none for a vehicle with thrusters, fins or propellers (their scaling is not modelled)",
         )
     else:  # refused when the sidecar declares no length
         params = load_hydro_params(length=length, path=sidecar)
         k = params.length / described.length
-    robot = with_thruster_frames(
-        load_description(path, root, k=k, base=base), (*thrusters, *flow)
-    )
+    robot = with_thruster_frames(load_description(path, root, k=k, base=base), (*thrusters, *flow))
     return Vehicle(
         name=name or path.stem,
         robot=robot,

@@ -14,6 +14,7 @@ compiled core (:mod:`biofish_pin.sim.backends.compiled`) runs the same loop and 
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -101,6 +102,7 @@ def run(
     log1 = l1_every > 0
     ideal, dynamic = act.ideal, act.dynamic
     flow = bool(getattr(act, "reads_flow", False))  # fins, propellers: they read the state
+    observe: Any = getattr(act, "observe", None)
     bound2 = bound * bound
     if progress is None:
         progress = n > 10_000 and sys.stderr.isatty()
@@ -182,7 +184,7 @@ def run(
             l1 = log1 and p % l1_every == 0
             if p == n - 1:
                 if flow:
-                    act.observe(plant, q, v, t)
+                    observe(plant, q, v, t)
                 tau = act.step(tau_cmd, dtp) if not ideal else tau_cmd
                 if logged:
                     TAU[row] = tau
@@ -205,7 +207,7 @@ def run(
                 tau_sum[:] = 0.0
                 for j in range(sub):
                     if flow:
-                        act.observe(plant, q, v, ts)
+                        observe(plant, q, v, ts)
                     tau = act.step(tau_cmd, dtp)
                     tau_sum += tau
                     q, v, _ = step(model, f, q, v, tau, ts, dtp)

@@ -188,9 +188,7 @@ def metrics(setup: AutopilotSetup, result: SimulationResult) -> dict[str, Any]:
     cross = np.array([line.closest(q[:2], 0.0).e for q in result.q])
     depth = result.q[:, 2] - s.depth
     speed = result.v[:, 0] - s.speed
-    usage = setup.actuator.usage(
-        result.tau_cmd, s.dt, plant=setup.plant, q=result.q, v=result.v
-    )
+    usage = setup.actuator.usage(result.tau_cmd, s.dt, plant=setup.plant, q=result.q, v=result.v)
     margins = lemma1_margins(setup, result.q[:: max(1, len(result.q) // 200)])
     return {
         "vehicle": setup.vehicle.name,
@@ -208,7 +206,7 @@ def metrics(setup: AutopilotSetup, result: SimulationResult) -> dict[str, Any]:
 
 
 def lemma1_margins(setup: AutopilotSetup, qs: np.ndarray) -> np.ndarray:
-    """Lemma 1 on the three directions, :math:`\|M_S^{-1}\bar M_S - I\|_2` at each ``q`` of
+    r"""Lemma 1 on the three directions, :math:`\|M_S^{-1}\bar M_S - I\|_2` at each ``q`` of
     ``qs``: :math:`M_S` the inertia the law sees there (the Schur complement of the others),
     of the true and of the nominal plant."""
     schur = TDEController.effective_inertia
