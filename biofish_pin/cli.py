@@ -408,8 +408,9 @@ def _add_autopilot(sub: Any) -> None:
     )
     ap.add_argument("--vehicle", default=d.vehicle, help="a vehicle with fins and a propeller")
     ap.add_argument("--variant", default=d.variant, choices=VARIANTS, help="modelling variant")
-    ap.add_argument("--law", nargs="+", default=list(AUTOPILOT_LAWS), choices=AUTOPILOT_LAWS,
-                    help="the laws to run")  # fmt: skip
+    laws = "; ".join(f"{k}: {v}" for k, v in AUTOPILOT_LAWS.items())
+    ap.add_argument("--law", nargs="+", default=list(AUTOPILOT_LAWS), choices=list(AUTOPILOT_LAWS),
+                    help=f"the laws to run ({laws})")  # fmt: skip
     ap.add_argument("--nominal-scale", type=float, default=d.nominal_scale,
                     help="the nominal model's share of the true parameters")  # fmt: skip
     ap.add_argument("--speed", type=float, default=d.speed, help="surge speed [m/s]")

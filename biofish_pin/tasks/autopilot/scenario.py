@@ -43,8 +43,12 @@ from ...plant import Plant
 from ...result import SimulationResult
 from ...sim.simulator import Simulator
 
-#: The laws an autopilot run compares.
-AUTOPILOT_LAWS = ("tde", "pd")
+#: The autopilot's own laws on (surge, pitch, yaw), defined here (they are not the paper
+#: registry's laws, which command every coordinate of a paper setup), each with its one line.
+AUTOPILOT_LAWS = {
+    "tde": "the paper's time-delay law (eq. 16), M-bar the nominal plant's Schur complement",
+    "pd": "the same desired dynamics times the nominal's inertia at rest, without the estimate",
+}
 #: The directions a rudder, stern planes and a propeller serve: surge, pitch, yaw.
 DIRECTIONS = (0, 4, 5)
 
@@ -89,7 +93,7 @@ class AutopilotScenario:
 
     def __post_init__(self) -> None:
         if self.law not in AUTOPILOT_LAWS:
-            raise InvalidParameterError("law", self.law, f"one of {AUTOPILOT_LAWS}")
+            raise InvalidParameterError("law", self.law, f"one of {list(AUTOPILOT_LAWS)}")
         for name in ("nominal_scale", "speed", "duration", "dt", "guidance_period"):
             check_positive(name, getattr(self, name))
         for name in ("kp", "kd"):
@@ -113,6 +117,7 @@ class AutopilotSetup:
     v0: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def simulator(self) -> Simulator:
+        """The closed loop of this setup (guidance every ``guidance_period``)."""
         s = self.scenario
         return Simulator(
             self.plant, self.controller, self.guidance, dt_control=s.dt, actuator=self.actuator,
