@@ -397,13 +397,13 @@ def test_local_cluster_listens_on_loopback_only_and_is_gone_after():
 
 FAULT = """
 [sweep]
-duration = 2.0
+duration = 6.0
 samples = 20
 chunk_size = 1
 log_every = 10
 [axes]
 controller = ["tde", "ctc_pd"]
-"""  # 40 runs, one per chunk
+"""  # 40 runs, one per chunk, each long enough (~60 ms) that a signal lands mid-sweep on a busy machine
 
 
 @pytest.mark.slow

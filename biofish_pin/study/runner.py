@@ -115,6 +115,13 @@ COLUMNS: dict[str, tuple[str, str]] = {
 
 #: Integer columns that may be null (stored as nullable integers, never as floats).
 NULLABLE_INTS = ("delay_steps",)
+#: The number columns that may be null (a unit, or a Lemma-1 statistic): stored as nullable
+#: floats, so a chunk where every run holds null (no run converged) has the column's type.
+NUMBER_COLUMNS = tuple(
+    c
+    for c, (unit, _) in COLUMNS.items()
+    if c not in ("run", "sample", *NULLABLE_INTS) and (unit or c.startswith("lemma1_"))
+)
 
 
 def frame(rows: list[dict]) -> Any:
@@ -126,6 +133,9 @@ def frame(rows: list[dict]) -> Any:
     for c in NULLABLE_INTS:
         if c in table:
             table[c] = table[c].astype("Int64")
+    for c in NUMBER_COLUMNS:  # a chunk whose runs all hold null keeps the column's type
+        if c in table and not pd.api.types.is_bool_dtype(table[c]):
+            table[c] = table[c].astype("Float64")
     for c in ("run", "sample"):
         table[c] = table[c].astype("int64")
     known = [c for c in COLUMNS if c in table]
