@@ -422,3 +422,19 @@ def test_tde_holds_depth_heading_and_speed_better_than_pd():
     assert tde["depth_rms_m"] < 0.5 * pd["depth_rms_m"]
     assert tde["cross_track_rms_m"] < pd["cross_track_rms_m"]
     assert tde["lemma1_max"] == pytest.approx(0.2, abs=1e-9)
+
+
+def test_a_sweep_runs_each_vehicle_with_what_it_needs():
+    """A vehicle axis: the BlueROV2 Heavy's runs take the free-flyer root and a locked tail
+    (it has thrusters and no gait), the fish's the paper's; a root given in [sweep] wins."""
+    from biofish_pin.study.spec import SweepSpec, scenario_of
+
+    spec = SweepSpec.from_dict(
+        {"sweep": {"duration": 1.0}, "axes": {"vehicle": ["paper-scale", "bluerov2_heavy"]}}
+    )
+    heavy = scenario_of(spec.settings, vehicle="bluerov2_heavy")
+    fish = scenario_of(spec.settings, vehicle="paper-scale")
+    assert (heavy.root, heavy.tail) == ("freeflyer", "locked")
+    assert (fish.root, fish.tail) == ("euler", "beating")
+    given = SweepSpec.from_dict({"sweep": {"duration": 1.0, "root": "freeflyer"}})
+    assert scenario_of(given.settings, vehicle="paper-scale").root == "freeflyer"

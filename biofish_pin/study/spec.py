@@ -37,7 +37,14 @@ from ..nominals import parse_nominal
 from ..resources import MAX_CONTROL_STEPS, MAX_LOG_BYTES, human_bytes
 from ..sim.backends.compiled import BACKENDS
 from ..sim.config import run_bytes
-from ..tasks.paper.scenario import TABLE_I_Q0, TAILS, PaperScenario, check_vehicle, controller_name
+from ..tasks.paper.scenario import (
+    TABLE_I_Q0,
+    TAILS,
+    PaperScenario,
+    check_vehicle,
+    controller_name,
+    vehicle_settings,
+)
 from ..vehicles import default_sidecar, is_description
 
 #: Half-widths of the default box of initial-pose perturbations around Table I:
@@ -152,8 +159,10 @@ AXES: dict[str, tuple[Any, Any]] = {
 }
 
 
-def _choice(choices: tuple) -> Any:
-    def check(name: str, x: Any) -> str:
+def _choice(choices: tuple, optional: bool = False) -> Any:
+    def check(name: str, x: Any) -> str | None:
+        if optional and x is None:  # the canonical form's "not given"
+            return None
         if x not in choices:
             raise InvalidParameterError(name, x, f"one of {choices}")
         return str(x)
@@ -165,8 +174,9 @@ def _choice(choices: tuple) -> Any:
 SETTINGS: dict[str, tuple[Any, Any]] = {
     "duration": (_positive, 10.0),
     "vehicle": (lambda name, x: _vehicle(name, x), "paper-scale"),
-    "root": (_choice(ROOTS), "euler"),
-    "tail": (_choice(TAILS), "beating"),
+    # None: what each vehicle needs (tasks.paper.scenario.vehicle_settings), else euler, beating
+    "root": (_choice(ROOTS, optional=True), None),
+    "tail": (_choice(TAILS, optional=True), None),
     "plant_substeps": (_int_at_least(1), 4),
     "samples": (_int_at_least(1), 1),
     "seed": (_int_at_least(0), 0),
@@ -184,8 +194,8 @@ EXAMPLE = """\
 [sweep]
 duration = 10.0          # simulated time of each run [s]
 vehicle = "paper-scale"  # "paper-scale" (1.6 m) or "fish" (0.5 m)
-root = "euler"           # base joint: "euler" or "freeflyer"
-tail = "beating"         # "beating" or "locked"
+root = "euler"           # base joint: "euler" or "freeflyer" (default: what each vehicle needs)
+tail = "beating"         # "beating" or "locked" (default: locked for a vehicle without a gait)
 plant_substeps = 4       # plant steps per 1 ms control step
 samples = 4              # initial poses per axis combination (1 and no box: Table I exactly)
 seed = 0                 # of the perturbations and of the sensor noise
@@ -464,8 +474,20 @@ def _sizes(root: str, vehicle: str) -> tuple[int, int]:
     return model.nq, model.nv
 
 
+def vehicle_scenario_settings(settings: dict, vehicle: str) -> dict[str, str]:
+    """The root and tail of ``vehicle``'s runs: the ``[sweep]`` ones where given, else what
+    the vehicle needs (the free-flyer root for thrusters, fins and propellers; a locked tail
+    without a gait), else the paper's (``euler``, ``beating``)."""
+    needs = vehicle_settings(vehicle)
+    return {
+        key: settings[key] if settings[key] is not None else needs.get(key, default)
+        for key, default in (("root", "euler"), ("tail", "beating"))
+    }
+
+
 def _run_bytes(settings: dict) -> float:
-    nq, nv = _sizes(settings["root"], settings["vehicle"])
+    root = vehicle_scenario_settings(settings, settings["vehicle"])["root"]
+    nq, nv = _sizes(root, settings["vehicle"])
     return run_bytes(nq, nv, settings["duration"] / 1e-3, settings["log_every"])
 
 
@@ -542,10 +564,10 @@ def scenario_of(
 ) -> PaperScenario:
     """The :class:`PaperScenario` of a spec's ``[sweep]`` settings, one actuator setting and
     one vehicle (None: the ``[sweep]`` one)."""
+    vehicle = settings["vehicle"] if vehicle is None else vehicle
     return PaperScenario(
-        vehicle=settings["vehicle"] if vehicle is None else vehicle,
-        root=settings["root"],
-        tail=settings["tail"],
+        vehicle=vehicle,
+        **vehicle_scenario_settings(settings, vehicle),
         duration=settings["duration"],
         plant_substeps=settings["plant_substeps"],
         actuator_limits=saturation,

@@ -120,8 +120,8 @@ def vehicle_label(vehicle: str) -> str:
 
 def vehicle_settings(vehicle: str) -> dict[str, Any]:
     """The scenario settings a vehicle needs beyond the paper's defaults: ``tail="locked"``
-    for one without a tail gait, ``root="freeflyer"`` for one with thrusters (their columns
-    are constant only under the free-flyer root, :meth:`~biofish_pin.vehicles.Vehicle.actuation`)."""
+    for one without a tail gait, ``root="freeflyer"`` for one with thrusters, fins or
+    propellers (their columns are constant only under the free-flyer root, :meth:`~biofish_pin.vehicles.Vehicle.actuation`)."""
     has_gait, has_thrusters = _gait_and_thrusters(vehicle)
     out: dict[str, Any] = {}
     if not has_gait:
@@ -134,7 +134,7 @@ def vehicle_settings(vehicle: str) -> dict[str, Any]:
 @functools.lru_cache(maxsize=64)
 def _gait_and_thrusters(vehicle: str) -> tuple[bool, bool]:
     v = vehicles.resolve(vehicle)
-    return v.params.gait is not None, bool(v.thrusters)
+    return v.params.gait is not None, bool(v.thrusters or v.flow_actuators)
 
 
 @functools.lru_cache(maxsize=64)
