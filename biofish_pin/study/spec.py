@@ -565,9 +565,11 @@ def scenario_of(
     """The :class:`PaperScenario` of a spec's ``[sweep]`` settings, one actuator setting and
     one vehicle (None: the ``[sweep]`` one)."""
     vehicle = settings["vehicle"] if vehicle is None else vehicle
+    where = vehicle_scenario_settings(settings, vehicle)
     return PaperScenario(
         vehicle=vehicle,
-        **vehicle_scenario_settings(settings, vehicle),
+        root=where["root"],
+        tail=where["tail"],
         duration=settings["duration"],
         plant_substeps=settings["plant_substeps"],
         actuator_limits=saturation,
