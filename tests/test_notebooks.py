@@ -25,6 +25,7 @@ def test_notebooks_exist_and_are_stripped():
         "04_free_swimming",
         "05_tde_family",
         "06_sensing",
+        "07_vehicles",
     } <= names
     for path in NOTEBOOKS:
         nb = nbformat.read(path, as_version=4)
