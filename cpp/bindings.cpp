@@ -460,6 +460,22 @@ NB_MODULE(_core, mod) {
       .def_rw("frame", &FinSpec::frame)
       .def_rw("m", &FinSpec::m)
       .def_rw("mL", &FinSpec::mL);
+  nb::class_<SurfaceSpec>(mod, "SurfaceSpec")
+      .def(nb::init<>())
+      .def_rw("frame", &SurfaceSpec::frame)
+      .def_rw("forward", &SurfaceSpec::forward)
+      .def_rw("upward", &SurfaceSpec::upward)
+      .def_rw("area", &SurfaceSpec::area)
+      .def_rw("a0", &SurfaceSpec::a0)
+      .def_rw("cla", &SurfaceSpec::cla)
+      .def_rw("cda", &SurfaceSpec::cda)
+      .def_rw("cma", &SurfaceSpec::cma)
+      .def_rw("alpha_stall", &SurfaceSpec::alpha_stall)
+      .def_rw("cla_stall", &SurfaceSpec::cla_stall)
+      .def_rw("cda_stall", &SurfaceSpec::cda_stall)
+      .def_rw("cma_stall", &SurfaceSpec::cma_stall)
+      .def_rw("rho", &SurfaceSpec::rho)
+      .def_rw("reversible", &SurfaceSpec::reversible);
   nb::class_<LinkSpec>(mod, "LinkSpec")
       .def(nb::init<>())
       .def_rw("frame", &LinkSpec::frame)
@@ -484,6 +500,7 @@ NB_MODULE(_core, mod) {
   rw(water, "density", &WaterSpec::density);
   rw(water, "links", &WaterSpec::links);
   rw(water, "fins", &WaterSpec::fins);
+  rw(water, "surfaces", &WaterSpec::surfaces);
   rw(water, "disturbance_state", &WaterSpec::disturbance_state);
   rw(water, "k1", &WaterSpec::k1);
   rw(water, "k2", &WaterSpec::k2);

@@ -88,6 +88,16 @@ struct FinSpec {
   double mL = 0.0;  // times the chord L_f [kg]
 };
 
+// A gz LiftDrag surface (hydro/lift_drag.py): its frame at the centre of pressure, its axes in
+// that frame and its coefficients.
+struct SurfaceSpec {
+  FrameSpec frame;
+  Vec3 forward = Vec3::UnitX(), upward = Vec3::UnitZ();
+  double area = 0.0, a0 = 0.0, cla = 0.0, cda = 0.0, cma = 0.0, alpha_stall = 0.0;
+  double cla_stall = 0.0, cda_stall = 0.0, cma_stall = 0.0, rho = 1000.0;
+  bool reversible = false;
+};
+
 // The built-in force models of biofish_pin.hydro, as numbers.
 struct WaterSpec {
   bool present = false;
@@ -98,6 +108,7 @@ struct WaterSpec {
   double density = 1000.0;
   std::vector<LinkSpec> links;
   std::vector<FinSpec> fins;  // Lighthill thrust at each (any number, none without lighthill)
+  std::vector<SurfaceSpec> surfaces;  // gz LiftDrag surfaces (any number)
   DisturbanceState disturbance_state = DISTURBANCE_POSITION;
   double k1 = 0.3, k2 = 0.3, k3 = 0.3, omega = 0.3;
   // current: mean + amp sin(current_omega t), world frame [m/s]
@@ -112,7 +123,8 @@ struct WaterSpec {
   // 1 added-mass Coriolis sign, 2 quadratic damping, 3 Lighthill w omega x n, 4 buoyancy,
   // 5 Froude-Krylov frame, 6 disturbance sign(x), 7 fin virtual mass, 16 the quadratic
   // coupling of damping, 17 the Munk entries PVS zeroes (left in), 18 the hull's lift sign,
-  // 19 the cross-flow drag's yaw moment, 20 the damping's decay with speed
+  // 19 the cross-flow drag's yaw moment, 20 the damping's decay with speed, 21 a LiftDrag
+  // surface's stall (linear past it)
   // 8 (controller) the fluid part of a TDE nominal M-bar taken from the plant's own pass
   // 14 the gravity term of the frame accelerations taken from the nonLinearEffects pass,
   // 15 the p x w term of the frame Jacobians taken from crba's world Jacobians

@@ -49,7 +49,9 @@ class PlantModel {
   Vec3 minus_g = Vec3::Zero();  // -g [m/s^2]
   WaterSpec water;
   std::vector<LinkModel> links;
-  std::vector<pin::FrameIndex> fin_frames;  // one per water.fins
+  // the tracked frames: one per water.fins, then one per water.surfaces (from index
+  // water.fins.size())
+  std::vector<pin::FrameIndex> fin_frames;
   std::vector<ColumnSpans> fin_cols;
   bool euler = false;       // the root is model.py's Euler composite
   bool free_flyer = false;  // the root is a free flyer

@@ -129,6 +129,13 @@ std::shared_ptr<const PlantModel> make_plant(const PlantSpec& spec) {
       p->fin_frames.push_back(m.addFrame(fin, false));
       p->fin_cols.push_back(support_columns(m, fs.parent));
     }
+    for (std::size_t k = 0; k < w.surfaces.size(); ++k) {  // after the fins (core_internal.hpp)
+      const FrameSpec& fs = w.surfaces[k].frame;
+      const pin::Frame sf("surface_" + std::to_string(k), fs.parent, to_se3(fs.placement),
+                          pin::OP_FRAME);
+      p->fin_frames.push_back(m.addFrame(sf, false));
+      p->fin_cols.push_back(support_columns(m, fs.parent));
+    }
   }
   p->minus_g = -spec.gravity;
   for (LinkModel& l : p->links) {  // the leading columns a link's Jacobian can fill
@@ -307,6 +314,8 @@ static Vec6 cross_force(const Vec6& nu, const Vec6& f) {  // nu x* f (added_mass
   return out;
 }
 
+constexpr double kPi = 3.14159265358979323846;
+
 // Q0: every force at zero generalized acceleration (hydro/base.py: ForceModelSum.force)
 static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const Vec& v,
                         double t, bool still) {
@@ -356,7 +365,6 @@ static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, c
     ws.Q0.noalias() += ws.J[k].transpose() * f;
   }
   if (w.hull_lift_drag || w.crossflow) {  // hull.py, at the hull link's centre
-    constexpr double kPi = 3.14159265358979323846;
     const int k = w.hull_link;
     const Vec6& n = ws.vr[k];
     Vec6 f = Vec6::Zero();
@@ -428,6 +436,45 @@ static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, c
       F[2] = -fmL * wv * om[0];
       ws.Q0.noalias() += ws.Jf[f].topRows<3>().transpose() * F;
     }
+  for (std::size_t k = 0; k < w.surfaces.size(); ++k) {  // lift_drag.py: surface_wrench
+    const SurfaceSpec& s = w.surfaces[k];
+    const std::size_t f = w.fins.size() + k;
+    const Vec3 u = ws.vr_f[f].head<3>();
+    const double speed = u.norm();
+    if (speed <= 0.01 || (!s.reversible && s.forward.dot(u) <= 0.0)) continue;
+    const Vec3 span = s.forward.cross(s.upward).normalized();
+    const double sin_sweep = std::min(std::max(span.dot(u) / speed, -1.0), 1.0);
+    const double cos2 = 1.0 - sin_sweep * sin_sweep;
+    const Vec3 in_plane = u - u.dot(span) * span;
+    const double plane_speed = in_plane.norm();
+    if (plane_speed == 0.0) continue;
+    const Vec3 drag_dir = -in_plane / plane_speed;
+    const Vec3 lift = span.cross(in_plane).normalized();
+    const double cos_alpha = std::min(std::max(lift.dot(s.upward), -1.0), 1.0);
+    double alpha = lift.dot(s.forward) >= 0.0 ? s.a0 + std::acos(cos_alpha)
+                                              : s.a0 - std::acos(cos_alpha);
+    while (std::abs(alpha) > 0.5 * kPi) alpha = alpha > 0 ? alpha - kPi : alpha + kPi;
+    const double q = 0.5 * s.rho * plane_speed * plane_speed;
+    const double st = broken == 21 ? 1e300 : s.alpha_stall;
+    auto stalled = [&](double slope, double stall_slope) {
+      if (alpha > st) return (slope * st + stall_slope * (alpha - st)) * cos2;
+      if (alpha < -st) return (-slope * st + stall_slope * (alpha + st)) * cos2;
+      return slope * alpha * cos2;
+    };
+    double cl = stalled(s.cla, s.cla_stall), cm = stalled(s.cma, s.cma_stall);
+    if (alpha > st) {
+      cl = std::max(0.0, cl);
+      cm = std::max(0.0, cm);
+    } else if (alpha < -st) {
+      cl = std::min(0.0, cl);
+      cm = std::min(0.0, cm);
+    }
+    const double cd = std::abs(stalled(s.cda, s.cda_stall));
+    const Vec3 F = cl * q * s.area * lift + cd * q * s.area * drag_dir;
+    const Vec3 M = cm * q * s.area * span;
+    ws.Q0.noalias() += ws.Jf[f].topRows<3>().transpose() * F;
+    ws.Q0.noalias() += ws.Jf[f].bottomRows<3>().transpose() * M;
+  }
   if (w.disturbance) {  // disturbance.py: -d = k1 x + k2 sign(x) - k3 sin(w t)
     const double s = ws.disturbance_scale;
     const double k1 = s * w.k1, k2 = s * w.k2, k3 = s * w.k3;
@@ -563,9 +610,9 @@ NominalRelation relate(const PlantModel& truth, const PlantModel& nom) {
     }
     r.MA.push_back(wet && nom.water.added_mass ? nom.links[l].MA : Mat6::Zero());
   }
-  const std::size_t nf = truth.fin_frames.size();
+  const std::size_t nf = truth.water.fins.size();  // the Lighthill fins (not the surfaces)
   const bool nom_fins = wet && nom.water.lighthill;
-  if (nom_fins && nom.fin_frames.size() != nf) return r;
+  if (nom_fins && nom.water.fins.size() != nf) return r;
   for (std::size_t f = 0; f < nf; ++f) {
     if (nom_fins) {
       const pin::Frame &fa = a.frames[truth.fin_frames[f]], &fb = b.frames[nom.fin_frames[f]];

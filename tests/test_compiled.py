@@ -355,7 +355,7 @@ def test_bad_input_gets_the_same_typed_errors_on_both_backends():
 #: terms of water the fish does not have (coupled damping, munk_moment=false, a hull, fading
 #: damping): their twins are in tests/test_damping_coupling.py and tests/test_remus100.py, on
 #: vehicles that have them
-NOT_ON_THE_FISH = {16, 17, 18, 19, 20}
+NOT_ON_THE_FISH = {16, 17, 18, 19, 20, 21}
 
 
 @pytest.mark.parametrize("term", sorted(set(compiled.BROKEN_TERMS) - NOT_ON_THE_FISH))

@@ -145,6 +145,93 @@ def test_compiled_equals_python_on_the_sdf_vehicle(tmp_path, root, rng):
     assert_compiled_matches(auv.plant(), rng)
 
 
+def _gz_lift_drag(s, R, vel, omega, cp_world):
+    """gz-sim's LiftDrag::Update written out in the world frame (force, torque about the link
+    origin), for the surface ``s`` on a link of rotation ``R``."""
+    import math
+
+    v = vel + np.cross(omega, cp_world)
+    if np.linalg.norm(v) <= 0.01:
+        return np.zeros(3), np.zeros(3)
+    vhat = v / np.linalg.norm(v)
+    fwd = R @ s.forward
+    if fwd @ v <= 0.0:
+        return np.zeros(3), np.zeros(3)
+    up = R @ s.upward
+    span = np.cross(fwd, up)
+    span /= np.linalg.norm(span)
+    sin_sweep = np.clip(span @ vhat, -1, 1)
+    cos2 = 1.0 - sin_sweep**2
+    vld = v - (v @ span) * span
+    drag_dir = -vld / np.linalg.norm(vld)
+    lift = np.cross(span, vld)
+    lift /= np.linalg.norm(lift)
+    ca = np.clip(lift @ up, -1, 1)
+    alpha = s.a0 + math.acos(ca) if lift @ fwd >= 0 else s.a0 - math.acos(ca)
+    while abs(alpha) > 0.5 * math.pi:
+        alpha = alpha - math.pi if alpha > 0 else alpha + math.pi
+    q = 0.5 * s.fluid_density * (vld @ vld)
+    if alpha > s.alpha_stall:
+        cl = max(0.0, (s.cla * s.alpha_stall + s.cla_stall * (alpha - s.alpha_stall)) * cos2)
+        cd = (s.cda * s.alpha_stall + s.cda_stall * (alpha - s.alpha_stall)) * cos2
+    elif alpha < -s.alpha_stall:
+        cl = min(0.0, (-s.cla * s.alpha_stall + s.cla_stall * (alpha + s.alpha_stall)) * cos2)
+        cd = (-s.cda * s.alpha_stall + s.cda_stall * (alpha + s.alpha_stall)) * cos2
+    else:
+        cl, cd = s.cla * alpha * cos2, s.cda * alpha * cos2
+    force = cl * q * s.area * lift + abs(cd) * q * s.area * drag_dir
+    return force, np.cross(cp_world, force)  # cm = 0 here
+
+
+def test_a_lift_drag_surface_is_gzs_formula(auv, rng):
+    """The plant's LiftDrag force equals gz-sim's Update written out in the world frame, at
+    random poses and twists on both sides of the stall (1e-12 relative)."""
+    import pinocchio as pin
+
+    from biofish_pin.hydro.lift_drag import LiftDrag
+
+    plant = auv.plant()
+    model = plant.model
+    data = model.createData()
+    (s,) = auv.surfaces
+    law = plant.water[LiftDrag]
+    link = model.getFrameId(s.link, pin.BODY)
+    seen = set()
+    for _ in range(200):
+        q, v = random_state(model, rng, v_scale=1.0)
+        v[0] += 1.5  # mostly from ahead (a non-reversible surface)
+        pin.forwardKinematics(model, data, q, v)
+        pin.updateFramePlacements(model, data)
+        oMl = data.oMf[link]
+        twist = pin.getFrameVelocity(model, data, link, pin.LOCAL_WORLD_ALIGNED)
+        cp_world = oMl.rotation @ s.cp
+        f, tq = _gz_lift_drag(s, oMl.rotation, twist.linear, twist.angular, cp_world)
+        J = pin.computeFrameJacobian(model, data, q, link, pin.LOCAL_WORLD_ALIGNED)
+        want = J[:3].T @ f + J[3:].T @ tq
+        plant.fluid.update(q, v, 0.0)
+        got = law.force(plant.fluid, 0.0)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * max(1.0, abs(want).max()))
+        u = plant.fluid.frame_vr[law.frames[0]][:3]
+        if np.linalg.norm(u) > 0.01 and u @ s.forward > 0:
+            alpha = abs(np.arctan2(u @ s.upward, u @ s.forward))
+            seen.add(bool(alpha > s.alpha_stall))
+    assert seen == {True, False}  # below and past the stall
+
+
+@pytest.mark.skipif(not compiled.available(), reason="compiled core not built")
+def test_a_broken_compiled_stall_fails_the_sdf_vehicles_twin(auv, rng):
+    plant = auv.plant()
+    broken = compiled.compiled_plant(plant, broken_term=21)
+    worst = 0.0
+    for _ in range(30):
+        q, v = random_state(auv.model, rng, v_scale=1.0)
+        v[0] += 1.5
+        a = plant.forward_dynamics(q, v, np.zeros(auv.model.nv), 0.0)
+        gap = np.abs(broken.forward_dynamics(q, v, np.zeros(auv.model.nv), 0.0) - a).max()
+        worst = max(worst, gap / np.abs(a).max())
+    assert worst > 1e-6
+
+
 @pytest.mark.parametrize("name", ["sdf", "fish", "fish3", "paper_scale"])
 def test_to_sdf_round_trips_the_dynamics(tmp_path, name, rng):
     """read(write(v)) has the same ν̇ to 1e-12 relative (the fish with its Lighthill fin)."""

@@ -38,6 +38,7 @@ from . import (
 )
 from .context import FluidContext
 from .disturbance import STATES
+from .lift_drag import LiftDrag, LiftDragSurface
 
 #: The registry of force models (entry-point group ``biofish_pin.force_models``).
 registry = Registry(
@@ -219,6 +220,36 @@ registry.register(
     cls=CrossFlowDrag,
     translator=translate_crossflow,
     doc="strip-theory drag of the sideways flow along a slender hull (Fossen's crossFlowDrag)",
+)
+
+
+def make_lift_drag(
+    params: HydroParams | None = None, surfaces: tuple[LiftDragSurface, ...] = ()
+) -> LiftDrag:
+    """gz LiftDrag surfaces (they come with a vehicle read from SDF, ``Vehicle.surfaces``)."""
+    return LiftDrag(tuple(surfaces))
+
+
+def translate_lift_drag(m: LiftDrag, w: dict, ctx: FluidContext) -> None:
+    """Each surface: its frame at the centre of pressure, axes and coefficients."""
+    for s, name in zip(m.surfaces, m.frames, strict=True):
+        w.setdefault("surfaces", []).append({
+            "frame": frame_spec(ctx.model, ctx.frame_ids[name]),
+            "forward": np.array(s.forward, dtype=float), "upward": np.array(s.upward, dtype=float),
+            "area": float(s.area * m.factor), "a0": s.a0, "cla": s.cla, "cda": s.cda,
+            "cma": s.cma, "alpha_stall": s.alpha_stall, "cla_stall": s.cla_stall,
+            "cda_stall": s.cda_stall, "cma_stall": s.cma_stall, "rho": s.fluid_density,
+            "reversible": bool(s.reversible),
+        })  # fmt: skip
+
+
+registry.register(
+    name="lift_drag",
+    label="Lift and drag (gz LiftDrag)",
+    factory=make_lift_drag,
+    cls=LiftDrag,
+    translator=translate_lift_drag,
+    doc="gz-sim's LiftDrag surfaces: lift, drag and moment with stall at each centre of pressure",
 )
 
 #: ``names()``, ``get(name)``, ``register(...)``, ...: the registry's methods at module level

@@ -2,18 +2,21 @@
 
 Each is a description with its pose on a link of the vehicle (numbers in SI units, vectors in
 the link's frame); :meth:`biofish_pin.vehicles.Vehicle.actuator_matrix` maps the actuators'
-outputs to generalized forces. Their dynamics (rotor lag, thrust curves, allocation) and the
-lifting surfaces' forces come with the actuator layer; a vehicle read from SDF lists them
-already, with their parameters.
+outputs to generalized forces; their dynamics (rotor lag, thrust curves, allocation) are the
+actuator layer's. Lifting surfaces (gz LiftDrag,
+:class:`~biofish_pin.hydro.lift_drag.LiftDragSurface`) are passive force models of the water.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+from ..hydro.lift_drag import LiftDragSurface
+
+__all__ = ["FlowActuator", "JointMotor", "LiftDragSurface", "Thruster"]
 
 
 @dataclass(frozen=True)
@@ -67,34 +70,6 @@ class Thruster:
     def frame(self) -> str:
         """The name of its operational frame in the model."""
         return f"{self.joint}_thruster"
-
-
-@dataclass(frozen=True)
-class LiftDragSurface:
-    """A gz-sim LiftDrag surface (lift and drag at its angle of attack, with stall).
-
-    Attributes:
-        link: the link it acts on.
-        cp: the centre of pressure in the link frame [m].
-        forward, upward: the surface's forward and upward unit vectors in the link frame.
-        area: its area [m²].
-        a0: zero-lift angle of attack [rad]; cla, cda: lift and drag slopes [1/rad];
-        alpha_stall: the stall angle [rad]; cla_stall, cda_stall: the slopes past it [1/rad].
-        fluid_density: ρ [kg/m³].
-    """
-
-    link: str
-    cp: np.ndarray
-    forward: np.ndarray
-    upward: np.ndarray
-    area: float
-    a0: float = 0.0
-    cla: float = 1.0
-    cda: float = 0.01
-    alpha_stall: float = 0.5 * math.pi
-    cla_stall: float = 0.0
-    cda_stall: float = 1.0
-    fluid_density: float = 1.2
 
 
 @dataclass(frozen=True)

@@ -22,9 +22,11 @@ with Pinocchio's API. What is read, in gz-sim's conventions:
   ``fluid_density``, ``min_thrust_cmd``/``max_thrust_cmd``): a :class:`Thruster` actuator at
   the joint's pose on the parent link, along the joint's axis; its propeller link is lumped
   into the parent (the propeller's spin is the thruster's state, not a body DOF);
-* the **LiftDrag** system (``a0``, ``cla``, ``cda``, ``alpha_stall``, ``cla_stall``,
-  ``cda_stall``, ``area``, ``cp``, ``forward``, ``upward``, ``link_name``, fluid density): a
-  :class:`LiftDragSurface` of the vehicle.
+* the **LiftDrag** system (``a0``, ``cla``, ``cda``, ``cma``, ``alpha_stall``, ``cla_stall``,
+  ``cda_stall``, ``cma_stall``, ``area``, ``cp``, ``forward``, ``upward``, ``reversible``,
+  ``link_name``, fluid density): a :class:`LiftDragSurface` of the vehicle, flown by
+  :class:`~biofish_pin.hydro.lift_drag.LiftDrag` (a control joint or radial symmetry is
+  refused by name);
 
 Every other ``<plugin>`` is named in one :class:`SDFWarning`. :func:`write_sdf` writes a
 vehicle back (one link per body, its frame at its centre of buoyancy, a sphere of its
@@ -326,6 +328,13 @@ def _lift_drag(path: Path, plugin: Any) -> LiftDragSurface:
     area = _number(path, plugin, values, "area", 1.0)
     if area <= 0:
         raise ModelLoadError(path, f"line {plugin.sourceline}: LiftDrag area {area} (> 0)")
+    for key in ("control_joint_name", "radial_symmetry"):
+        if key in values:
+            raise ModelLoadError(
+                path,
+                f"line {plugin.sourceline}: LiftDrag <{key}> is not modelled (passive surfaces "
+                "only; a [[fins]] table of a URDF sidecar gives an actuated fin)",
+            )
     n = {
         k: _number(path, plugin, values, k, d)
         for k, d in (
@@ -335,8 +344,17 @@ def _lift_drag(path: Path, plugin: Any) -> LiftDragSurface:
             ("alpha_stall", 0.5 * math.pi),
             ("cla_stall", 0.0),
             ("cda_stall", 1.0),
+            ("cma", 0.0),
+            ("cma_stall", 0.0),
         )
     }
+    flag = str(values.get("reversible", "false")).strip().lower()
+    if flag not in ("true", "false", "1", "0"):
+        raise ModelLoadError(
+            path,
+            f"line {plugin.sourceline}: LiftDrag <reversible> is {flag!r}, expected true/false",
+        )
+    reversible = flag in ("true", "1")
     rho = _number(
         path, plugin, values, "air_density", _number(path, plugin, values, "fluid_density", 1.2)
     )
@@ -347,6 +365,7 @@ def _lift_drag(path: Path, plugin: Any) -> LiftDragSurface:
         upward=vec("upward", [0, 0, 1]),
         area=area,
         fluid_density=rho,
+        reversible=reversible,
         **n,
     )
 
@@ -829,6 +848,9 @@ def write_sdf(vehicle: Any, path: str | Path) -> Path:
             ("alpha_stall", surface.alpha_stall),
             ("cla_stall", surface.cla_stall),
             ("cda_stall", surface.cda_stall),
+            ("cma", surface.cma),
+            ("cma_stall", surface.cma_stall),
+            ("reversible", "true" if surface.reversible else "false"),
             ("area", surface.area),
             ("air_density", surface.fluid_density),
             ("cp", _text(surface.cp - center)),  # in the written link's frame

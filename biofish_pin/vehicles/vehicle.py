@@ -31,7 +31,15 @@ from ..actuators import (
 )
 from ..exceptions import InvalidParameterError, ModelLoadError
 from ..fileio import read_text_file
-from ..hydro import Current, HydroParams, UniformCurrent, default_water, load_hydro_params
+from ..hydro import (
+    Current,
+    ForceModelSum,
+    HydroParams,
+    UniformCurrent,
+    default_water,
+    load_hydro_params,
+)
+from ..hydro.lift_drag import LiftDrag
 from ..model import (
     ROOT_JOINT,
     ROOTS,
@@ -220,6 +228,21 @@ def with_thruster_frames(
     return pin.RobotWrapper(model, robot.collision_model, robot.visual_model)
 
 
+def with_surface_frames(
+    robot: pin.RobotWrapper, surfaces: tuple[LiftDragSurface, ...]
+) -> pin.RobotWrapper:
+    """``robot`` with an operational frame at each lifting surface's centre of pressure
+    (:meth:`~biofish_pin.hydro.lift_drag.LiftDragSurface.frame`, its link's axes)."""
+    if not surfaces:
+        return robot
+    model = robot.model.copy()
+    for i, s in enumerate(surfaces):
+        body = model.frames[model.getFrameId(s.link, pin.BODY)]
+        placement = body.placement * pin.SE3(np.eye(3), np.asarray(s.cp, dtype=float))
+        model.addFrame(pin.Frame(s.frame(i), body.parentJoint, placement, pin.OP_FRAME))
+    return pin.RobotWrapper(model, robot.collision_model, robot.visual_model)
+
+
 def check_sidecar(path: Path, masses: dict[str, float], params: HydroParams) -> None:
     """The sidecar describes exactly the description's links: every link with mass is wet
     (has a ``[links.<name>]`` table) or declared dry; every sidecar link is a link of the
@@ -259,8 +282,8 @@ class Vehicle:
         declares_length: the sidecar gives a reference length, so the vehicle can be scaled.
         thrusters: its thrusters (each with its pose on a link).
         flow_actuators: its fins and propellers (each with its pose on a link).
-        surfaces: its lifting surfaces (gz LiftDrag), listed; their forces come with the
-            actuator layer.
+        surfaces: its lifting surfaces (gz LiftDrag), flown by the plant's
+            :class:`~biofish_pin.hydro.lift_drag.LiftDrag` (a frame at each centre of pressure).
         default_current: the water's velocity in the world [m/s] when ``plant()`` is given
             none (gz Hydrodynamics' ``default_current``); None: still water.
     """
@@ -413,7 +436,10 @@ class Vehicle:
         :func:`~biofish_pin.hydro.default_water`; ``current``: the water's velocity)."""
         if current is None and self.default_current is not None:
             current = UniformCurrent(self.default_current)
-        return Plant(self.robot, default_water(self.params, **water), current=current)
+        models = default_water(self.params, **water)
+        if self.surfaces:  # gz LiftDrag surfaces: passive lift and drag
+            models = ForceModelSum([*models.models(), LiftDrag(self.surfaces)])
+        return Plant(self.robot, models, current=current)
 
     def nominal(self, scale: float) -> Vehicle:
         """The vehicle with every mass, inertia and hydrodynamic coefficient times ``scale``
@@ -421,7 +447,10 @@ class Vehicle:
         scale = check_positive("scale", scale)
         model = scale_inertias(self.model, scale)
         robot = pin.RobotWrapper(model, self.robot.collision_model, self.robot.visual_model)
-        return dataclasses.replace(self, robot=robot, params=self.params.scaled(scale))
+        surfaces = tuple(dataclasses.replace(s, area=scale * s.area) for s in self.surfaces)
+        return dataclasses.replace(
+            self, robot=robot, params=self.params.scaled(scale), surfaces=surfaces
+        )
 
     def to_sdf(self, path: str | Path) -> Path:
         """Write the vehicle as an SDF (gz-sim) model; :func:`from_description` of that file
@@ -483,7 +512,7 @@ def from_description(
         sdf = read_sdf(path, root=root, fluid_density=rho, base=base)
         return Vehicle(
             name=name or sdf.name,
-            robot=sdf.robot,
+            robot=with_surface_frames(sdf.robot, sdf.surfaces),
             params=sdf.params,
             root=root,
             description=path,

@@ -253,6 +253,7 @@ BROKEN_TERMS = {
     18: "sign of the hull's lift",
     19: "yaw moment of the cross-flow drag",
     20: "the linear damping's decay with speed",
+    21: "the stall of a LiftDrag surface (linear past it)",
 }
 #: Test hooks that break the controller side of the core (the plant is unchanged): 8 through
 #: ``compiled_plant(plant, broken_term=8)``, the others as ``"broken_term"`` in a controller's
@@ -455,10 +456,10 @@ def core_plant_spec(spec: dict) -> Any:
                     _struct(core.LinkSpec, dict(link, frame=_struct(core.FrameSpec, link["frame"])))
                     for link in value
                 ]
-            elif key == "fins":
+            elif key in ("fins", "surfaces"):
+                cls = core.FinSpec if key == "fins" else core.SurfaceSpec
                 value = [
-                    _struct(core.FinSpec, dict(f, frame=_struct(core.FrameSpec, f["frame"])))
-                    for f in value
+                    _struct(cls, dict(f, frame=_struct(core.FrameSpec, f["frame"]))) for f in value
                 ]
             elif key == "disturbance_state":
                 value = core.DisturbanceState(value)
