@@ -104,3 +104,18 @@ def as_matrix(name: str, value: Any, shape: tuple[int, int]) -> np.ndarray:
     if not np.all(np.isfinite(x)):
         raise InvalidParameterError(name, value, "finite entries")
     return x
+
+
+def coordinate_indices(name: str, value: Any, n: int) -> np.ndarray:
+    """``value`` as sorted distinct coordinate indices in ``0..n-1`` (a non-empty 1-D integer
+    array), or a typed error naming it."""
+    sel = np.asarray(value)
+    if (
+        sel.ndim != 1
+        or sel.size == 0
+        or sel.dtype.kind not in "iu"
+        or len(set(sel.tolist())) != sel.size
+        or not np.all((sel >= 0) & (sel < n))
+    ):
+        raise InvalidParameterError(name, value, f"distinct coordinate indices in 0..{n - 1}")
+    return np.sort(sel)

@@ -30,7 +30,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._validation import check_finite, check_positive
+from .._validation import check_positive
 from ..exceptions import InvalidParameterError
 from .flow import FlowModel, unit_vector
 from .thrusters import _lag
@@ -83,9 +83,7 @@ class ControlFin(FlowModel):
         self.max_deflection = check_positive("max_deflection", max_deflection)
         if self.max_deflection >= 0.5 * math.pi:
             raise InvalidParameterError("max_deflection", max_deflection, "an angle < pi/2 [rad]")
-        self.time_constant = float(check_finite("time_constant", time_constant))
-        if self.time_constant < 0.0:
-            raise InvalidParameterError("time_constant", time_constant, "a time >= 0 [s]")
+        self.time_constant = check_positive("time_constant", time_constant, allow_zero=True)
         self.fluid_density = check_positive("fluid_density", fluid_density)
         self.reset()
 

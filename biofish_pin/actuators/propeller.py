@@ -88,9 +88,7 @@ class Propeller(FlowModel):
                 raise InvalidParameterError(name, x, "a fraction in [0, 1)")
         self.thrust_deduction, self.wake_fraction = float(thrust_deduction), float(wake_fraction)
         self.torque_factor = float(check_finite("torque_factor", torque_factor))
-        self.time_constant = float(check_finite("time_constant", time_constant))
-        if self.time_constant < 0.0:
-            raise InvalidParameterError("time_constant", time_constant, "a time >= 0 [s]")
+        self.time_constant = check_positive("time_constant", time_constant, allow_zero=True)
         self.fluid_density = check_positive("fluid_density", fluid_density)
         if advance not in ADVANCES:
             raise InvalidParameterError("advance", advance, f"one of {ADVANCES}")

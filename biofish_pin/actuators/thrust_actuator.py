@@ -33,6 +33,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
+from .._validation import coordinate_indices
 from ..actuator import Actuator
 from ..exceptions import DimensionError, InvalidParameterError
 from .allocation import Allocator, QPAllocator
@@ -83,18 +84,7 @@ class ThrustActuator(Actuator):
         B_alloc = B
         self.directions: np.ndarray | None = None
         if directions is not None:
-            sel = np.asarray(directions)
-            if (
-                sel.ndim != 1
-                or sel.size == 0
-                or sel.dtype.kind not in "iu"
-                or len(set(sel.tolist())) != sel.size
-                or not np.all((sel >= 0) & (sel < nv))
-            ):
-                raise InvalidParameterError(
-                    "directions", directions, f"distinct coordinate indices in 0..{nv - 1}"
-                )
-            self.directions = np.sort(sel)
+            self.directions = coordinate_indices("directions", directions, nv)
             B_alloc = np.zeros_like(B)  # the other rows do not count in the allocation
             B_alloc[self.directions] = B[self.directions]
         models = list(models)

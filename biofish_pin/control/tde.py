@@ -42,7 +42,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from .._validation import as_gain, as_matrix, check_positive, check_spd
+from .._validation import as_gain, as_matrix, check_positive, check_spd, coordinate_indices
 from ..exceptions import InvalidParameterError
 from ..plant import Plant
 from ..references.trajectories import ReferenceSample
@@ -113,18 +113,7 @@ class TDEController(Controller):
         self.commands_every_coordinate = actuated is None  # joint space: its own subset
         self.actuated: np.ndarray | None = None
         if actuated is not None:
-            sel = np.asarray(actuated)
-            if (
-                sel.ndim != 1
-                or sel.size == 0
-                or sel.dtype.kind not in "iu"
-                or len(set(sel.tolist())) != sel.size
-                or not np.all((sel >= 0) & (sel < n))
-            ):
-                raise InvalidParameterError(
-                    "actuated", actuated, f"distinct coordinate indices in 0..{n - 1}"
-                )
-            self.actuated = np.sort(sel)
+            self.actuated = coordinate_indices("actuated", actuated, n)
             self._passive = np.setdiff1d(np.arange(n), self.actuated)
         self.kp = as_gain("kp", kp, n)
         self.kd = as_gain("kd", kd, n)
