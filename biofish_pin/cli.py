@@ -530,8 +530,8 @@ def _sensing_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--estimator",
         choices=estimation.names(),
-        default="difference",
-        help="the estimator behind the sensors",
+        default=None,
+        help="the estimator behind the sensors (default: ekf behind a suite with an IMU)",
     )
 
 

@@ -130,3 +130,8 @@ class PluginError(BiofishError, RuntimeError):
 class ResetNeeded(BiofishError, RuntimeError):
     """An environment was stepped before ``reset()``, after its episode ended (terminated
     or truncated) or after ``close()``: call ``reset()`` (Gymnasium's contract)."""
+
+
+class SensingWarning(UserWarning):
+    """A sensing set-up that runs but is known to mislead: e.g. the difference estimator over a
+    velocity held for many control steps between a slow sensor's samples."""

@@ -240,6 +240,7 @@ def test_perfect_imu_gives_tde_the_plants_acceleration(paper):
 
 @pytest.mark.skipif(not compiled.available(), reason="compiled core not built")
 @pytest.mark.parametrize("estimator", ["difference", "imu", "ekf"])
+@pytest.mark.filterwarnings("ignore::biofish_pin.exceptions.SensingWarning")  # on purpose
 def test_both_backends_draw_identically(paper, estimator):
     """The tactical suite without quantisation (a count boundary turns the backends' 1e-14
     difference into one count, a discontinuity no tolerance covers): 1e-10 over 0.5 s."""

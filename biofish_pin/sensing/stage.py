@@ -31,7 +31,7 @@ from ..control.acceleration import ProvidedAcceleration
 from ..exceptions import InvalidParameterError
 from ..model import base_acceleration, base_configuration, base_velocity, joint_indices
 from ..references.trajectories import ReferenceSample
-from .estimation import Estimator, StateEstimate
+from .estimation import Estimator, StateEstimate, default_estimator
 from .estimation import get as get_estimator
 from .estimation.base import rpy_rates
 from .mounting import Mounts
@@ -162,11 +162,11 @@ def sense(
     current: Any = None,
     seed: int = 0,
 ) -> Controller:
-    """``law`` behind a sensing stage of ``sensors`` and ``estimator``, or ``law`` itself
+    """``law`` behind a sensing stage of ``sensors`` and ``estimator`` (None: the suite's
+    default, :func:`~biofish_pin.sensing.estimation.default_estimator`), or ``law`` itself
     for the ``ideal`` suite (the exact state)."""
     suite = load_suite(sensors)
     if suite.ideal:
         return law
-    return SensedController(
-        law, suite, estimator or "difference", dt=dt, current=current, seed=seed
-    )
+    chosen = default_estimator(suite) if estimator is None else estimator
+    return SensedController(law, suite, chosen, dt=dt, current=current, seed=seed)

@@ -168,7 +168,7 @@ def _controller(scenario: PaperScenario, run: dict, seed: int) -> Any:
     if "seed" in own:
         params["seed"] = seed
     law = controllers.build(entry.name, setup, **params)
-    return setup.sense(law, run.get("sensors", "ideal"), run.get("estimator", "difference"), seed)
+    return setup.sense(law, run.get("sensors", "ideal"), run.get("estimator"), seed)
 
 
 def check_laws(settings: dict, runs: list[dict]) -> None:

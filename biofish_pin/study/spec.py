@@ -43,6 +43,7 @@ from ..tasks.paper.scenario import (
     PaperScenario,
     check_vehicle,
     controller_name,
+    suite_estimator,
     vehicle_settings,
 )
 from ..vehicles import default_sidecar, is_description
@@ -155,7 +156,7 @@ AXES: dict[str, tuple[Any, Any]] = {
     "current_speed": (_finite, 0.0),
     "saturation": (_boolean, True),
     "sensors": (_sensors, "ideal"),
-    "estimator": (_estimator, "difference"),
+    "estimator": (_estimator, None),  # None: the suite's default (suite_estimator)
 }
 
 
@@ -414,6 +415,8 @@ class SweepSpec:
                     c[axis] = None
             if c["sensors"] == "ideal":  # the exact state: no estimator
                 c["estimator"] = None
+            elif c["estimator"] is None:  # the suite's own (ekf behind an IMU)
+                c["estimator"] = suite_estimator(c["sensors"])
             key = tuple(c.values())
             if key not in seen:
                 seen.add(key)

@@ -26,10 +26,13 @@ gyroscope; the angular and tail accelerations are differenced and low-passed as 
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from ..._validation import check_positive
-from ..sensors import IMU, Reading, SensorSuite
+from ...exceptions import SensingWarning
+from ..sensors import DVL, IMU, Reading, SensorSuite
 from .base import Estimator, StateEstimate, rotation, rpy_rates
 
 
@@ -44,6 +47,28 @@ class DirectEstimator(Estimator):
     """
 
     name = "difference"
+    #: a velocity sensor slower than this [Hz] holds its reading over many control steps, and
+    #: differencing it gives TDE a spike train (:meth:`check_suite` warns)
+    SLOW_VELOCITY_HZ = 100.0
+
+    def check_suite(self, suite: SensorSuite) -> None:
+        """Warn (:class:`~biofish_pin.exceptions.SensingWarning`) when the suite's DVL is slower
+        than :attr:`SLOW_VELOCITY_HZ`: the difference of its held velocity is zero between
+        samples and a spike at each, which TDE reads as its acceleration."""
+        super().check_suite(suite)
+        if type(self).update is not DirectEstimator.update:
+            return  # an estimator of its own acceleration (imu, ekf)
+        for name, sensor in suite.sensors.items():
+            if isinstance(sensor, DVL) and sensor.rate < self.SLOW_VELOCITY_HZ:
+                warnings.warn(
+                    SensingWarning(
+                        f"the difference estimator differences {name}'s velocity, held "
+                        f"{1.0 / sensor.rate:.3g} s between its {sensor.rate:g} Hz samples: "
+                        "TDE's acceleration is then a spike train and the loop can diverge "
+                        f"(suite {suite.name!r}); estimator='ekf' or 'imu' reads the IMU instead"
+                    ),
+                    stacklevel=3,
+                )
 
     def __init__(
         self, tail_filter: float | None = None, acceleration_filter: float | None = 0.005

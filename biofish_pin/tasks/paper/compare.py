@@ -93,7 +93,7 @@ def compare(
     workers: int = 2,
     backend: str = "auto",
     sensors: str = "ideal",
-    estimator: str = "difference",
+    estimator: str | None = None,
     log: Callable[[str], object] | None = None,
 ) -> dict:
     """Run every law of ``controllers`` on each vehicle and write the comparison folder.
@@ -175,7 +175,7 @@ def compare(
     notes = [
         f"scenario: the paper's lemniscate, {first.duration:g} s, nominal {first.nominal}, "
         f"measurement noise sigma_v = {sv:g} [m/s, rad/s], sigma_q = {sq:g} [m, rad]; "
-        f"sensors {sensors}, estimator {estimator if sensors != 'ideal' else '-'}",
+        f"sensors {sensors}, estimator {'-' if sensors == 'ideal' else first.estimator}",
         "chattering [1/s]: max over coordinates of mean |dtau/dt| / mean |tau|, final window "
         "(metrics.chattering; a sinusoid of f Hz scores 2 pi f)",
     ]

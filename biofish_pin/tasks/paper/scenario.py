@@ -60,8 +60,9 @@ from ...references.trajectories import PaperReference
 from ...sim.simulator import SimulationResult, Simulator
 from ...vehicles.fish import TRAILING_EDGE
 
-#: Version of the scenario definition (bump on any change of a default).
-SCENARIO_VERSION = "2.1"
+#: Version of the scenario definition (bump on any change of a default). 2.2: a sensor suite
+#: with an IMU runs behind the EKF unless an estimator is named (was: difference).
+SCENARIO_VERSION = "2.2"
 
 #: Table I initial head pose (x, y, z [m], φ, θ, ψ [rad]).
 TABLE_I_Q0 = (0.05, 0.4, 0.1, -0.5, -0.1, -0.4)
@@ -181,7 +182,10 @@ class PaperScenario:
             (20 s; runs shorter than 60 s use their last third, see :attr:`window`).
         sensors: what the controller reads (:mod:`biofish_pin.sensing.sensors`): ``"ideal"`` (the
             exact state, the paper's setting), a suite name or a ``.toml`` suite file.
-        estimator: the estimator behind the sensors (:mod:`biofish_pin.sensing.estimation`).
+        estimator: the estimator behind the sensors (:mod:`biofish_pin.sensing.estimation`);
+            None: the suite's default (``ekf`` for a suite with an IMU,
+            :func:`~biofish_pin.sensing.estimation.default_estimator`; ``difference`` for
+            ``ideal``, where no estimator runs).
         sensor_seed: seed of the sensors' draws.
     """
 
@@ -203,7 +207,7 @@ class PaperScenario:
     q0: tuple[float, ...] = TABLE_I_Q0
     residual_window: float = 20.0
     sensors: str = "ideal"
-    estimator: str = "difference"
+    estimator: str | None = None
     sensor_seed: int = 0
     version: str = SCENARIO_VERSION
 
@@ -245,6 +249,8 @@ class PaperScenario:
                 "q0", self.q0, "a pitch |θ| < π/2 (the Euler angles are singular there)"
             )
         store("q0", tuple(float(check_finite("q0", x)) for x in q0))
+        if self.estimator is None:
+            store("estimator", suite_estimator(self.sensors))
         check_sensing(self.sensors, self.estimator, self.sensor_seed)
         if self.window < MIN_WINDOW_STEPS * self.dt_control:
             raise InvalidParameterError(
@@ -457,6 +463,18 @@ class RunOutcome:
     result: SimulationResult
     diverged: bool
     divergence: str | None = None
+
+
+def suite_estimator(sensors: Any) -> str:
+    """The estimator of suite ``sensors`` when none is named: its
+    :func:`~biofish_pin.sensing.estimation.default_estimator` (``difference`` for ``ideal``)."""
+    from ...sensing import estimation
+    from ...sensing.sensors import load_suite
+
+    if not isinstance(sensors, str):
+        raise InvalidParameterError("sensors", sensors, "a suite name or a .toml path")
+    suite = load_suite(sensors)
+    return "difference" if suite.ideal else estimation.default_estimator(suite)
 
 
 def check_sensing(sensors: Any, estimator: Any, seed: Any = 0) -> None:
