@@ -186,6 +186,7 @@ def _add_reproduce(sub: Any) -> None:
         help="closed loop in C++ (compiled), in Python (the reference), or compiled when built",
     )
     r.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout")
+    _param_argument(r)
     _sensing_arguments(r)
 
 
@@ -230,6 +231,7 @@ def _add_compare(sub: Any) -> None:
         "--backend", choices=("auto", "compiled", "python"), default="auto", help="closed loop"
     )
     c.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout")
+    _param_argument(c)
     _sensing_arguments(c)
 
 
@@ -496,6 +498,7 @@ def _reproduce(args) -> int:
         estimator=args.estimator,
     )
     controllers = args.controller
+    params = _law_params(args, controllers)
     compare = None if args.compare == "none" else args.compare
     t0 = time.perf_counter()
     res = reproduce(
@@ -506,6 +509,7 @@ def _reproduce(args) -> int:
         workers=args.workers,
         log_every=args.log_every,
         backend=args.backend,
+        params=params,
     )
     print(f"wrote {args.out}/ in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     if args.json:
@@ -514,6 +518,24 @@ def _reproduce(args) -> int:
     else:
         print(res["table_markdown"])
     return 0
+
+
+def _param_argument(p: argparse.ArgumentParser) -> None:
+    """``--param LAW.NAME=VALUE`` (repeatable): a law's registered parameter."""
+    p.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="LAW.NAME=VALUE",
+        help="set a law's parameter (repeatable; the laws' parameters are listed above), e.g. "
+        "--param tde_smc.switching_gain=0.5; checked by its declaration, recorded in the results",
+    )
+
+
+def _law_params(args: Any, laws: Any) -> dict:
+    from .control import registry
+
+    return registry.params_from_text(args.param, laws)
 
 
 def _sensing_arguments(p: argparse.ArgumentParser) -> None:
@@ -551,7 +573,7 @@ def _compare(args) -> int:
     from .results_folder import check_output_dir
     from .tasks.paper.compare import compare, resolve_controllers
 
-    resolve_controllers(args.controllers)
+    params = _law_params(args, resolve_controllers(args.controllers))
     check_output_dir(args.out, "compare")
     t0 = time.perf_counter()
     res = compare(
@@ -565,6 +587,7 @@ def _compare(args) -> int:
         backend=args.backend,
         sensors=args.sensors,
         estimator=args.estimator,
+        params=params,
     )
     print(f"wrote {args.out}/ in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     if args.json:

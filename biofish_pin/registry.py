@@ -89,6 +89,24 @@ class Param:
             raise InvalidParameterError(name, value, f"a finite number{bound} [{self.unit or '-'}]")
         return value
 
+    def from_text(self, text: str, where: str = "") -> Any:
+        """``text`` (a command line's) read as the parameter's kind and checked
+        (:meth:`check`): a number, ``true``/``false`` or a string."""
+        name = f"{where}{self.name}"
+        if self.kind == "str":
+            return self.check(text, where)
+        if self.kind == "bool":
+            flag = text.strip().lower()
+            if flag not in ("true", "false"):
+                raise InvalidParameterError(name, text, "true or false")
+            return flag == "true"
+        try:
+            value: float = int(text) if self.kind == "int" else float(text)
+        except ValueError:
+            kind = "an integer" if self.kind == "int" else "a number"
+            raise InvalidParameterError(name, text, f"{kind} [{self.unit or '-'}]") from None
+        return self.check(value, where)
+
     def describe(self) -> str:
         """``name=default [unit]: doc`` for help texts."""
         unit = f" [{self.unit}]" if self.unit else ""

@@ -29,6 +29,7 @@ of a built-in (which may change the law) has none.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -459,6 +460,50 @@ def translator_of(ctrl: Controller) -> Any:
     return None if entry is None else entry.translator
 
 
+def params_from_text(items: Sequence[str], laws: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """``LAW.NAME=VALUE`` settings (a command line's ``--param``) as ``{law: {name: value}}``,
+    each checked by its law's declaration (:class:`~biofish_pin.registry.Param`).
+
+    Args:
+        items: the settings, e.g. ``["tde_smc.switching_gain=0.5"]``.
+        laws: the laws of the run (a setting for another law is refused).
+
+    Raises:
+        InvalidParameterError: a malformed setting, a law not run, an undeclared parameter
+            (naming the law's parameters), or a value the declaration refuses.
+    """
+    run = {registry.get(law).name for law in laws}
+    out: dict[str, dict[str, Any]] = {}
+    for item in items:
+        head, eq, text = item.partition("=")
+        law, dot, name = head.strip().partition(".")
+        if not (eq and dot and law and name):
+            raise InvalidParameterError("--param", item, "LAW.NAME=VALUE, e.g. tde.kp=20")
+        entry = registry.get(law)
+        if entry.name not in run:
+            raise InvalidParameterError("--param", item, f"a parameter of a law run: {sorted(run)}")
+        value = entry.param(name.strip()).from_text(text.strip(), f"{entry.name}.")
+        out.setdefault(entry.name, {})[name.strip()] = value
+    return out
+
+
+def check_law_params(
+    params: dict[str, dict[str, Any]] | None, laws: Sequence[str]
+) -> dict[str, dict[str, Any]]:
+    """``{law: {name: value}}`` checked by each law's declaration; a law not in ``laws`` is
+    refused (None: no parameter)."""
+    run = {registry.get(law).name for law in laws}
+    out: dict[str, dict[str, Any]] = {}
+    for law, values in (params or {}).items():
+        entry = registry.get(law)
+        if entry.name not in run:
+            raise InvalidParameterError("params", law, f"a law of the run, one of {sorted(run)}")
+        if not isinstance(values, dict):
+            raise InvalidParameterError(f"params[{law!r}]", values, "a {name: value} table")
+        out[entry.name] = entry.check_params(values)
+    return out
+
+
 def in_tde_family(name: str) -> bool:
     """True for a registered law of the TDE family (``options["family"] == "tde"``, or a
     :class:`TDEController` subclass): the laws Lemma 1 is about."""
@@ -483,6 +528,7 @@ __all__ = [
     "SWITCHING_GAIN",
     "TDE_PARAMS",
     "build",
+    "check_law_params",
     "get",
     "has_inertia",
     "in_tde_family",
@@ -496,6 +542,7 @@ __all__ = [
     "make_tde_smc",
     "make_tde_sta",
     "names",
+    "params_from_text",
     "register",
     "registry",
     "translator_of",

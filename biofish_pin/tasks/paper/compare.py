@@ -95,6 +95,7 @@ def compare(
     sensors: str = "ideal",
     estimator: str | None = None,
     log: Callable[[str], object] | None = None,
+    params: dict[str, dict[str, Any]] | None = None,
 ) -> dict:
     """Run every law of ``controllers`` on each vehicle and write the comparison folder.
 
@@ -110,6 +111,8 @@ def compare(
         workers: parallel processes.
         backend: ``"auto"``, ``"compiled"`` or ``"python"``.
         sensors, estimator: what every law reads (:class:`~biofish_pin.tasks.paper.scenario.PaperScenario`).
+        params: each law's registered parameters, ``{law: {name: value}}`` (checked by its
+            declaration, recorded in its summary as ``params``).
         log: a callable for progress lines (stderr when omitted).
 
     Returns:
@@ -148,7 +151,12 @@ def compare(
         for v in chosen
     }
     out = check_output_dir(out, "compare")
-    jobs = [(s, n, noise_params(n, (sv, sq))) for s in scenarios.values() for n in names]
+    own = registry.check_law_params(params, names)
+    jobs = [
+        (s, n, {**noise_params(n, (sv, sq)), **own.get(n, {})})
+        for s in scenarios.values()
+        for n in names
+    ]
     first = next(iter(scenarios.values()))
     log(f"biofish compare: {len(jobs)} runs of {first.duration:g} s on {workers} workers ...")
     from ...sim.backends.compiled import check_backend
@@ -157,11 +165,12 @@ def compare(
     outcomes = run_many(jobs, workers=workers, backend=backend)
     summaries: dict[str, dict[str, dict]] = {v: {} for v in scenarios}
     results: dict[str, dict] = {v: {} for v in scenarios}
-    for (s, n, _), o in zip(jobs, outcomes, strict=True):
+    for (s, n, law_params), o in zip(jobs, outcomes, strict=True):
         act = build(s).actuator
         summary = metrics.summarize(
             o.result, window=s.window, diverged=o.diverged, limits=act.limits
         )
+        summary["params"] = dict(law_params)
         if isinstance(act, ThrustActuator):  # what the thrusters did, replayed from the commands
             use = act.usage(o.result.tau_cmd, s.dt_control, s.plant_substeps)
             summary["thrust_saturation_s"] = use["saturated_s"]
@@ -229,6 +238,7 @@ THRUST_METRICS = ("thrust_saturation_s", "peak_thrust_n")
 def _pick(summary: dict) -> dict:
     out = {k: summary.get(k) for k in FAMILY_METRICS}
     out.update({k: summary[k] for k in THRUST_METRICS if k in summary})
+    out["params"] = summary.get("params", {})  # the law's parameters set for the run
     if "divergence" in summary:
         out["divergence"] = summary["divergence"]
     return out

@@ -16,6 +16,7 @@ import json
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -123,6 +124,7 @@ def reproduce(
     log: Callable[[str], object] | None = None,
     log_every: int = 1,
     backend: str = "auto",
+    params: dict[str, dict[str, Any]] | None = None,
 ) -> dict:
     """Run the reproduction and write every artefact into ``out``, all or nothing.
 
@@ -137,6 +139,8 @@ def reproduce(
         log: a callable for progress lines (stderr when omitted).
         log_every: keep every ``log_every``-th control step in the runs (long runs).
         backend: ``"auto"`` (compiled when built), ``"compiled"`` or ``"python"``.
+        params: each law's registered parameters, ``{law: {name: value}}`` (checked by its
+            declaration; recorded in each law's metrics as ``params``).
 
     Returns:
         ``{controller: metrics, ..., "scenario": ..., "secondary": {...}}``.
@@ -172,10 +176,11 @@ def reproduce(
     scenarios = {scenario.vehicle: scenario}
     if compare_vehicle and compare_vehicle != scenario.vehicle:
         scenarios[compare_vehicle] = scenario.replace(vehicle=compare_vehicle)
-    jobs = [(s, c) for s in scenarios.values() for c in controllers]
+    params = registry.check_law_params(params, controllers)
+    jobs = [(s, c, params.get(c, {})) for s in scenarios.values() for c in controllers]
     # longest first (TDE logs Lemma 1; a diverging run is short), so two workers share evenly
     jobs.sort(key=lambda j: (j[1] != "tde", j[0].vehicle != scenario.vehicle))
-    for s, c in jobs:
+    for s, c, _ in jobs:
         check_log_size(s, c, log_every)
     log(f"biofish reproduce: {len(jobs)} runs of {scenario.duration:g} s on {workers} workers ...")
     from ...sim.backends.compiled import check_backend
@@ -186,10 +191,11 @@ def reproduce(
     actuators = {v: build(s).actuator for v, s in scenarios.items()}
     summaries: dict[str, dict] = {v: {} for v in scenarios}
     by_vehicle: dict[str, dict] = {v: {} for v in scenarios}
-    for (s, c), o in zip(jobs, outcomes, strict=True):
+    for (s, c, law_params), o in zip(jobs, outcomes, strict=True):
         summary = metrics.summarize(
             o.result, window=s.window, diverged=o.diverged, limits=actuators[s.vehicle].limits
         )
+        summary["params"] = dict(law_params)
         if o.diverged:
             summary["divergence"] = o.divergence
             log(f"  {s.vehicle} {c}: DIVERGED ({o.divergence})")

@@ -1,0 +1,68 @@
+"""``--param LAW.NAME=VALUE`` on reproduce and compare: checked by the law's declaration,
+reaching the law, recorded in the results."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from biofish_pin import cli
+from biofish_pin.control import registry
+from biofish_pin.exceptions import InvalidParameterError
+
+
+def test_settings_are_parsed_and_checked_by_the_declaration():
+    got = registry.params_from_text(
+        ["tde_smc.switching_gain=0.5", "tde.kp=20", "tde.estimator=position"], ["tde", "tde_smc"]
+    )
+    assert got == {"tde_smc": {"switching_gain": 0.5}, "tde": {"kp": 20.0, "estimator": "position"}}
+    for item, said in [
+        ("tde.kp", "LAW.NAME=VALUE"),
+        ("kp=3", "LAW.NAME=VALUE"),
+        ("ctc_pd.kp=3", "a parameter of a law run"),
+        ("tde.gain=3", r"one of \['kp'"),
+        ("tde.kp=-1", "> 0"),
+        ("tde.kp=fast", "a number"),
+        ("nosuchlaw.kp=1", "nosuchlaw"),
+    ]:
+        with pytest.raises(InvalidParameterError, match=said):
+            registry.params_from_text([item], ["tde", "tde_smc"])
+
+
+def _compare(tmp_path, name, *extra):
+    out = tmp_path / name
+    code = cli.main([
+        "compare", "--controllers", "tde_smc", "--vehicle", "paper", "--duration", "1.0",
+        "--workers", "1", "--out", str(out), *extra,
+    ])  # fmt: skip
+    assert code == 0
+    return json.loads((out / "summary.json").read_text())
+
+
+def test_compare_sets_and_records_a_laws_parameter(tmp_path):
+    base = _compare(tmp_path, "a")["controllers"]["tde_smc"]
+    law = _compare(tmp_path, "b", "--param", "tde_smc.switching_gain=5.0")["controllers"]["tde_smc"]
+    assert base["params"] == {} and law["params"] == {"switching_gain": 5.0}
+    assert law["control_energy"] != base["control_energy"]  # the law ran with it
+
+
+def test_reproduce_sets_and_records_a_laws_parameter(tmp_path, capsys):
+    out = tmp_path / "r"
+    code = cli.main([
+        "reproduce", "--duration", "1.0", "--compare", "none", "--workers", "1",
+        "--controller", "tde", "--param", "tde.kp=20", "--out", str(out), "--json",
+    ])  # fmt: skip
+    assert code == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["tde"]["params"] == {"kp": 20.0}
+
+
+def test_a_bad_setting_stops_before_anything_runs(tmp_path, capsys):
+    code = cli.main([
+        "reproduce", "--duration", "1.0", "--compare", "none", "--param", "tde.kp=-1",
+        "--out", str(tmp_path / "x"),
+    ])  # fmt: skip
+    assert code == 2
+    assert "tde.kp=-1.0: expected a finite number > 0 [1/s²]" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
