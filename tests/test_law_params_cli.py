@@ -66,3 +66,22 @@ def test_a_bad_setting_stops_before_anything_runs(tmp_path, capsys):
     assert code == 2
     assert "tde.kp=-1.0: expected a finite number > 0 [1/s²]" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_a_plugin_laws_declared_unit_reaches_the_run_tables_units():
+    from biofish_pin.registry import Param
+    from biofish_pin.study.runner import units
+
+    def make(setup, *, ki=1.0):
+        return registry.build("tde", setup)
+
+    registry.register(
+        name="tde_integral", factory=make,
+        params=(Param("ki", 1.0, "1/s³", "integral gain", low=0.0),),
+    )  # fmt: skip
+    try:
+        assert units(["ki", "kp", "linear_residual_bound_m"]) == {
+            "ki": "1/s³", "kp": "1/s²", "linear_residual_bound_m": "m",
+        }  # fmt: skip
+    finally:
+        registry.unregister("tde_integral")

@@ -143,8 +143,23 @@ def frame(rows: list[dict]) -> Any:
 
 
 def units(columns: Any) -> dict[str, str]:
-    """The unit of each of ``columns`` (:data:`COLUMNS`; a law's own parameter: "")."""
-    return {c: COLUMNS[c][0] if c in COLUMNS else "" for c in columns}
+    """The unit of each of ``columns``: :data:`COLUMNS`'s, a law's own parameter's from its
+    declaration (``Param.unit`` of the registered laws, plug-ins included; each law's, named,
+    where two declare one name in different units), else ""."""
+    declared: dict[str, dict[str, str]] = {}  # parameter -> {unit: the first law with it}
+    for entry in controllers.registry:
+        for p in entry.params:
+            declared.setdefault(p.name, {}).setdefault(p.unit, entry.name)
+
+    def unit(c: str) -> str:
+        if c in COLUMNS:
+            return COLUMNS[c][0]
+        by_unit = declared.get(c, {"": ""})
+        if len(by_unit) == 1:
+            return next(iter(by_unit))
+        return ", ".join(f"{u or '-'} ({law})" for u, law in by_unit.items())
+
+    return {c: unit(c) for c in columns}
 
 
 @functools.lru_cache(maxsize=64)

@@ -28,10 +28,11 @@ from pathlib import Path
 from typing import Any, cast
 
 from ..exceptions import InvalidParameterError
+from ..hydro.lift_drag import LiftDragSurface
 from ..hydro.params import HYDRO_PATH
 from ..model import URDF_DIR
 from ..registry import Entry, Param, Registry
-from .actuation import FlowActuator, JointMotor, LiftDragSurface, Thruster
+from .actuation import FlowActuator, JointMotor, Thruster
 from .fish import URDF_PATH
 from .variants import VARIANTS, with_variant
 from .vehicle import Vehicle, check_sidecar, default_sidecar, from_description

@@ -14,10 +14,6 @@ from typing import Any
 
 import numpy as np
 
-from ..hydro.lift_drag import LiftDragSurface
-
-__all__ = ["FlowActuator", "JointMotor", "LiftDragSurface", "Thruster"]
-
 
 @dataclass(frozen=True)
 class JointMotor:

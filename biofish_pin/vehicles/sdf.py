@@ -48,8 +48,9 @@ import pinocchio as pin
 from ..exceptions import InvalidParameterError, ModelLoadError
 from ..fileio import read_regular_file
 from ..hydro import HydroParams, LinkHydroParams
+from ..hydro.lift_drag import LiftDragSurface
 from ..model import ROOT_JOINT, ROOTS, root_joint_model
-from .actuation import LiftDragSurface, Thruster
+from .actuation import Thruster
 
 #: gz's velocity letters and force letters, in Fossen's (u, v, w, p, q, r) order.
 VELOCITY = ("U", "V", "W", "P", "Q", "R")

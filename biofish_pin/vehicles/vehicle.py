@@ -39,7 +39,7 @@ from ..hydro import (
     default_water,
     load_hydro_params,
 )
-from ..hydro.lift_drag import LiftDrag
+from ..hydro.lift_drag import LiftDrag, LiftDragSurface
 from ..model import (
     ROOT_JOINT,
     ROOTS,
@@ -50,7 +50,7 @@ from ..model import (
     total_mass,
 )
 from ..plant import Plant
-from .actuation import FlowActuator, JointMotor, LiftDragSurface, Thruster
+from .actuation import FlowActuator, JointMotor, Thruster
 from .sdf import read_sdf, write_sdf
 
 
