@@ -289,3 +289,23 @@ def test_the_vector_timeline_benchmark_orders_its_stamps():
         assert 0 < start <= stamps[0], line
         assert stamps == sorted(stamps) and stamps[-1] <= step, line
     assert "median over" in out.stdout
+
+
+def test_ppo_fills_its_episode_buffer_without_vecmonitor(tmp_path, monkeypatch):
+    """SB3SwimVecEnv writes SB3's ``info["episode"]`` itself: PPO's ep_info_buffer fills with
+    the episodes' returns and lengths, no VecMonitor needed (with the ``rl`` extra)."""
+    pytest.importorskip("stable_baselines3")
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    from stable_baselines3 import PPO
+
+    from biofish_pin.envs.sb3 import SB3SwimVecEnv
+
+    env = SB3SwimVecEnv(4, episode_seconds=1.0)
+    model = PPO("MlpPolicy", env, n_steps=64, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=1024)
+    assert len(model.ep_info_buffer) >= 4
+    first = model.ep_info_buffer[0]
+    assert set(first) >= {"r", "l", "t"} and first["l"] > 0
+    env.close()

@@ -4,8 +4,15 @@
 an SB3 ``VecEnv``, so ``PPO("MlpPolicy", SB3SwimVecEnv(8))`` trains on N fish stepped
 together in C++.  SB3 resets a finished member within the step that ended it, so the vector
 environment runs in Gymnasium's ``SAME_STEP`` autoreset mode.  The terminal observation then
-goes to ``infos[i]["terminal_observation"]``, and a time-limit end sets
-``infos[i]["TimeLimit.truncated"]``, as SB3 expects.
+goes to ``infos[i]["terminal_observation"]``, a time-limit end sets
+``infos[i]["TimeLimit.truncated"]``, and a finished episode's ``infos[i]["episode"]`` holds
+SB3's ``{"r": return, "l": length, "t": seconds since the environment started}`` (what SB3's
+``Monitor``/``VecMonitor`` write), so ``PPO``'s ``ep_info_buffer`` and ``ep_rew_mean`` fill
+without a ``VecMonitor`` (with one, it adds its own, as it would anyway).
+
+Torch's default thread count halves the environment's speed on a small machine (4,096 PPO
+steps: 17.8 s with two threads on 2 cores, 5.2 s with one): ``torch_threads=1`` (the default)
+sets ``torch.set_num_threads`` when the environment is made; None leaves torch alone.
 
 Importing this module needs ``stable_baselines3`` (and so ``torch``), which the default
 install leaves out.
@@ -13,6 +20,7 @@ install leaves out.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -38,13 +46,25 @@ class SB3SwimVecEnv(VecEnv):
     Args:
         num_envs: number of fish.
         threads: worker threads of the compiled batch.
+        torch_threads: torch's thread count to set (module docstring; None: leave it).
         kwargs: passed to each :class:`~biofish_pin.envs.swim_env.SwimEnv`.
     """
 
-    def __init__(self, num_envs: int = 8, threads: int = 2, **kwargs: Any) -> None:
+    def __init__(
+        self, num_envs: int = 8, threads: int = 2, torch_threads: int | None = 1, **kwargs: Any
+    ) -> None:
+        if torch_threads is not None:
+            if isinstance(torch_threads, bool) or not isinstance(torch_threads, int):
+                raise InvalidParameterError("torch_threads", torch_threads, "None or an int >= 1")
+            if torch_threads < 1:
+                raise InvalidParameterError("torch_threads", torch_threads, "None or an int >= 1")
+            import torch
+
+            torch.set_num_threads(torch_threads)
         self.venv = SwimVectorEnv(
             num_envs, threads=threads, autoreset_mode=AutoresetMode.SAME_STEP, **kwargs
         )
+        self._t_start = time.perf_counter()
         self._actions: np.ndarray | None = None
         super().__init__(
             num_envs, self.venv.single_observation_space, self.venv.single_action_space
@@ -77,6 +97,11 @@ class SB3SwimVecEnv(VecEnv):
             infos[i]["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
             for key in ("episode_return", "episode_length"):
                 infos[i][key] = info["final_info"][key][i]
+            infos[i]["episode"] = {  # SB3's Monitor record: ep_info_buffer reads it
+                "r": float(infos[i]["episode_return"]),
+                "l": int(infos[i]["episode_length"]),
+                "t": round(time.perf_counter() - self._t_start, 6),
+            }
         return obs, rew.astype(np.float32), done, infos
 
     def _split(self, info: dict) -> list[dict]:
