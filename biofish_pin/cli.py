@@ -808,6 +808,9 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     command = next((a for a in argv if not a.startswith("-")), None)
     args = _parser(command if command in _COMMANDS else None).parse_args(argv)
+    from .results_folder import set_invocation
+
+    set_invocation(["biofish", *argv])  # every manifest this command writes keeps it
     try:
         commands = {
             "reproduce": _reproduce,
@@ -831,6 +834,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"biofish {args.command}: interrupted", file=sys.stderr)
         return 130
+    finally:
+        set_invocation(None)  # a later run from Python is not this command
 
 
 if __name__ == "__main__":

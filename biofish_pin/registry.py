@@ -179,6 +179,34 @@ class Entry:
         return self.factory(*args, **self.check_params(params))
 
 
+#: Every registry made (one per kind of part: controllers, force models, vehicles, ...), in
+#: the order they were made: :func:`plugins` reads them.
+REGISTRIES: list[Registry] = []
+
+
+def plugins() -> list[dict[str, str | None]]:
+    """The parts other packages registered through entry points, with where they came from:
+    one row per part (``registry``: its kind, ``name``, ``origin``: the entry point,
+    ``distribution`` and ``version``: the installed package that declared it, None when
+    unknown). A results manifest records them. (A part registered in the session with
+    :meth:`Registry.register` is not a package's and is not listed.)"""
+    from importlib import metadata
+
+    out: list[dict[str, str | None]] = []
+    for reg in REGISTRIES:
+        for entry in reg._entries.values():
+            if entry.origin == "builtin":
+                continue
+            dist = version = None
+            group = entry.origin.partition(":")[0]
+            for ep in metadata.entry_points(group=group) if group else ():
+                if f"{ep.group}:{ep.name}" in entry.origin and ep.dist is not None:
+                    dist, version = ep.dist.name, ep.dist.version
+            out.append({"registry": reg.kind, "name": entry.name, "origin": entry.origin,
+                        "distribution": dist, "version": version})  # fmt: skip
+    return out
+
+
 class Registry:
     """The registered parts of one kind, by name.
 
@@ -203,6 +231,7 @@ class Registry:
         self._entries: dict[str, Entry] = {}
         self._broken: dict[str, PluginError] = {}
         self._loaded = False
+        REGISTRIES.append(self)
 
     # -- declaring
     def register(self, entry: Entry | None = None, /, *, replace: bool = False, **kw: Any) -> Entry:

@@ -152,11 +152,63 @@ def _swap_in(staging: Path, out: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
+#: The command line of the running ``biofish`` command (set by the CLI; None from Python).
+_INVOCATION: list[str] | None = None
+
+
+def set_invocation(argv: list[str] | None) -> None:
+    """Record the command line that is running (``biofish`` sets it): manifests keep it."""
+    global _INVOCATION
+    _INVOCATION = None if argv is None else [str(a) for a in argv]
+
+
+def lock_file() -> Path | None:
+    """The lock file of the source tree this package runs from (None: an installed wheel)."""
+    path = Path(__file__).resolve().parents[1] / "requirements.lock"
+    return path if path.is_file() else None
+
+
+def input_record(paths: Any) -> dict[str, dict[str, Any]]:
+    """Each input file a run read (a suite, a description, its sidecar, a spec): its SHA-256
+    and, for a text file of at most 64 kB, its content, so a manifest is enough to rerun."""
+    out: dict[str, dict[str, Any]] = {}
+    for p in paths:
+        path = Path(p)
+        if not path.is_file():
+            continue
+        rec: dict[str, Any] = {"sha256": sha256(path), "bytes": path.stat().st_size}
+        if rec["bytes"] <= 64 << 10:
+            with contextlib.suppress(UnicodeDecodeError):
+                rec["text"] = path.read_text(encoding="utf-8")
+        out[str(path)] = rec
+    return out
+
+
+def provenance() -> dict[str, Any]:
+    """What a manifest needs beyond the run's own settings to rerun it: the command line
+    (``argv``, from the CLI), Python and platform, the plug-ins in use with their packages'
+    versions (:func:`biofish_pin.registry.plugins`) and the lock file's SHA-256."""
+    import platform
+    import sys
+
+    from .registry import plugins
+
+    lock = lock_file()
+    return {
+        "argv": _INVOCATION,
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "plugins": plugins(),
+        "lock_sha256": None if lock is None else sha256(lock),
+    }
+
+
 @contextlib.contextmanager
 def staged_folder(out: str | Path, command: str, **manifest: Any) -> Iterator[Path]:
     """Write a results folder all or nothing: yields a staging folder to write into; on a
-    clean exit the manifest (``command``, version, commit, date, every file with its size and
-    SHA-256, and ``manifest``'s fields) is added and the staging folder replaces ``out``; on
+    clean exit the manifest (``command``, version, commit, :func:`provenance`, date, every
+    file with its size and SHA-256, and ``manifest``'s fields, e.g. ``inputs``:
+    :func:`input_record`) is added and the staging folder replaces ``out``; on
     any exception (a signal turned into one, a full disk) it is removed and ``out`` is left as
     it was."""
     out = check_output_dir(out, command)
@@ -168,6 +220,7 @@ def staged_folder(out: str | Path, command: str, **manifest: Any) -> Iterator[Pa
             "command": command,
             "biofish_pin": __version__,
             "commit": git_commit(),
+            **provenance(),
             **manifest,
             "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             "files": {p.name: {"bytes": p.stat().st_size, "sha256": sha256(p)} for p in files},

@@ -31,7 +31,7 @@ from .._validation import check_positive
 from .._version import __version__
 from ..exceptions import InvalidParameterError, StudyError
 from ..fileio import open_lock_file, read_regular_file, write_atomic
-from ..results_folder import git_commit, manifest_command
+from ..results_folder import git_commit, input_record, manifest_command, provenance
 from ..sim.backends import compiled
 from .runner import check_laws, frame, run_chunk, units
 from .spec import SweepSpec
@@ -165,6 +165,9 @@ def _manifest(spec: SweepSpec, n_runs: int, n_chunks: int) -> dict:
         "runs": n_runs,
         "chunks": n_chunks,
         "chunk_size": spec.settings["chunk_size"],
+        **provenance(),
+        "spec": spec.canonical(),  # the checked spec and every file it names, with its hash
+        "inputs": input_record(Path(p) for p in spec.files()),
     }
 
 

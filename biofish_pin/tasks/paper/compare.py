@@ -30,7 +30,7 @@ from ..._validation import check_positive
 from ...actuators import ThrustActuator
 from ...control import registry
 from ...exceptions import InvalidParameterError
-from ...results_folder import check_output_dir, json_safe, staged_folder
+from ...results_folder import check_output_dir, input_record, json_safe, staged_folder
 from . import report
 from .reproduce import save_npz
 from .scenario import (
@@ -38,6 +38,7 @@ from .scenario import (
     build,
     check_vehicle,
     run_many,
+    scenario_files,
     vehicle_label,
     vehicle_settings,
 )
@@ -208,6 +209,8 @@ def compare(
         "vehicles": list(scenarios),
         "scenario": first.as_dict(),
         "noise": [sv, sq],
+        "params": own,
+        "inputs": input_record(f for s in scenarios.values() for f in scenario_files(s)),
     }
     with staged_folder(out, "compare", **manifest) as staging:
         for v, s in scenarios.items():

@@ -24,7 +24,7 @@ from ... import metrics
 from ...control import registry
 from ...exceptions import InvalidParameterError
 from ...model import PAPER_COORDINATES, coordinate_names
-from ...results_folder import check_output_dir, json_safe, staged_folder
+from ...results_folder import check_output_dir, input_record, json_safe, staged_folder
 from . import report
 from .scenario import (
     PAPER_CONTROLLERS,
@@ -32,6 +32,7 @@ from .scenario import (
     RunOutcome,
     check_log_size,
     run_many,
+    scenario_files,
 )
 
 
@@ -215,8 +216,10 @@ def reproduce(
         "scenario_version": scenario.version,
         "scenario": scenario.as_dict(),
         "controllers": list(controllers),
+        "params": params,
         "compare_vehicle": compare_vehicle,
         "backend": backends,
+        "inputs": input_record(f for s in scenarios.values() for f in scenario_files(s)),
     }
     with staged_folder(out, "reproduce", **manifest) as staging:
         for c in controllers:

@@ -465,6 +465,20 @@ class RunOutcome:
     divergence: str | None = None
 
 
+def scenario_files(scenario: PaperScenario) -> list[Path]:
+    """The files a scenario reads besides the package: its sensor suite file and its vehicle's
+    description and sidecar (a manifest records their content, :func:`input_record`)."""
+    out: list[Path] = []
+    if scenario.sensors.lower().endswith(".toml"):
+        out.append(Path(scenario.sensors))
+    if vehicles.is_description(scenario.vehicle):
+        path = Path(scenario.vehicle)
+        out.append(path)
+        if path.suffix.lower() == ".urdf":
+            out.append(vehicles.default_sidecar(path))
+    return out
+
+
 def suite_estimator(sensors: Any) -> str:
     """The estimator of suite ``sensors`` when none is named: its
     :func:`~biofish_pin.sensing.estimation.default_estimator` (``difference`` for ``ideal``)."""

@@ -50,12 +50,19 @@ from ...references.gait import TailGait, fit_tail_gait
 from ...references.trajectories import StatefulReference
 from ...sim.simulator import SimulationResult, Simulator
 from ...vehicles.fish import TRAILING_EDGE
-from ..paper.scenario import check_sensing, check_vehicle, tail_stations, vehicle_length
+from ..paper.scenario import (
+    check_sensing,
+    check_vehicle,
+    suite_estimator,
+    tail_stations,
+    vehicle_length,
+)
 from .cpg import GaitCommand, TailCPG, segments_into
 
 # 1.1: guidance state sampled at the guidance rate; 1.2: integral LOS, per-path guidance
-# defaults, the default lemniscate scaled from the fish's turn
-SWIM_SCENARIO_VERSION = "1.2"
+# defaults, the default lemniscate scaled from the fish's turn; 1.3: a suite with an IMU runs
+# behind the EKF unless an estimator is named
+SWIM_SCENARIO_VERSION = "1.3"
 #: The tightest steady turn of the 0.5 m fish at the default bias limit (0.5 rad), measured
 #: by a constant-bias run (tests/test_swim.py) [body lengths]: paths tighter than this are
 #: refused.
@@ -137,7 +144,7 @@ class SwimScenario:
     guidance_period: float = 0.02
     nominal_scale: float = 0.8
     sensors: str = "ideal"
-    estimator: str = "difference"
+    estimator: str | None = None
     sensor_seed: int = 0
     version: str = SWIM_SCENARIO_VERSION
 
@@ -146,6 +153,8 @@ class SwimScenario:
         entry = paths.get(self.path)
         object.__setattr__(self, "path", entry.name)
         object.__setattr__(self, "controller", controllers.get(self.controller).name)
+        if self.estimator is None:  # the suite's own (ekf behind an IMU)
+            object.__setattr__(self, "estimator", suite_estimator(self.sensors))
         check_sensing(self.sensors, self.estimator, self.sensor_seed)
         guidance = {**DEFAULT_GUIDANCE, **entry.options.get("guidance", {})}
         for name, value in guidance.items():
