@@ -46,3 +46,14 @@ def test_the_default_sensed_runs_hold_and_order_by_the_hardware():
         last = result.t > duration - 1.0
         bound[name] = float(np.abs(result.base_error()[last, :3]).max())
     assert bound["ideal"] <= bound["tactical"] <= bound["consumer"], bound
+
+
+def test_a_suite_files_typo_names_the_valid_keys_and_the_closest(tmp_path):
+    from biofish_pin.exceptions import InvalidParameterError
+
+    path = tmp_path / "mine.toml"
+    path.write_text('name = "mine"\nbase = "tactical"\n[dvl]\ndensty = 0.001\n')
+    with pytest.raises(
+        InvalidParameterError, match=r"dvl\.densty.*one of \['rate'.*did you mean 'density'\?"
+    ):
+        load_suite(path)

@@ -21,6 +21,8 @@ arguments of its class; ``enabled = false`` removes one from the base.
 from __future__ import annotations
 
 import copy
+import difflib
+import inspect
 import math
 import tomllib
 from pathlib import Path
@@ -107,6 +109,37 @@ SUITES: dict[str, dict[str, dict[str, Any]]] = {
 MAX_SUITE_BYTES = 1 << 20
 
 
+def setting_keys(factory: Any) -> list[str]:
+    """The settings a sensor's factory takes (its keyword parameters), or [] when it takes
+    any (``**kwargs``)."""
+    try:
+        sig = inspect.signature(factory)
+    except (TypeError, ValueError):
+        return []
+    if any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()):
+        return []
+    return [
+        n for n, p in sig.parameters.items() if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)
+    ]
+
+
+def check_setting_keys(sensor: str, factory: Any, settings: dict[str, Any]) -> None:
+    """Refuse a setting the sensor does not take, naming the valid ones and the closest
+    (Gymnasium-style "did you mean").
+
+    Raises:
+        InvalidParameterError: ``<sensor>.<key>``, with the sensor's settings.
+    """
+    valid = setting_keys(factory)
+    for key in settings:
+        if valid and key not in valid:
+            close = difflib.get_close_matches(key, valid, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise InvalidParameterError(
+                f"{sensor}.{key}", settings[key], f"a setting of {sensor}, one of {valid}{hint}"
+            )
+
+
 class SensorSuite:
     """A named set of sensors, stepped together (in the order of their names).
 
@@ -129,6 +162,7 @@ class SensorSuite:
         for key in sorted(settings):
             entry = registry.get(key)
             kw = dict(settings[key])
+            check_setting_keys(key, entry.factory, kw)
             try:
                 self.sensors[entry.name] = entry.factory(**kw)
             except TypeError as err:
