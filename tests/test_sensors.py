@@ -158,7 +158,7 @@ def test_a_toml_suite_extends_a_built_in(tmp_path):
     assert set(suite.sensors) == {"imu", "dvl", "pressure", "encoders", "position_fix"}
     assert suite.sensors["dvl"].rate == 4.0 and suite.sensors["dvl"].dropout == 0.05
     for text, match in (
-        ("[imu]\nwarp = 1\n", "sensor imu"),
+        ("[imu]\nwarp = 1\n", r"imu\.warp=1: expected a setting of imu, one of \[.rate."),
         ("[sonar]\nrate = 1\n", "sonar"),
         ('base = "cheap"\n', "base"),
         ("[imu\n", "TOML"),
