@@ -31,6 +31,7 @@ extensions = [
     "sphinx.ext.autodoc",
     "sphinx.ext.napoleon",
     "sphinx.ext.mathjax",
+    "sphinx-mathjax-offline",  # MathJax 3 copied into _static: no CDN, maths offline
     "myst_nb",
 ]
 exclude_patterns = ["_build", "figures/README*", "**.ipynb_checkpoints"]

@@ -48,10 +48,22 @@ def _broken_links(html_dir: Path) -> list[str]:
     return broken
 
 
+def _external_scripts(html_dir: Path) -> list[str]:
+    """Every ``<script src>`` or stylesheet ``<link href>`` of the site that points off it
+    (a CDN: the page would need the network)."""
+    tag = re.compile(r"""<(?:script[^>]*\ssrc|link[^>]*\shref)=["']((?:https?:)?//[^"']+)""")
+    out = []
+    for page in html_dir.rglob("*.html"):
+        for url in tag.findall(page.read_text(encoding="utf-8")):
+            out.append(f"{page.relative_to(html_dir)}: {url}")
+    return out
+
+
 @pytest.mark.slow
 def test_the_site_builds_with_warnings_as_errors(tmp_path):
     """One build (every check reads it): warnings are errors; the API has every public name;
-    every internal link and anchor resolves; the tutorials and the notebooks were executed
+    every internal link and anchor resolves; no page loads a script from the network (MathJax
+    is shipped); the tutorials and the notebooks were executed
     (the notebooks in quick mode, each plotting cell with its figure)."""
     html = tmp_path / "html"
     out = subprocess.run(
@@ -74,6 +86,8 @@ def test_the_site_builds_with_warnings_as_errors(tmp_path):
         assert f'id="{name}"' in api, name  # fmt: skip
     assert (html / "physics.html").is_file()
     assert _broken_links(html) == []
+    assert _external_scripts(html) == []  # the site, its maths included, works offline
+    assert (html / "_static" / "mathjax" / "tex-chtml.js").is_file()
     for tutorial in TUTORIALS:
         page = (html / "tutorials" / f"{tutorial.stem}.html").read_text()
         if tutorial.stem != "index":
