@@ -229,6 +229,10 @@ def test_theorem1_error_enters_bound():
     assert (rep.error_norm <= rep.measured_bound * (1 + 1e-9)).all()
     assert rep.final_error <= rep.bound_measured < 0.2 * rep.bound
     assert rep.conservatism >= 1.0
+    # printed, it is a summary (not 16x16 matrices and 4,001-element arrays)
+    text = str(rep)
+    assert f"b = {rep.bound:.4g}" in text and "entered it at t =" in text and "\n" not in text
+    assert len(text) < 400 and len(repr(rep)) < 200
 
 
 @pytest.mark.parametrize(("kp", "kd"), [(18.0, 12.0), (4.0, 4.0), (1.0, 0.5), (25.0, 10.0)])

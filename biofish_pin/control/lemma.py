@@ -120,6 +120,27 @@ class Theorem1Report:
     measured_bound: np.ndarray | None = None
     bound_measured: float = float("nan")
 
+    def __str__(self) -> str:
+        """A summary: the bound, when the error entered it, the measured bound and the final
+        error (the arrays stay attributes: ``report.V``, ``report.error_norm``, ...)."""
+        entry = "never" if self.entry_time is None else f"at t = {self.entry_time:.3g} s"
+        return (
+            f"Theorem 1: ultimate bound b = {self.bound:.4g} (ball radius {self.radius:.4g}, "
+            f"sup|xi| = {self.xi_sup:.4g}); the error entered it {entry}"
+            f"{' and stayed' if self.entered else ', not for good'}; over the final window "
+            f"(from {self.window_start:.3g} s): measured bound {self.bound_measured:.4g}, "
+            f"final error {self.final_error:.4g} ({self.conservatism:.3g}x below the measured "
+            f"bound), b from the final sup|xi| {self.bound_final:.4g}"
+        )
+
+    def __repr__(self) -> str:
+        n = self.error_norm.size
+        return (
+            f"Theorem1Report(bound={self.bound:.4g}, entered={self.entered}, "
+            f"entry_time={self.entry_time}, bound_measured={self.bound_measured:.4g}, "
+            f"final_error={self.final_error:.4g}, {n} samples)"
+        )
+
     @property
     def conservatism(self) -> float:
         """``bound_measured / final_error``: how far the bound from the measured estimation
