@@ -27,7 +27,7 @@ ROWS = (
     ("convergence_time_angular_s", "Convergence time (s), angular group"),
     ("linear_residual_bound_m", "Linear residual bound (m), final window"),
     ("angular_residual_bound_rad", "Angular residual bound (rad), final window"),
-    ("control_energy", "Control energy ∫τᵀτ dt"),
+    ("control_energy", "Control energy ∫τᵀτ dt (N²·s; moments N²·m²·s)"),
     ("peak_base_force", "Peak head force, max over τ₁..₃ (N)"),
     ("peak_base_moment", "Peak head moment, max over τ₄..₆ (N·m)"),
     ("peak_joint_torque", "Peak tail-joint torque (N·m)"),
