@@ -74,7 +74,7 @@ def test_the_site_builds_with_warnings_as_errors(tmp_path):
         timeout=1500,
     )  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
-    api = (html / "api.html").read_text()
+    assert "api/biofish_pin.sim.simulator.html" in (html / "api.html").read_text()
     for name in (
         "biofish_pin.sim.simulator.Simulator",
         "biofish_pin.tasks.swim.stability.growth_rates",
@@ -83,7 +83,8 @@ def test_the_site_builds_with_warnings_as_errors(tmp_path):
         "biofish_pin.sensing.stage.SensedController",
         "biofish_pin.control.auxiliary.SlidingMode",
     ):
-        assert f'id="{name}"' in api, name  # fmt: skip
+        page = html / "api" / f"{name.rpartition('.')[0]}.html"  # one page per module
+        assert f'id="{name}"' in page.read_text(), name  # fmt: skip
     assert (html / "physics.html").is_file()
     assert _broken_links(html) == []
     assert _external_scripts(html) == []  # the site, its maths included, works offline

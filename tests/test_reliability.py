@@ -541,6 +541,7 @@ def test_what_the_docs_check_before_anything_runs_is_checked_before(axes, said, 
     assert not out.exists()
 
 
+@pytest.mark.filterwarnings("ignore::biofish_pin.exceptions.SensingWarning")  # its slow DVL
 def test_an_ekf_without_an_imu_is_refused_by_the_scenario(tmp_path):
     suite = tmp_path / "no_imu.toml"
     suite.write_text("[dvl]\nrate = 8.0\n")

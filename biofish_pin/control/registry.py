@@ -475,8 +475,8 @@ def params_from_text(items: Sequence[str], laws: Sequence[str]) -> dict[str, dic
     run = {registry.get(law).name for law in laws}
     out: dict[str, dict[str, Any]] = {}
     for item in items:
-        head, eq, text = item.partition("=")
-        law, dot, name = head.strip().partition(".")
+        key, eq, text = item.partition("=")
+        law, dot, name = key.strip().partition(".")
         if not (eq and dot and law and name):
             raise InvalidParameterError("--param", item, "LAW.NAME=VALUE, e.g. tde.kp=20")
         entry = registry.get(law)
