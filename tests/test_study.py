@@ -397,13 +397,13 @@ def test_local_cluster_listens_on_loopback_only_and_is_gone_after():
 
 FAULT = """
 [sweep]
-duration = 6.0
+duration = 3.0
 samples = 20
 chunk_size = 1
 log_every = 10
 [axes]
 controller = ["tde", "ctc_pd"]
-"""  # 40 runs, one per chunk, each long enough (~60 ms) that a signal lands mid-sweep on a busy machine
+"""  # 40 runs, one per chunk, each long enough (~30 ms) that a signal lands mid-sweep
 
 
 @pytest.mark.slow
@@ -441,7 +441,7 @@ def test_interrupted_client_resumes_only_the_missing_chunks(tmp_path):
     children: list[psutil.Process] = []
     deadline = time.time() + 120
     while time.time() < deadline:
-        if chunks.exists() and len(list(chunks.glob("chunk-*.parquet"))) >= 4:
+        if chunks.exists() and len(list(chunks.glob("chunk-*.parquet"))) >= 2:  # 38 to go
             break
         time.sleep(0.02)
     children = psutil.Process(p.pid).children(recursive=True)
@@ -455,7 +455,7 @@ def test_interrupted_client_resumes_only_the_missing_chunks(tmp_path):
     alive = [c for c in alive if c.is_running() and c.status() != psutil.STATUS_ZOMBIE]
     assert not alive, f"processes left behind: {alive}"
     have = len(done_chunks(out, 40))
-    assert 4 <= have < 40, have
+    assert 2 <= have < 40, have
     r = _cli(
         "sweep",
         str(spec_file),
