@@ -85,3 +85,30 @@ def test_a_plugin_laws_declared_unit_reaches_the_run_tables_units():
         }  # fmt: skip
     finally:
         registry.unregister("tde_integral")
+
+
+def test_no_other_law_is_drawn_in_the_paper_laws_styles():
+    """Every registered law and a plug-in get a line style of their own, never TDE's blue or
+    CTC-PD's red (a plug-in drew in TDE's colour, dash-dotted)."""
+    from biofish_pin.tasks.paper.report import style_of
+
+    def make(setup):
+        return registry.build("tde", setup)
+
+    for i in range(12):
+        registry.register(name=f"plug_{i}", factory=make)
+    try:
+        names = registry.names()
+        styles = {n: style_of(n) for n in names}
+        paper = {styles["tde"]["color"], styles["ctc_pd"]["color"]}
+        seen = set()
+        for n, st in styles.items():
+            if n in ("tde", "ctc_pd"):
+                continue
+            assert st["color"] not in paper and st["color"] not in ("tab:blue", "tab:red"), n
+            key = (st["color"], str(st["ls"]))
+            assert key not in seen, n  # two laws never share a style
+            seen.add(key)
+    finally:
+        for i in range(12):
+            registry.unregister(f"plug_{i}")

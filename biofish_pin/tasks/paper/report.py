@@ -201,7 +201,7 @@ class LineStyle(TypedDict):
 
     color: str
     lw: float
-    ls: str
+    ls: str | tuple[int, tuple[int, ...]]
     zorder: int
 
 
@@ -211,12 +211,25 @@ STYLES: dict[str, LineStyle] = {
 }
 
 
+#: The colour cycle of the other laws: matplotlib's, without the paper's two (tab:blue is C0,
+#: tab:red C3), so no law is drawn in TDE's or CTC-PD's colour.
+OTHER_COLORS = ("C1", "C2", "C4", "C5", "C6", "C7", "C8", "C9")
+#: Their dash patterns, one per pass through the colours (a ninth law gets a new pattern).
+OTHER_DASHES = ("-.", ":", (0, (5, 1, 1, 1, 1, 1)), (0, (1, 2)))
+
+
 def style_of(name: str) -> LineStyle:
-    """The line style of a controller (the paper's two fixed; others from the colour cycle)."""
+    """The line style of a controller: the paper's two fixed, every other law (plug-ins too)
+    a colour of :data:`OTHER_COLORS` and a dash of :data:`OTHER_DASHES` by its place in the
+    registry, never the paper's two's."""
     if name in STYLES:
         return LineStyle(**STYLES[name])
-    k = list(controllers.names()).index(name) if name in controllers.registry else 0
-    return LineStyle(color=f"C{(k + 2) % 10}", lw=1.4, ls="-.", zorder=2)
+    others = [n for n in controllers.names() if n not in STYLES]
+    k = others.index(name) if name in others else 0
+    n = len(OTHER_COLORS)
+    return LineStyle(
+        color=OTHER_COLORS[k % n], lw=1.4, ls=OTHER_DASHES[(k // n) % len(OTHER_DASHES)], zorder=2
+    )
 
 
 def trajectory_figure(results: dict, title_suffix: str = "") -> Figure:
