@@ -112,3 +112,15 @@ def test_no_other_law_is_drawn_in_the_paper_laws_styles():
     finally:
         for i in range(12):
             registry.unregister(f"plug_{i}")
+
+
+def test_compare_says_each_run_as_it_finishes(tmp_path, capsys):
+    """compare is not silent while it runs: one line per finished run on stderr."""
+    code = cli.main([
+        "compare", "--controllers", "tde,ctc_pd", "--vehicle", "paper", "--duration", "0.5",
+        "--workers", "2", "--out", str(tmp_path / "c"),
+    ])  # fmt: skip
+    assert code == 0
+    err = capsys.readouterr().err
+    assert "paper-scale tde: done (" in err and "paper-scale ctc_pd: done (" in err
+    assert "(2/2, " in err

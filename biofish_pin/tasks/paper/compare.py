@@ -163,7 +163,7 @@ def compare(
     from ...sim.backends.compiled import check_backend
 
     check_backend(backend)
-    outcomes = run_many(jobs, workers=workers, backend=backend)
+    outcomes = run_many(jobs, workers=workers, backend=backend, log=log)
     summaries: dict[str, dict[str, dict]] = {v: {} for v in scenarios}
     results: dict[str, dict] = {v: {} for v in scenarios}
     for (s, n, law_params), o in zip(jobs, outcomes, strict=True):

@@ -187,7 +187,7 @@ def reproduce(
     from ...sim.backends.compiled import check_backend
 
     check_backend(backend)
-    outcomes = run_many(jobs, workers=workers, log_every=log_every, backend=backend)
+    outcomes = run_many(jobs, workers=workers, log_every=log_every, backend=backend, log=log)
     backends = sorted({o.result.info.get("backend", "python") for o in outcomes})
     actuators = {v: build(s).actuator for v, s in scenarios.items()}
     summaries: dict[str, dict] = {v: {} for v in scenarios}

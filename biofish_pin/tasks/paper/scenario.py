@@ -36,6 +36,8 @@ from __future__ import annotations
 import dataclasses
 import functools
 import itertools
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -553,25 +555,48 @@ def run_many(
     workers: int = 2,
     log_every: int = 1,
     backend: str = "auto",
+    log: Callable[[str], object] | None = None,
 ) -> list[RunOutcome]:
     """Run ``(scenario, controller)`` or ``(scenario, controller, params)`` jobs, in
-    parallel processes when ``workers > 1``.
+    parallel processes when ``workers > 1``; the outcomes in the jobs' order.
 
-    Every job's log size is checked before any job starts.
+    Every job's log size is checked before any job starts. ``log`` (e.g. the commands'
+    stderr) gets one line per finished run: which, how long, how many of how many.
     """
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         raise InvalidParameterError("workers", workers, "an integer >= 1")
     full = [(j[0], j[1], j[2] if len(j) > 2 else None) for j in jobs]
     for s, n, _ in full:
         check_log_size(s, n, log_every)
-    if workers <= 1 or len(full) <= 1:
-        return [
-            run_controller(s, n, log_every=log_every, backend=backend, params=p) for s, n, p in full
-        ]
-    from concurrent.futures import ProcessPoolExecutor
+    t0 = time.perf_counter()
 
+    def done(k: int, count: int, out: RunOutcome) -> None:
+        if log is not None:
+            s, n, _ = full[k]
+            state = "DIVERGED" if out.diverged else "done"
+            log(
+                f"  {s.vehicle} {n}: {state} ({count}/{len(full)}, {time.perf_counter() - t0:.0f} s)"
+            )
+
+    if workers <= 1 or len(full) <= 1:
+        outs = []
+        for k, (s, n, p) in enumerate(full):
+            outs.append(run_controller(s, n, log_every=log_every, backend=backend, params=p))
+            done(k, k + 1, outs[-1])
+        return outs
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    results: dict[int, RunOutcome] = {}
     with ProcessPoolExecutor(max_workers=min(workers, len(full))) as pool:
-        outs = list(pool.map(_run_detached, [(s, n, log_every, backend, p) for s, n, p in full]))
+        futures = {
+            pool.submit(_run_detached, (s, n, log_every, backend, p)): k
+            for k, (s, n, p) in enumerate(full)
+        }
+        for future in as_completed(futures):
+            k = futures[future]
+            results[k] = future.result()
+            done(k, len(results), results[k])
+    outs = [results[k] for k in range(len(full))]
     for (s, *_), out in zip(full, outs, strict=True):
         out.result.model = vehicles.resolve(s.vehicle, root=s.root).model
     return outs
