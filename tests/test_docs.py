@@ -3,6 +3,7 @@ cross-reference and internal link resolves, every public name has a docstring.""
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
 import re
 import subprocess
@@ -139,17 +140,23 @@ def test_readme_links_resolve():
 def test_citation_file_is_valid_cff(tmp_path):
     """``cffconvert --validate`` on CITATION.cff.  cffconvert pins jsonschema < 4, which the
     notebook stack cannot take, so it lives in an environment of its own (made once, kept in
-    the project's build folder)."""
+    the project's build folder), installed from its own lock (``tests/locks/cffconvert.lock``,
+    every file hash-checked: the same set on any day)."""
     root = DOCS.parent
+    lock = root / "tests" / "locks" / "cffconvert.lock"
     env = root / "build" / "cffconvert-venv"
     exe = env / "bin" / "cffconvert"
-    if not exe.exists():
-        subprocess.run([sys.executable, "-m", "venv", str(env)], check=True, timeout=300)
+    stamp = env / "lock.sha256"
+    digest = hashlib.sha256(lock.read_bytes()).hexdigest()
+    if not exe.exists() or not stamp.exists() or stamp.read_text() != digest:
+        subprocess.run([sys.executable, "-m", "venv", "--clear", str(env)], check=True, timeout=300)
         subprocess.run(
-            [str(env / "bin" / "python"), "-m", "pip", "install", "--quiet", "cffconvert>=2.0"],
+            [str(env / "bin" / "python"), "-m", "pip", "install", "--quiet", "--require-hashes",
+             "--no-deps", "-r", str(lock)],
             check=True,
             timeout=900,
-        )
+        )  # fmt: skip
+        stamp.write_text(digest)
     out = subprocess.run(
         [str(exe), "--validate", "-i", str(root / "CITATION.cff")],
         capture_output=True,
