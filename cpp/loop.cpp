@@ -139,7 +139,7 @@ struct ActuatorState {
   // fins.py: ControlFin.update_range
   void fin_flow(int i) {
     const Mat& fr = spec->flow_frame;
-    Vec3 u = nu_r.head<3>();
+    Vec3 u = nu_r.segment<3>(0);
     const bool local = spec->flow_params(i, 2) != 0.0;
     if (local) u = u + Vec3(nu_r.tail<3>()).cross(Vec3(fr(i, 0), fr(i, 1), fr(i, 2)));
     const double along = u.dot(Vec3(fr(i, 6), fr(i, 7), fr(i, 8)));
@@ -151,8 +151,8 @@ struct ActuatorState {
   double advance_speed(int i) const {
     const Mat& pp = spec->flow_params;
     const Mat& fr = spec->flow_frame;
-    const double speed = pp(i, 11) != 0.0 ? nu.head<3>().norm()
-                                           : nu_r.head<3>().dot(Vec3(fr(i, 3), fr(i, 4), fr(i, 5)));
+    const double speed = pp(i, 11) != 0.0 ? nu.segment<3>(0).norm()
+                                           : nu_r.segment<3>(0).dot(Vec3(fr(i, 3), fr(i, 4), fr(i, 5)));
     return (1.0 - pp(i, 8)) * speed;
   }
   double propeller(int i, int power, double c0, double cmax, double rpm) const {
@@ -174,11 +174,11 @@ struct ActuatorState {
   // thrust_actuator.py: ThrustActuator.observe (a free-flyer root: v[:6] is the base's twist)
   void observe(const Vec& q, const Vec& v, const Vec3& uw) {
     size_outputs();
-    nu = v.head<6>();
+    nu = v.segment<6>(0);
     nu_r = nu;
     if (uw.any()) {
       const Eigen::Quaterniond quat(q[6], q[3], q[4], q[5]);
-      nu_r.head<3>() -= quat.toRotationMatrix().transpose() * uw;
+      nu_r.segment<3>(0) -= quat.toRotationMatrix().transpose() * uw;
     }
     const ActuatorSpec& a = *spec;
     for (int i = 0; i < static_cast<int>(a.kind.size()); ++i) {
@@ -298,7 +298,7 @@ struct ActuatorState {
     for (int i = 0; i < m; ++i)
       if (a.kind[i] < 3) state += a.B.col(i) * outputs[i];
     for (int i = 0; i < m; ++i)
-      if (a.kind[i] >= 3) state.head<6>() += flow_wrench(i);
+      if (a.kind[i] >= 3) state.segment<6>(0) += flow_wrench(i);
     return state;
   }
   void zero_passive() {  // actuator.py: tau[passive] = 0.0

@@ -351,7 +351,7 @@ static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, c
       const double qd = broken == 2 ? 0.0 : 1.0;
       const Vec6& n = ws.vr[k];
       if (l.decay.any() && broken != 20) {  // Dl exp(-c U_r)
-        const Vec6 dl = l.Dl.array() * (-l.decay.array() * n.head<3>().norm()).exp();
+        const Vec6 dl = l.Dl.array() * (-l.decay.array() * n.segment<3>(0).norm()).exp();
         f.array() -= (dl.array() + qd * l.Dq.array() * n.array().abs()) * n.array();
       } else {
         f.array() -= (l.Dl.array() + qd * l.Dq.array() * n.array().abs()) * n.array();
@@ -368,7 +368,7 @@ static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, c
     const int k = w.hull_link;
     const Vec6& n = ws.vr[k];
     Vec6 f = Vec6::Zero();
-    const double u = n(0), wv = n(2), speed2 = n.head<3>().squaredNorm();
+    const double u = n(0), wv = n(2), speed2 = n.segment<3>(0).squaredNorm();
     if (w.hull_lift_drag && speed2 > 0.0) {
       const double alpha = std::atan2(wv, u);
       const double ar = w.hull_diameter * w.hull_diameter / w.hull_area;
@@ -439,7 +439,7 @@ static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, c
   for (std::size_t k = 0; k < w.surfaces.size(); ++k) {  // lift_drag.py: surface_wrench
     const SurfaceSpec& s = w.surfaces[k];
     const std::size_t f = w.fins.size() + k;
-    const Vec3 u = ws.vr_f[f].head<3>();
+    const Vec3 u = ws.vr_f[f].segment<3>(0);
     const double speed = u.norm();
     if (speed <= 0.01 || (!s.reversible && s.forward.dot(u) <= 0.0)) continue;
     const Vec3 span = s.forward.cross(s.upward).normalized();

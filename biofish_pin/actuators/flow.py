@@ -54,11 +54,6 @@ class FlowModel(ThrustModel):
         self.nu = np.zeros(6)
         self.nu_r = np.zeros(6)
 
-    @property
-    def column(self) -> np.ndarray:
-        """The base wrench ``(6,)`` of a unit output: :math:`[a; p \\times a]`."""
-        return np.r_[self.axis, np.cross(self.position, self.axis)]
-
     def set_flow(self, nu: np.ndarray, nu_r: np.ndarray) -> None:
         """The base's twist and its twist relative to the water, ``(6,)`` each (linear [m/s]
         then angular [rad/s], in the base frame); updates the output range."""

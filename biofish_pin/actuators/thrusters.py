@@ -128,9 +128,7 @@ class QuadraticThruster(ThrustModel):
             * check_positive("fluid_density", fluid_density)
             * check_positive("propeller_diameter", propeller_diameter) ** 4
         )
-        self.time_constant = float(check_finite("time_constant", time_constant))
-        if self.time_constant < 0.0:
-            raise InvalidParameterError("time_constant", time_constant, "a time >= 0 [s]")
+        self.time_constant = check_positive("time_constant", time_constant, allow_zero=True)
         lo, hi = check_finite("min_command", min_command), check_finite("max_command", max_command)
         if not lo <= 0.0 <= hi or lo == hi:
             raise InvalidParameterError(
@@ -180,9 +178,7 @@ class CurveThruster(ThrustModel):
         self.thrust = pts[:, 1] * KGF
         if not (self.thrust[0] < 0.0 < self.thrust[-1]):
             raise InvalidParameterError("points", points, "reverse and forward thrust")
-        self.time_constant = float(check_finite("time_constant", time_constant))
-        if self.time_constant < 0.0:
-            raise InvalidParameterError("time_constant", time_constant, "a time >= 0 [s]")
+        self.time_constant = check_positive("time_constant", time_constant, allow_zero=True)
         self.min_output, self.max_output = float(self.thrust[0]), float(self.thrust[-1])
         # the inverse on each side of zero thrust (the dead band is never commanded)
         zero = self.u[self.thrust == 0.0]

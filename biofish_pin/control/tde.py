@@ -53,6 +53,14 @@ from .base import Controller
 from .delay import DelayBuffer, check_delay_steps
 
 
+def schur_complement(M: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """The inertia :math:`M_{SS} - M_{SH}M_{HH}^{-1}M_{HS}` that coordinates ``S`` see when
+    the others (H) receive no generalized force [kg, kg·m²]."""
+    H = np.setdiff1d(np.arange(M.shape[0]), S)
+    MSS, MSH, MHH = M[np.ix_(S, S)], M[np.ix_(S, H)], M[np.ix_(H, H)]
+    return MSS - MSH @ np.linalg.solve(MHH, MSH.T)
+
+
 class TDEController(Controller):
     """Time-delay estimation control: the paper's law (16) and, through its parts, the family.
 
@@ -114,7 +122,6 @@ class TDEController(Controller):
         self.actuated: np.ndarray | None = None
         if actuated is not None:
             self.actuated = coordinate_indices("actuated", actuated, n)
-            self._passive = np.setdiff1d(np.arange(n), self.actuated)
         self.kp = as_gain("kp", kp, n)
         self.kd = as_gain("kd", kd, n)
         self.dt = check_positive("dt", dt)
@@ -170,9 +177,7 @@ class TDEController(Controller):
         every coordinate is actuated) [kg, kg·m²]."""
         if self.actuated is None:
             return M
-        S, H = self.actuated, self._passive
-        MSS, MSH, MHH = M[np.ix_(S, S)], M[np.ix_(S, H)], M[np.ix_(H, H)]
-        return MSS - MSH @ np.linalg.solve(MHH, MSH.T)
+        return schur_complement(M, self.actuated)
 
     def _measure(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self.noise_q > 0.0:

@@ -55,13 +55,19 @@ def frame_spec(model: pin.Model, fid: int) -> dict:
     return {"parent": int(f.parentJoint), "placement": np.array(f.placement.homogeneous)}
 
 
+def _density(m: ForceModel, density: float, w: dict) -> None:
+    """The water density of the compiled plant: one for every force model."""
+    if "density" in w and w["density"] != density:
+        raise BackendError(m, "force models with different water densities")
+    w["density"] = density
+
+
 def _volumes(m: Buoyancy | FroudeKrylov, w: dict) -> None:
     v = np.array([p.volume for p in m.params.links])
     if "volumes" in w and not np.array_equal(v, w["volumes"]):
         raise BackendError(m, "buoyancy and Froude–Krylov with different volumes")
-    if "density" in w and w["density"] != m.params.density:
-        raise BackendError(m, "force models with different water densities")
-    w["volumes"], w["density"] = v, m.params.density
+    _density(m, m.params.density, w)
+    w["volumes"] = v
 
 
 def translate_buoyancy(m: Buoyancy, w: dict, ctx: FluidContext) -> None:
@@ -103,9 +109,7 @@ def _hull(m: HullLiftDrag | CrossFlowDrag, w: dict) -> None:
         if key in w and w[key] != value:
             raise BackendError(m, "hull models of different hulls")
         w[key] = value
-    if "density" in w and w["density"] != m.params.density:
-        raise BackendError(m, "force models with different water densities")
-    w["density"] = m.params.density
+    _density(m, m.params.density, w)
 
 
 def translate_hull_lift_drag(m: HullLiftDrag, w: dict, ctx: FluidContext) -> None:

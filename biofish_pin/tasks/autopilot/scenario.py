@@ -36,6 +36,7 @@ from ..._validation import check_positive
 from ...actuators import ThrustActuator
 from ...control import Controller, PDController, TDEController
 from ...control.lemma import lemma1_margin
+from ...control.tde import schur_complement
 from ...exceptions import InvalidParameterError
 from ...guidance import StraightLine
 from ...guidance.autopilot import DepthHeadingGuidance
@@ -214,17 +215,11 @@ def lemma1_margins(setup: AutopilotSetup, qs: np.ndarray) -> np.ndarray:
     r"""Lemma 1 on the three directions, :math:`\|M_S^{-1}\bar M_S - I\|_2` at each ``q`` of
     ``qs``: :math:`M_S` the inertia the law sees there (the Schur complement of the others),
     of the true and of the nominal plant."""
-    schur = TDEController.effective_inertia
-    ctrl = setup.controller if isinstance(setup.controller, TDEController) else None
-    if ctrl is None:  # the PD reads no nominal inertia: Lemma 1 on the same split
-        ctrl = TDEController(
-            setup.plant.model, kp=1.0, kd=1.0, dt=setup.scenario.dt, inertia=setup.nominal,
-            actuated=list(DIRECTIONS),
-        )  # fmt: skip
+    S = np.array(DIRECTIONS)
     out = []
     for q in qs:
-        M = schur(ctrl, setup.plant.augmented_mass_matrix(q))
-        Mbar = schur(ctrl, setup.nominal.augmented_mass_matrix(q))
+        M = schur_complement(setup.plant.augmented_mass_matrix(q), S)
+        Mbar = schur_complement(setup.nominal.augmented_mass_matrix(q), S)
         out.append(lemma1_margin(M, Mbar))
     return np.array(out)
 
