@@ -15,6 +15,10 @@ in the same process, which does not depend on the machine:
 * ``python_controller_aba_calls_per_step``: a PD written in Python as a user would
   (:class:`UserPD`, no compiled form) over the compiled plant, one plant step per control
   step, Lemma 1 off (MuJoCo's ``mj_step`` under a Python PD is the yardstick);
+* ``sensed_aba_calls_per_control_step``: the default plant's control step with TDE behind
+  the tactical suite and its default estimator (the EKF), the sensing stage in the core;
+  ``sensed_python_stage_aba_calls_per_control_step`` the same with the stage in Python
+  (``python_stage=True``, its readable reference) over the compiled plant;
 * ``swim``: the free-swimming loop and the Gymnasium environments.
 """
 
@@ -45,11 +49,20 @@ def _best_run(sim: Any, setup: Any, duration: float, repeat: int) -> float:
 
 
 def _time_loop(
-    scenario: PaperScenario, duration: float, repeat: int, log_lemma1: bool, backend: str
+    scenario: PaperScenario,
+    duration: float,
+    repeat: int,
+    log_lemma1: bool,
+    backend: str,
+    python_stage: bool = False,
 ) -> float:
-    """Best wall time of ``repeat`` runs [s]."""
+    """Best wall time of ``repeat`` runs of TDE (behind the scenario's sensors; with
+    ``python_stage`` their stage in Python) [s]."""
     setup = build(scenario)
-    sim = setup.simulator("tde", backend=backend, log_lemma1=log_lemma1)
+    law = setup.controller("tde")
+    if python_stage:
+        law.python_stage = True
+    sim = setup.simulator(law, backend=backend, log_lemma1=log_lemma1)
     return _best_run(sim, setup, duration, repeat)
 
 
@@ -140,6 +153,12 @@ def run_benchmark(
     out["aba_calls_per_step_rk4"] = per_step(rk4, log_lemma1, backend) / aba
     out["aba_calls_per_control_step_default"] = per_step(default, log_lemma1, backend) / aba
     out["default_plant_substeps"] = default.plant_substeps
+    sensed = default.replace(sensors="tactical", estimator=None)  # its default: the EKF
+    out["sensed_estimator"] = sensed.estimator
+    out["sensed_aba_calls_per_control_step"] = per_step(sensed, log_lemma1, backend) / aba
+    out["sensed_python_stage_aba_calls_per_control_step"] = (
+        _time_loop(sensed, duration, 1, log_lemma1, backend, python_stage=True) / n / aba
+    )
     out["python_aba_calls_per_step"] = per_step(single, log_lemma1, "python", 1) / aba
     out["python_controller_aba_calls_per_step"] = (
         _time_python_controller(single, duration, repeat) / n / aba

@@ -63,6 +63,7 @@ static std::shared_ptr<const ExternalForces> external_forces(const nb::object& f
 struct Log {
   Array q, v, a, tau, tau_cmd, lemma1;
   std::optional<Array> error;  // q (-) q_ref per row (the loops that know the reference)
+  std::optional<Array> q_measured, v_measured;  // what a law behind a sensing stage read
 
   // points `out` at the arrays after checking they hold `rows` rows of the plant's sizes
   void bind(std::size_t rows, int nq, int nv, RunOut& out) const {
@@ -78,6 +79,11 @@ struct Log {
     if (error) {
       check(*error, nv, "error");
       out.E = error->data();
+    }
+    out.QM = out.VM = nullptr;
+    if (q_measured && v_measured) {
+      check(*q_measured, nq, "q_measured"), check(*v_measured, nv, "v_measured");
+      out.QM = q_measured->data(), out.VM = v_measured->data();
     }
   }
 };
@@ -618,6 +624,87 @@ NB_MODULE(_core, mod) {
   rw(ctrl, "adapt", &ControllerSpec::adapt);
   rw(ctrl, "adapt_params", &ControllerSpec::adapt_params);
   rw(ctrl, "broken_term", &ControllerSpec::broken_term);
+  nb::enum_<SensorKind>(mod, "SensorKind")
+      .value("IMU", IMU)
+      .value("DVL", DVL)
+      .value("PRESSURE", PRESSURE)
+      .value("AHRS", AHRS)
+      .value("ENCODERS", ENCODERS)
+      .value("POSITION_FIX", POSITION_FIX);
+  nb::enum_<EstimatorKind>(mod, "EstimatorKind")
+      .value("DIFFERENCE", DIFFERENCE)
+      .value("IMU", IMU_ESTIMATOR)
+      .value("EKF", EKF);
+  auto sensor = nb::class_<SensorSpec>(mod, "SensorSpec").def(nb::init<>());
+  rw(sensor, "kind", &SensorSpec::kind);
+  rw(sensor, "period", &SensorSpec::period);
+  rw(sensor, "delay", &SensorSpec::delay);
+  rw(sensor, "rate", &SensorSpec::rate);
+  rw(sensor, "dropout", &SensorSpec::dropout);
+  rw(sensor, "frame", &SensorSpec::frame);
+  rw(sensor, "channel_size", &SensorSpec::channel_size);
+  rw(sensor, "sigma", &SensorSpec::sigma);
+  rw(sensor, "bias0", &SensorSpec::bias0);
+  rw(sensor, "walk_step", &SensorSpec::walk_step);
+  rw(sensor, "quantum", &SensorSpec::quantum);
+  rw(sensor, "noisy", &SensorSpec::noisy);
+  rw(sensor, "walking", &SensorSpec::walking);
+  rw(sensor, "params", &SensorSpec::params);
+  rw(sensor, "mounted", &SensorSpec::mounted);
+  rw(sensor, "placement", &SensorSpec::placement);
+  rw(sensor, "meas_var", &SensorSpec::meas_var);
+  sensor.def(
+      "set_draws",
+      [](SensorSpec& sp, const Array& uniforms, const Array& draws, long samples, int normals) {
+        if (samples < 0 || normals < 0 || draws.size() != (std::size_t)(samples * normals) ||
+            (uniforms.size() != 0 && uniforms.size() != (std::size_t)samples))
+          throw std::invalid_argument("draws of shape (samples, normals), uniforms (samples,)");
+        sp.uniforms.assign(uniforms.data(), uniforms.data() + uniforms.size());
+        sp.draws.assign(draws.data(), draws.data() + draws.size());
+        sp.samples = samples;
+        sp.normals = normals;
+      },
+      nb::arg("uniforms"), nb::arg("draws"), nb::arg("samples"), nb::arg("normals"),
+      "the run's draws (sensors/base.py: Sensor.draws), copied");
+  auto sensing = nb::class_<SensingSpec>(mod, "SensingSpec").def(nb::init<>());
+  rw(sensing, "frames", &SensingSpec::frames);
+  rw(sensing, "sensors", &SensingSpec::sensors);
+  rw(sensing, "estimator", &SensingSpec::estimator);
+  rw(sensing, "dt", &SensingSpec::dt);
+  rw(sensing, "tail_alpha", &SensingSpec::tail_alpha);
+  rw(sensing, "acc_beta", &SensingSpec::acc_beta);
+  rw(sensing, "lever", &SensingSpec::lever);
+  rw(sensing, "current_mean", &SensingSpec::current_mean);
+  rw(sensing, "current_amp", &SensingSpec::current_amp);
+  rw(sensing, "current_omega", &SensingSpec::current_omega);
+  rw(sensing, "ekf_q", &SensingSpec::ekf_q);
+  rw(sensing, "ekf_p0", &SensingSpec::ekf_p0);
+  rw(sensing, "broken", &SensingSpec::broken);
+  mod.def(
+      "sense_states",
+      [](const PyPlant& plant, const SensingSpec& spec, const Array& Q, const Array& V,
+         const Array& T) {
+        const int nq = plant_nq(*plant.model), nv = plant_nv(*plant.model);
+        const long n = static_cast<long>(T.size());
+        if (Q.size() != (std::size_t)(n * nq) || V.size() != (std::size_t)(n * nv))
+          throw std::invalid_argument("states of shape (n, nq), (n, nv) and times (n,)");
+        Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> QH(n, nq),
+            VH(n, nv), A(n, nv);
+        {
+          nb::gil_scoped_release release;
+          sense_states(*plant.model, spec, n, Q.data(), V.data(), T.data(), QH.data(),
+                       VH.data(), A.data());
+        }
+        return std::make_tuple(QH, VH, A);
+      },
+      nb::arg("plant"), nb::arg("spec"), nb::arg("q"), nb::arg("v"), nb::arg("t"),
+      "the sensing stage alone over a true trajectory: (q-hat, v-hat, acceleration) per step");
+  ctrl.def_prop_rw(
+      "sensing", [](const ControllerSpec& c) { return c.sensing != nullptr; },
+      [](ControllerSpec& c, const SensingSpec& s) {
+        c.sensing = std::make_shared<const SensingSpec>(s);
+      },
+      "the law's sensing stage (set with a SensingSpec, copied; reads whether one is set)");
   ctrl.def_prop_rw(
       "nominal", [](const ControllerSpec& c) { return c.nominal != nullptr; },
       [](ControllerSpec& c, const PyPlant& p) { c.nominal = p.model; },
@@ -627,11 +714,13 @@ NB_MODULE(_core, mod) {
       .def(
           "__init__",
           [](Log* self, Array q, Array v, Array a, Array tau, Array tau_cmd, Array lemma1,
-             std::optional<Array> error) {
-            new (self) Log{q, v, a, tau, tau_cmd, lemma1, error};
+             std::optional<Array> error, std::optional<Array> q_measured,
+             std::optional<Array> v_measured) {
+            new (self) Log{q, v, a, tau, tau_cmd, lemma1, error, q_measured, v_measured};
           },
           nb::arg("q"), nb::arg("v"), nb::arg("a"), nb::arg("tau"), nb::arg("tau_cmd"),
-          nb::arg("lemma1"), nb::arg("error") = nb::none());
+          nb::arg("lemma1"), nb::arg("error") = nb::none(), nb::arg("q_measured") = nb::none(),
+          nb::arg("v_measured") = nb::none());
   nb::class_<Member>(mod, "Member")
       .def(nb::init<>())
       .def_rw("controller", &Member::controller)

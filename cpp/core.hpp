@@ -195,6 +195,55 @@ struct ActuatorSpec {
 
 enum ControllerKind { TDE = 0, CTC_PD = 1, PD = 2 };
 
+// ---------------------------------------------------------------- the sensing stage (sensing/)
+// One sensor of a suite (sensing/sensors/models.py), its error model per channel
+// (sensors/base.py: ErrorModel) and the draws of the whole run (Sensor.draws), handed in by
+// Python so both backends read the same numbers.
+enum SensorKind { IMU = 0, DVL = 1, PRESSURE = 2, AHRS = 3, ENCODERS = 4, POSITION_FIX = 5 };
+
+struct SensorSpec {
+  SensorKind kind = IMU;
+  long period = 1, delay = 0;  // control steps between samples, from sample to delivery
+  double rate = 1.0, dropout = 0.0;  // [Hz], probability
+  int frame = 0;  // the tracked frame it reads (SensingSpec::frames; 0 the base)
+  // channels, in order: sizes, and per component the white noise N sqrt(f_s), constant bias,
+  // bias-walk step sigma_b sqrt(1/f_s) and per channel the quantum (0: none) and whether it
+  // draws its white noise and its walk
+  std::vector<int> channel_size;
+  Vec sigma, bias0, walk_step, quantum;
+  std::vector<int> noisy, walking;
+  // kind parameters: IMU lever arm (3); DVL (scale, 1 if over the water); pressure (rho,
+  // rho-hat, atmosphere error [Pa])
+  Vec params;
+  bool mounted = false;  // moved to the base (mounting.py), from its placement in the base
+  Mat4 placement = Mat4::Identity();
+  Vec meas_var;  // the EKF's measurement variance (ekf.py: _measurement_variance)
+  // draws: `samples` rows; uniforms (empty without dropouts) and `normals` per row
+  std::vector<double> uniforms, draws;
+  long samples = 0;
+  int normals = 0;
+};
+
+enum EstimatorKind { DIFFERENCE = 0, IMU_ESTIMATOR = 1, EKF = 2 };
+
+struct SensingSpec {
+  std::vector<FrameSpec> frames;  // the base's frame, then each mount's
+  std::vector<SensorSpec> sensors;  // the suite's order (its sensors' names, sorted)
+  EstimatorKind estimator = DIFFERENCE;
+  double dt = 1e-3;
+  double tail_alpha = 1.0, acc_beta = 1.0;  // dead_reckoning.py: the low-pass coefficients
+  Vec3 lever = Vec3::Zero();  // the IMU's measuring point in the base frame (suite.lever_arm)
+  // the water a DVL over the water reads against: mean + amp sin(omega t), world frame [m/s]
+  Vec3 current_mean = Vec3::Zero(), current_amp = Vec3::Zero();
+  double current_omega = 0.0;
+  Vec ekf_q, ekf_p0;     // ekf.py: diagonals of Q and of P at the start (12 each)
+  // tests only: a deliberately broken term (0: none): 1 the IMU's centripetal term, 2 the
+  // DVL's scale factor, 3 the latency one step short, 4 the attitude columns of the
+  // EKF's DVL Jacobian, 5 the depth moved to the base with the wrong sign, 6 the IMU estimator's
+  // lever arm, 7 the tail's backward difference first order
+  int broken = 0;
+};
+
 struct ControllerSpec {
   ControllerKind kind = TDE;
   Vec kp, kd;  // TDE: K_P, K_D; CTC-PD: K_p, K_v; PD: K_p, K_d
@@ -223,6 +272,9 @@ struct ControllerSpec {
   Vec adapt_params;
   // test hook: a key of compiled.BROKEN_CONTROL_TERMS breaks one term of the family (0: none)
   int broken_term = 0;
+  // the law behind a sensing stage: it reads the stage's estimate of q, v and (TDE) the
+  // estimator's acceleration (sensing/stage.py); null: the exact state
+  std::shared_ptr<const SensingSpec> sensing;
 };
 
 struct RunSpec {
@@ -245,6 +297,7 @@ struct RunOut {
   double *Q = nullptr, *V = nullptr, *A = nullptr, *TAU = nullptr, *TAUC = nullptr;
   double* L1 = nullptr;
   double* E = nullptr;  // q (-) q_ref of each logged row (optional; the loops with a reference)
+  double *QM = nullptr, *VM = nullptr;  // what a law behind a sensing stage read (optional)
   long rows = 0;       // rows written
   int status = 0;      // 0: finished, 1: non-finite tau, 2: above the bound, 3: non-finite state
   long step = 0;       // control step of the divergence
@@ -258,6 +311,13 @@ struct LoopState;
 std::shared_ptr<LoopState> make_loop_state();
 // (q, v) where the last segment left the loop (the initial state before the first)
 std::tuple<Vec, Vec> loop_state_qv(const LoopState& state);
+
+// The sensing stage alone over a given true trajectory of n control steps (Q (n, nq), V (n,
+// nv), T (n,), row-major): what a law behind it reads at each step, QH (n, nq), VH (n, nv),
+// and the estimator's acceleration A (n, nv; NaN at the first step).  The tests hold it to
+// the Python stage step by step, free of the closed loop's amplification.
+void sense_states(const PlantModel& plant, const SensingSpec& spec, long n, const double* Q,
+                  const double* V, const double* T, double* QH, double* VH, double* A);
 
 // One closed loop; the output arrays are preallocated by the caller (rows x width, row-major).
 // With `state`, the loop starts from it (after its first call) and leaves its end there; the

@@ -128,4 +128,15 @@ NominalRelation relate(const PlantModel& truth, const PlantModel& nom);
 void nominal_inertia(const NominalRelation& r, const PlantModel& truth, const PlantWorkspace& ws,
                      Mat& Mbar);
 
+// ---------------------------------------------------------------- the sensing stage (sensing.cpp)
+// The stage's memory (sensors, estimator) over a plant; sense() takes the true state of one
+// control step and leaves what the law reads: q-hat, v-hat and (from the second step) the
+// estimator's acceleration.
+struct SensingState;
+std::shared_ptr<SensingState> make_sensing(const SensingSpec& spec, const PlantModel& plant);
+void sense(SensingState& s, const Vec& q, const Vec& v, double t, const Vec3& current);
+const Vec& sensed_q(const SensingState& s);
+const Vec& sensed_v(const SensingState& s);
+const Vec* sensed_acceleration(const SensingState& s);  // nullptr: none yet
+
 }  // namespace biofish

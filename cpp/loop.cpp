@@ -334,6 +334,9 @@ struct ControllerState {
   Vec scale, prev_w;
   Mat acc_ring;
   long acc_count = 0;
+  // behind a sensing stage: the estimator's acceleration of the step just finished
+  // (stage.py: ProvidedAcceleration; nullptr: none yet)
+  const Vec* provided = nullptr;
 
   // joint space (tde.py: actuated): S the actuated, H the other coordinates
   std::vector<int> S, H;
@@ -498,7 +501,12 @@ struct ControllerState {
       bool have = true;
       Vec acc(nv);
       Vec acc_s(m);
-      if (c.estimator == 0) {
+      if (c.sensing) {  // the estimator's, unfiltered (the law's own estimator is not used)
+        if (provided)
+          acc = *provided;
+        else
+          have = false;
+      } else if (c.estimator == 0) {
         acc = (v - prev_v) / c.dt;
       } else if (!has_prev2) {
         have = false;
@@ -518,7 +526,7 @@ struct ControllerState {
         acc = acc_s;
       }
       if (have) {
-        if (c.alpha < 1.0) {
+        if (c.alpha < 1.0 && !c.sensing) {
           if (!has_filt) {
             acc_filt = acc;
             has_filt = true;
@@ -699,6 +707,7 @@ struct LoopState {
   ControllerState ctrl;
   ActuatorState act;
   Vec q, v;
+  std::shared_ptr<SensingState> sensing;  // the law's sensing stage (none: the exact state)
 };
 
 std::shared_ptr<LoopState> make_loop_state() { return std::make_shared<LoopState>(); }
@@ -866,7 +875,8 @@ void simulate(const PlantModel& plant, const ControllerSpec& cspec, const Actuat
   ctrl.nq = nq;
   ctrl.nv = nv;
   if (!resume) {
-    if (cspec.kind == TDE && cspec.inertia_mode == 0 && !cspec.noise_q) {
+    // M-bar from the plant's own pass needs the law to read the true q
+    if (cspec.kind == TDE && cspec.inertia_mode == 0 && !cspec.noise_q && !cspec.sensing) {
       ctrl.relation = relate(plant, *cspec.nominal);
       ctrl.shared = ctrl.relation.shared;
       ctrl.plant_ws = ws.get();
@@ -874,6 +884,7 @@ void simulate(const PlantModel& plant, const ControllerSpec& cspec, const Actuat
     if (cspec.kind == CTC_PD || (cspec.kind == TDE && cspec.inertia_mode == 0 && !ctrl.shared))
       ctrl.nominal_ws = make_workspace(*cspec.nominal);
     ctrl.reset();
+    if (cspec.sensing) st.sensing = make_sensing(*cspec.sensing, plant);
     st.act = ActuatorState{&aspec, Vec::Zero(nv), false, false};
     st.q = q0;
     st.v = v0;
@@ -899,7 +910,21 @@ void simulate(const PlantModel& plant, const ControllerSpec& cspec, const Actuat
       kinematics(plant, *ws, st.q);
       ws->kinematics_ready = true;
     }
-    const Vec cmd = ctrl.step(st.q, st.v, qr, vr, ar, t, pg);
+    Vec cmd;
+    if (st.sensing) {  // stage.py: SensedController.step
+      SensingState& sn = *st.sensing;
+      const SensingSpec& ss = *cspec.sensing;
+      const Vec3 uw = ss.current_mean + ss.current_amp * std::sin(ss.current_omega * t);
+      sense(sn, st.q, st.v, t, uw);
+      ctrl.provided = sensed_acceleration(sn);
+      cmd = ctrl.step(sensed_q(sn), sensed_v(sn), qr, vr, ar, t, pg);
+      if (logged && out.QM) {
+        Eigen::Map<Vec>(out.QM + row * nq, nq) = sensed_q(sn);
+        Eigen::Map<Vec>(out.VM + row * nv, nv) = sensed_v(sn);
+      }
+    } else {
+      cmd = ctrl.step(st.q, st.v, qr, vr, ar, t, pg);
+    }
     const bool want_l1 = l1_law && pg % run.lemma_every == 0;
     const bool last = p == n - 1 && !run.advance_only;
     if (logged && out.E) {  // the tracking error q (-) q_ref of the logged row

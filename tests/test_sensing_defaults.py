@@ -34,16 +34,18 @@ def test_the_difference_estimator_over_a_slow_dvl_warns_naming_it():
 
 
 def test_the_default_sensed_runs_hold_and_order_by_the_hardware():
-    """TDE behind each suite's default estimator stays bounded (the default difference
-    estimator diverged at 0.09 s on "tactical"), and the residuals order ideal <= tactical <=
-    consumer (a short run; the 60 s figures are in docs/sensors.md)."""
-    duration = 3.0
+    """TDE behind each suite's default estimator stays bounded over the paper's 60 s (the
+    default difference estimator diverged at 0.09 s on "tactical"), and the residuals over
+    the last 20 s order ideal <= tactical <= consumer (the figures are in docs/sensors.md;
+    the stage runs in the core, about 2 s a run).  At 3 s the ideal run is still converging
+    and the tactical one beats it on some seeds."""
+    duration = 60.0
     bound = {}
     for name in ("ideal", "tactical", "consumer"):
         setup = build(PaperScenario(sensors=name, duration=duration))
         result = setup.simulator("tde").run(setup.q0, setup.v0, duration)
-        assert not result.diverged
-        last = result.t > duration - 1.0
+        assert not result.diverged and result.info["backend"] == "compiled"
+        last = result.t > duration - 20.0
         bound[name] = float(np.abs(result.base_error()[last, :3]).max())
     assert bound["ideal"] <= bound["tactical"] <= bound["consumer"], bound
 

@@ -85,7 +85,7 @@ def test_bias_walk_grows_as_the_square_root_of_time():
         ch.reset()
         rng = np.random.default_rng(seed)
         for _ in range(n):
-            ch.apply(np.zeros(1), rng, rate)
+            ch.apply(np.zeros(1), rate, np.zeros(0), rng.standard_normal(1))
         ends.append(ch.walk[0])
     T = n / rate
     assert np.std(ends) == pytest.approx(sigma_b * np.sqrt(T), rel=0.12)

@@ -69,6 +69,6 @@ def test_the_encoders_read_every_joint_of_the_vehicle():
     enc = JointEncoders(counts=4096)
     enc.reset(DT, 0, 0)
     x = np.array([0.1, -0.2, 0.3])
-    y = enc.corrupt(x)
+    y = enc.corrupt(x, np.zeros(0))
     assert y.shape == (3,)
     np.testing.assert_allclose(y, x, atol=np.pi / 4096)

@@ -38,7 +38,7 @@ from ..exceptions import InvalidParameterError
 from ..plant import Plant
 from ..registry import Entry, Param, Registry
 from . import ComputedTorquePD, Controller, PDController, TDEController
-from .acceleration import ESTIMATORS, DifferenceEstimator
+from .acceleration import ESTIMATORS, DifferenceEstimator, ProvidedAcceleration
 from .adaptation import GradientInertiaScale
 from .auxiliary import (
     AdaptiveSlidingMode,
@@ -215,7 +215,8 @@ def translate_tde(ctrl: TDEController, n_steps: int) -> dict:
     """The compiled core's numbers of a :class:`TDEController` (kind 0)."""
     src = ctrl.inertia_source
     acc = ctrl.acceleration
-    if type(acc) is not DifferenceEstimator:  # e.g. an estimator's measurement (sensing)
+    provided = type(acc) is ProvidedAcceleration  # a sensing stage's estimator gives it
+    if not (provided or type(acc) is DifferenceEstimator):
         return {"unsupported": f"the acceleration part {type(acc).__name__} runs only in Python"}
     spec: dict[str, Any] = {
         "kind": 0,
@@ -223,8 +224,9 @@ def translate_tde(ctrl: TDEController, n_steps: int) -> dict:
         "kd": ctrl.kd,
         "dt": ctrl.dt,
         "delay_steps": ctrl.L,
-        "estimator": ESTIMATORS.index(acc.kind),
+        "estimator": 0 if provided else ESTIMATORS.index(acc.kind),
         "alpha": float(acc.alpha),
+        "provided_acceleration": provided,
     }
     if isinstance(src, Plant):
         spec["nominal"] = src

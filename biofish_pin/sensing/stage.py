@@ -15,8 +15,11 @@ It logs what the controller saw: after a run the result carries ``q_measured`` a
 ``v_measured`` beside the true ``q`` and ``v`` (``SimulationResult.as_measured()`` gives the
 run as the controller saw it, for any metric).
 
-The stage runs in Python on both backends (on the compiled one, over the compiled plant,
-actuator and log, like any law without a compiled form), so both draw the same numbers.
+On the compiled backend a stage of the built-in sensors and estimators in front of a law
+with a compiled form runs inside the core (``cpp/sensing.cpp``, the twin of this module);
+any other stage runs here, over the compiled plant, actuator and log, as a Python law does.
+Both read the sensors' draws of :meth:`~biofish_pin.sensing.sensors.Sensor.draws`, so both
+give the same run.
 """
 
 from __future__ import annotations
@@ -50,8 +53,15 @@ class SensedController(Controller):
         seed: seed of the sensors' draws.
 
     Attributes:
-        q_log, v_log: what the law read at every control step of the last run.
+        q_log, v_log, a_log: what the law read at every control step of the last run (of a
+            run of the stage in Python): q, v and the estimator's acceleration (None at the
+            first step, and for a law that reads none).
+        python_stage: run the stage in Python even on the compiled backend (the readable
+            reference the compiled stage is tested against; default False: a stage of the
+            built-in sensors and estimators in front of a compiled law runs in the core).
     """
+
+    python_stage: bool = False
 
     def __init__(
         self,
@@ -105,6 +115,7 @@ class SensedController(Controller):
         self._v_prev: np.ndarray | None = None
         self.q_log: list[np.ndarray] = []
         self.v_log: list[np.ndarray] = []
+        self.a_log: list[np.ndarray | None] = []
 
     def _coordinates(self, est: StateEstimate) -> tuple[np.ndarray, np.ndarray]:
         m = self.model
@@ -136,6 +147,7 @@ class SensedController(Controller):
             self._acc.value = np.concatenate([base, tail])
         self.q_log.append(q_hat)
         self.v_log.append(v_hat)
+        self.a_log.append(self._acc.value if self._p > 0 else None)
         self._p += 1
         self._v_prev = v.copy()
         return self.law.step(q_hat, v_hat, ref, t)

@@ -284,6 +284,8 @@ class Simulator:
         """``q_measured`` / ``v_measured`` of a law behind a sensing stage (one that says what
         it read: :meth:`biofish_pin.sensing.stage.SensedController.measured`)."""
         measured = getattr(self.config.controller, "measured", None)
+        if result is not None and result.q_measured is not None:
+            return  # the compiled sensing stage logged it
         if result is not None and callable(measured):
             every = self.config.log_every
             result.q_measured, result.v_measured = measured(len(result.t), every)

@@ -35,12 +35,29 @@ from .base import StateEstimate, rotation, rpy_rates, wrap
 from .dead_reckoning import GRAVITY, IMUEstimator, specific_force_at_origin
 
 
-def _measurement_variance(sensor: Sensor, size: int) -> np.ndarray:
+def measurement_variance(sensor: Sensor, size: int) -> np.ndarray:
+    """The variance of each of a reading's first ``size`` components: the white noise's
+    :math:`N^2 f_s`, floored at the quantisation's :math:`q^2/12` (and at 1e-12)."""
     chans = sensor.channels()
     dens = np.concatenate([c.density for c in chans])[:size]
     q = max(c.quantum for c in chans)
     var = dens**2 * sensor.rate
     return np.maximum(var, max(q * q / 12.0, 1e-12))
+
+
+def process_noise(imu: IMU, dt: float) -> np.ndarray:
+    """The propagation's :math:`Q` over a step of ``dt`` [s] from the IMU's densities (velocity
+    random walk, angle random walk, accelerometer bias walk; each floored)."""
+    vrw = np.maximum(imu.accel.density, 1e-6)
+    arw = np.maximum(imu.gyro.density, 1e-8)
+    bw = np.maximum(imu.accel.bias_walk, 1e-8)
+    return np.diag(np.concatenate([np.full(3, 1e-12), vrw**2 * dt, arw**2 * dt, bw**2 * dt]))
+
+
+def initial_covariance() -> np.ndarray:
+    """:math:`P` at the launch: position, velocity and attitude known to 1e-4, the
+    accelerometer bias to 1e-2 (variances)."""
+    return np.diag([1e-4] * 3 + [1e-4] * 3 + [1e-4] * 3 + [1e-2] * 3)
 
 
 class NavigationEKF(IMUEstimator):
@@ -58,13 +75,10 @@ class NavigationEKF(IMUEstimator):
         self.x[0:3] = start.pose[:3]
         self.x[3:6] = start.pose_dot[:3]
         self.x[6:9] = start.pose[3:]
-        self.P = np.diag([1e-4] * 3 + [1e-4] * 3 + [1e-4] * 3 + [1e-2] * 3)
-        vrw = np.maximum(imu.accel.density, 1e-6)
-        arw = np.maximum(imu.gyro.density, 1e-8)
-        bw = np.maximum(imu.accel.bias_walk, 1e-8)
-        self.Q = np.diag(np.concatenate([np.full(3, 1e-12), vrw**2 * dt, arw**2 * dt, bw**2 * dt]))
+        self.P = initial_covariance()
+        self.Q = process_noise(imu, dt)
         self.R_meas = {
-            name: _measurement_variance(s, s.size)
+            name: measurement_variance(s, s.size)
             for name, s in suite.sensors.items()
             if name in ("dvl", "pressure", "ahrs", "position_fix")
         }

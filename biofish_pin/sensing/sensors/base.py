@@ -17,7 +17,11 @@ velocity random walk), :math:`f_s` the sample rate, :math:`b_0` a constant (turn
 :math:`\sigma_b` the bias random walk [unit/(s·√Hz)], :math:`w, w'` standard normal draws
 and :math:`Q` rounding to the quantisation step.  A sample is dropped with probability
 ``dropout`` (the reading is then not renewed).  Every draw comes from one generator per
-sensor seeded by ``(seed, sensor index)``, in a fixed order, so runs are reproducible.
+sensor seeded by ``(seed, sensor index)``, drawn in blocks of :data:`DRAW_BLOCK` samples (a
+block's dropout uniforms, then its normals, one row per sample: every white-noise draw of
+the sample's channels in order, then every bias-walk draw; a dropped sample's row goes
+unused), so runs are reproducible and both backends read the same numbers
+(:meth:`Sensor.draws`: the compiled core is handed the whole run's).
 """
 
 from __future__ import annotations
@@ -35,6 +39,9 @@ import pinocchio as pin
 from ...exceptions import InvalidParameterError
 from ...model import base_frame_id, base_pose, is_euler_root, joint_indices
 from ...resources import MAX_CONTROL_STEPS
+
+#: Samples per block of a sensor's draws (:meth:`Sensor.draws`).
+DRAW_BLOCK = 1024
 
 
 @dataclass(frozen=True)
@@ -199,16 +206,21 @@ class ErrorModel:
         """Start the bias walk again from zero."""
         self.walk = np.zeros(self.size)
 
-    def apply(self, x: np.ndarray, rng: np.random.Generator, rate: float) -> np.ndarray:
-        """The corrupted sample of ``x`` taken at ``rate`` [Hz] (one draw per component for
-        the white noise, then one for the walk, when they are set)."""
+    @property
+    def draws(self) -> tuple[int, int]:
+        """Standard normal draws per sample: (white noise, bias walk), each 0 or ``size``."""
+        return (self.size if self.density.any() else 0, self.size if self.bias_walk.any() else 0)
+
+    def apply(
+        self, x: np.ndarray, rate: float, noise: np.ndarray, walk: np.ndarray
+    ) -> np.ndarray:
+        """The corrupted sample of ``x`` taken at ``rate`` [Hz], with this sample's standard
+        normal draws of the white noise and of the walk (:attr:`draws` of each)."""
         y = x + self.bias0 + self.walk
-        if self.density.any():
-            y = y + self.density * np.sqrt(rate) * rng.standard_normal(self.size)
-        if self.bias_walk.any():
-            self.walk = self.walk + self.bias_walk * np.sqrt(1.0 / rate) * rng.standard_normal(
-                self.size
-            )
+        if noise.size:
+            y = y + self.density * np.sqrt(rate) * noise
+        if walk.size:
+            self.walk = self.walk + self.bias_walk * np.sqrt(1.0 / rate) * walk
         if self.quantum:
             y = self.quantum * np.round(y / self.quantum)
         return y
@@ -306,6 +318,7 @@ class Sensor(ABC):
         self.period = max(1, int(round(period)))
         self.delay = int(round(delay))
         self.rng = np.random.default_rng([seed, index])
+        self._blocks: list[tuple[np.ndarray, np.ndarray]] = []
         for c in self.channels():
             c.reset()
         self._queue: deque[tuple[int, float, np.ndarray]] = deque()
@@ -316,13 +329,15 @@ class Sensor(ABC):
     def step(self, p: int, truth: Truth) -> Reading | None:
         """The reading at control step ``p``: sample when due, deliver what is due."""
         if p % self.period == 0:
+            u, z = self._block(self.samples // DRAW_BLOCK)
+            k = self.samples % DRAW_BLOCK
             self.samples += 1
-            lost = self.dropout > 0.0 and self.rng.random() < self.dropout
+            lost = self.dropout > 0.0 and u[k] < self.dropout
             if lost:
                 self.dropped += 1
             else:
                 ideal = self.ideal(truth.at(self.mount))
-                self._queue.append((p + self.delay, truth.t, self.corrupt(ideal)))
+                self._queue.append((p + self.delay, truth.t, self.corrupt(ideal, z[k])))
         fresh = None
         while self._queue and self._queue[0][0] <= p:
             _, ts, value = self._queue.popleft()
@@ -333,10 +348,39 @@ class Sensor(ABC):
             self.latest = Reading(self.latest.value, self.latest.t_sample, False)
         return self.latest
 
-    def corrupt(self, x: np.ndarray) -> np.ndarray:
-        """``x`` through each channel's error model."""
+    @property
+    def normals(self) -> int:
+        """Standard normal draws per sample (every channel's white noise, then every walk)."""
+        return sum(sum(c.draws) for c in self.channels())
+
+    def _block(self, b: int) -> tuple[np.ndarray, np.ndarray]:
+        """Block ``b`` of the draws: ``DRAW_BLOCK`` dropout uniforms (none without dropouts)
+        and ``(DRAW_BLOCK, normals)`` standard normals, drawn in block order."""
+        while len(self._blocks) <= b:
+            u = self.rng.random(DRAW_BLOCK) if self.dropout > 0.0 else np.zeros(0)
+            self._blocks.append((u, self.rng.standard_normal((DRAW_BLOCK, self.normals))))
+        return self._blocks[b]
+
+    def draws(self, samples: int) -> tuple[np.ndarray, np.ndarray]:
+        """The draws of the first ``samples`` samples of a run: dropout uniforms
+        ``(samples,)`` (empty without dropouts) and normals ``(samples, normals)``, the
+        numbers :meth:`step` reads (after :meth:`reset`)."""
+        blocks = [self._block(b) for b in range(-(-samples // DRAW_BLOCK))]
+        u = np.concatenate([b[0] for b in blocks] or [np.zeros(0)])[: samples if self.dropout else 0]
+        z = np.concatenate([b[1] for b in blocks] or [np.zeros((0, self.normals))])[:samples]
+        return np.ascontiguousarray(u), np.ascontiguousarray(z)
+
+    def corrupt(self, x: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """``x`` through each channel's error model, with this sample's row ``z`` of normals
+        (every channel's white noise, then every channel's walk)."""
+        chans = self.channels()
+        sizes = [c.draws for c in chans]
+        noise_at = np.cumsum([0] + [n for n, _ in sizes])
+        walk_at = noise_at[-1] + np.cumsum([0] + [w for _, w in sizes])
         out, k = [], 0
-        for c in self.channels():
-            out.append(c.apply(x[k : k + c.size], self.rng, self.rate))
+        for i, c in enumerate(chans):
+            noise = z[noise_at[i] : noise_at[i + 1]]
+            walk = z[walk_at[i] : walk_at[i + 1]]
+            out.append(c.apply(x[k : k + c.size], self.rate, noise, walk))
             k += c.size
         return np.concatenate(out)

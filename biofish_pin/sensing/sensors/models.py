@@ -225,8 +225,8 @@ class JointEncoders(Sensor):
     def ideal(self, truth: Truth) -> np.ndarray:
         return truth.joint_q.copy()
 
-    def corrupt(self, x: np.ndarray) -> np.ndarray:
-        return self.noise.apply(x, self.rng, self.rate)
+    def corrupt(self, x: np.ndarray, z: np.ndarray) -> np.ndarray:
+        return self.noise.apply(x, self.rate, z[:0], z[:0])  # quantisation only: no draws
 
 
 class PositionFix(Sensor):

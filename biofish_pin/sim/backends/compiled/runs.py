@@ -22,6 +22,7 @@ import pinocchio as pin
 from ....control.base import Controller
 from ....exceptions import BackendError, SimulationDiverged
 from ....references.trajectories import ReferenceSample, StatefulReference
+from ....sensing.stage import SensedController
 from ....result import RunStatus, SimulationResult
 from ...config import REFERENCE_BLOCK_STEPS, LoopConfig
 from ...law_io import law_output_problem, read_only
@@ -82,6 +83,8 @@ def layout(config: LoopConfig, duration: float, t0: float, nq: int, nv: int) -> 
         "lemma1": np.full(rows, np.nan),
         "error": np.zeros((rows, nv)),
     }
+    if isinstance(config.controller, SensedController):  # what the law read (a compiled stage)
+        out["q_measured"], out["v_measured"] = np.zeros((rows, nq)), np.zeros((rows, nv))
     times = t0 + config.dt_control * config.log_every * np.arange(rows)
     return Layout(n, rows, times, out)
 
@@ -125,6 +128,9 @@ def result(
     A = o["a"][:k].copy()
     if config.log_every == 1 and k:  # as the Python loop: no step follows the last sample
         A[k - 1] = 0.0
+    measured = {}
+    if "q_measured" in o:  # written by the core's sensing stage
+        measured = {"q_measured": o["q_measured"][:k], "v_measured": o["v_measured"][:k]}
     return SimulationResult(
         lay.times[:k],
         Q,
@@ -140,6 +146,7 @@ def result(
         o["lemma1"][:k],
         dict(config.info(backend), steps=k),
         model,
+        **measured,
     )
 
 
@@ -339,6 +346,8 @@ def _run_python_law(
     core = require()
     ctrl, dtc, n = config.controller, config.dt_control, lay.n
     nq, nv = cp.nq, cp.nv
+    for key in ("q_measured", "v_measured"):  # a stage in Python logs what its law read
+        lay.out.pop(key, None)
     spec = member(config, n, q0, v0, t0, compiled_law=False)
     spec.log = core_log(lay.out)
     stepper = core.Stepper(cp, spec)

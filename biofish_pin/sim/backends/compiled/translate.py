@@ -31,7 +31,9 @@ from ....hydro import SinusoidalCurrent, UniformCurrent
 from ....hydro import registry as force_models
 from ....hydro.base import checked_force, checked_mass
 from ....plant import Plant
+from ....sensing.stage import SensedController
 from ._ext import require
+from .sensing import sensing_spec, stage_problem
 
 #: The joints the core builds, by Pinocchio's short name: the core's ``JointType`` names
 #: (the unaligned ones carry their axis; a composite carries its joints).
@@ -307,6 +309,21 @@ def controller_spec(ctrl: Controller, n_steps: int) -> dict:
         BackendError: the controller's class has no compiled translator, or this instance
             has no compiled form (e.g. a callable M̄).
     """
+    if type(ctrl) is SensedController:  # the law, and the stage in front of it
+        problem = stage_problem(ctrl)
+        if problem is not None:
+            raise BackendError(ctrl, problem)
+        spec = _law_spec(ctrl.law, n_steps, behind_stage=True)
+        current = ctrl.probe.current
+        spec["sensing"] = {
+            **sensing_spec(ctrl, n_steps),
+            **({} if current is None else current_spec(current)),
+        }
+        return spec
+    return _law_spec(ctrl, n_steps)
+
+
+def _law_spec(ctrl: Controller, n_steps: int, behind_stage: bool = False) -> dict:
     translate = controllers.translator_of(ctrl)
     if translate is None:
         raise BackendError(ctrl, f"{type(ctrl).__name__} has no compiled translator")
@@ -314,6 +331,8 @@ def controller_spec(ctrl: Controller, n_steps: int) -> dict:
     spec: dict[str, Any] = {**_CONTROLLER_DEFAULTS, **translate(ctrl, n_steps)}
     if "unsupported" in spec:
         raise BackendError(ctrl, str(spec["unsupported"]))
+    if spec.pop("provided_acceleration", False) and not behind_stage:
+        raise BackendError(ctrl, "an acceleration given from outside a sensing stage")
     spec["inertia_mode"] = 1 if spec.get("inertia") is not None else 0
     nominal = spec.get("nominal")
     if isinstance(nominal, Plant):
@@ -492,7 +511,10 @@ def core_member(
             c.pop("nominal", None)
         if c.get("actuated") is None:
             c.pop("actuated", None)
+        sensing = c.pop("sensing", None)
         m.controller = _struct(core.ControllerSpec, c)
+        if sensing is not None:
+            m.controller.sensing = core_sensing_spec(sensing)
         m.noise_q, m.noise_v = noise_q, noise_v
     m.actuator = _struct(core.ActuatorSpec, actuator)
     m.run = _struct(core.RunSpec, dict(run, integrator=core.Integrator(run["integrator"])))
@@ -500,6 +522,28 @@ def core_member(
     if water is not None:
         m.water = _struct(core.WaterOverride, dict(water, set=True))
     return m
+
+
+def core_sensing_spec(spec: dict) -> Any:
+    """The core's ``SensingSpec`` of :func:`~.sensing.sensing_spec`'s numbers."""
+    core = require()
+    ss = core.SensingSpec()
+    for key, value in spec.items():
+        if key == "frames":
+            value = [_struct(core.FrameSpec, f) for f in value]
+        elif key == "sensors":
+            sensors = []
+            for sensor in value:
+                d = dict(sensor)
+                uniforms, draws = d.pop("uniforms"), d.pop("draws")
+                obj = _struct(core.SensorSpec, dict(d, kind=core.SensorKind(d["kind"])))
+                obj.set_draws(uniforms, draws, draws.shape[0], draws.shape[1])
+                sensors.append(obj)
+            value = sensors
+        elif key == "estimator":
+            value = core.EstimatorKind(value)
+        setattr(ss, key, value)
+    return ss
 
 
 def core_log(out: dict[str, np.ndarray]) -> Any:
