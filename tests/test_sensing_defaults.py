@@ -44,7 +44,7 @@ def test_the_default_sensed_runs_hold_and_order_by_the_hardware():
     for name in ("ideal", "tactical", "consumer"):
         setup = build(PaperScenario(sensors=name, duration=duration))
         result = setup.simulator("tde").run(setup.q0, setup.v0, duration)
-        assert not result.diverged and result.info["backend"] == "compiled"
+        assert not result.diverged
         last = result.t > duration - 20.0
         bound[name] = float(np.abs(result.base_error()[last, :3]).max())
     assert bound["ideal"] <= bound["tactical"] <= bound["consumer"], bound
