@@ -463,6 +463,21 @@ struct ControllerState {
     de = v - vref;
   }
 
+  // r with M-bar = r M exactly, M the true plant's at the same q: the nominal from the plant's
+  // own pass with the rigid and the fluid parts scaled alike (the uniform nominal family),
+  // times the adaptation's scale; NaN otherwise (set by step())
+  double ratio = std::numeric_limits<double>::quiet_NaN();
+  double proportional_ratio() const {
+    const ControllerSpec& c = *spec;
+    if (!shared || !relation.fluid_scaled || !S.empty() || c.inertia_mode == 1 ||
+        model->water.broken_term == 8)
+      return std::numeric_limits<double>::quiet_NaN();
+    const double k = relation.k_rb;
+    if (std::abs(relation.k_f - k) > 1e-14 * std::abs(k))
+      return std::numeric_limits<double>::quiet_NaN();
+    return c.adapt == 1 && c.broken_term != 14 ? scale[0] * k : k;  // 14: the scale forgotten
+  }
+
   Mat inertia(const Vec& q) {
     const ControllerSpec& c = *spec;
     if (c.inertia_mode == 1) return c.inertia;
@@ -559,6 +574,7 @@ struct ControllerState {
       effective(inertia(q), Mbar);
     }
     if (c.adapt == 1) Mbar = scale.asDiagonal() * Mbar;
+    ratio = proportional_ratio();
     const Vec u = auxiliary(kp, kd);
     // coefficient-based products: Eigen's GEMM kernel costs more than the arithmetic at
     // these sizes (it showed in a perf profile of the step)
@@ -738,6 +754,9 @@ struct PlantLoop {
   const double dtc, dtp, bound2;
   Vec tau, tau_sum, tau_mean, a, qn;
   Mat Minv, Jd;
+  // M-bar = r M exactly at this step (the controller says so: ControllerState::ratio), so
+  // Lemma 1's margin is |r - 1| with no M^-1 and no norm; NaN: unknown, computed in full
+  double mbar_ratio = std::numeric_limits<double>::quiet_NaN();
 
   PlantLoop(const PlantModel& p, PlantWorkspace& w, ActuatorState& ac, const RunSpec& r, Vec& qq,
             Vec& vv)
@@ -806,7 +825,9 @@ struct PlantLoop {
       Eigen::Map<Vec>(out.V + row * nv, nv) = v;
       Eigen::Map<Vec>(out.TAUC + row * nv, nv) = cmd;
     }
-    const bool want_l1 = logged && Mbar != nullptr;
+    const bool known = logged && Mbar != nullptr && !std::isnan(mbar_ratio);
+    if (known) out.L1[row] = std::abs(mbar_ratio - 1.0);  // ||(r - 1) I||_2
+    const bool want_l1 = logged && Mbar != nullptr && !known;
     if (last) {
       if (act.flow) act.observe(q, v, current_velocity(ws, t));
       const Vec tl = act.ideal ? cmd : act.step(cmd, dtp);
@@ -935,6 +956,7 @@ void simulate(const PlantModel& plant, const ControllerSpec& cspec, const Actuat
       else
         pin::difference(plant.model, qref, st.q, e);
     }
+    loop.mbar_ratio = cspec.kind == TDE ? ctrl.ratio : std::numeric_limits<double>::quiet_NaN();
     out.status =
         loop.advance(cmd, t, pg, logged, last, want_l1 ? &ctrl.Mbar : nullptr, out, row);
     if (out.status != 0 || last) break;

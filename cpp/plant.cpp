@@ -301,8 +301,8 @@ static void fluid_mass(const PlantModel& p, PlantWorkspace& ws) {
     }
   if (w.lighthill && w.broken_term != 7)
     for (std::size_t f = 0; f < w.fins.size(); ++f) {
-      const auto Jy = ws.Jf[f].row(1);
-      Mf.noalias() += w.fins[f].mL * Jy.transpose() * Jy;
+      const auto Jy = ws.Jf[f].row(1);  // coefficient-based: the GEMM kernel showed in perf
+      Mf.noalias() += (w.fins[f].mL * Jy.transpose()).lazyProduct(Jy);
     }
 }
 
@@ -662,7 +662,7 @@ void nominal_inertia(const NominalRelation& r, const PlantModel& truth,
   for (std::size_t f = 0; f < r.fin_mL.size(); ++f)
     if (r.fin_mL[f] != 0.0) {
       const auto Jy = ws.Jf[f].row(1);
-      Mbar.noalias() += r.fin_mL[f] * Jy.transpose() * Jy;
+      Mbar.noalias() += (r.fin_mL[f] * Jy.transpose()).lazyProduct(Jy);
     }
 }
 

@@ -240,3 +240,29 @@ def test_a_provided_acceleration_has_no_compiled_form(paper):
     assert compiled.has_compiled_controller(ctrl)
     ctrl.acceleration = ProvidedAcceleration()
     assert not compiled.has_compiled_controller(ctrl)
+
+
+@needs_core
+def test_lemma1_of_a_proportional_nominal_is_its_fast_margin(paper, monkeypatch):
+    """The 80 % uniform nominal gives M̄ = 0.8 M, so the core logs Lemma 1's margin as
+    |r − 1| with no M⁻¹ and no norm (r times the adaptation's scale for tde_adaptive): equal
+    to the Python backend's full ‖M⁻¹M̄ − I‖₂ at every step; with the scale left out
+    (broken term 14) it is not, once the scale moves."""
+    runs = {}
+    for backend in ("python", "compiled"):
+        ctrl = paper.controller("tde_adaptive")
+        runs[backend] = paper.simulator(ctrl, backend=backend).run(paper.q0, paper.v0, 1.0)
+    py, cc = runs["python"], runs["compiled"]
+    assert np.isfinite(cc.lemma1).all() and np.ptp(py.lemma1) > 1e-3  # the scale moves
+    np.testing.assert_allclose(cc.lemma1, py.lemma1, rtol=0, atol=1e-12)
+    real = controllers.translator_of
+
+    def broken(ctrl):
+        translate = real(ctrl)
+        return lambda c, n: {**translate(c, n), "broken_term": 14}
+
+    monkeypatch.setattr(compiled.translate.controllers, "translator_of", broken)
+    bad = paper.simulator(paper.controller("tde_adaptive"), backend="compiled").run(
+        paper.q0, paper.v0, 1.0
+    )
+    assert np.abs(bad.lemma1 - py.lemma1).max() > 1e-3

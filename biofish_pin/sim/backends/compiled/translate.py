@@ -267,6 +267,7 @@ BROKEN_CONTROL_TERMS = {
     11: "super-twisting integral term (tde_sta)",
     12: "terminal sliding equivalent term's exponent (tde_ntsm)",
     13: "normalisation of the M̄-scale gradient (tde_adaptive)",
+    14: "the M̄ scale left out of Lemma 1's margin |r − 1| of a proportional nominal",
 }
 
 
