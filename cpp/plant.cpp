@@ -187,17 +187,22 @@ Vec3 current_velocity(const PlantWorkspace& ws, double t) {
 // The LOCAL Jacobian of a frame at oMf from the WORLD joint Jacobians data.J (crba fills
 // them): v_f = R^T (v_0 - p x w_0), w_f = R^T w_0 on the supporting columns, zero elsewhere
 // (the same numbers as pin::getFrameJacobian(LOCAL), in two 3x3 products per span)
+// J's columns off the spans are never written: zero from the workspace's start (the spans of
+// a frame are fixed), so only the spans are computed; each span in two 3 x n products with
+// [R^T, -R^T [p]x] (its coefficients known before the columns: perf showed the per-column
+// form at 6.5 % of a batch's step)
 static void local_jacobian(const pin::Data& d, const pin::SE3& oMf, const ColumnSpans& cols,
                            Mat6X& J, bool broken) {
   const Eigen::Matrix3d Rt = oMf.rotation().transpose();
   const Vec3 p = broken ? Vec3::Zero() : Vec3(oMf.translation());  // test hook 15
-  J.setZero();
-  for (const auto& [c0, n] : cols)  // column by column: fixed-size 3-vector products
-    for (int c = c0; c < c0 + n; ++c) {
-      const Vec3 lin = d.J.col(c).head<3>(), ang = d.J.col(c).tail<3>();
-      J.col(c).head<3>().noalias() = Rt * (lin - p.cross(ang));
-      J.col(c).tail<3>().noalias() = Rt * ang;
-    }
+  Eigen::Matrix3d px;
+  px << 0.0, -p[2], p[1], p[2], 0.0, -p[0], -p[1], p[0], 0.0;
+  const Eigen::Matrix3d A = -Rt * px;  // R^T (lin - p x ang) = R^T lin + A ang
+  for (const auto& [c0, n] : cols) {
+    const auto lin = d.J.block(0, c0, 3, n), ang = d.J.block(3, c0, 3, n);
+    J.block(0, c0, 3, n).noalias() = Rt.lazyProduct(lin) + A.lazyProduct(ang);
+    J.block(3, c0, 3, n).noalias() = Rt.lazyProduct(ang);
+  }
 }
 
 static void frame_jacobians(const PlantModel& p, PlantWorkspace& ws) {

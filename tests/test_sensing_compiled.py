@@ -17,10 +17,10 @@ import pytest
 import biofish_pin as bf
 from biofish_pin.hydro import UniformCurrent
 from biofish_pin.model import ROOT_JOINT, base_frame_id
+from biofish_pin.references.trajectories import ReferenceSample
 from biofish_pin.sensing.sensors import DVL, SensorSuite
 from biofish_pin.sensing.sensors.registry import registry as sensor_registry
 from biofish_pin.sensing.stage import SensedController
-from biofish_pin.references.trajectories import ReferenceSample
 from biofish_pin.sim.backends import compiled
 from biofish_pin.sim.backends.compiled import translate
 from biofish_pin.sim.backends.compiled._ext import require
@@ -209,7 +209,9 @@ def test_a_sensor_of_ones_own_runs_the_stage_in_python():
     try:
         setup = _setup("freeflyer")
         settings = {"imu": {"rate": 1000.0}, "my_dvl": {"rate": 50.0}}
-        stage = SensedController(setup.controller("tde"), SensorSuite("mine", settings), "ekf", dt=DT)
+        stage = SensedController(
+            setup.controller("tde"), SensorSuite("mine", settings), "ekf", dt=DT
+        )
         result = _run(setup, stage, 0.2)
         assert result.info["backend"] == "compiled+python-controller"
         assert result.q_measured is not None and len(result.q_measured) == len(result.t)

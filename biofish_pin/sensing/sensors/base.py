@@ -211,9 +211,7 @@ class ErrorModel:
         """Standard normal draws per sample: (white noise, bias walk), each 0 or ``size``."""
         return (self.size if self.density.any() else 0, self.size if self.bias_walk.any() else 0)
 
-    def apply(
-        self, x: np.ndarray, rate: float, noise: np.ndarray, walk: np.ndarray
-    ) -> np.ndarray:
+    def apply(self, x: np.ndarray, rate: float, noise: np.ndarray, walk: np.ndarray) -> np.ndarray:
         """The corrupted sample of ``x`` taken at ``rate`` [Hz], with this sample's standard
         normal draws of the white noise and of the walk (:attr:`draws` of each)."""
         y = x + self.bias0 + self.walk
@@ -366,7 +364,9 @@ class Sensor(ABC):
         ``(samples,)`` (empty without dropouts) and normals ``(samples, normals)``, the
         numbers :meth:`step` reads (after :meth:`reset`)."""
         blocks = [self._block(b) for b in range(-(-samples // DRAW_BLOCK))]
-        u = np.concatenate([b[0] for b in blocks] or [np.zeros(0)])[: samples if self.dropout else 0]
+        u = np.concatenate([b[0] for b in blocks] or [np.zeros(0)])[
+            : samples if self.dropout else 0
+        ]
         z = np.concatenate([b[1] for b in blocks] or [np.zeros((0, self.normals))])[:samples]
         return np.ascontiguousarray(u), np.ascontiguousarray(z)
 

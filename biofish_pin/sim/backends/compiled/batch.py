@@ -10,7 +10,7 @@ import numpy as np
 
 from ...._validation import as_vector, check_finite, check_positive, real_array
 from ....control.base import Controller
-from ....exceptions import InvalidParameterError, SimulationDiverged
+from ....exceptions import InvalidParameterError
 from ....resources import MAX_LOG_BYTES
 from ....result import RunStatus, SimulationResult
 from ...config import LoopConfig
@@ -19,12 +19,20 @@ from ._ext import require
 from .runs import (
     ReferenceStream,
     advance_segmented,
-    finish,
     layout,
-    member,
+    log_arrays,
     references,
+    run_dict,
+    run_status,
 )
-from .translate import compiled_plant, core_log, current_spec
+from .translate import (
+    actuator_spec,
+    compiled_plant,
+    controller_spec,
+    core_log,
+    core_member,
+    current_spec,
+)
 
 
 @dataclass
@@ -163,10 +171,15 @@ def simulate_batch(
     else:
         refs = references(config, n, t0)
         logged = tuple(r[:: config.log_every] for r in refs)
+    rows = config.rows(n)
+    # the whole batch's log at once: each member's layout holds its rows, and the batch's
+    # result is these arrays (no per-member results stacked and copied)
+    big = log_arrays(config, rows, cp.nq, cp.nv, (len(members),))
+    shared = None  # the core's numbers of the simulator's own controller, translated once
     for i, m in enumerate(members):
         if not isinstance(m, BatchMember):
             raise InvalidParameterError(f"members[{i}]", type(m).__name__, "a BatchMember")
-        lay = layout(config, duration, t0, cp.nq, cp.nv)
+        lay = layout(config, duration, t0, cp.nq, cp.nv, {k: a[i] for k, a in big.items()})
         lay.refs = logged
         ctrl = config.controller if m.controller is None else m.controller
         if ctrl.nq != model.nq or ctrl.nv != model.nv:
@@ -184,7 +197,15 @@ def simulate_batch(
             )
             water["disturbance_scale"] = check_finite("disturbance_scale", m.disturbance_scale)
         q0, v0 = as_vector("q0", m.q0, model.nq), as_vector("v0", m.v0, model.nv)
-        spec = member(config, n, q0, v0, t0, controller=ctrl, water=water)
+        if m.controller is None:
+            if shared is None:
+                shared = controller_spec(ctrl, n)
+            numbers = shared
+        else:
+            numbers = controller_spec(ctrl, n)
+        spec = core_member(
+            numbers, actuator_spec(config.actuator), run_dict(config, n, t0), q0, v0, water
+        )
         if refs is not None:
             spec.q_ref, spec.v_ref, spec.a_ref = refs
             spec.log = core_log(lay.out)
@@ -194,10 +215,50 @@ def simulate_batch(
         statuses = core.simulate_batch(cp, specs, threads)
     else:
         statuses = advance_segmented(cp, specs, layouts, stream, t0, config.dt_control, threads)
-    results = []
-    for lay, st in zip(layouts, statuses, strict=True):
-        try:
-            results.append(finish(config, lay, st, "compiled"))
-        except SimulationDiverged as err:
-            results.append(err.result)
-    return SimulationResult.stack(results)
+    return _batch_result(config, big, layouts[0].times, logged, statuses)
+
+
+def _batch_result(
+    config: LoopConfig,
+    big: dict[str, np.ndarray],
+    times: np.ndarray,
+    logged: tuple[np.ndarray, ...],
+    statuses: list[tuple],
+) -> SimulationResult:
+    """The batch's :class:`SimulationResult` over its log arrays: each member's rows past
+    its end NaN (a diverged member), the reference of every member the logged one; the
+    same as :meth:`SimulationResult.stack` of the members' single results."""
+    lengths = np.array([st[0] for st in statuses])
+    rows = len(times)
+    for i, k in enumerate(lengths):
+        if k < rows:
+            for arr in big.values():
+                arr[i, k:] = np.nan
+        if config.log_every == 1 and k:  # as the Python loop: no step follows the last sample
+            big["a"][i, k - 1] = 0.0
+    B = len(statuses)
+    q_ref, v_ref, a_ref = (np.broadcast_to(r, (B, *r.shape)).copy() for r in logged)
+    for i, k in enumerate(lengths):  # as stack: a member's reference ends with it
+        q_ref[i, k:] = v_ref[i, k:] = a_ref[i, k:] = np.nan
+    measured = {}
+    if "q_measured" in big:
+        measured = {"q_measured": big["q_measured"], "v_measured": big["v_measured"]}
+    return SimulationResult(
+        t=times.copy(),
+        q=big["q"],
+        v=big["v"],
+        a=big["a"],
+        tau=big["tau"],
+        tau_cmd=big["tau_cmd"],
+        q_ref=q_ref,
+        v_ref=v_ref,
+        a_ref=a_ref,
+        error=big["error"],
+        error_rate=big["v"] - v_ref,
+        lemma1=big["lemma1"],
+        info=dict(config.info("compiled"), steps=int(lengths[0]), members=B),
+        model=config.plant.model,
+        status=tuple(run_status(config, st) for st in statuses),
+        lengths=lengths,
+        **measured,
+    )

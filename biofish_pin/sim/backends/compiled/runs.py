@@ -22,8 +22,8 @@ import pinocchio as pin
 from ....control.base import Controller
 from ....exceptions import BackendError, SimulationDiverged
 from ....references.trajectories import ReferenceSample, StatefulReference
-from ....sensing.stage import SensedController
 from ....result import RunStatus, SimulationResult
+from ....sensing.stage import SensedController
 from ...config import REFERENCE_BLOCK_STEPS, LoopConfig
 from ...law_io import law_output_problem, read_only
 from ._ext import require
@@ -70,23 +70,33 @@ class Layout:
     refs: tuple[np.ndarray, ...] | None = None  # the reference at the logged rows
 
 
-def layout(config: LoopConfig, duration: float, t0: float, nq: int, nv: int) -> Layout:
-    """Empty log arrays of a ``duration`` [s] run (the core writes into them)."""
+def log_arrays(
+    config: LoopConfig, rows: int, nq: int, nv: int, lead: tuple[int, ...] = ()
+) -> dict[str, np.ndarray]:
+    """The log arrays the core writes into: ``lead + (rows, width)`` each (``lead``: a
+    batch's member axis), the Lemma-1 margin NaN where it is not logged."""
+    widths = {"q": nq, "v": nv, "a": nv, "tau": nv, "tau_cmd": nv, "error": nv}
+    if isinstance(config.controller, SensedController):  # what the law read (a compiled stage)
+        widths.update(q_measured=nq, v_measured=nv)
+    out = {name: np.zeros((*lead, rows, w)) for name, w in widths.items()}
+    out["lemma1"] = np.full((*lead, rows), np.nan)
+    return out
+
+
+def layout(
+    config: LoopConfig,
+    duration: float,
+    t0: float,
+    nq: int,
+    nv: int,
+    out: dict[str, np.ndarray] | None = None,
+) -> Layout:
+    """Empty log arrays of a ``duration`` [s] run (the core writes into them; ``out``:
+    arrays of the right shapes to use instead, a batch member's rows of the batch's)."""
     n = config.steps(duration)
     rows = config.rows(n)
-    out = {
-        "q": np.zeros((rows, nq)),
-        "v": np.zeros((rows, nv)),
-        "a": np.zeros((rows, nv)),
-        "tau": np.zeros((rows, nv)),
-        "tau_cmd": np.zeros((rows, nv)),
-        "lemma1": np.full(rows, np.nan),
-        "error": np.zeros((rows, nv)),
-    }
-    if isinstance(config.controller, SensedController):  # what the law read (a compiled stage)
-        out["q_measured"], out["v_measured"] = np.zeros((rows, nq)), np.zeros((rows, nv))
     times = t0 + config.dt_control * config.log_every * np.arange(rows)
-    return Layout(n, rows, times, out)
+    return Layout(n, rows, times, log_arrays(config, rows, nq, nv) if out is None else out)
 
 
 def references(config: LoopConfig, n: int, t0: float) -> tuple[np.ndarray, ...]:
@@ -150,18 +160,24 @@ def result(
     )
 
 
+def run_status(config: LoopConfig, status: tuple) -> RunStatus:
+    """The :class:`RunStatus` of the core's status ``(rows, code, step, time, reason)``."""
+    _, code, step, time, _ = status
+    if code == 0:
+        return RunStatus()
+    bound = config.divergence_bound
+    reason = _REASONS.get(code, f"‖q‖ or ‖v‖ above divergence_bound={bound:g}")
+    return RunStatus("diverged", time, step, reason)
+
+
 def finish(
     config: LoopConfig, lay: Layout, status: tuple, backend: str, computed_error: bool = True
 ) -> SimulationResult:
     """The result of a run from the core's status; :class:`SimulationDiverged` if it diverged."""
-    rows, code, step, time, _ = status
-    res = result(config, lay, rows, backend, computed_error)
-    if code != 0:
-        bound = config.divergence_bound
-        reason = _REASONS.get(code, f"‖q‖ or ‖v‖ above divergence_bound={bound:g}")
-        raise SimulationDiverged(
-            time, step, reason, res.with_status(RunStatus("diverged", time, step, reason))
-        )
+    res = result(config, lay, status[0], backend, computed_error)
+    st = run_status(config, status)
+    if st.diverged:
+        raise SimulationDiverged(st.time, st.step, st.reason, res.with_status(st))
     return res
 
 

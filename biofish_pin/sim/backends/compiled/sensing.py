@@ -19,8 +19,12 @@ import numpy as np
 from ....hydro import SinusoidalCurrent, UniformCurrent
 from ....model import base_frame_id
 from ....sensing.estimation.dead_reckoning import DirectEstimator, IMUEstimator
-from ....sensing.estimation.ekf import NavigationEKF, initial_covariance, measurement_variance
-from ....sensing.estimation.ekf import process_noise
+from ....sensing.estimation.ekf import (
+    NavigationEKF,
+    initial_covariance,
+    measurement_variance,
+    process_noise,
+)
 from ....sensing.sensors import AHRS, DVL, IMU, JointEncoders, PositionFix, PressureSensor
 from ....sensing.stage import SensedController
 
