@@ -34,6 +34,7 @@ import pinocchio as pin
 
 from .control.base import Controller
 from .references.trajectories import ReferenceSample
+from .sensing.stage import SensedController
 from .sim.backends import compiled
 from .tasks.paper.scenario import PaperScenario, build, vehicle_settings
 
@@ -60,7 +61,7 @@ def _time_loop(
     ``python_stage`` their stage in Python) [s]."""
     setup = build(scenario)
     law = setup.controller("tde")
-    if python_stage:
+    if python_stage and isinstance(law, SensedController):
         law.python_stage = True
     sim = setup.simulator(law, backend=backend, log_lemma1=log_lemma1)
     return _best_run(sim, setup, duration, repeat)

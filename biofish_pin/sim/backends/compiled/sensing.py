@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from ....exceptions import BackendError
 from ....hydro import SinusoidalCurrent, UniformCurrent
 from ....model import base_frame_id
 from ....sensing.estimation.dead_reckoning import DirectEstimator, IMUEstimator
@@ -109,6 +110,8 @@ def sensing_spec(stage: SensedController, n_steps: int) -> dict:
             "draws": draws,
         })  # fmt: skip
     est = stage.estimator
+    if not isinstance(est, DirectEstimator):  # stage_problem() refuses every other
+        raise BackendError(est, "an estimator without a compiled form")
     dt = stage.dt
 
     def coefficient(tc: float | None) -> float:
