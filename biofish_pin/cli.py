@@ -150,9 +150,9 @@ def _add_reproduce(sub: Any) -> None:
         "--vehicle",
         type=_vehicle,
         default=d.vehicle,
-        metavar="NAME|PATH",
-        help="a registered vehicle (biofish vehicles; paper-scale 1.6 m, fish 0.5 m) or a "
-        ".urdf/.sdf description; one without a tail gait needs --tail locked",
+        metavar="paper|fish|NAME|PATH",
+        help="a registered vehicle (biofish vehicles; paper-scale (or paper) 1.6 m, fish 0.5 m) "
+        "or a .urdf/.sdf description; one without a tail gait needs --tail locked",
     )
     r.add_argument(
         "--compare",
@@ -620,9 +620,15 @@ def _bench(args) -> int:
 
 
 def _vehicle(text: str) -> str:
-    """argparse type of ``--vehicle``: a registered vehicle or a description's path."""
+    """argparse type of ``--vehicle``: a registered vehicle or a description's path, or a
+    one-vehicle word of ``compare`` (``paper``: paper-scale), so every command reads the same
+    words."""
+    from .tasks.paper.compare import VEHICLE_CHOICES
     from .tasks.paper.scenario import check_vehicle
 
+    one = VEHICLE_CHOICES.get(text, ())
+    if len(one) == 1:
+        text = one[0]
     try:
         return check_vehicle(text)
     except BiofishError as err:

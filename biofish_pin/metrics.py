@@ -69,6 +69,25 @@ LINEAR = (0, 1, 2)
 ANGULAR = (3, 4, 5)
 ALL = (0, 1, 2, 3, 4, 5)
 
+#: The unit of each scalar metric of :func:`summarize` ("" dimensionless; the generalized
+#: forces mix N and N·m, so the energy is in N²·s with moments in N²·m²·s).  The run tables
+#: (``biofish_pin.study.runner.COLUMNS``) and ``compare``'s JSON read their units here.
+UNITS: dict[str, str] = {
+    "linear_residual_bound_m": "m",
+    "angular_residual_bound_rad": "rad",
+    "convergence_time_s": "s",
+    "control_energy": "N²·s",
+    "chattering": "1/s",
+    "peak_base_force": "N",
+    "peak_base_moment": "N·m",
+    "peak_joint_torque": "N·m",
+    "lemma1_max": "",
+    "lemma1_mean": "",
+    "lemma1_fraction_violated": "",
+    "thrust_saturation_s": "s",
+    "peak_thrust_n": "N",
+}
+
 
 def tracking_failure(
     linear: float | None, angular: float | None, envelope: Sequence[float] = TRACKING_ENVELOPE

@@ -88,3 +88,17 @@ def test_a_plugin_that_hangs_at_import_hangs_neither_version_nor_other_commands(
         for proc in procs:
             proc.kill()
             proc.wait()
+
+
+def test_every_command_reads_the_same_vehicle_words():
+    """``paper`` is paper-scale for reproduce and bench as for compare (which also takes
+    ``both``); a registered name and a path as before."""
+    for command in ("reproduce", "bench"):
+        args = _parser(command).parse_args([command, "--vehicle", "paper"])
+        assert args.vehicle == "paper-scale"
+        args = _parser(command).parse_args([command, "--vehicle", "fish"])
+        assert args.vehicle == "fish"
+    args = _parser("compare").parse_args(["compare", "--vehicle", "paper"])
+    assert args.vehicle == "paper"  # compare's own word: its vehicle set
+    with pytest.raises(SystemExit):
+        _parser("reproduce").parse_args(["reproduce", "--vehicle", "both"])

@@ -38,6 +38,11 @@ def test_compare_writes_the_folder_and_prints_json(tmp_path, capsys):
     assert doc["controllers"]["ctc_pd"]["lemma1_max"] is None
     assert doc["controllers"]["tde"]["lemma1_max"] == pytest.approx(0.2, abs=1e-6)
     assert any("ctc_pd: no noise parameter" in n for n in doc["notes"])
+    units = doc["units"]  # every number's unit, the suffixed and the unsuffixed alike
+    assert units["control_energy"] == "N²·s" and units["chattering"] == "1/s"
+    assert units["peak_base_force"] == "N" and units["linear_residual_bound_m"] == "m"
+    numbers = {k for k, x in doc["controllers"]["tde"].items() if isinstance(x, float)}
+    assert numbers <= set(units), numbers - set(units)
     names = {p.name for p in out.iterdir()}
     assert {"family.md", "summary.json", "manifest.json", "fig_family_residuals.png"} <= names
     for v in ("paper-scale", "fish"):

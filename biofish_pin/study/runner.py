@@ -19,6 +19,7 @@ from .. import metrics
 from ..control import registry as controllers
 from ..exceptions import BackendError, InvalidParameterError, SimulationDiverged
 from ..hydro import PaperDisturbance, UniformCurrent, default_water, load_hydro_params
+from ..metrics import UNITS
 from ..model import PAPER_COORDINATES, base_configuration
 from ..plant import Plant
 from ..result import SimulationResult
@@ -88,10 +89,19 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "divergence_reason": ("", "why it diverged; null when finished"),
     "tracking_failed": ("", "bounded but beyond the tracking envelope (metrics.TRACKING_ENVELOPE)"),
     "tracking_failure": ("", "which residual left the envelope; null when tracking held"),
-    "convergence_time_s": ("s", "2 % settling time of the six base coordinates; null: not reached"),
+    "convergence_time_s": (
+        UNITS["convergence_time_s"],
+        "2 % settling time of the six base coordinates; null: not reached",
+    ),
     "converged": ("", "convergence_time_s exists"),
-    "linear_residual_bound_m": ("m", "max |x, y, z error| over the final window"),
-    "angular_residual_bound_rad": ("rad", "max |roll, pitch, yaw error| over the final window"),
+    "linear_residual_bound_m": (
+        UNITS["linear_residual_bound_m"],
+        "max |x, y, z error| over the final window",
+    ),
+    "angular_residual_bound_rad": (
+        UNITS["angular_residual_bound_rad"],
+        "max |roll, pitch, yaw error| over the final window",
+    ),
     **{
         f"rms_error_{c}": (
             "m" if c in PAPER_COORDINATES[:3] else "rad",
@@ -99,15 +109,18 @@ COLUMNS: dict[str, tuple[str, str]] = {
         )
         for c in PAPER_COORDINATES
     },
-    "control_energy": ("N²·s", "∫ τᵀτ dt over all coordinates (mixed units)"),
+    "control_energy": (UNITS["control_energy"], "∫ τᵀτ dt over all coordinates (mixed units)"),
     "chattering": (
-        "1/s",
+        UNITS["chattering"],
         "max over coordinates of mean|τ̇ᵢ| / mean|τᵢ|, final window (metrics.chattering)",
     ),
-    "peak_base_force": ("N", "max |τ₁..₃|"),
-    "peak_base_moment": ("N·m", "max |τ₄..₆|"),
-    "peak_joint_torque": ("N·m", "max |tail-joint torque|"),
-    "lemma1_max": ("", "max Lemma-1 margin ‖M⁻¹M̄ − I‖₂ over the logged steps; null without M̄"),
+    "peak_base_force": (UNITS["peak_base_force"], "max |τ₁..₃|"),
+    "peak_base_moment": (UNITS["peak_base_moment"], "max |τ₄..₆|"),
+    "peak_joint_torque": (UNITS["peak_joint_torque"], "max |tail-joint torque|"),
+    "lemma1_max": (
+        UNITS["lemma1_max"],
+        "max Lemma-1 margin ‖M⁻¹M̄ − I‖₂ over the logged steps; null without M̄",
+    ),
     "lemma1_mean": ("", "mean Lemma-1 margin; null without M̄"),
     "lemma1_fraction_violated": ("", "share of logged steps with margin ≥ 1; null without M̄"),
     "wall_s": ("s", "wall time per run of its chunk (the chunk's time / its runs)"),

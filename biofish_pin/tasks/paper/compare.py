@@ -202,6 +202,9 @@ def compare(
             for v in scenarios
             if v != headline
         },
+        "units": {
+            k: metrics.UNITS[k] for k in (*FAMILY_METRICS, *THRUST_METRICS) if k in metrics.UNITS
+        },
         "notes": notes,
     }
     manifest = {
