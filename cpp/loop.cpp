@@ -469,8 +469,9 @@ struct ControllerState {
   double ratio = std::numeric_limits<double>::quiet_NaN();
   double proportional_ratio() const {
     const ControllerSpec& c = *spec;
+    // (a force model in Python with a mass part adds to the plant's M, not to M-bar)
     if (!shared || !relation.fluid_scaled || !S.empty() || c.inertia_mode == 1 ||
-        model->water.broken_term == 8)
+        model->water.broken_term == 8 || (model->external && model->external->mass))
       return std::numeric_limits<double>::quiet_NaN();
     const double k = relation.k_rb;
     if (std::abs(relation.k_f - k) > 1e-14 * std::abs(k))
