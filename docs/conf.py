@@ -61,6 +61,9 @@ napoleon_use_ivar = True  # "Attributes:" as fields, not second targets beside t
 
 html_theme = "alabaster"
 html_title = f"biofish_pin {release}"
+html_theme_options = {"page_width": "1200px", "body_max_width": "none"}
+html_static_path = ["_static"]
+html_css_files = ["biofish.css"]  # wide tables and code scroll instead of being clipped
 
 
 def _require_docstrings(app, what, name, obj, options, lines):

@@ -90,6 +90,9 @@ def test_the_site_builds_with_warnings_as_errors(tmp_path):
     assert _broken_links(html) == []
     assert _external_scripts(html) == []  # the site, its maths included, works offline
     assert (html / "_static" / "mathjax" / "tex-chtml.js").is_file()
+    # wide tables and code scroll instead of being clipped (the site's own stylesheet)
+    assert "overflow-x: auto" in (html / "_static" / "biofish.css").read_text()
+    assert "_static/biofish.css" in (html / "benchmark.html").read_text()
     for tutorial in TUTORIALS:
         page = (html / "tutorials" / f"{tutorial.stem}.html").read_text()
         if tutorial.stem != "index":
