@@ -15,6 +15,7 @@ import pinocchio as pin
 import pytest
 
 import biofish_pin as bf
+from biofish_pin.exceptions import BackendError
 from biofish_pin.hydro import UniformCurrent
 from biofish_pin.model import ROOT_JOINT, base_frame_id
 from biofish_pin.references.trajectories import ReferenceSample
@@ -217,3 +218,11 @@ def test_a_sensor_of_ones_own_runs_the_stage_in_python():
         assert result.q_measured is not None and len(result.q_measured) == len(result.t)
     finally:
         sensor_registry.unregister("my_dvl")
+
+
+def test_a_session_refuses_a_sensing_stage_by_name(setup):
+    """A session has no length, and a stage's draws are a run's: refused, naming why (the
+    run itself, whole or segmented, takes the stage)."""
+    sim = setup.simulator(_stage(setup, "tde", "ekf"), backend="compiled")
+    with pytest.raises(BackendError, match="sensing stage runs in sessions only"):
+        compiled.Session(sim, setup.q0, setup.v0)

@@ -50,7 +50,7 @@ import pinocchio as pin
 from gymnasium import spaces
 
 from .._validation import check_positive
-from ..exceptions import InvalidParameterError, ResetNeeded
+from ..exceptions import BackendError, InvalidParameterError, ResetNeeded
 from ..guidance.planar import wrap
 from ..integrators import get_integrator
 from ..references.trajectories import ReferenceSample
@@ -321,7 +321,10 @@ class SwimEnv(gym.Env):
         sim = self.setup.simulator(self.controller)
         if not sim.uses_compiled():
             return None
-        session = compiled.Session(sim, self.q, self.v)
+        try:
+            session = compiled.Session(sim, self.q, self.v)
+        except BackendError:  # a law a session cannot hold (noise, a sensing stage): Python
+            return None
         # the step's log, reused by every step (no tracking error: the env does not read it)
         self.log = compiled.SegmentLog(session, self.n_inner, error=False)
         return session

@@ -14,6 +14,7 @@ from ...._validation import as_vector, check_finite
 from ....exceptions import BackendError, DimensionError, InvalidParameterError
 from ....resources import MAX_CONTROL_STEPS, MAX_LOG_BYTES, human_bytes
 from ....result import FINISHED, RunStatus, SimulationResult
+from ....sensing.stage import SensedController
 from ...config import LoopConfig
 from ._ext import require
 from .runs import run_dict
@@ -34,7 +35,8 @@ class Session:
 
     Raises:
         BackendError: a part without a compiled form, a controller without a compiled
-            translator, or measurement noise (its draws are indexed by the step of one run).
+            translator, measurement noise or a sensing stage (their draws are indexed by the
+            step of one run).
         DimensionError, InvalidParameterError: a bad initial state or simulator.
     """
 
@@ -50,6 +52,8 @@ class Session:
             raise BackendError(
                 ctrl, "measurement noise runs in sessions only on the Python backend"
             )
+        if isinstance(ctrl, SensedController):  # its sensors' draws are a run's, of known length
+            raise BackendError(ctrl, "a sensing stage runs in sessions only on the Python backend")
         self.config = config
         self.plant = compiled_plant(config.plant)
         self.nq, self.nv = self.plant.nq, self.plant.nv
