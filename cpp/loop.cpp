@@ -371,6 +371,7 @@ struct ControllerState {
     if (c.adapt == 1) scale = Vec::Constant(m, c.adapt_params[5]);
     acc_ring = Mat::Zero(c.delay_steps + 1, m);
     acc_count = 0;
+    ratio_k = proportional_ratio();
   }
 
   static double sat(double x) { return std::min(1.0, std::max(-1.0, x)); }
@@ -465,18 +466,21 @@ struct ControllerState {
 
   // r with M-bar = r M exactly, M the true plant's at the same q: the nominal from the plant's
   // own pass with the rigid and the fluid parts scaled alike (the uniform nominal family),
-  // times the adaptation's scale; NaN otherwise (set by step())
+  // times the adaptation's scale (set by step()); NaN otherwise.  ratio_k, the nominal's
+  // part, is fixed for a run (set by reset())
   double ratio = std::numeric_limits<double>::quiet_NaN();
+  double ratio_k = std::numeric_limits<double>::quiet_NaN();
   double proportional_ratio() const {
     const ControllerSpec& c = *spec;
     // (a force model in Python with a mass part adds to the plant's M, not to M-bar)
-    if (!shared || !relation.fluid_scaled || !S.empty() || c.inertia_mode == 1 ||
-        model->water.broken_term == 8 || (model->external && model->external->mass))
+    if (c.kind != TDE || !shared || !relation.fluid_scaled || !c.actuated.empty() ||
+        c.inertia_mode == 1 || model->water.broken_term == 8 ||
+        (model->external && model->external->mass))
       return std::numeric_limits<double>::quiet_NaN();
     const double k = relation.k_rb;
     if (std::abs(relation.k_f - k) > 1e-14 * std::abs(k))
       return std::numeric_limits<double>::quiet_NaN();
-    return c.adapt == 1 && c.broken_term != 14 ? scale[0] * k : k;  // 14: the scale forgotten
+    return k;
   }
 
   Mat inertia(const Vec& q) {
@@ -575,7 +579,7 @@ struct ControllerState {
       effective(inertia(q), Mbar);
     }
     if (c.adapt == 1) Mbar = scale.asDiagonal() * Mbar;
-    ratio = proportional_ratio();
+    ratio = c.adapt == 1 && c.broken_term != 14 ? scale[0] * ratio_k : ratio_k;  // 14: forgotten
     const Vec u = auxiliary(kp, kd);
     // coefficient-based products: Eigen's GEMM kernel costs more than the arithmetic at
     // these sizes (it showed in a perf profile of the step)
@@ -957,7 +961,7 @@ void simulate(const PlantModel& plant, const ControllerSpec& cspec, const Actuat
       else
         pin::difference(plant.model, qref, st.q, e);
     }
-    loop.mbar_ratio = cspec.kind == TDE ? ctrl.ratio : std::numeric_limits<double>::quiet_NaN();
+    loop.mbar_ratio = ctrl.ratio;  // NaN but for TDE on a proportional nominal
     out.status =
         loop.advance(cmd, t, pg, logged, last, want_l1 ? &ctrl.Mbar : nullptr, out, row);
     if (out.status != 0 || last) break;

@@ -40,7 +40,7 @@ double wrap(double a) { return std::atan2(std::sin(a), std::cos(a)); }
 
 // sensors/base.py: Truth, of one frame
 struct FrameTruth {
-  Vec3 position = Vec3::Zero(), rpy = Vec3::Zero();
+  Vec3 position = Vec3::Zero();
   Mat3 R = Mat3::Identity();
   Vec6 twist = Vec6::Zero(), accel = Vec6::Zero();
 };
@@ -108,7 +108,6 @@ FrameTruth frame_truth(const SensingState& s, const FrameSpec& f) {
   FrameTruth out;
   out.position = oMf.translation();
   out.R = oMf.rotation();
-  out.rpy = pin::rpy::matrixToRpy(out.R);
   out.twist << vel.linear(), vel.angular();
   out.accel << acc.linear() + vel.angular().cross(vel.linear()), acc.angular();
   return out;
@@ -156,7 +155,7 @@ Vec ideal_reading(const SensorSpec& sp, const FrameTruth& tr, const Vec6& pose, 
       return y;
     }
     case AHRS:
-      y = base ? Vec3(pose.segment<3>(3)) : tr.rpy;
+      y = base ? Vec3(pose.segment<3>(3)) : Vec3(pin::rpy::matrixToRpy(tr.R));
       return y;
     case ENCODERS:
       return joint_q;
@@ -374,7 +373,7 @@ void ekf_update(SensingState& s, const VecH& innovation, const MatH& H, const Ve
       S.partialPivLu().solve(HP).transpose();
   s.x = s.x + K * innovation;
   const Mat12 A = Mat12::Identity() - K * H;
-  s.P = A * P * A.transpose() + K * var.head(k).asDiagonal() * K.transpose();
+  s.P = A * P * A.transpose() + K * var.segment(0, k).asDiagonal() * K.transpose();
 }
 
 const SensorSpec* spec_of(const SensingSpec& spec, SensorKind kind) {
@@ -591,11 +590,10 @@ void sense(SensingState& s, const Vec& q, const Vec& v, double t, const Vec3& cu
   for (std::size_t i = 0; i < spec.sensors.size(); ++i) {
     const SensorSpec& sp = spec.sensors[i];
     const bool at_base = sp.frame == 0;
-    const FrameTruth tr = at_base ? base : frame_truth(s, spec.frames[sp.frame]);
-    const bool due = s.p % sp.period == 0;
-    const Vec ideal = due ? ideal_reading(sp, tr, pose, at_base, joint_q, gravity, current,
-                                          spec.broken)
-                          : Vec();
+    Vec ideal;  // the truth of a sample due at this step (a mount's frame computed then only)
+    if (s.p % sp.period == 0)
+      ideal = ideal_reading(sp, at_base ? base : frame_truth(s, spec.frames[sp.frame]), pose,
+                            at_base, joint_q, gravity, current, spec.broken);
     sensor_step(sp, s.runs[i], s.p, t, ideal, spec.broken);
     readings[i] = s.runs[i].latest;
   }

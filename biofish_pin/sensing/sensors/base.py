@@ -317,6 +317,7 @@ class Sensor(ABC):
         self.delay = int(round(delay))
         self.rng = np.random.default_rng([seed, index])
         self._blocks: list[tuple[np.ndarray, np.ndarray]] = []
+        self._columns = self._draw_columns()
         for c in self.channels():
             c.reset()
         self._queue: deque[tuple[int, float, np.ndarray]] = deque()
@@ -370,17 +371,21 @@ class Sensor(ABC):
         z = np.concatenate([b[1] for b in blocks] or [np.zeros((0, self.normals))])[:samples]
         return np.ascontiguousarray(u), np.ascontiguousarray(z)
 
-    def corrupt(self, x: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """``x`` through each channel's error model, with this sample's row ``z`` of normals
-        (every channel's white noise, then every channel's walk)."""
-        chans = self.channels()
-        sizes = [c.draws for c in chans]
+    def _draw_columns(self) -> list[tuple[slice, slice]]:
+        """Each channel's columns in a row of normals: (white noise, walk)."""
+        sizes = [c.draws for c in self.channels()]
         noise_at = np.cumsum([0] + [n for n, _ in sizes])
         walk_at = noise_at[-1] + np.cumsum([0] + [w for _, w in sizes])
+        return [
+            (slice(noise_at[i], noise_at[i + 1]), slice(walk_at[i], walk_at[i + 1]))
+            for i in range(len(sizes))
+        ]
+
+    def corrupt(self, x: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """``x`` through each channel's error model, with this sample's row ``z`` of normals
+        (every channel's white noise, then every channel's walk; after :meth:`reset`)."""
         out, k = [], 0
-        for i, c in enumerate(chans):
-            noise = z[noise_at[i] : noise_at[i + 1]]
-            walk = z[walk_at[i] : walk_at[i + 1]]
-            out.append(c.apply(x[k : k + c.size], self.rate, noise, walk))
+        for c, (noise, walk) in zip(self.channels(), self._columns, strict=True):
+            out.append(c.apply(x[k : k + c.size], self.rate, z[noise], z[walk]))
             k += c.size
         return np.concatenate(out)

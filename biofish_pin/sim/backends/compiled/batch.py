@@ -176,6 +176,7 @@ def simulate_batch(
     # result is these arrays (no per-member results stacked and copied)
     big = log_arrays(config, rows, cp.nq, cp.nv, (len(members),))
     shared = None  # the core's numbers of the simulator's own controller, translated once
+    act, run = actuator_spec(config.actuator), run_dict(config, n, t0)  # every member's
     for i, m in enumerate(members):
         if not isinstance(m, BatchMember):
             raise InvalidParameterError(f"members[{i}]", type(m).__name__, "a BatchMember")
@@ -203,9 +204,7 @@ def simulate_batch(
             numbers = shared
         else:
             numbers = controller_spec(ctrl, n)
-        spec = core_member(
-            numbers, actuator_spec(config.actuator), run_dict(config, n, t0), q0, v0, water
-        )
+        spec = core_member(numbers, act, run, q0, v0, water)
         if refs is not None:
             spec.q_ref, spec.v_ref, spec.a_ref = refs
             spec.log = core_log(lay.out)
@@ -229,17 +228,13 @@ def _batch_result(
     its end NaN (a diverged member), the reference of every member the logged one; the
     same as :meth:`SimulationResult.stack` of the members' single results."""
     lengths = np.array([st[0] for st in statuses])
-    rows = len(times)
-    for i, k in enumerate(lengths):
-        if k < rows:
-            for arr in big.values():
-                arr[i, k:] = np.nan
-        if config.log_every == 1 and k:  # as the Python loop: no step follows the last sample
-            big["a"][i, k - 1] = 0.0
     B = len(statuses)
     q_ref, v_ref, a_ref = (np.broadcast_to(r, (B, *r.shape)).copy() for r in logged)
-    for i, k in enumerate(lengths):  # as stack: a member's reference ends with it
-        q_ref[i, k:] = v_ref[i, k:] = a_ref[i, k:] = np.nan
+    for i, k in enumerate(lengths):  # as stack: a member's rows, its reference too, end with it
+        for arr in (*big.values(), q_ref, v_ref, a_ref):
+            arr[i, k:] = np.nan
+        if config.log_every == 1 and k:  # as the Python loop: no step follows the last sample
+            big["a"][i, k - 1] = 0.0
     measured = {}
     if "q_measured" in big:
         measured = {"q_measured": big["q_measured"], "v_measured": big["v_measured"]}
