@@ -127,7 +127,8 @@ struct WaterSpec {
   // surface's stall (linear past it)
   // 8 (controller) the fluid part of a TDE nominal M-bar taken from the plant's own pass
   // 14 the gravity term of the frame accelerations taken from the nonLinearEffects pass,
-  // 15 the p x w term of the frame Jacobians taken from crba's world Jacobians
+  // 15 the joint placements' translation in the composite pass's move to the parent joint,
+  // 22 the frames' offsets when their added and virtual mass move to their joints
   int broken_term = 0;
 };
 

@@ -317,7 +317,7 @@ struct ControllerState {
   // TDE with a nominal that shares the true plant's kinematics: M-bar from the plant's own
   // evaluation at the same q (simulate() calls kinematics() before step())
   NominalRelation relation;
-  const PlantWorkspace* plant_ws = nullptr;
+  PlantWorkspace* plant_ws = nullptr;
   bool shared = false;
   int nv, nq;
   // TDE (tde.py)
@@ -473,14 +473,10 @@ struct ControllerState {
   double proportional_ratio() const {
     const ControllerSpec& c = *spec;
     // (a force model in Python with a mass part adds to the plant's M, not to M-bar)
-    if (c.kind != TDE || !shared || !relation.fluid_scaled || !c.actuated.empty() ||
-        c.inertia_mode == 1 || model->water.broken_term == 8 ||
-        (model->external && model->external->mass))
+    if (c.kind != TDE || !shared || !relation.proportional || !c.actuated.empty() ||
+        c.inertia_mode == 1 || (model->external && model->external->mass))
       return std::numeric_limits<double>::quiet_NaN();
-    const double k = relation.k_rb;
-    if (std::abs(relation.k_f - k) > 1e-14 * std::abs(k))
-      return std::numeric_limits<double>::quiet_NaN();
-    return k;
+    return relation.k_rb;
   }
 
   Mat inertia(const Vec& q) {

@@ -4,11 +4,8 @@
 #include "core_internal.hpp"
 
 #include <pinocchio/algorithm/cholesky.hpp>
-#include <pinocchio/algorithm/crba.hpp>
-#include <pinocchio/algorithm/frames.hpp>
-#include <pinocchio/algorithm/jacobian.hpp>
-#include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
+#include <pinocchio/multibody/visitor.hpp>
 #include <pinocchio/math/rpy.hpp>
 
 #include <cmath>
@@ -56,38 +53,36 @@ static pin::JointModel make_joint(const JointSpec& js) {
   throw std::invalid_argument("unknown joint type");
 }
 
-// The Jacobian columns joint i's supporting joints move, as contiguous spans
-static ColumnSpans support_columns(const pin::Model& m, pin::JointIndex i) {
-  ColumnSpans spans;
-  for (const pin::JointIndex j : m.supports[i]) {
-    if (j == 0) continue;
-    const int c0 = m.idx_vs[j], n = m.nvs[j];
-    if (!spans.empty() && spans.back().first + spans.back().second == c0)
-      spans.back().second += n;
-    else
-      spans.emplace_back(c0, n);
+// Each joint's body matrix [kg, kg m, kg m^2] in its own frame: the rigid inertia scaled by
+// k_rb, plus the added mass M_A of every link frame on it and the virtual mass m_L of every
+// fin frame on it, moved to the joint frame (X^T M_A X with v_frame = X v_joint; a fin's is
+// m_L x^T x with x the row of X for the frame's lateral velocity).  The frames are fixed to
+// their joints, so the matrices are constant; the configuration pass's composite recursion
+// then gives M_rb + M_f (hydro/added_mass.py and lighthill.py: mass) with no frame Jacobian.
+// Test hook 22 moves them with the frames' rotations only (their offsets forgotten).
+static std::vector<Mat6> body_matrices(const pin::Model& m, double k_rb,
+                                       const std::vector<pin::FrameIndex>& link_frames,
+                                       const std::vector<Mat6>& MA,
+                                       const std::vector<pin::FrameIndex>& fin_frames,
+                                       const std::vector<double>& mL, bool broken) {
+  auto to_frame = [&](const pin::Frame& fr) {  // v_frame = X v_joint
+    return broken ? pin::SE3(fr.placement.rotation(), Vec3::Zero()).toActionMatrixInverse()
+                  : fr.placement.toActionMatrixInverse();
+  };
+  std::vector<Mat6> bodies(m.njoints, Mat6::Zero());
+  for (pin::JointIndex i = 1; i < (pin::JointIndex)m.njoints; ++i)
+    bodies[i] = k_rb * m.inertias[i].matrix();
+  for (std::size_t k = 0; k < MA.size(); ++k) {
+    const pin::Frame& fr = m.frames[link_frames[k]];
+    const Mat6 X = to_frame(fr);
+    bodies[fr.parentJoint].noalias() += X.transpose() * MA[k] * X;
   }
-  return spans;
-}
-
-// The links whose frame a free-flyer root alone moves (the base link): their LOCAL Jacobian is the
-// same at every q (Pinocchio's, at the neutral configuration), and so is J0^T M_A J0
-static void fix_root_frames(PlantModel& p) {
-  const pin::Model& m = p.model;
-  if (m.njoints < 2 || m.parents[1] != 0 || m.joints[1].shortname() != "JointModelFreeFlyer")
-    return;
-  pin::Data d(m);
-  const Vec q0 = pin::neutral(m);
-  pin::computeJointJacobians(m, d, q0);
-  pin::framesForwardKinematics(m, d, q0);
-  for (LinkModel& l : p.links) {
-    if (m.frames[l.frame].parentJoint != 1 || l.lead != 6) continue;
-    l.fixed = true;
-    l.J0 = Mat6X::Zero(6, m.nv);
-    pin::getFrameJacobian(m, d, l.frame, pin::LOCAL, l.J0);
-    const Mat6 J6 = l.J0.leftCols<6>();
-    l.MA0 = J6.transpose() * l.MA * J6;
+  for (std::size_t f = 0; f < mL.size(); ++f) {
+    const pin::Frame& fr = m.frames[fin_frames[f]];
+    const Vec6 x = to_frame(fr).row(1).transpose();
+    bodies[fr.parentJoint].noalias() += mL[f] * x * x.transpose();
   }
+  return bodies;
 }
 
 std::shared_ptr<const PlantModel> make_plant(const PlantSpec& spec) {
@@ -117,7 +112,7 @@ std::shared_ptr<const PlantModel> make_plant(const PlantSpec& spec) {
       const pin::FrameIndex fid = m.addFrame(f, false);
       const bool coupled = ls.linear_coupling.any() || ls.quadratic_coupling.any() ||
                            ls.speed_damping.any();
-      p->links.push_back({fid, support_columns(m, ls.frame.parent), ls.volume, ls.added_mass,
+      p->links.push_back({fid, ls.volume, ls.added_mass,
                           ls.linear_damping, ls.quadratic_damping, ls.linear_coupling,
                           ls.quadratic_coupling, ls.speed_damping, ls.linear_damping_decay,
                           coupled});
@@ -127,22 +122,26 @@ std::shared_ptr<const PlantModel> make_plant(const PlantSpec& spec) {
       const pin::Frame fin("fin_" + std::to_string(k), fs.parent, to_se3(fs.placement),
                            pin::OP_FRAME);
       p->fin_frames.push_back(m.addFrame(fin, false));
-      p->fin_cols.push_back(support_columns(m, fs.parent));
     }
     for (std::size_t k = 0; k < w.surfaces.size(); ++k) {  // after the fins (core_internal.hpp)
       const FrameSpec& fs = w.surfaces[k].frame;
       const pin::Frame sf("surface_" + std::to_string(k), fs.parent, to_se3(fs.placement),
                           pin::OP_FRAME);
       p->fin_frames.push_back(m.addFrame(sf, false));
-      p->fin_cols.push_back(support_columns(m, fs.parent));
     }
   }
   p->minus_g = -spec.gravity;
-  for (LinkModel& l : p->links) {  // the leading columns a link's Jacobian can fill
-    l.lead = 0;
-    for (const auto& [c0, n] : l.cols) l.lead = std::max(l.lead, c0 + n);
-  }
-  fix_root_frames(*p);
+  std::vector<pin::FrameIndex> link_frames;
+  std::vector<Mat6> MA;
+  std::vector<double> mL;
+  if (w.present && w.added_mass)
+    for (const LinkModel& l : p->links) {
+      link_frames.push_back(l.frame);
+      MA.push_back(l.MA);
+    }
+  if (w.present && w.lighthill && w.broken_term != 7)
+    for (const FinSpec& f : w.fins) mL.push_back(f.mL);
+  p->bodies = body_matrices(m, 1.0, link_frames, MA, p->fin_frames, mL, w.broken_term == 22);
   return p;
 }
 
@@ -184,40 +183,89 @@ Vec3 current_velocity(const PlantWorkspace& ws, double t) {
   return u;
 }
 
-// The LOCAL Jacobian of a frame at oMf from the WORLD joint Jacobians data.J (crba fills
-// them): v_f = R^T (v_0 - p x w_0), w_f = R^T w_0 on the supporting columns, zero elsewhere
-// (the same numbers as pin::getFrameJacobian(LOCAL), in two 3x3 products per span)
-// J's columns off the spans are never written: zero from the workspace's start (the spans of
-// a frame are fixed), so only the spans are computed; each span in two 3 x n products with
-// [R^T, -R^T [p]x] (its coefficients known before the columns: perf showed the per-column
-// form at 6.5 % of a batch's step)
-static void local_jacobian(const pin::Data& d, const pin::SE3& oMf, const ColumnSpans& cols,
-                           Mat6X& J, bool broken) {
-  const Eigen::Matrix3d Rt = oMf.rotation().transpose();
-  const Vec3 p = broken ? Vec3::Zero() : Vec3(oMf.translation());  // test hook 15
-  Eigen::Matrix3d px;
-  px << 0.0, -p[2], p[1], p[2], 0.0, -p[0], -p[1], p[0], 0.0;
-  const Eigen::Matrix3d A = -Rt * px;  // R^T (lin - p x ang) = R^T lin + A ang
-  for (const auto& [c0, n] : cols) {
-    const auto lin = d.J.block(0, c0, 3, n), ang = d.J.block(3, c0, 3, n);
-    J.block(0, c0, 3, n).noalias() = Rt.lazyProduct(lin) + A.lazyProduct(ang);
-    J.block(3, c0, 3, n).noalias() = Rt.lazyProduct(ang);
+// ---------------------------------------------------------------- the configuration pass
+// One forward pass over the joints (placements and motion subspaces) and one backward pass of
+// composite body matrices: the composite-rigid-body algorithm (Featherstone, Rigid Body
+// Dynamics Algorithms, sec. 6.2; Pinocchio's crba in its LOCAL convention) with general
+// symmetric 6x6 body matrices, so that the added mass and the fins' virtual mass ride in it:
+// M = M_rb + M_f in one recursion.  The force models then need no frame Jacobian: a frame's
+// twist is its joint's moved to it, a frame's force is moved to its joint and projected in one
+// more backward pass (project_forces).  The readable reference is the Python plant
+// (plant.py, hydro/): tests/test_compiled.py holds the two together.
+
+// joint placements liMi, oMi and the motion subspace S_i (LOCAL) of every joint into ws.S
+struct ConfigForward : pin::fusion::JointUnaryVisitorBase<ConfigForward> {
+  typedef boost::fusion::vector<const pin::Model&, pin::Data&, Mat6X&, const Vec&> ArgsType;
+  template <typename JointModel>
+  static void algo(const pin::JointModelBase<JointModel>& jmodel,
+                   pin::JointDataBase<typename JointModel::JointDataDerived>& jdata,
+                   const pin::Model& m, pin::Data& d, Mat6X& S, const Vec& q) {
+    const pin::JointIndex i = jmodel.id();
+    jmodel.calc(jdata.derived(), q);
+    d.liMi[i] = m.jointPlacements[i] * jdata.M();
+    const pin::JointIndex parent = m.parents[i];
+    d.oMi[i] = parent > 0 ? d.oMi[parent] * d.liMi[i] : d.liMi[i];
+    jmodel.jointCols(S) = jdata.S().matrix();
+  }
+};
+
+// out := the joint-space inertia of the body matrices `bodies` over the placements and
+// subspaces of the last configuration pass (upper triangle and its mirror); Ic and F are
+// scratch.  Test hook 15 drops the joint placements' translation from the composite's move to
+// the parent joint.
+template <typename Out>
+static void composite_inertia(const pin::Model& m, const pin::Data& d, const Mat6X& S,
+                              const std::vector<Mat6>& bodies, std::vector<Mat6>& Ic, Mat6X& F,
+                              Eigen::PlainObjectBase<Out>& out, bool broken) {
+  Ic = bodies;
+  out.resize(m.nv, m.nv);
+  for (pin::JointIndex i = (pin::JointIndex)m.njoints - 1; i > 0; --i) {
+    const int c0 = m.idx_vs[i], n = m.nvs[i], ns = d.nvSubtree[i];
+    const auto Si = S.middleCols(c0, n);
+    F.middleCols(c0, n).noalias() = Ic[i].lazyProduct(Si);  // F_i = Ic_i S_i
+    out.block(c0, c0, n, ns).noalias() = Si.transpose().lazyProduct(F.middleCols(c0, ns));
+    const pin::JointIndex parent = m.parents[i];
+    if (parent == 0) continue;
+    const pin::SE3& X = d.liMi[i];
+    const Mat6 Xd = broken ? pin::SE3(X.rotation(), Vec3::Zero()).toDualActionMatrix()
+                           : X.toDualActionMatrix();  // forces: joint i to its parent
+    const Mat6 XI = Xd.lazyProduct(Ic[i]);
+    Ic[parent].noalias() += XI.lazyProduct(Xd.transpose());
+    const Mat6X Fi = F.middleCols(c0, ns);
+    F.middleCols(c0, ns).noalias() = Xd.lazyProduct(Fi);
+  }
+  out.template triangularView<Eigen::StrictlyLower>() =
+      out.transpose().template triangularView<Eigen::StrictlyLower>();
+}
+
+// Q += the generalized force of the per-joint wrenches fj (each in its joint's frame, the
+// frames' forces moved there), in one backward pass; fj is consumed
+static void project_forces(const pin::Model& m, const pin::Data& d, const Mat6X& S,
+                           std::vector<pin::Force>& fj, Vec& Q) {
+  for (pin::JointIndex i = (pin::JointIndex)m.njoints - 1; i > 0; --i) {
+    const int c0 = m.idx_vs[i], n = m.nvs[i];
+    Q.segment(c0, n).noalias() += S.middleCols(c0, n).transpose() * fj[i].toVector();
+    const pin::JointIndex parent = m.parents[i];
+    if (parent > 0) fj[parent] += d.liMi[i].act(fj[i]);
   }
 }
 
-static void frame_jacobians(const PlantModel& p, PlantWorkspace& ws) {
-  const pin::Model& m = p.model;
-  for (std::size_t k = 0; k < p.links.size(); ++k) {
-    const pin::SE3& oMf = pin::updateFramePlacement(m, ws.data, p.links[k].frame);
-    ws.R[k] = oMf.rotation();
-    if (!p.links[k].fixed)  // else ws.J[k] holds the constant J0
-      local_jacobian(ws.data, oMf, p.links[k].cols, ws.J[k], p.water.broken_term == 15);
-  }
-  for (std::size_t f = 0; f < p.fin_frames.size(); ++f) {
-    const pin::SE3& oMf = pin::updateFramePlacement(m, ws.data, p.fin_frames[f]);
-    ws.R_f[f] = oMf.rotation();
-    local_jacobian(ws.data, oMf, p.fin_cols[f], ws.Jf[f], p.water.broken_term == 15);
-  }
+// a wrench f = (force, moment) [N, N m] at frame fid, in the frame's axes, onto its joint
+static void add_frame_force(const pin::Model& m, PlantWorkspace& ws, pin::FrameIndex fid,
+                            const Vec6& f) {
+  const pin::Frame& fr = m.frames[fid];
+  ws.fj[fr.parentJoint] += fr.placement.act(pin::Force(f));
+}
+
+// a frame's rotation in the world and its LOCAL twist from its joint's (data.v: the
+// nonLinearEffects pass)
+static Eigen::Matrix3d frame_rotation(const pin::Model& m, const pin::Data& d, pin::FrameIndex fid) {
+  const pin::Frame& fr = m.frames[fid];
+  return d.oMi[fr.parentJoint].rotation() * fr.placement.rotation();
+}
+static Vec6 frame_velocity(const pin::Model& m, const pin::Data& d, pin::FrameIndex fid) {
+  const pin::Frame& fr = m.frames[fid];
+  return fr.placement.actInv(d.v[fr.parentJoint]).toVector();
 }
 
 // The LOCAL spatial acceleration of a frame at zero generalized acceleration, from the
@@ -232,16 +280,15 @@ static Vec6 frame_acceleration(const PlantModel& p, const pin::Data& d, pin::Fra
   return fr.placement.actInv(a).toVector();
 }
 
-// returns true when the water is still at t
-// returns true when the water is still at t; the frame Jacobians and placements come from
-// kinematics() at the same q, the accelerations from the nonLinearEffects pass at (q, v)
-static bool fluid_update(const PlantModel& p, PlantWorkspace& ws, const Vec& v, double t) {
+// returns true when the water is still at t; the frame rotations come from kinematics() at
+// the same q, the twists and accelerations from the nonLinearEffects pass at (q, v)
+static bool fluid_update(const PlantModel& p, PlantWorkspace& ws, double t) {
   Vec3 uw, duw;
   current_at(ws, t, uw, duw);
   const bool still = !(uw.any() || duw.any());
   for (std::size_t k = 0; k < p.links.size(); ++k) {
     ws.acc[k] = frame_acceleration(p, ws.data, p.links[k].frame);
-    ws.vel[k].noalias() = ws.J[k] * v;
+    ws.vel[k] = frame_velocity(p.model, ws.data, p.links[k].frame);
     if (still) {
       ws.vr[k] = ws.vel[k];
       ws.dnu[k].setZero();
@@ -250,7 +297,7 @@ static bool fluid_update(const PlantModel& p, PlantWorkspace& ws, const Vec& v, 
     }
   }
   for (std::size_t f = 0; f < p.fin_frames.size(); ++f) {
-    ws.vel_f[f].noalias() = ws.Jf[f] * v;
+    ws.vel_f[f] = frame_velocity(p.model, ws.data, p.fin_frames[f]);
     ws.acc_f[f] = frame_acceleration(p, ws.data, p.fin_frames[f]);
     if (still) {
       ws.vr_f[f] = ws.vel_f[f];
@@ -263,53 +310,6 @@ static bool fluid_update(const PlantModel& p, PlantWorkspace& ws, const Vec& v, 
 }
 
 // ---------------------------------------------------------------- force models
-
-// M.topLeftCorner(C, C) += J_C^T M_A J_C for the first C columns J_C of a link's Jacobian, in
-// fixed-size coefficient-based products (C known at compile time: Eigen unrolls and vectorises
-// them; its plain product takes the GEMM kernel from 8 columns on)
-template <int C>
-static void add_link_mass(Mat& M, const Mat6X& J, const Mat6& MA) {
-  const Eigen::Matrix<double, 6, C> Jc = J.leftCols<C>();
-  const Eigen::Matrix<double, 6, C> W = MA.lazyProduct(Jc);
-  M.topLeftCorner<C, C>().noalias() += Jc.transpose().lazyProduct(W);
-}
-
-template <int... Cs>
-static void add_link_mass(Mat& M, const Mat6X& J, const Mat6& MA, int c,
-                          std::integer_sequence<int, Cs...>) {
-  const bool fixed = ((c == Cs + 1 ? (add_link_mass<Cs + 1>(M, J, MA), true) : false) || ...);
-  if (!fixed) {  // a link behind more than 12 coordinates: the dynamic-size product
-    const auto Jc = J.leftCols(c);
-    const Mat6X W = MA.lazyProduct(Jc);
-    M.topLeftCorner(c, c).noalias() += Jc.transpose().lazyProduct(W);
-  }
-}
-
-// M_f: added mass (hydro/added_mass.py: mass) and the fin's virtual mass (lighthill.py: mass)
-// sum_k J_k^T M_A,k J_k + sum_f m_L,f J_y,f^T J_y,f, each link's term on its leading columns
-// only (its Jacobian is zero past them: the base block is 6x6 of the nv x nv matrix) in
-// fixed-size products; a link on a free-flyer root alone adds its constant block.
-// Dynamic-size products (Eigen's GEMM kernel, coefficient-based lazyProduct) and rank-1
-// updates of the lower triangle measured 2-3x the instructions (callgrind; the step's time
-// barely moved: docs/benchmark.md).
-static void fluid_mass(const PlantModel& p, PlantWorkspace& ws) {
-  const WaterSpec& w = p.water;
-  Mat& Mf = ws.Mf;
-  Mf.setZero();
-  if (w.added_mass)
-    for (std::size_t k = 0; k < p.links.size(); ++k) {
-      if (p.links[k].fixed)
-        Mf.topLeftCorner<6, 6>() += p.links[k].MA0;
-      else
-        add_link_mass(Mf, ws.J[k], p.links[k].MA, p.links[k].lead,
-                      std::make_integer_sequence<int, 12>{});
-    }
-  if (w.lighthill && w.broken_term != 7)
-    for (std::size_t f = 0; f < w.fins.size(); ++f) {
-      const auto Jy = ws.Jf[f].row(1);  // coefficient-based: the GEMM kernel showed in perf
-      Mf.noalias() += (w.fins[f].mL * Jy.transpose()).lazyProduct(Jy);
-    }
-}
 
 static Vec6 cross_force(const Vec6& nu, const Vec6& f) {  // nu x* f (added_mass.py)
   Vec6 out;
@@ -327,6 +327,7 @@ static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, c
   const WaterSpec& w = p.water;
   const pin::Model& m = p.model;
   ws.Q0.setZero();
+  for (pin::Force& f : ws.fj) f.setZero();
   const int broken = w.broken_term;
   for (std::size_t k = 0; k < p.links.size(); ++k) {
     const LinkModel& l = p.links[k];
@@ -367,7 +368,7 @@ static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, c
         if (broken != 16) f.noalias() -= l.Xq * nn;
       }
     }
-    ws.Q0.noalias() += ws.J[k].transpose() * f;
+    add_frame_force(m, ws, l.frame, f);
   }
   if (w.hull_lift_drag || w.crossflow) {  // hull.py, at the hull link's centre
     const int k = w.hull_link;
@@ -417,7 +418,7 @@ static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, c
       f(1) += c * y;
       if (broken != 19) f(5) += c * nm;
     }
-    ws.Q0.noalias() += ws.J[k].transpose() * f;
+    add_frame_force(m, ws, p.links[k].frame, f);
   }
   if (w.froude_krylov && !still) {  // froude_krylov.py
     Vec3 uw, duw;
@@ -426,7 +427,9 @@ static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, c
       for (std::size_t k = 0; k < p.links.size(); ++k) {
         const Vec3 fl = (w.density * p.links[k].volume) *
                         (broken == 5 ? Vec3(ws.R[k] * duw) : Vec3(ws.R[k].transpose() * duw));
-        ws.Q0.noalias() += ws.J[k].topRows<3>().transpose() * fl;
+        Vec6 f = Vec6::Zero();
+        f.head<3>() = fl;
+        add_frame_force(m, ws, p.links[k].frame, f);
       }
   }
   if (w.lighthill)  // lighthill.py, at each fin (acceleration part in M_f)
@@ -439,7 +442,9 @@ static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, c
       F[0] = 0.5 * fm * wv * wv + (broken == 3 ? 0.0 : fmL * wv * om[2]);
       F[1] = -fm * u * wv - fmL * wdot0;
       F[2] = -fmL * wv * om[0];
-      ws.Q0.noalias() += ws.Jf[f].topRows<3>().transpose() * F;
+      Vec6 wr = Vec6::Zero();
+      wr.head<3>() = F;
+      add_frame_force(m, ws, p.fin_frames[f], wr);
     }
   for (std::size_t k = 0; k < w.surfaces.size(); ++k) {  // lift_drag.py: surface_wrench
     const SurfaceSpec& s = w.surfaces[k];
@@ -477,9 +482,11 @@ static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, c
     const double cd = std::abs(stalled(s.cda, s.cda_stall));
     const Vec3 F = cl * q * s.area * lift + cd * q * s.area * drag_dir;
     const Vec3 M = cm * q * s.area * span;
-    ws.Q0.noalias() += ws.Jf[f].topRows<3>().transpose() * F;
-    ws.Q0.noalias() += ws.Jf[f].bottomRows<3>().transpose() * M;
+    Vec6 wr;
+    wr << F, M;
+    add_frame_force(m, ws, p.fin_frames[f], wr);
   }
+  project_forces(m, ws.data, ws.S, ws.fj, ws.Q0);
   if (w.disturbance) {  // disturbance.py: -d = k1 x + k2 sign(x) - k3 sin(w t)
     const double s = ws.disturbance_scale;
     const double k1 = s * w.k1, k2 = s * w.k2, k3 = s * w.k3;
@@ -508,26 +515,26 @@ static void fluid_force(const PlantModel& p, PlantWorkspace& ws, const Vec& q, c
       ws.Q0.segment<3>(3) += Jinv.transpose() * Qe.tail<3>();
     }
   }
-  (void)m;
 }
 
-// The configuration-only part of a plant evaluation: data.M := M_rb + M_f (symmetric), with
-// M_rb kept in ws.Mrb and the link frame Jacobians in ws.J (plant.py: _assemble, first half).
+// The configuration-only part of a plant evaluation (plant.py: _assemble, first half):
+// data.M := M_rb + M_f (symmetric) in one composite pass, the frames' rotations in ws.R, ws.R_f
 void kinematics(const PlantModel& p, PlantWorkspace& ws, const Vec& q) {
   const pin::Model& m = p.model;
-  pin::crba(m, ws.data, q, pin::Convention::WORLD);  // also fills oMi and the joint Jacobians
-  ws.data.M.triangularView<Eigen::StrictlyLower>() =
-      ws.data.M.transpose().triangularView<Eigen::StrictlyLower>();
+  pin::Data& d = ws.data;
+  for (pin::JointIndex i = 1; i < (pin::JointIndex)m.njoints; ++i)
+    ConfigForward::run(m.joints[i], d.joints[i], ConfigForward::ArgsType(m, d, ws.S, q));
+  composite_inertia(m, d, ws.S, p.bodies, ws.Ic, ws.F, d.M, p.water.broken_term == 15);
   if (p.water.present) {
-    ws.Mrb = ws.data.M;
-    frame_jacobians(p, ws);  // data.J from crba (WORLD convention): no second pass
-    fluid_mass(p, ws);
-    ws.data.M += ws.Mf;
+    for (std::size_t k = 0; k < p.links.size(); ++k)
+      ws.R[k] = frame_rotation(m, d, p.links[k].frame);
+    for (std::size_t f = 0; f < p.fin_frames.size(); ++f)
+      ws.R_f[f] = frame_rotation(m, d, p.fin_frames[f]);
   }
   if (p.external && p.external->mass) {
     ws.Mx.resize(0, 0);
     p.external->mass(q, ws.Mx);
-    if (ws.Mx.size()) ws.data.M += ws.Mx;
+    if (ws.Mx.size()) d.M += ws.Mx;
   }
 }
 
@@ -540,7 +547,7 @@ static Vec assemble(const PlantModel& p, PlantWorkspace& ws, const Vec& q, const
   ws.kinematics_ready = false;
   Vec b = pin::nonLinearEffects(m, ws.data, q, v);
   if (p.water.present) {
-    const bool still = fluid_update(p, ws, v, t);
+    const bool still = fluid_update(p, ws, t);
     fluid_force(p, ws, q, v, t, still);
     b -= ws.Q0;
   }
@@ -628,6 +635,18 @@ NominalRelation relate(const PlantModel& truth, const PlantModel& nom) {
   }
   r.shared = true;
   r.k_rb = k;
+  {  // the nominal's body matrices on the plant's frames (test hook 8: its fluid part left out)
+    const bool fluid = truth.water.broken_term != 8;
+    std::vector<pin::FrameIndex> lf, ff(truth.fin_frames.begin(), truth.fin_frames.begin() + nf);
+    std::vector<Mat6> MA;
+    std::vector<double> mL;
+    for (std::size_t l = 0; fluid && l < r.MA.size(); ++l) {
+      lf.push_back(truth.links[l].frame);
+      MA.push_back(r.MA[l]);
+    }
+    if (fluid) mL = r.fin_mL;
+    r.bodies = body_matrices(a, k, lf, MA, ff, mL, false);
+  }
   // M_f-bar = k_f M_f when every fluid coefficient of the nominal is k_f times the true one
   const WaterSpec& w = truth.water;
   if (w.broken_term == 7) return r;
@@ -648,27 +667,22 @@ NominalRelation relate(const PlantModel& truth, const PlantModel& nom) {
     r.fluid_scaled = true;
     r.k_f = kf;
   }
+  r.proportional = r.fluid_scaled && w.broken_term != 8 && std::abs(r.k_f - r.k_rb) <= 1e-14 * std::abs(r.k_rb);
   return r;
 }
 
-// M-bar(q) from the true plant's kinematics() at the same q (requires relate().shared)
-void nominal_inertia(const NominalRelation& r, const PlantModel& truth,
-                            const PlantWorkspace& ws, Mat& Mbar) {
-  Mbar = r.k_rb * ws.Mrb;
-  if (truth.water.broken_term == 8) return;  // test hook: the nominal fluid part left out
-  if (r.fluid_scaled) {
-    Mbar.noalias() += r.k_f * ws.Mf;
+// M-bar(q) from the true plant's kinematics() at the same q (requires relate().shared): the
+// plant's own matrix times r when M-bar = r M exactly, else the composite pass over the
+// nominal's body matrices with the plant's placements
+void nominal_inertia(const NominalRelation& r, const PlantModel& truth, PlantWorkspace& ws,
+                     Mat& Mbar) {
+  const bool external_mass = truth.external && truth.external->mass && ws.Mx.size();
+  if (r.proportional && !external_mass) {
+    Mbar = r.k_rb * ws.data.M;
     return;
   }
-  for (std::size_t k = 0; k < truth.links.size(); ++k) {
-    const Mat6X MAJ = r.MA[k].lazyProduct(ws.J[k]);
-    Mbar.noalias() += ws.J[k].transpose().lazyProduct(MAJ);
-  }
-  for (std::size_t f = 0; f < r.fin_mL.size(); ++f)
-    if (r.fin_mL[f] != 0.0) {
-      const auto Jy = ws.Jf[f].row(1);
-      Mbar.noalias() += (r.fin_mL[f] * Jy.transpose()).lazyProduct(Jy);
-    }
+  composite_inertia(truth.model, ws.data, ws.S, r.bodies, ws.Ic, ws.F, Mbar,
+                    truth.water.broken_term == 15);
 }
 
 }  // namespace biofish

@@ -249,13 +249,14 @@ BROKEN_TERMS = {
     6: "disturbance sign(x)",
     7: "fin virtual mass",
     14: "gravity term of the frame accelerations from the nonLinearEffects pass",
-    15: "p × ω term of the frame Jacobians from CRBA's world Jacobians",
+    15: "the joint placements' translation in the composite-inertia pass",
     16: "quadratic coupling of damping",
     17: "the entries of C_A that munk_moment=false removes (left in)",
     18: "sign of the hull's lift",
     19: "yaw moment of the cross-flow drag",
     20: "the linear damping's decay with speed",
     21: "the stall of a LiftDrag surface (linear past it)",
+    22: "the frames' offsets when their added and virtual mass move to their joints",
 }
 #: Test hooks that break the controller side of the core (the plant is unchanged): 8 through
 #: ``compiled_plant(plant, broken_term=8)``, the others as ``"broken_term"`` in a controller's
