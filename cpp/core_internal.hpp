@@ -6,7 +6,7 @@
 
 #include <pinocchio/multibody/data.hpp>
 #include <pinocchio/multibody/model.hpp>
-#include <pinocchio/spatial/force.hpp>
+#include <pinocchio/spatial.hpp>
 
 #include <memory>
 #include <utility>

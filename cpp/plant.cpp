@@ -18,14 +18,13 @@ namespace biofish {
 // The Pinocchio joint of a spec (a composite's children recursively).
 static pin::JointModel make_joint(const JointSpec& js) {
   switch (js.type) {
-    case EULER_ROOT: {  // model.py: PX PY PZ RZ RY RX
+    case EULER_ROOT: {
+      // model.py's PX PY PZ RZ RY RX as the two joints they make: a translation, then
+      // Z-Y-X Euler angles (Pinocchio's SphericalZYX: the same q, v = q-dot and motion; a
+      // composite of two visits instead of six: callgrind, about a tenth of a step less)
       pin::JointModelComposite root;
-      root.addJoint(pin::JointModelPX());
-      root.addJoint(pin::JointModelPY());
-      root.addJoint(pin::JointModelPZ());
-      root.addJoint(pin::JointModelRZ());
-      root.addJoint(pin::JointModelRY());
-      root.addJoint(pin::JointModelRX());
+      root.addJoint(pin::JointModelTranslation());
+      root.addJoint(pin::JointModelSphericalZYX());
       return root;
     }
     case FREE_FLYER: return pin::JointModelFreeFlyer();
@@ -209,6 +208,27 @@ struct ConfigForward : pin::fusion::JointUnaryVisitorBase<ConfigForward> {
   }
 };
 
+// X* I X*^T: a body matrix I [kg, kg m, kg m^2] (any 6x6, linear rows first) moved from a
+// joint's frame to its parent's, X = liMi, X* its action on forces (f_p = R f, n_p = R n +
+// t x R f).  (The same in 3x3 blocks measured no fewer instructions: callgrind.)  Test hook
+// 15 forgets t.
+static Mat6 move_to_parent(const pin::SE3& X, const Mat6& I, bool broken) {
+  const Mat6 Xd = broken ? pin::SE3(X.rotation(), Vec3::Zero()).toDualActionMatrix()
+                         : X.toDualActionMatrix();
+  const Mat6 XI = Xd.lazyProduct(I);
+  return XI.lazyProduct(Xd.transpose());
+}
+
+// F[:, c0..c0+n) = Ic S_i and M[c0..c0+n, c0..c0+ns) = S_i^T F[:, c0..c0+ns) for a joint of
+// N columns (Eigen::Dynamic: n)
+template <int N, typename Out>
+static void joint_rows(const Mat6& Ic, const Mat6X& S, Mat6X& F, int c0, int ns,
+                       Eigen::PlainObjectBase<Out>& out, int n = N) {
+  const Eigen::Matrix<double, 6, N, 0, 6, N == Eigen::Dynamic ? 6 : N> Si = S.middleCols(c0, n);
+  F.middleCols(c0, n).noalias() = Ic * Si;
+  out.block(c0, c0, n, ns).noalias() = Si.transpose().lazyProduct(F.middleCols(c0, ns));
+}
+
 // out := the joint-space inertia of the body matrices `bodies` over the placements and
 // subspaces of the last configuration pass (upper triangle and its mirror); Ic and F are
 // scratch.  Test hook 15 drops the joint placements' translation from the composite's move to
@@ -221,18 +241,24 @@ static void composite_inertia(const pin::Model& m, const pin::Data& d, const Mat
   out.resize(m.nv, m.nv);
   for (pin::JointIndex i = (pin::JointIndex)m.njoints - 1; i > 0; --i) {
     const int c0 = m.idx_vs[i], n = m.nvs[i], ns = d.nvSubtree[i];
-    const auto Si = S.middleCols(c0, n);
-    F.middleCols(c0, n).noalias() = Ic[i].lazyProduct(Si);  // F_i = Ic_i S_i
-    out.block(c0, c0, n, ns).noalias() = Si.transpose().lazyProduct(F.middleCols(c0, ns));
+    // F_i = Ic_i S_i, M[i, subtree] = S_i^T F[subtree], fixed-size for 1 and 6 columns (a
+    // revolute or prismatic joint, a free or Euler root; callgrind: 460 fewer instructions a
+    // step than the dynamic-size products)
+    if (n == 1)
+      joint_rows<1>(Ic[i], S, F, c0, ns, out);
+    else if (n == 6)
+      joint_rows<6>(Ic[i], S, F, c0, ns, out);
+    else
+      joint_rows<Eigen::Dynamic>(Ic[i], S, F, c0, ns, out, n);
     const pin::JointIndex parent = m.parents[i];
     if (parent == 0) continue;
     const pin::SE3& X = d.liMi[i];
-    const Mat6 Xd = broken ? pin::SE3(X.rotation(), Vec3::Zero()).toDualActionMatrix()
-                           : X.toDualActionMatrix();  // forces: joint i to its parent
-    const Mat6 XI = Xd.lazyProduct(Ic[i]);
-    Ic[parent].noalias() += XI.lazyProduct(Xd.transpose());
-    const Mat6X Fi = F.middleCols(c0, ns);
-    F.middleCols(c0, ns).noalias() = Xd.lazyProduct(Fi);
+    Ic[parent] += move_to_parent(X, Ic[i], broken);
+    const Mat6X Fi = F.middleCols(c0, ns);  // the subtree's force columns, to the parent
+    if (broken)
+      pin::forceSet::se3Action(pin::SE3(X.rotation(), Vec3::Zero()), Fi, F.middleCols(c0, ns));
+    else
+      pin::forceSet::se3Action(X, Fi, F.middleCols(c0, ns));
   }
   out.template triangularView<Eigen::StrictlyLower>() =
       out.transpose().template triangularView<Eigen::StrictlyLower>();

@@ -165,8 +165,12 @@ def test_lemma1_split_nominal_varies_holds_and_stays_bounded():
 
 
 def test_lemma1_constant_nominal_breaks_and_diverges():
-    """The usual TDE practice, M̄ = 0.8·M(q₀), breaks Lemma 1 on this fish and diverges."""
-    out, lem = _run("constant:0.8")
+    """The usual TDE practice, M̄ = 0.8·M(q₀), breaks Lemma 1 on this fish and diverges.
+
+    The unstable loop amplifies rounding: both backends agree to 1e-16 for the first second
+    and to 1e-8 over four, then part, so *when* it diverges depends on the build (the Python
+    backend at 9.7 s, the compiled core between 9 and 18 s); 30 s covers them."""
+    out, lem = _run("constant:0.8", duration=30.0)
     assert lem.max() > 1.0
     assert out.diverged
 
