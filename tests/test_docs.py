@@ -152,13 +152,24 @@ def test_citation_file_is_valid_cff(tmp_path):
     stamp = env / "lock.sha256"
     digest = hashlib.sha256(lock.read_bytes()).hexdigest()
     if not exe.exists() or not stamp.exists() or stamp.read_text() != digest:
-        subprocess.run([sys.executable, "-m", "venv", "--clear", str(env)], check=True, timeout=300)
+        # the locked uv beside the interpreter (make install): a third of pip's time here
+        uv = Path(sys.executable).parent / "uv"
+        py = str(env / "bin" / "python")
+        if uv.exists():
+            subprocess.run(
+                [str(uv), "venv", "--quiet", "--clear", "--python", sys.executable, str(env)],
+                check=True,
+                timeout=300,
+            )
+            install = [str(uv), "pip", "install", "--quiet", "--python", py]
+        else:
+            subprocess.run(
+                [sys.executable, "-m", "venv", "--clear", str(env)], check=True, timeout=300
+            )
+            install = [py, "-m", "pip", "install", "--quiet"]
         subprocess.run(
-            [str(env / "bin" / "python"), "-m", "pip", "install", "--quiet", "--require-hashes",
-             "--no-deps", "-r", str(lock)],
-            check=True,
-            timeout=900,
-        )  # fmt: skip
+            [*install, "--require-hashes", "--no-deps", "-r", str(lock)], check=True, timeout=900
+        )
         stamp.write_text(digest)
     out = subprocess.run(
         [str(exe), "--validate", "-i", str(root / "CITATION.cff")],
