@@ -47,13 +47,13 @@ def sweep_table(folder: Path) -> str:
 
 
 def sensing_table(folder: Path) -> str:
-    """One row per suite, estimator and law: the residuals, chattering and peak head force at
+    """One row per suite, estimator and law: the residuals, chattering and peak base force at
     each delay L (a diverged run shows as "div.")."""
     t = pd.read_parquet(folder / "runs.parquet")
     t["estimator"] = t["estimator"].fillna("—")
     lines = [
         "| suite | estimator | law | L | lin. res. [m] | ang. res. [rad] | chatter [1/s] "
-        "| peak head F [N] |",
+        "| peak base F [N] |",
         "|---|---|---|---|---|---|---|---|",
     ]
     order = {"ideal": 0, "tactical": 1, "consumer": 2}
