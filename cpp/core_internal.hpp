@@ -102,12 +102,8 @@ class PlantWorkspace {
 struct NominalRelation {
   bool shared = false;     // same kinematics, rigid inertias proportional
   double k_rb = 1.0;
-  bool fluid_scaled = false;  // M_f-bar = k_f M_f (added mass and fin virtual mass)
-  double k_f = 1.0;
-  bool proportional = false;  // M-bar = k_rb M: fluid_scaled with k_f = k_rb
+  bool proportional = false;  // M-bar = k_rb M: every nominal body matrix k_rb times the plant's
   std::vector<Mat6> bodies;   // the nominal's body matrices on the plant's frames
-  std::vector<Mat6> MA;    // nominal added mass per link (zero when off)
-  std::vector<double> fin_mL;  // nominal virtual mass of each fin [kg] (zero when off)
 };
 
 

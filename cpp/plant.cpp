@@ -639,61 +639,44 @@ NominalRelation relate(const PlantModel& truth, const PlantModel& nom) {
   }
   const double k = proportional(pa, pb, 1.0);
   if (std::isnan(k)) return r;
-  const bool wet = nom.water.present;
+  // the nominal's fluid mass on the plant's frames (test hook 8: left out of M-bar)
+  const bool wet = nom.water.present, fluid = truth.water.broken_term != 8;
+  std::vector<pin::FrameIndex> link_frames;
+  std::vector<Mat6> MA;
   for (std::size_t l = 0; l < truth.links.size(); ++l) {
     const pin::Frame &fa = a.frames[truth.links[l].frame];
     if (wet) {
       const pin::Frame& fb = b.frames[nom.links[l].frame];
       if (fa.parentJoint != fb.parentJoint || !same_placement(fa.placement, fb.placement)) return r;
     }
-    r.MA.push_back(wet && nom.water.added_mass ? nom.links[l].MA : Mat6::Zero());
+    if (wet && nom.water.added_mass && fluid) {
+      link_frames.push_back(truth.links[l].frame);
+      MA.push_back(nom.links[l].MA);
+    }
   }
   const std::size_t nf = truth.water.fins.size();  // the Lighthill fins (not the surfaces)
   const bool nom_fins = wet && nom.water.lighthill;
   if (nom_fins && nom.water.fins.size() != nf) return r;
+  std::vector<double> mL;
   for (std::size_t f = 0; f < nf; ++f) {
     if (nom_fins) {
       const pin::Frame &fa = a.frames[truth.fin_frames[f]], &fb = b.frames[nom.fin_frames[f]];
       if (fa.parentJoint != fb.parentJoint || !same_placement(fa.placement, fb.placement))
         return r;
+      if (fluid) mL.push_back(nom.water.fins[f].mL);
     }
-    r.fin_mL.push_back(nom_fins ? nom.water.fins[f].mL : 0.0);
   }
   r.shared = true;
   r.k_rb = k;
-  {  // the nominal's body matrices on the plant's frames (test hook 8: its fluid part left out)
-    const bool fluid = truth.water.broken_term != 8;
-    std::vector<pin::FrameIndex> lf, ff(truth.fin_frames.begin(), truth.fin_frames.begin() + nf);
-    std::vector<Mat6> MA;
-    std::vector<double> mL;
-    for (std::size_t l = 0; fluid && l < r.MA.size(); ++l) {
-      lf.push_back(truth.links[l].frame);
-      MA.push_back(r.MA[l]);
-    }
-    if (fluid) mL = r.fin_mL;
-    r.bodies = body_matrices(a, k, lf, MA, ff, mL, false);
+  r.bodies = body_matrices(a, k, link_frames, MA, truth.fin_frames, mL, false);
+  // M-bar = k M exactly when every nominal body matrix is k times the plant's
+  Col ba(36 * r.bodies.size()), bb(ba.size());
+  for (std::size_t i = 0; i < r.bodies.size(); ++i) {
+    ba.segment<36>(36 * i) = Eigen::Map<const Eigen::Matrix<double, 36, 1>>(truth.bodies[i].data());
+    bb.segment<36>(36 * i) = Eigen::Map<const Eigen::Matrix<double, 36, 1>>(r.bodies[i].data());
   }
-  // M_f-bar = k_f M_f when every fluid coefficient of the nominal is k_f times the true one
-  const WaterSpec& w = truth.water;
-  if (w.broken_term == 7) return r;
-  const std::size_t nl = r.MA.size();
-  Col ca(36 * nl + nf + 1), cb(ca.size());
-  for (std::size_t l = 0; l < nl; ++l) {
-    const Mat6 MAt = w.added_mass ? truth.links[l].MA : Mat6::Zero();
-    ca.segment<36>(36 * l) = Eigen::Map<const Eigen::Matrix<double, 36, 1>>(MAt.data());
-    cb.segment<36>(36 * l) = Eigen::Map<const Eigen::Matrix<double, 36, 1>>(r.MA[l].data());
-  }
-  for (std::size_t f = 0; f < nf; ++f) {
-    ca[36 * nl + f] = w.lighthill ? w.fins[f].mL : 0.0;
-    cb[36 * nl + f] = r.fin_mL[f];
-  }
-  ca[ca.size() - 1] = cb[cb.size() - 1] = 0.0;  // keeps the vectors non-empty
-  const double kf = proportional(ca, cb, 1.0);
-  if (!std::isnan(kf)) {
-    r.fluid_scaled = true;
-    r.k_f = kf;
-  }
-  r.proportional = r.fluid_scaled && w.broken_term != 8 && std::abs(r.k_f - r.k_rb) <= 1e-14 * std::abs(r.k_rb);
+  const double kb = proportional(ba, bb, k);
+  r.proportional = !std::isnan(kb) && std::abs(kb - k) <= 1e-14 * std::abs(k);
   return r;
 }
 
